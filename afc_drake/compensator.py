@@ -1,0 +1,428 @@
+"""Adaptive LuGre friction compensation (the "adaptive friction compensation" block of Fig. 2).
+
+Implements, element-wise over the ``n`` actuated joints, the compensator of Sec. III-B as
+restated in ``design/equations.md``:
+
+- Eq. (12)/(14a): ``tau^c = Y_f theta_hat``, ``Y_f = [diag(u), diag(|qdot| u)]``, i.e. per joint
+  ``tau^c_i = u_i (theta_c,i + theta_s,i |qdot_i|)``;
+- Eq. (14b): ``thetadot_hat = -Gamma Y_f^T s``, with a projection onto
+  ``[theta_min, theta_max]`` and an optional dead zone on ``|s|``;
+- Eq. (15): the sliding term ``tau^s = -K_P s`` (summed here into the compensation torque);
+- Eq. (16): the direction ``u`` from Levant's super-twisting algorithm with a smooth sign
+  (``hosm``), or ``u = -sign(s)`` (``first_order``, Panteley).
+
+Sign convention (equations.md, Eq. (13)): ``s`` is **actual minus desired**, in rad/s, mapped to
+the joints. Then ``u ~ -sign(s)`` and ``tau^c`` push against the error, and ``u_i s_i <= 0`` so
+``theta_hat`` grows while an error persists.
+
+Friction opposes motion: the torque reaching a joint is ``tau_motor - tau^f``. A compensation
+that cancels friction therefore *adds* ``+tau^f`` (the ``oracle`` and ``coulomb_viscous`` modes).
+
+The math lives in plain functions; `AdaptiveLuGreCompensator` is a thin `LeafSystem` around them.
+"""
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+
+#: Compensator modes (the scenario's ``controller.compensator``).
+#: ``none``: no compensation; ``coulomb_viscous``: fixed, identified feed-forward
+#: ``theta_c sign(qdot) + theta_s qdot``; ``first_order``: adaptive, ``u = -sign(s)``;
+#: ``hosm``: adaptive, super-twisting ``u`` of Eq. (16) (the paper);
+#: ``oracle``: the plant's true friction torque (comparison only, not realisable on a robot).
+COMPENSATOR_MODES = ("none", "coulomb_viscous", "first_order", "hosm", "oracle")
+
+#: Modes that adapt ``theta_hat`` with Eq. (14b) and use the sliding term of Eq. (15).
+ADAPTIVE_MODES = ("first_order", "hosm")
+
+
+@dataclass
+class CompensatorConfig:
+    """Gains and bounds of the adaptive compensator, Eq. (12)-(16) (defaults: equations.md).
+
+    Per-joint values are a scalar default plus an optional ``*_by_joint`` mapping from joint
+    name to an override (loadable by ``yaml_load_typed``).
+    """
+
+    #: Gamma for theta_c in Eq. (14b), (N m) / (rad/s) / s.
+    gamma_c: float = 1000.0
+    #: Gamma for theta_s in Eq. (14b), (N m s/rad) / (rad^2/s^2) / s.
+    gamma_s: float = 100.0
+    #: Super-twisting proportional gain gamma_1 of Eq. (16) (u is dimensionless).
+    gamma_1: float = 1.0
+    #: Super-twisting integral gain gamma_2 of Eq. (16), 1/s.
+    gamma_2: float = 2.0
+    #: Steepness lambda of the smooth sign tanh(lambda s) in Eq. (16), s/rad.
+    lambda_: float = 100.0
+    #: Cap s_0 of the square-root gain sqrt(min(|s|, s_0)) in Eq. (16), rad/s.
+    s_0: float = 1.0
+    #: Sliding-term gain K_P of Eq. (15), tau^s = -K_P s, N m s/rad (keep small or zero).
+    k_p: float = 0.0
+    #: Projection bounds of theta_c (N m) in Eq. (14b).
+    theta_c_min_nm: float = 0.0
+    theta_c_max_nm: float = 15.0
+    #: Projection bounds of theta_s (N m s/rad) in Eq. (14b).
+    theta_s_min: float = 0.0
+    theta_s_max: float = 20.0
+    #: Initial theta_c (N m), all joints, and per-joint overrides.
+    theta_c0_nm: float = 0.0
+    theta_c0_nm_by_joint: dict[str, float] = field(default_factory=dict)
+    #: Initial theta_s (N m s/rad), all joints, and per-joint overrides.
+    theta_s0: float = 0.0
+    theta_s0_by_joint: dict[str, float] = field(default_factory=dict)
+    #: No adaptation of joint i while |s_i| is below this (rad/s); 0 disables the dead zone.
+    adaptation_dead_zone_rad_per_s: float = 0.0
+    #: ``coulomb_viscous`` mode: fixed Coulomb torque (N m), all joints, and overrides.
+    coulomb_nm: float = 0.0
+    coulomb_nm_by_joint: dict[str, float] = field(default_factory=dict)
+    #: ``coulomb_viscous`` mode: fixed viscous coefficient (N m s/rad), all joints, and overrides.
+    viscous_nm_s_per_rad: float = 0.0
+    viscous_nm_s_per_rad_by_joint: dict[str, float] = field(default_factory=dict)
+    #: ``coulomb_viscous`` mode: velocity band of the smooth sign tanh(qdot / band), rad/s.
+    coulomb_velocity_band_rad_per_s: float = 0.01
+
+    def validate(self, joint_names: Sequence[str] = (), *, where: str = "compensator") -> None:
+        """Raises ValueError naming the offending field (prefixed by ``where``)."""
+        positive = ("gamma_1", "gamma_2", "lambda_", "s_0", "coulomb_velocity_band_rad_per_s")
+        non_negative = (
+            "gamma_c",
+            "gamma_s",
+            "k_p",
+            "theta_c_min_nm",
+            "theta_s_min",
+            "adaptation_dead_zone_rad_per_s",
+            "coulomb_nm",
+            "viscous_nm_s_per_rad",
+        )
+        for name in positive + non_negative + ("theta_c_max_nm", "theta_s_max"):
+            value = getattr(self, name)
+            if not np.isfinite(value):
+                raise ValueError(f"{where}.{name} must be finite, got {value}")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{where}.{name} must be > 0, got {getattr(self, name)}")
+        for name in non_negative:
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{where}.{name} must be >= 0, got {getattr(self, name)}")
+        for lo, hi in (("theta_c_min_nm", "theta_c_max_nm"), ("theta_s_min", "theta_s_max")):
+            if not getattr(self, lo) <= getattr(self, hi):
+                raise ValueError(
+                    f"{where}.{hi} must be >= {where}.{lo} ({getattr(self, lo)}), "
+                    f"got {getattr(self, hi)}"
+                )
+        bounds = {
+            "theta_c0_nm": (self.theta_c_min_nm, self.theta_c_max_nm),
+            "theta_s0": (self.theta_s_min, self.theta_s_max),
+            "coulomb_nm": (0.0, np.inf),
+            "viscous_nm_s_per_rad": (0.0, np.inf),
+        }
+        for name, (lo, hi) in bounds.items():
+            overrides = getattr(self, f"{name}_by_joint")
+            values = {name: getattr(self, name)}
+            values.update({f"{name}_by_joint[{j}]": v for j, v in overrides.items()})
+            for label, value in values.items():
+                if not lo <= value <= hi:
+                    raise ValueError(f"{where}.{label} must be in [{lo}, {hi}], got {value}")
+            if joint_names:
+                unknown = sorted(set(overrides) - set(joint_names))
+                if unknown:
+                    raise ValueError(
+                        f"{where}.{name}_by_joint names unknown joints {unknown}; "
+                        f"known: {list(joint_names)}"
+                    )
+
+
+def per_joint_values(
+    default: float, overrides: Mapping[str, float], joint_names: Sequence[str]
+) -> np.ndarray:
+    """A per-joint vector: ``default`` everywhere, ``overrides[name]`` where given."""
+    return np.array([float(overrides.get(name, default)) for name in joint_names])
+
+
+# ---------------------------------------------------------------------------------------------
+# Pure math.
+# ---------------------------------------------------------------------------------------------
+
+
+def smooth_sign(x: np.ndarray, steepness: float) -> np.ndarray:
+    """The smooth sign ``tanh(steepness x)`` of Eq. (16) (steepness = lambda)."""
+    return np.tanh(steepness * np.asarray(x, dtype=float))
+
+
+def first_order_direction(s: np.ndarray) -> np.ndarray:
+    """First-order sliding-mode direction ``u = -sign(s)`` (Panteley; Eq. (12))."""
+    return -np.sign(np.asarray(s, dtype=float))
+
+
+def super_twisting_direction(
+    s: np.ndarray, u_2: np.ndarray, *, gamma_1: float, s_0: float, lambda_: float
+) -> np.ndarray:
+    """Eq. (16): ``u = u_1 + u_2``, ``u_1 = -gamma_1 sqrt(min(|s|, s_0)) tanh(lambda s)``."""
+    s = np.asarray(s, dtype=float)
+    u_1 = -gamma_1 * np.sqrt(np.minimum(np.abs(s), s_0)) * smooth_sign(s, lambda_)
+    return u_1 + np.asarray(u_2, dtype=float)
+
+
+def super_twisting_step(
+    s: np.ndarray,
+    u_2: np.ndarray,
+    period_s: float,
+    *,
+    gamma_1: float,
+    gamma_2: float,
+    s_0: float,
+    lambda_: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One controller period of Eq. (16); returns ``(u, u_2_next)``.
+
+    ``u`` is the direction at the current sample; ``u_2`` is integrated with forward Euler:
+    ``du_2/dt = -u`` where ``|u| > 1``, ``-gamma_2 tanh(lambda s)`` otherwise.
+    """
+    u = super_twisting_direction(s, u_2, gamma_1=gamma_1, s_0=s_0, lambda_=lambda_)
+    u_2_dot = np.where(np.abs(u) > 1.0, -u, -gamma_2 * smooth_sign(s, lambda_))
+    return u, np.asarray(u_2, dtype=float) + period_s * u_2_dot
+
+
+def friction_regressor(u: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+    """Eq. (12): ``Y_f = [diag(u), diag(|qdot| u)]`` (n x 2n)."""
+    u = np.asarray(u, dtype=float)
+    return np.hstack([np.diag(u), np.diag(np.abs(qdot) * u)])
+
+
+def friction_bound_torque(u: np.ndarray, qdot: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Eq. (12)/(14a): ``tau^c = Y_f theta``, per joint ``u_i (theta_c,i + theta_s,i |qdot_i|)``.
+
+    ``theta = [theta_c (n); theta_s (n)]``. Element-wise, without forming ``Y_f``.
+    """
+    u = np.asarray(u, dtype=float)
+    n = u.size
+    return u * (theta[:n] + theta[n:] * np.abs(qdot))
+
+
+def projected_adaptation_step(
+    theta: np.ndarray,
+    u: np.ndarray,
+    qdot: np.ndarray,
+    s: np.ndarray,
+    period_s: float,
+    *,
+    gain: np.ndarray,
+    theta_min: np.ndarray,
+    theta_max: np.ndarray,
+    dead_zone: float = 0.0,
+) -> np.ndarray:
+    """One period of Eq. (14b), ``thetadot_hat = -Gamma Y_f^T s``, projected onto the bounds.
+
+    ``Y_f^T s = [u_i s_i; |qdot_i| u_i s_i]``; ``gain``, ``theta_min``, ``theta_max`` are
+    2n-vectors ordered like ``theta`` (the diagonal of Gamma first). Joints with
+    ``|s_i| < dead_zone`` do not adapt. Forward Euler, then clipping onto the box (the
+    projection of a box constraint).
+    """
+    u = np.asarray(u, dtype=float)
+    s = np.where(np.abs(s) < dead_zone, 0.0, np.asarray(s, dtype=float))
+    u_s = u * s
+    y_f_transpose_s = np.concatenate([u_s, np.abs(qdot) * u_s])
+    theta_next = np.asarray(theta, dtype=float) - period_s * gain * y_f_transpose_s
+    return np.clip(theta_next, theta_min, theta_max)
+
+
+def coulomb_viscous_torque(
+    qdot: np.ndarray, coulomb_nm: np.ndarray, viscous: np.ndarray, velocity_band: float
+) -> np.ndarray:
+    """Fixed feed-forward ``theta_c sign(qdot) + theta_s qdot`` (the identified friction).
+
+    Uses the smooth sign ``tanh(qdot / velocity_band)`` so that the torque does not chatter
+    at rest. Positive along the motion: it adds the friction that the joint loses.
+    """
+    qdot = np.asarray(qdot, dtype=float)
+    return coulomb_nm * smooth_sign(qdot, 1.0 / velocity_band) + viscous * qdot
+
+
+# ---------------------------------------------------------------------------------------------
+# The system.
+# ---------------------------------------------------------------------------------------------
+
+
+class AdaptiveLuGreCompensator(LeafSystem):
+    """Adaptive friction compensator, Eq. (12)-(16), one of ``COMPENSATOR_MODES``.
+
+    Input ports:
+      - ``sliding_variable`` (n, rad/s): ``s`` of Eq. (13), actual minus desired, per joint.
+      - ``joint_velocity`` (n, rad/s): measured ``qdot``.
+      - ``true_friction_torque`` (n, N m): the plant's ground-truth LuGre torque ``tau^f``.
+        Read only in ``oracle`` mode; connect it only for that comparison mode (a robot has
+        no such signal). Other modes neither read it nor feed it through.
+
+    Output ports:
+      - ``compensation_torque`` (n, N m): ``tau^c + tau^s`` (adaptive modes), the fixed
+        feed-forward (``coulomb_viscous``), ``+tau^f`` (``oracle``), zero (``none``).
+      - ``theta_hat`` (2n): ``[theta_c (n, N m); theta_s (n, N m s/rad)]`` (constant at the
+        initial value in the non-adaptive modes).
+      - ``u`` (n): the direction of Eq. (16) (``hosm``) or ``-sign(s)`` (``first_order``);
+        zero in the other modes.
+
+    Discrete state ``[theta_hat (2n); u_2 (n)]``, updated every ``period_s`` in the adaptive
+    modes. The outputs are computed from the current state and the current inputs (direct
+    feedthrough of ``s`` and ``qdot`` only), so the compensator adds no sample of delay.
+    """
+
+    def __init__(
+        self,
+        joint_names: Sequence[str],
+        mode: str,
+        config: CompensatorConfig | None = None,
+        period_s: float = 0.005,
+    ):
+        super().__init__()
+        config = CompensatorConfig() if config is None else config
+        joint_names = tuple(joint_names)
+        if not joint_names or len(set(joint_names)) != len(joint_names):
+            raise ValueError(f"joint_names must be non-empty and unique, got {joint_names}")
+        if mode not in COMPENSATOR_MODES:
+            raise ValueError(f"compensator mode must be one of {COMPENSATOR_MODES}, got {mode!r}")
+        if not (np.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"compensator period_s must be > 0, got {period_s}")
+        config.validate(joint_names)
+
+        n = len(joint_names)
+        self._n = n
+        self._mode = mode
+        self._joint_names = joint_names
+        self._period_s = float(period_s)
+        self._config = config
+        ones = np.ones(n)
+        self._gain = np.concatenate([config.gamma_c * ones, config.gamma_s * ones])
+        self._theta_min = np.concatenate(
+            [config.theta_c_min_nm * ones, config.theta_s_min * ones]
+        )
+        self._theta_max = np.concatenate(
+            [config.theta_c_max_nm * ones, config.theta_s_max * ones]
+        )
+        self._coulomb_nm = per_joint_values(
+            config.coulomb_nm, config.coulomb_nm_by_joint, joint_names
+        )
+        self._viscous = per_joint_values(
+            config.viscous_nm_s_per_rad, config.viscous_nm_s_per_rad_by_joint, joint_names
+        )
+        theta_0 = np.concatenate(
+            [
+                per_joint_values(config.theta_c0_nm, config.theta_c0_nm_by_joint, joint_names),
+                per_joint_values(config.theta_s0, config.theta_s0_by_joint, joint_names),
+            ]
+        )
+
+        self._s_port = self.DeclareVectorInputPort("sliding_variable", n)
+        self._qdot_port = self.DeclareVectorInputPort("joint_velocity", n)
+        self._tau_f_port = self.DeclareVectorInputPort("true_friction_torque", n)
+        self._state_index = self.DeclareDiscreteState(np.concatenate([theta_0, np.zeros(n)]))
+
+        xd = self.xd_ticket()
+        s = self.input_port_ticket(self._s_port.get_index())
+        qdot = self.input_port_ticket(self._qdot_port.get_index())
+        tau_f = self.input_port_ticket(self._tau_f_port.get_index())
+        torque_prerequisites = {
+            "none": {self.nothing_ticket()},
+            "coulomb_viscous": {qdot},
+            "first_order": {xd, s, qdot},
+            "hosm": {xd, s, qdot},
+            "oracle": {tau_f},
+        }[mode]
+        u_prerequisites = {
+            "first_order": {s},
+            "hosm": {xd, s},
+        }.get(mode, {self.nothing_ticket()})
+        self.DeclareVectorOutputPort(
+            "compensation_torque", n, self._calc_torque, prerequisites_of_calc=torque_prerequisites
+        )
+        self.DeclareVectorOutputPort(
+            "theta_hat", 2 * n, self._calc_theta_hat, prerequisites_of_calc={xd}
+        )
+        self.DeclareVectorOutputPort("u", n, self._calc_u, prerequisites_of_calc=u_prerequisites)
+        if mode in ADAPTIVE_MODES:
+            self.DeclarePeriodicDiscreteUpdateEvent(self._period_s, 0.0, self._update)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self._joint_names
+
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    def _state(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        x = context.get_discrete_state(self._state_index).get_value()
+        return x[: 2 * self._n], x[2 * self._n :]
+
+    def _direction(self, s: np.ndarray, u_2: np.ndarray) -> np.ndarray:
+        """``u`` at the current sample: Eq. (16) for ``hosm``, ``-sign(s)`` for ``first_order``."""
+        if self._mode == "hosm":
+            c = self._config
+            return super_twisting_direction(
+                s, u_2, gamma_1=c.gamma_1, s_0=c.s_0, lambda_=c.lambda_
+            )
+        return first_order_direction(s)
+
+    def _calc_torque(self, context: Context, output: BasicVector) -> None:
+        mode = self._mode
+        if mode == "none":
+            output.SetFromVector(np.zeros(self._n))
+        elif mode == "coulomb_viscous":
+            qdot = self._qdot_port.Eval(context)
+            output.SetFromVector(
+                coulomb_viscous_torque(
+                    qdot,
+                    self._coulomb_nm,
+                    self._viscous,
+                    self._config.coulomb_velocity_band_rad_per_s,
+                )
+            )
+        elif mode == "oracle":
+            # Friction reaches the joint as -tau^f; cancelling it adds +tau^f.
+            output.SetFromVector(self._tau_f_port.Eval(context))
+        else:
+            s = self._s_port.Eval(context)
+            qdot = self._qdot_port.Eval(context)
+            theta, u_2 = self._state(context)
+            tau_c = friction_bound_torque(self._direction(s, u_2), qdot, theta)
+            tau_s = -self._config.k_p * s  # Eq. (15)
+            output.SetFromVector(tau_c + tau_s)
+
+    def _calc_theta_hat(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._state(context)[0])
+
+    def _calc_u(self, context: Context, output: BasicVector) -> None:
+        if self._mode not in ADAPTIVE_MODES:
+            output.SetFromVector(np.zeros(self._n))
+            return
+        s = self._s_port.Eval(context)
+        output.SetFromVector(self._direction(s, self._state(context)[1]))
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        """Eq. (14b) and, for ``hosm``, the ``u_2`` integration of Eq. (16), one period."""
+        c = self._config
+        h = self._period_s
+        s = self._s_port.Eval(context)
+        qdot = self._qdot_port.Eval(context)
+        theta, u_2 = self._state(context)
+        if self._mode == "hosm":
+            u, u_2 = super_twisting_step(
+                s, u_2, h, gamma_1=c.gamma_1, gamma_2=c.gamma_2, s_0=c.s_0, lambda_=c.lambda_
+            )
+        else:
+            u = first_order_direction(s)
+        theta = projected_adaptation_step(
+            theta,
+            u,
+            qdot,
+            s,
+            h,
+            gain=self._gain,
+            theta_min=self._theta_min,
+            theta_max=self._theta_max,
+            dead_zone=c.adaptation_dead_zone_rad_per_s,
+        )
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
+            np.concatenate([theta, u_2])
+        )
