@@ -1,0 +1,128 @@
+"""The reference block of Fig. 2: a squat trajectory of the centre of mass (Fig. 5a).
+
+Each squat cycle lowers the CoM by `depth_m` and raises it back, each half a 7th-order polynomial
+blend with zero velocity, acceleration and jerk at both ends; x and y are held. The reference is
+the initial CoM plus this offset, i.e. it is relative to where the robot stands on its feet.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+@dataclass
+class ComReferenceConfig:
+    """The squat profile."""
+
+    #: How far the CoM goes down in each cycle, m.
+    depth_m: float = 0.08
+    #: Duration of one down-and-up cycle, s.
+    period_s: float = 4.0
+    #: Number of cycles.
+    cycles: int = 3
+    #: Time the CoM is held at its initial position before the first cycle, s.
+    start_delay_s: float = 1.0
+
+    def validate(self) -> None:
+        if not self.depth_m >= 0.0:
+            raise ValueError(f"com_reference.depth_m must be >= 0, got {self.depth_m}")
+        if not self.period_s > 0.0:
+            raise ValueError(f"com_reference.period_s must be > 0, got {self.period_s}")
+        if not self.cycles >= 0:
+            raise ValueError(f"com_reference.cycles must be >= 0, got {self.cycles}")
+        if not self.start_delay_s >= 0.0:
+            raise ValueError(f"com_reference.start_delay_s must be >= 0, got {self.start_delay_s}")
+
+    @property
+    def end_time_s(self) -> float:
+        """Time at which the last cycle ends."""
+        return self.start_delay_s + self.cycles * self.period_s
+
+
+def septic_blend(tau: float) -> np.ndarray:
+    """The rest-to-rest 7th-order blend s(tau) on [0, 1] and its first three derivatives.
+
+    ``s = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7``: s(0) = 0, s(1) = 1, and s', s'', s'''
+    vanish at both ends. Returns ``[s, s', s'', s''']`` (derivatives wrt tau), clamped outside.
+    """
+    if tau <= 0.0:
+        return np.zeros(4)
+    if tau >= 1.0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    t = tau
+    return np.array(
+        [
+            35 * t**4 - 84 * t**5 + 70 * t**6 - 20 * t**7,
+            140 * t**3 - 420 * t**4 + 420 * t**5 - 140 * t**6,
+            420 * t**2 - 1680 * t**3 + 2100 * t**4 - 840 * t**5,
+            840 * t - 5040 * t**2 + 8400 * t**3 - 4200 * t**4,
+        ]
+    )
+
+
+def squat_offset(t: float, config: ComReferenceConfig) -> np.ndarray:
+    """CoM offset from its initial position at time ``t``: [position (3), velocity (3),
+    acceleration (3)], world frame, m, m/s, m/s^2. Only z moves: down by `depth_m` in the first
+    half of each cycle, back up in the second half.
+    """
+    out = np.zeros(9)
+    local = t - config.start_delay_s
+    if local <= 0.0 or local >= config.cycles * config.period_s:
+        return out
+    half = 0.5 * config.period_s
+    phase = local % config.period_s
+    going_down = phase < half
+    tau = (phase if going_down else phase - half) / half
+    s = septic_blend(tau)
+    # Down: z = -d s(tau); up: z = -d (1 - s(tau)).
+    sign = -1.0 if going_down else 1.0
+    out[2] = -config.depth_m * (s[0] if going_down else 1.0 - s[0])
+    out[5] = sign * config.depth_m * s[1] / half
+    out[8] = sign * config.depth_m * s[2] / half**2
+    return out
+
+
+class ComReference(LeafSystem):
+    """CoM trajectory source (Fig. 2, "reference"): initial CoM + `squat_offset`.
+
+    Output ports:
+        com_reference: 9, CoM position, velocity, acceleration (world), m, m/s, m/s^2.
+    Input ports (only when no ``initial_com_m`` is given):
+        com_position_m: 3, the measured CoM; latched once, at initialization, as the initial CoM.
+
+    The initial CoM is discrete state (`initial_com_m`), so the output depends on time and state
+    only (no direct feedthrough).
+    """
+
+    def __init__(self, config: ComReferenceConfig | None = None, initial_com_m=None):
+        super().__init__()
+        self._config = config if config is not None else ComReferenceConfig()
+        self._config.validate()
+        if initial_com_m is not None:
+            initial = np.asarray(initial_com_m, dtype=float)
+            if initial.shape != (3,):
+                raise ValueError(f"initial_com_m must have 3 elements, got shape {initial.shape}")
+            self._com_port = None
+        else:
+            initial = np.zeros(3)
+            self._com_port = self.DeclareVectorInputPort("com_position_m", 3)
+            self.DeclareInitializationDiscreteUpdateEvent(self._latch_initial_com)
+        self._initial_state = self.DeclareDiscreteState(initial)
+        self.DeclareVectorOutputPort(
+            "com_reference",
+            9,
+            self._calc_reference,
+            prerequisites_of_calc={self.time_ticket(), self.xd_ticket()},
+        )
+
+    def _latch_initial_com(self, context, discrete_state) -> None:
+        discrete_state.set_value(self._initial_state, self._com_port.Eval(context))
+
+    def _calc_reference(self, context, output: BasicVector) -> None:
+        initial = context.get_discrete_state(self._initial_state).get_value()
+        ref = squat_offset(context.get_time(), self._config)
+        ref[0:3] += initial
+        output.SetFromVector(ref)
