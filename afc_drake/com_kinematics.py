@@ -1,0 +1,245 @@
+"""The FK (CoM) block of Fig. 2: the controller model's kinematics and dynamics at the estimate.
+
+`CenterOfMassKinematics` evaluates, once per change of its `state_estimate` input, everything the
+balance controller needs from the rigid-body model (Sec. II): the centre of mass (CoM) and its
+Jacobian, the base orientation, the stacked sole Jacobians `J_c` of Eq. (1), `Jdot_c v`, the mass
+matrix `M`, `h = C v - tau_g` and the double-support joint-space task Jacobian `J_s_bar` of
+Eq. (13). It carries them on one abstract output port as a frozen `TaskKinematics`.
+
+The block works on the controller's OWN `MultibodyPlant` (built by the caller with
+`afc_drake.models.add_humanoid` and finalized), never on the simulator's: model errors, such as the
+mass error of `scale_body_masses`, live in this block's private plant context.
+
+Wrench and twist order (one place, used by every balance block): the stacked sole vector is
+``[f_left (3); n_left (3); f_right (3); n_right (3)]``, world frame, each moment about its sole
+frame's origin: the paper's ``F = [force; torque]``. `J_c` stacks the matching twists
+``[v_left; w_left; v_right; w_right]`` (sole-origin translational velocity first, then angular
+velocity, world frame), so `J_c^T F` is the generalized force of the sole wrenches. Drake's
+`SpatialForce`/`SpatialVelocity` are ``[rotational; translational]``: `drake_to_paper_order` and
+`paper_to_drake_order` convert at that boundary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from afc_drake.models import BASE_BODY, SOLE_FRAMES
+
+#: Order of the 6 rows of one sole's wrench (and twist) everywhere in the balance controller.
+WRENCH_ORDER = ("fx", "fy", "fz", "nx", "ny", "nz")
+#: Number of stacked sole wrenches (double support: left, right; the order of `SOLE_FRAMES`).
+NUM_SOLES = len(SOLE_FRAMES)
+#: Rows of the base (floating joint) in v: Drake's `[w (3); v (3)]`, world frame.
+NUM_BASE_VELOCITIES = 6
+
+
+def drake_to_paper_order(spatial6: np.ndarray) -> np.ndarray:
+    """Reorders Drake's ``[rotational; translational]`` rows to ``[translational; rotational]``.
+
+    Works on a 6-vector or on the 6 rows of a 6 x k matrix (a spatial Jacobian).
+    """
+    spatial6 = np.asarray(spatial6)
+    return np.concatenate([spatial6[3:6], spatial6[0:3]], axis=0)
+
+
+def paper_to_drake_order(spatial6: np.ndarray) -> np.ndarray:
+    """Inverse of `drake_to_paper_order`: ``[force; torque]`` to Drake's ``[torque; force]``."""
+    spatial6 = np.asarray(spatial6)
+    return np.concatenate([spatial6[3:6], spatial6[0:3]], axis=0)
+
+
+def double_support_task_jacobian(J_s: np.ndarray, J_c: np.ndarray, n_base: int = 6) -> np.ndarray:
+    """Joint-space task Jacobian with both soles fixed, Eq. (13).
+
+    With the soles fixed (`J_c v = 0`) the base velocity is `v_b = -J_cb^# J_cj qdot_j`, so the
+    task velocity `J_s v` becomes `J_s_bar qdot_j`, `J_s_bar = J_s,j - J_s,b J_cb^# J_cj`.
+
+    Args:
+        J_s: task Jacobian (k x nv), here the stacked CoM and base angular-velocity Jacobians.
+        J_c: stacked sole Jacobians (6 NUM_SOLES x nv).
+        n_base: number of base velocities (the first columns of v).
+    """
+    J_sb, J_sj = J_s[:, :n_base], J_s[:, n_base:]
+    J_cb, J_cj = J_c[:, :n_base], J_c[:, n_base:]
+    return J_sj - J_sb @ np.linalg.pinv(J_cb) @ J_cj
+
+
+@dataclass(frozen=True)
+class TaskKinematics:
+    """The controller model evaluated at one state estimate (world frame, SI units).
+
+    Orders: see the module docstring (`WRENCH_ORDER`); v is Drake's `[w_base; v_base; qdot_j]`.
+    """
+
+    mass_kg: float
+    com_position_m: np.ndarray  # (3,)
+    com_velocity_mps: np.ndarray  # (3,)
+    base_quaternion_wxyz: np.ndarray  # (4,) R_WB as a unit quaternion [w, x, y, z]
+    base_angular_velocity_rps: np.ndarray  # (3,) w_WB in world
+    J_com: np.ndarray  # (3, nv) CoM velocity Jacobian wrt v
+    J_base_angular: np.ndarray  # (3, nv) base angular-velocity Jacobian wrt v
+    J_c: np.ndarray  # (12, nv) stacked sole Jacobians, rows [v_S; w_S] per sole
+    Jcdot_v: np.ndarray  # (12,) stacked Jdot_c v, same rows
+    sole_positions_m: np.ndarray  # (2, 3) p_WS of each sole frame origin
+    sole_rotations: np.ndarray  # (2, 3, 3) R_WS of each sole frame
+    M: np.ndarray  # (nv, nv) mass matrix
+    h: np.ndarray  # (nv,) C(q, v) v - tau_g(q)
+    J_s_bar: np.ndarray  # (6, n) double-support joint-space task Jacobian, Eq. (13)
+    q_j: np.ndarray  # (n,) joint positions
+    qdot_j: np.ndarray  # (n,) joint velocities
+
+    @property
+    def num_joints(self) -> int:
+        return self.qdot_j.shape[0]
+
+
+def scale_body_masses(plant: MultibodyPlant, plant_context, scale: float) -> None:
+    """Multiplies the mass of every body of ``plant`` in ``plant_context`` by ``scale``.
+
+    A controller-model error: call it with ``1 + mass_error``. Drake keeps each body's unit
+    inertia, so its rotational inertia scales with the mass.
+    """
+    if not scale > 0.0:
+        raise ValueError(f"mass scale must be > 0, got {scale}")
+    for i in range(plant.num_bodies()):
+        body = plant.get_body(BodyIndex(i))
+        if body.index() == plant.world_body().index():
+            continue
+        body.SetMass(plant_context, body.get_mass(plant_context) * scale)
+
+
+def compute_task_kinematics(plant: MultibodyPlant, plant_context, x: np.ndarray) -> TaskKinematics:
+    """Evaluates the `TaskKinematics` of ``plant`` at the state ``x = [q; v]`` (Drake ordering).
+
+    The base quaternion in ``x`` is normalised first (an estimator's quaternion need not be).
+    """
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    x = np.asarray(x, dtype=float)
+    if x.shape != (nq + nv,):
+        raise ValueError(f"state_estimate must have {nq + nv} elements, got shape {x.shape}")
+    q = x[:nq].copy()
+    quat_norm = np.linalg.norm(q[0:4])
+    if not quat_norm > 0.0 or not np.all(np.isfinite(x)):
+        raise ValueError("state_estimate: base quaternion must be finite and non-zero")
+    q[0:4] /= quat_norm
+    plant.SetPositions(plant_context, q)
+    plant.SetVelocities(plant_context, x[nq:])
+
+    world = plant.world_frame()
+    kV = JacobianWrtVariable.kV
+    base = plant.GetBodyByName(BASE_BODY)
+    X_WB = plant.EvalBodyPoseInWorld(plant_context, base)
+    J_base = plant.CalcJacobianSpatialVelocity(
+        plant_context, kV, base.body_frame(), np.zeros(3), world, world
+    )
+
+    J_c = np.zeros((6 * NUM_SOLES, nv))
+    Jcdot_v = np.zeros(6 * NUM_SOLES)
+    sole_p = np.zeros((NUM_SOLES, 3))
+    sole_R = np.zeros((NUM_SOLES, 3, 3))
+    for k, name in enumerate(SOLE_FRAMES):
+        frame = plant.GetFrameByName(name)
+        rows = slice(6 * k, 6 * k + 6)
+        J_c[rows] = drake_to_paper_order(
+            plant.CalcJacobianSpatialVelocity(plant_context, kV, frame, np.zeros(3), world, world)
+        )
+        bias = plant.CalcBiasSpatialAcceleration(plant_context, kV, frame, np.zeros(3), world, world)
+        Jcdot_v[rows] = np.concatenate([bias.translational(), bias.rotational()])
+        X_WS = frame.CalcPoseInWorld(plant_context)
+        sole_p[k] = X_WS.translation()
+        sole_R[k] = X_WS.rotation().matrix()
+
+    J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(plant_context, kV, world, world)
+    J_s = np.vstack([J_com, J_base[0:3]])
+    n_base = NUM_BASE_VELOCITIES
+    return TaskKinematics(
+        mass_kg=float(plant.CalcTotalMass(plant_context)),
+        com_position_m=plant.CalcCenterOfMassPositionInWorld(plant_context).copy(),
+        com_velocity_mps=plant.CalcCenterOfMassTranslationalVelocityInWorld(plant_context).copy(),
+        base_quaternion_wxyz=X_WB.rotation().ToQuaternion().wxyz().copy(),
+        base_angular_velocity_rps=J_base[0:3] @ x[nq:],
+        J_com=J_com,
+        J_base_angular=J_base[0:3].copy(),
+        J_c=J_c,
+        Jcdot_v=Jcdot_v,
+        sole_positions_m=sole_p,
+        sole_rotations=sole_R,
+        M=plant.CalcMassMatrix(plant_context),
+        h=plant.CalcBiasTerm(plant_context) - plant.CalcGravityGeneralizedForces(plant_context),
+        J_s_bar=double_support_task_jacobian(J_s, J_c, n_base),
+        q_j=q[7:].copy(),
+        qdot_j=x[nq + n_base :].copy(),
+    )
+
+
+class CenterOfMassKinematics(LeafSystem):
+    """FK (CoM) block of Fig. 2 on the controller's own model.
+
+    Input ports:
+        state_estimate: nq + nv, ``[q; v]`` in Drake ordering (base quaternion first).
+    Output ports:
+        kinematics: abstract `TaskKinematics`, computed once per input change.
+        com_position_m: 3, CoM position in world (for logging).
+        com_velocity_mps: 3, CoM velocity in world (for logging).
+
+    Args:
+        plant: the controller's model (finalized; a floating humanoid from `add_humanoid`).
+        mass_error: relative error of every body mass of the model (0 = exact model).
+    """
+
+    def __init__(self, plant: MultibodyPlant, *, mass_error: float = 0.0):
+        super().__init__()
+        if not plant.is_finalized():
+            raise ValueError("CenterOfMassKinematics: the controller plant must be finalized")
+        base = plant.GetBodyByName(BASE_BODY)
+        if not base.is_floating_base_body() or base.floating_velocities_start_in_v() != 0:
+            raise ValueError(
+                f"CenterOfMassKinematics: '{BASE_BODY}' must be a floating base whose "
+                "velocities are the first 6 of v"
+            )
+        if not mass_error > -1.0:
+            raise ValueError(f"mass_error must be > -1, got {mass_error}")
+        self._plant = plant
+        # Scratch workspace of the model (Drake's own MultibodyPositionToGeometryPose keeps one
+        # too): overwritten from the input on every evaluation, it holds no state. The model
+        # parameters it carries (the scaled masses) are fixed at construction.
+        self._plant_context = plant.CreateDefaultContext()
+        scale_body_masses(plant, self._plant_context, 1.0 + mass_error)
+
+        nx = plant.num_positions() + plant.num_velocities()
+        self._state_port = self.DeclareVectorInputPort("state_estimate", nx)
+        on_input = {self.input_port_ticket(self._state_port.get_index())}
+        x0 = np.concatenate([plant.GetDefaultPositions(), np.zeros(plant.num_velocities())])
+        model_value = AbstractValue.Make(
+            compute_task_kinematics(plant, self._plant_context, x0)
+        )
+        self._kinematics_port = self.DeclareAbstractOutputPort(
+            "kinematics", model_value.Clone, self._calc_kinematics, prerequisites_of_calc=on_input
+        )
+        # The logging outputs read the (cached) kinematics port, so they too depend on the input.
+        on_kinematics = on_input
+        self.DeclareVectorOutputPort(
+            "com_position_m", 3, self._calc_com_position, prerequisites_of_calc=on_kinematics
+        )
+        self.DeclareVectorOutputPort(
+            "com_velocity_mps", 3, self._calc_com_velocity, prerequisites_of_calc=on_kinematics
+        )
+
+    def plant(self) -> MultibodyPlant:
+        return self._plant
+
+    def _calc_kinematics(self, context, output: AbstractValue) -> None:
+        x = self._state_port.Eval(context)
+        output.set_value(compute_task_kinematics(self._plant, self._plant_context, x))
+
+    def _calc_com_position(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._kinematics_port.Eval(context).com_position_m)
+
+    def _calc_com_velocity(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._kinematics_port.Eval(context).com_velocity_mps)

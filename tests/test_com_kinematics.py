@@ -1,0 +1,193 @@
+"""The FK (CoM) block: the controller model's kinematics, checked against motion and dynamics."""
+
+import numpy as np
+import pytest
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from afc_drake import com_kinematics as ck
+from afc_drake.com_kinematics import (
+    CenterOfMassKinematics,
+    compute_task_kinematics,
+    double_support_task_jacobian,
+    scale_body_masses,
+)
+from afc_drake.models import SOLE_FRAMES, add_humanoid, standing_positions
+
+HUMANOID_MASS_KG = 86.0
+
+
+@pytest.fixture(scope="module")
+def plant():
+    p = MultibodyPlant(0.0)
+    add_humanoid(p)
+    p.Finalize()
+    return p
+
+
+def random_state(plant, seed):
+    """A bent-knee stance with a random base pose, joint offsets and velocities."""
+    rng = np.random.default_rng(seed)
+    ctx = plant.CreateDefaultContext()
+    q = standing_positions(plant, ctx, hip_pitch_rad=-0.3, knee_rad=0.6)
+    q[0:4] = q[0:4] + 0.1 * rng.standard_normal(4)
+    q[0:4] /= np.linalg.norm(q[0:4])
+    q[4:7] += 0.05 * rng.standard_normal(3)
+    q[7:] += 0.1 * rng.standard_normal(len(q) - 7)
+    v = rng.standard_normal(plant.num_velocities())
+    return q, v
+
+
+def advance(plant, q, v, dt):
+    """Positions after moving with constant generalized velocity v for dt (first order)."""
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q)
+    q_next = q + dt * plant.MapVelocityToQDot(ctx, v)
+    q_next[0:4] /= np.linalg.norm(q_next[0:4])
+    return q_next
+
+
+def kin_at(plant, q, v):
+    return compute_task_kinematics(plant, plant.CreateDefaultContext(), np.concatenate([q, v]))
+
+
+def test_mass_and_sizes(plant):
+    q, v = random_state(plant, 0)
+    kin = kin_at(plant, q, v)
+    nv, n = plant.num_velocities(), plant.num_velocities() - 6
+    assert kin.mass_kg == pytest.approx(HUMANOID_MASS_KG, rel=1e-3)
+    assert kin.J_c.shape == (12, nv) and kin.Jcdot_v.shape == (12,)
+    assert kin.M.shape == (nv, nv) and kin.h.shape == (nv,)
+    assert kin.J_s_bar.shape == (6, n) and kin.qdot_j.shape == (n,)
+    np.testing.assert_allclose(np.linalg.norm(kin.base_quaternion_wxyz), 1.0)
+
+
+def test_velocities_are_derivatives_of_positions(plant):
+    """J_com v, the base angular velocity and J_c v match finite differences along v."""
+    q, v = random_state(plant, 1)
+    dt = 1e-6
+    k0 = kin_at(plant, q, v)
+    k1 = kin_at(plant, advance(plant, q, v, dt), v)
+    fd_com = (k1.com_position_m - k0.com_position_m) / dt
+    np.testing.assert_allclose(k0.J_com @ v, fd_com, atol=1e-4)
+    np.testing.assert_allclose(k0.com_velocity_mps, fd_com, atol=1e-4)
+    for k in range(len(SOLE_FRAMES)):
+        fd_p = (k1.sole_positions_m[k] - k0.sole_positions_m[k]) / dt
+        # Angular velocity from the rotation change: skew(w) ~ (R1 - R0) R0^T / dt.
+        dR = (k1.sole_rotations[k] - k0.sole_rotations[k]) @ k0.sole_rotations[k].T / dt
+        fd_w = np.array([dR[2, 1], dR[0, 2], dR[1, 0]])
+        twist = k0.J_c[6 * k : 6 * k + 6] @ v
+        np.testing.assert_allclose(twist[0:3], fd_p, atol=1e-4)  # translational first
+        np.testing.assert_allclose(twist[3:6], fd_w, atol=1e-4)  # then angular
+    np.testing.assert_allclose(k0.J_base_angular @ v, k0.base_angular_velocity_rps)
+    np.testing.assert_allclose(k0.base_angular_velocity_rps, v[0:3])  # Drake: w_WB in world
+
+
+def test_jcdot_v_is_the_rate_of_the_contact_velocity(plant):
+    """Jdot_c v = d/dt (J_c v) when vdot = 0."""
+    q, v = random_state(plant, 2)
+    dt = 1e-6
+    k0 = kin_at(plant, q, v)
+    k1 = kin_at(plant, advance(plant, q, v, dt), v)
+    np.testing.assert_allclose(k0.Jcdot_v, (k1.J_c @ v - k0.J_c @ v) / dt, atol=1e-3)
+
+
+def test_free_fall_from_h(plant):
+    """At rest, with no contact and no actuation, M vdot + h = 0 makes the CoM fall at g."""
+    q, _ = random_state(plant, 3)
+    kin = kin_at(plant, q, np.zeros(plant.num_velocities()))
+    vdot = np.linalg.solve(kin.M, -kin.h)
+    np.testing.assert_allclose(kin.J_com @ vdot, [0.0, 0.0, -9.81], atol=1e-9)
+    np.testing.assert_allclose(kin.M, kin.M.T, atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(kin.M) > 0.0)
+
+
+def test_double_support_task_jacobian_with_soles_fixed(plant):
+    """For any motion that keeps both soles fixed (J_c v = 0), J_s_bar qdot_j = J_s v, Eq. (13)."""
+    q, _ = random_state(plant, 4)
+    kin = kin_at(plant, q, np.zeros(plant.num_velocities()))
+    _, s, Vt = np.linalg.svd(kin.J_c)
+    null = Vt[np.sum(s > 1e-9) :]  # basis of the null space of J_c
+    assert null.shape[0] == plant.num_velocities() - 12  # 6 dof left with both soles fixed
+    J_s = np.vstack([kin.J_com, kin.J_base_angular])
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        v = null.T @ rng.standard_normal(null.shape[0])
+        np.testing.assert_allclose(kin.J_s_bar @ v[6:], J_s @ v, atol=1e-10)
+    # The pure function on a non-square case (single support) keeps the same meaning.
+    J_left = kin.J_c[:6]
+    J_bar = double_support_task_jacobian(J_s, J_left)
+    _, s, Vt = np.linalg.svd(J_left)
+    v = Vt[np.sum(s > 1e-9) :].T @ rng.standard_normal(plant.num_velocities() - 6)
+    np.testing.assert_allclose(J_bar @ v[6:], J_s @ v, atol=1e-10)
+
+
+def test_mass_error_scales_the_controller_model_only(plant):
+    ctx = plant.CreateDefaultContext()
+    com_before = plant.CalcCenterOfMassPositionInWorld(ctx)
+    scale_body_masses(plant, ctx, 1.1)
+    assert plant.CalcTotalMass(ctx) == pytest.approx(1.1 * HUMANOID_MASS_KG, rel=1e-3)
+    # Uniform scaling moves no CoM.
+    np.testing.assert_allclose(plant.CalcCenterOfMassPositionInWorld(ctx), com_before, atol=1e-12)
+    assert plant.CalcTotalMass(plant.CreateDefaultContext()) == pytest.approx(HUMANOID_MASS_KG, rel=1e-3)
+
+    block = CenterOfMassKinematics(plant, mass_error=-0.2)
+    bctx = block.CreateDefaultContext()
+    q, v = random_state(plant, 5)
+    block.get_input_port().FixValue(bctx, np.concatenate([q, v]))
+    kin = block.GetOutputPort("kinematics").Eval(bctx)
+    assert kin.mass_kg == pytest.approx(0.8 * HUMANOID_MASS_KG, rel=1e-3)
+    exact = kin_at(plant, q, v)
+    # The body inertias scale with the mass; the actuators' reflected (rotor) inertia does not.
+    rotor = np.zeros(plant.num_velocities())
+    for a in plant.GetJointActuatorIndices():
+        actuator = plant.get_joint_actuator(a)
+        rotor[actuator.joint().velocity_start()] = actuator.default_reflected_inertia()
+    assert rotor.max() > 0.0
+    np.testing.assert_allclose(kin.M - np.diag(rotor), 0.8 * (exact.M - np.diag(rotor)), atol=1e-9)
+    with pytest.raises(ValueError, match="mass_error"):
+        CenterOfMassKinematics(plant, mass_error=-1.0)
+
+
+def test_block_ports_and_single_evaluation(plant, monkeypatch):
+    q, v = random_state(plant, 6)
+    x = np.concatenate([q, v])
+    builder = DiagramBuilder()
+    block = builder.AddSystem(CenterOfMassKinematics(plant))
+    src = builder.AddSystem(ConstantVectorSource(x))
+    builder.Connect(src.get_output_port(), block.GetInputPort("state_estimate"))
+    diagram = builder.Build()
+    ctx = block.GetMyContextFromRoot(diagram.CreateDefaultContext())
+
+    calls = []
+    original = ck.compute_task_kinematics
+    monkeypatch.setattr(ck, "compute_task_kinematics", lambda *a: calls.append(1) or original(*a))
+    kin = block.GetOutputPort("kinematics").Eval(ctx)
+    com = block.GetOutputPort("com_position_m").Eval(ctx)
+    vel = block.GetOutputPort("com_velocity_mps").Eval(ctx)
+    block.GetOutputPort("kinematics").Eval(ctx)
+    assert len(calls) == 1  # computed once for this input
+    np.testing.assert_allclose(com, kin.com_position_m)
+    np.testing.assert_allclose(vel, kin.com_velocity_mps)
+    np.testing.assert_allclose(kin.M, kin_at(plant, q, v).M)
+    # A state estimate with an unnormalised quaternion means the same pose.
+    x2 = x.copy()
+    x2[0:4] *= 2.0
+    kin2 = compute_task_kinematics(plant, plant.CreateDefaultContext(), x2)
+    np.testing.assert_allclose(kin2.com_position_m, kin.com_position_m, atol=1e-12)
+
+
+def test_rejects_bad_inputs(plant):
+    unfinalized = MultibodyPlant(0.0)
+    add_humanoid(unfinalized)
+    with pytest.raises(ValueError, match="finalized"):
+        CenterOfMassKinematics(unfinalized)
+    with pytest.raises(ValueError, match="state_estimate"):
+        compute_task_kinematics(plant, plant.CreateDefaultContext(), np.zeros(5))
+    with pytest.raises(ValueError, match="quaternion"):
+        compute_task_kinematics(
+            plant,
+            plant.CreateDefaultContext(),
+            np.zeros(plant.num_positions() + plant.num_velocities()),
+        )
