@@ -101,7 +101,7 @@ def joint_velocity_indices(plant: MultibodyPlant, joint_names) -> np.ndarray:
 
 def check_actuation_order(plant: MultibodyPlant, joint_names) -> None:
     """Raises unless the plant's actuation vector is ordered as ``joint_names``."""
-    actuated = [plant.get_joint(i).name() for i in plant.GetActuatedJointIndices()]
+    actuated = [plant.get_joint_actuator(a).joint().name() for a in plant.GetJointActuatorIndices()]
     if tuple(actuated) != tuple(joint_names):
         raise RuntimeError(f"actuation order {actuated} differs from {list(joint_names)}")
 

@@ -1,0 +1,116 @@
+"""Controller diagrams, one builder per ``controller.kind``, behind one seam.
+
+Every controller is a ``Diagram`` whose input ports are named after the station outputs it reads
+(``joint_position``, ``joint_velocity``, ``imu_angular_velocity``, ``imu_linear_acceleration``;
+``ground_truth_state`` only with ``controller.state_source: ground_truth``;
+``ground_truth_friction_torque`` only for the ``oracle`` compensator) and whose output
+``joint_torque`` (n, N m) is the command. Its other outputs are logged. :func:`connect_by_name`
+wires it to a simulated or an LCM station alike.
+
+The controller's model of the robot is its own ``MultibodyPlant`` (:func:`make_model_plant`),
+never the simulator's.
+"""
+
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ZeroOrderHold
+
+from afc_drake import models
+from afc_drake.joint_hold import JointHoldController, static_holding_torque
+from afc_drake.scenario import Scenario
+from afc_drake.station import initial_positions
+
+
+def make_model_plant(robot: str, *, mass_scale: float = 1.0) -> MultibodyPlant:
+    """A continuous-time plant of ``robot`` for a controller's own model.
+
+    ``mass_scale`` multiplies every body's mass (and so its inertia) in the plant's default
+    parameters: the controller believes the robot is that much heavier (model error).
+    """
+    plant = MultibodyPlant(0.0)
+    models.add_robot(plant, robot)
+    plant.Finalize()
+    if mass_scale != 1.0:
+        for index in range(plant.num_bodies()):
+            body = plant.get_body(index)
+            if body.default_mass() > 0:
+                body.SetDefaultMass(body.default_mass() * mass_scale)
+    return plant
+
+
+def add_sampled_inputs(builder, names, sizes, period_s) -> dict:
+    """Exports inputs ``names`` through zero-order holds at the controller period.
+
+    This is the controller's one discrete boundary when it reads the robot directly: the blocks
+    downstream are stateless, so they compute once per tick and the plant sees the new torque
+    one plant step after the tick (what a real robot's compute latency would give).
+    Returns name -> the held output port.
+    """
+    held = {}
+    for name, size in zip(names, sizes):
+        zoh = builder.AddNamedSystem(f"sample_{name}", ZeroOrderHold(period_s, size))
+        builder.ExportInput(zoh.get_input_port(), name)
+        held[name] = zoh.get_output_port()
+    return held
+
+
+def build_joint_hold(scenario: Scenario):
+    """``joint_pd_hold`` / ``gravity_hold``: the temporary plant-check controllers."""
+    robot = scenario.plant.robot
+    plant = make_model_plant(robot)
+    joints = {"humanoid": models.HUMANOID_JOINTS, "arm3dof": models.ARM_JOINTS}[robot]
+    q0 = initial_positions(plant, scenario, joints)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q0)
+    q0_joints = q0[models.joint_position_indices(plant, joints)]
+    c = scenario.controller
+    gravity = c.kind == "gravity_hold"
+    if gravity and robot != "arm3dof":
+        raise ValueError("controller.kind: gravity_hold is for the fixed-base arm3dof only")
+    extra = [c.extra_torque_nm.get(j, 0.0) for j in joints]
+    system = JointHoldController(
+        plant,
+        joints,
+        q0_joints=q0_joints,
+        kp=0.0 if gravity else c.joint_pd.kp_nm_per_rad,
+        kd=0.0 if gravity else c.joint_pd.kd_nms_per_rad,
+        tau_ff=None if gravity else static_holding_torque(plant, context, joints),
+        gravity=gravity,
+        tau_extra=extra,
+    )
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("joint_hold", system)
+    n = len(joints)
+    held = add_sampled_inputs(builder, ["joint_position", "joint_velocity"], [n, n], 1.0 / c.rate_hz)
+    builder.Connect(held["joint_position"], system.get_input_port(0))
+    builder.Connect(held["joint_velocity"], system.get_input_port(1))
+    builder.ExportOutput(system.get_output_port(), "joint_torque")
+    diagram = builder.Build()
+    diagram.set_name(f"controller_{c.kind}")
+    return diagram
+
+
+#: controller.kind -> function(scenario) -> controller Diagram.
+CONTROLLER_BUILDERS = {
+    "joint_pd_hold": build_joint_hold,
+    "gravity_hold": build_joint_hold,
+}
+
+
+def build_controller(scenario: Scenario):
+    return CONTROLLER_BUILDERS[scenario.controller.kind](scenario)
+
+
+def connect_by_name(builder, station, controller) -> None:
+    """Wires every controller input to the station output of the same name, and the torque back.
+
+    Raises if the controller asks for a signal the station does not have.
+    """
+    for i in range(controller.num_input_ports()):
+        port = controller.get_input_port(i)
+        name = port.get_name()
+        if not station.HasOutputPort(name):
+            raise ValueError(f"controller input '{name}' has no station output of that name")
+        builder.Connect(station.GetOutputPort(name), port)
+    command = "joint_torque" if station.HasInputPort("joint_torque") else "motor_current"
+    builder.Connect(controller.GetOutputPort("joint_torque"), station.GetInputPort(command))

@@ -1,0 +1,240 @@
+"""LuGre joint friction, Eq. (8), as a discrete Drake system.
+
+Per joint, with bristle deflection ``xi`` (rad):
+
+    tau_f  = sigma_0 xi + sigma_1 xidot + sigma_2 qdot                       Eq. (8a)
+    xidot  = qdot - sigma_0 k(qdot) xi                                       Eq. (8b)
+    k      = |qdot| / (alpha_0 + alpha_1 exp(-(qdot / qdot_s)^2))            Eq. (8c)
+
+``tau_f`` opposes motion: the torque that reaches the joint is ``tau_motor - tau_f``.
+
+The bristle state is stiff (rate ``sigma_0 k`` up to ~1e5 1/s), so it is advanced with the exact
+solution of (8b) over one plant step with ``qdot`` held (equations.md, "Numerics"), and (8a) uses
+the step's mean ``xidot``. MultibodyPlant has no joint dry friction of its own; the torque of this
+system goes into the plant's ``applied_generalized_force``.
+"""
+
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    LeafSystem,
+    NumericParameterIndex,
+    ValueProducer,
+)
+
+
+@dataclass
+class LuGreParams:
+    """LuGre parameters of one joint (SI units, joint side)."""
+
+    #: alpha_0: Coulomb torque, N m.
+    coulomb_nm: float = 3.0
+    #: alpha_0 + alpha_1: stiction (break-away) torque, N m; >= coulomb_nm.
+    stiction_nm: float = 4.0
+    #: qdot_s: Stribeck velocity, rad/s.
+    stribeck_velocity_radps: float = 0.05
+    #: sigma_0: bristle stiffness, N m/rad.
+    sigma0_nm_per_rad: float = 1.0e4
+    #: sigma_1: bristle damping, N m s/rad.
+    sigma1_nms_per_rad: float = 5.0
+    #: sigma_2: viscous friction, N m s/rad.
+    viscous_nms_per_rad: float = 5.0
+
+    def validate(self, where: str) -> None:
+        """Raises ValueError naming ``where.field`` for a non-physical parameter."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{where}.{f.name} must be finite and >= 0, got {value}")
+        for name in ("stribeck_velocity_radps", "sigma0_nm_per_rad", "coulomb_nm"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{where}.{name} must be > 0, got {getattr(self, name)}")
+        if self.stiction_nm < self.coulomb_nm:
+            raise ValueError(
+                f"{where}.stiction_nm ({self.stiction_nm}) must be >= coulomb_nm ({self.coulomb_nm})"
+            )
+
+    def scaled(self, scale: float) -> "LuGreParams":
+        """The same joint with every friction *torque* multiplied by ``scale``.
+
+        The torques (Coulomb, stiction, viscous) and the bristle damping scale; the bristle
+        stiffness scales too, so the pre-sliding deflection ``alpha_0 / sigma_0`` is unchanged.
+        ``scale = 0`` gives a frictionless joint.
+        """
+        return LuGreParams(
+            coulomb_nm=self.coulomb_nm * scale,
+            stiction_nm=self.stiction_nm * scale,
+            stribeck_velocity_radps=self.stribeck_velocity_radps,
+            sigma0_nm_per_rad=self.sigma0_nm_per_rad * scale,
+            sigma1_nms_per_rad=self.sigma1_nms_per_rad * scale,
+            viscous_nms_per_rad=self.viscous_nms_per_rad * scale,
+        )
+
+
+@dataclass(frozen=True)
+class LuGreArrays:
+    """Per-joint LuGre parameters stacked into arrays (n,) for vectorised evaluation."""
+
+    alpha0: np.ndarray
+    alpha1: np.ndarray
+    qdot_s: np.ndarray
+    sigma0: np.ndarray
+    sigma1: np.ndarray
+    sigma2: np.ndarray
+
+    @staticmethod
+    def from_params(params: list[LuGreParams]) -> "LuGreArrays":
+        a0 = np.array([p.coulomb_nm for p in params], float)
+        return LuGreArrays(
+            alpha0=a0,
+            alpha1=np.array([p.stiction_nm for p in params], float) - a0,
+            qdot_s=np.array([p.stribeck_velocity_radps for p in params], float),
+            sigma0=np.array([p.sigma0_nm_per_rad for p in params], float),
+            sigma1=np.array([p.sigma1_nms_per_rad for p in params], float),
+            sigma2=np.array([p.viscous_nms_per_rad for p in params], float),
+        )
+
+    def scaled(self, scale: float) -> "LuGreArrays":
+        return LuGreArrays(
+            self.alpha0 * scale,
+            self.alpha1 * scale,
+            self.qdot_s,
+            self.sigma0 * scale,
+            self.sigma1 * scale,
+            self.sigma2 * scale,
+        )
+
+
+def stribeck_curve(p: LuGreArrays, qdot: np.ndarray) -> np.ndarray:
+    """g(qdot) = alpha_0 + alpha_1 exp(-(qdot/qdot_s)^2), N m (the denominator of Eq. (8c))."""
+    return p.alpha0 + p.alpha1 * np.exp(-np.square(qdot / p.qdot_s))
+
+
+def steady_state_torque(p: LuGreArrays, qdot: np.ndarray) -> np.ndarray:
+    """Friction torque at constant velocity: sign(qdot) g(qdot) + sigma_2 qdot (Eq. (8) with xidot = 0)."""
+    qdot = np.asarray(qdot, float)
+    return np.sign(qdot) * stribeck_curve(p, qdot) + p.sigma2 * qdot
+
+
+def lugre_step(p: LuGreArrays, xi: np.ndarray, qdot: np.ndarray, h: float):
+    """Advances the bristle state over one step ``h`` with ``qdot`` held; Eq. (8a)-(8c).
+
+    Returns ``(xi_next, tau_f)`` where ``tau_f`` is the step's friction torque computed with
+    the end-of-step deflection and the step's mean bristle rate ``(xi_next - xi) / h``.
+
+    (8b) is linear in ``xi`` for fixed ``qdot``: ``xidot = qdot - a xi``, ``a = sigma_0 k``, so
+    ``xi(h) = xi_ss + (xi - xi_ss) exp(-a h)`` with ``xi_ss = qdot / a = sign(qdot) g / sigma_0``.
+    For ``a h -> 0`` (``qdot -> 0``) the update tends to ``xi + qdot h`` (pure pre-sliding spring);
+    the ``expm1`` form below is exact and smooth through that limit.
+    """
+    xi = np.asarray(xi, float)
+    qdot = np.asarray(qdot, float)
+    g = stribeck_curve(p, qdot)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = p.sigma0 * np.abs(qdot) / g  # 1/s, >= 0
+    a = np.where(p.sigma0 > 0, a, 0.0)
+    ah = a * h
+    # xi(h) = xi e^{-ah} + qdot (1 - e^{-ah}) / a ;  (1 - e^{-ah}) / a = h * phi(ah)
+    decay = np.exp(-ah)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        phi = np.where(ah > 1e-12, -np.expm1(-ah) / ah, 1.0 - 0.5 * ah)
+    xi_next = xi * decay + qdot * h * phi
+    xidot_mean = (xi_next - xi) / h
+    tau = p.sigma0 * xi_next + p.sigma1 * xidot_mean + p.sigma2 * qdot
+    return xi_next, tau
+
+
+class LuGreJointFriction(LeafSystem):
+    """Friction-affected joints: Eq. (8) per joint, advanced at the plant step.
+
+    Input ``joint_velocity`` (n, rad/s). Outputs ``friction_torque`` (n, N m; the torque that
+    *opposes* the motion) and ``bristle_deflection`` (n, rad; the LuGre state ``xi``).
+
+    The discrete state is ``xi``. The torque output is the one of the coming step, computed
+    from ``xi`` and the velocity now (:func:`lugre_step`); the periodic update advances ``xi``
+    with the same function, so the torque the plant applies over a step is exactly the one that
+    is consistent with the bristle motion over that step (no step of lag). The plant's sampled
+    state output does not depend on its force inputs, so there is no algebraic loop.
+
+    The parameters are a numeric parameter of the context (``[alpha0, alpha1, qdot_s,
+    sigma0, sigma1, sigma2]``, each n), so a run can change them (heating, wear) with
+    :meth:`set_params` without touching Python attributes.
+    """
+
+    def __init__(self, params: list[LuGreParams], time_step_s: float, *,
+                 scale_changes: list[tuple[float, float]] = ()):
+        """``scale_changes``: ``(time_s, scale)`` pairs; from ``time_s`` on, every friction
+        torque is the nominal one times ``scale`` (friction that changes with heating or wear)."""
+        super().__init__()
+        if time_step_s <= 0:
+            raise ValueError(f"plant.time_step_s must be > 0, got {time_step_s}")
+        self._n = n = len(params)
+        self._h = time_step_s
+        self._scale_changes = sorted((float(t), float(s)) for t, s in scale_changes)
+        arrays = LuGreArrays.from_params(params)
+        self._param_index = self.DeclareNumericParameter(BasicVector(self._pack(arrays)))
+        self._velocity = self.DeclareVectorInputPort("joint_velocity", n)
+        self._state = self.DeclareDiscreteState(n)
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step_s, 0.0, self._update)
+        # [xi_next (n); tau_f (n)] of the coming step, computed once per (xi, qdot, params).
+        self._step_cache = self.DeclareCacheEntry(
+            "lugre_step",
+            ValueProducer(
+                allocate=AbstractValue.Make(BasicVector(2 * n)).Clone, calc=self._calc_step
+            ),
+            prerequisites_of_calc={
+                self.xd_ticket(),
+                self.numeric_parameter_ticket(NumericParameterIndex(self._param_index)),
+                self._velocity.ticket(),
+                self.time_ticket(),
+            },
+        )
+        self.DeclareVectorOutputPort(
+            "friction_torque",
+            n,
+            lambda context, out: out.SetFromVector(self._step_cache.Eval(context).value()[n:]),
+            prerequisites_of_calc={self._step_cache.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "bristle_deflection",
+            n,
+            lambda context, out: out.SetFromVector(context.get_discrete_state(self._state).get_value()),
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+
+    @staticmethod
+    def _pack(p: LuGreArrays) -> np.ndarray:
+        return np.concatenate([p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2])
+
+    def scale_at(self, time_s: float) -> float:
+        """The friction scale in force at ``time_s`` (1 before the first change)."""
+        scale = 1.0
+        for t, s in self._scale_changes:
+            if time_s >= t:
+                scale = s
+        return scale
+
+    def params(self, context) -> LuGreArrays:
+        """The parameters in force in ``context`` (its numeric parameter, times the scale)."""
+        v = context.get_numeric_parameter(self._param_index).get_value().reshape(6, self._n)
+        p = LuGreArrays(*v.copy())
+        scale = self.scale_at(context.get_time())
+        return p if scale == 1.0 else p.scaled(scale)
+
+    def set_params(self, context, params: LuGreArrays) -> None:
+        """Replaces the parameters held in ``context`` (e.g. friction doubling mid-run)."""
+        context.get_mutable_numeric_parameter(self._param_index).set_value(self._pack(params))
+
+    def _calc_step(self, context, cache_value):
+        xi = context.get_discrete_state(self._state).get_value()
+        xi_next, tau = lugre_step(self.params(context), xi, self._velocity.Eval(context), self._h)
+        cache_value.get_mutable_value().SetFromVector(np.concatenate([xi_next, tau]))
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._state).set_value(
+            self._step_cache.Eval(context).value()[: self._n]
+        )

@@ -1,0 +1,187 @@
+"""``metrics.json`` of a run, computed from its log (SI units; ``None`` = signal absent).
+
+Keys (architecture.md): all runs ``scenario``, ``sim_time_s``, ``wall_time_s``, ``realtime_factor``,
+``controller_tick_p50_ms``, ``controller_tick_p99_ms``; humanoid ``fell``, ``com_z_rmse_m``,
+``com_rmse_m``, ``com_z_max_abs_error_m``, ``base_tilt_max_rad``, ``min_foot_normal_force_n``,
+``foot_slip_max_m``, ``ekf_position_rmse_m``, ``ekf_velocity_rmse_mps``, ``ekf_tilt_rmse_rad``,
+``theta_final``, ``torque_total_variation_nm_per_s``; arm ``z_rmse_m``, ``z_rmse_per_period_m``,
+``theta_final``. Humanoid positions are relative to the midpoint of the soles (yaw and absolute
+position are not observable to a proprioceptive estimator; the task is defined relative to the feet).
+"""
+
+import time
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+
+from afc_drake import models
+
+#: Samples in the first instants after start (touch-down of the contact points) are not used
+#: for the minimum foot force.
+SETTLE_TIME_S = 0.1
+#: The robot has fallen when the pelvis drops this far below its initial height (m) or tilts
+#: more than FALL_TILT_RAD.
+FALL_DROP_M = 0.25
+FALL_TILT_RAD = 0.5
+
+
+def rmse(x) -> float:
+    x = np.asarray(x, float)
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
+
+
+def rmse_per_period(t, err, period_s: float, start_s: float = 0.0) -> list[float]:
+    """RMS of ``err`` over each full period of length ``period_s`` after ``start_s``."""
+    t = np.asarray(t)
+    out = []
+    k = 0
+    while start_s + (k + 1) * period_s <= t[-1] + 1e-9:
+        mask = (t >= start_s + k * period_s) & (t < start_s + (k + 1) * period_s)
+        out.append(rmse(np.asarray(err)[mask]))
+        k += 1
+    return out
+
+
+def torque_total_variation(t, tau) -> float:
+    """Total variation of the commanded torque per second, summed over joints (N m/s)."""
+    t = np.asarray(t)
+    if len(t) < 2:
+        return float("nan")
+    return float(np.abs(np.diff(np.asarray(tau), axis=0)).sum() / (t[-1] - t[0]))
+
+
+def tilt_angle(quat_wxyz) -> float:
+    """Angle (rad) between the body z axis and the world z axis."""
+    R = Quaternion(np.asarray(quat_wxyz) / np.linalg.norm(quat_wxyz)).rotation()
+    return float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
+
+
+def time_controller_ticks(controller, log, max_ticks: int = 200) -> list[float]:
+    """Wall time (s) of one controller tick, replayed on logged inputs.
+
+    One tick = the controller's discrete update (if it has state) plus the evaluation of
+    ``joint_torque``, on a fresh context with the logged measurements fixed on its inputs.
+    Replaying outside the closed loop measures the controller alone, not the plant.
+    """
+    from afc_drake.simulate import STATION_LOG_UNITS, log_key  # noqa: PLC0415
+
+    context = controller.CreateDefaultContext()
+    inputs = []
+    for i in range(controller.num_input_ports()):
+        name = controller.get_input_port(i).get_name()
+        key = log_key(name, STATION_LOG_UNITS.get(name, ""))
+        if key not in log:
+            return []
+        inputs.append((controller.get_input_port(i), np.asarray(log[key])))
+    times = np.asarray(log["time_s"])
+    samples = np.unique(np.linspace(0, len(times) - 1, min(max_ticks, len(times))).astype(int))
+    output = controller.GetOutputPort("joint_torque")
+    has_state = controller.num_discrete_state_groups() > 0
+    discrete = controller.AllocateDiscreteVariables() if has_state else None
+    ticks = []
+    for k in samples:
+        context.SetTime(times[k])
+        for port, data in inputs:
+            port.FixValue(context, data[k])
+        start = time.perf_counter()
+        if has_state:
+            controller.CalcForcedDiscreteVariableUpdate(context, discrete)
+            context.SetDiscreteState(discrete)
+        output.Eval(context)
+        ticks.append(time.perf_counter() - start)
+    return ticks
+
+
+def theta_final(log, joint_names):
+    key = "controller_theta_hat"
+    if key not in log or len(log[key]) == 0:
+        return None
+    theta = np.asarray(log[key])[-1]
+    n = len(joint_names)
+    return {j: [float(theta[i]), float(theta[n + i])] for i, j in enumerate(joint_names)}
+
+
+def humanoid_metrics(scenario, log, station) -> dict:
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    t = np.asarray(log["time_s"])
+    X = np.asarray(log["ground_truth_state"])
+    nq = plant.num_positions()
+    soles = [plant.GetFrameByName(f) for f in models.SOLE_FRAMES]
+    com_rel = np.zeros((len(t), 3))
+    sole_xy = np.zeros((len(t), 2, 2))
+    tilt = np.zeros(len(t))
+    for k in range(len(t)):
+        plant.SetPositions(context, X[k, :nq])
+        p_soles = [s.CalcPoseInWorld(context).translation() for s in soles]
+        sole_xy[k] = [p[:2] for p in p_soles]
+        com_rel[k] = plant.CalcCenterOfMassPositionInWorld(context) - 0.5 * (p_soles[0] + p_soles[1])
+        tilt[k] = tilt_angle(X[k, :4])
+    base_z = X[:, 6]
+    fell = bool(
+        "error" in log or np.any(base_z < base_z[0] - FALL_DROP_M) or np.any(tilt > FALL_TILT_RAD)
+    )
+    forces = np.asarray(log["sole_contact_forces_n"])
+    settled = t >= SETTLE_TIME_S
+    min_fz = float(np.min(forces[settled][:, [2, 5]])) if settled.any() else None
+    slip = float(np.max(np.linalg.norm(sole_xy - sole_xy[0], axis=2)))
+
+    m = {
+        "fell": fell,
+        "com_z_rmse_m": None,
+        "com_rmse_m": None,
+        "com_z_max_abs_error_m": None,
+        "base_tilt_max_rad": float(tilt.max()),
+        "min_foot_normal_force_n": min_fz,
+        "foot_slip_max_m": slip,
+        "ekf_position_rmse_m": None,
+        "ekf_velocity_rmse_mps": None,
+        "ekf_tilt_rmse_rad": None,
+        "theta_final": theta_final(log, station.joint_names),
+        "torque_total_variation_nm_per_s": torque_total_variation(t, log["commanded_torque_nm"]),
+        # Extra, for plant checks: mean total normal force over the weight.
+        "mean_normal_force_over_weight": float(
+            np.mean(forces[settled][:, 2] + forces[settled][:, 5])
+            / (plant.CalcTotalMass(context) * 9.81)
+        ) if settled.any() else None,
+        "min_active_contacts": int(np.min(forces[settled][:, 6])) if settled.any() else None,
+    }
+    ref_key = "controller_com_reference"
+    if ref_key in log:
+        err = com_rel - np.asarray(log[ref_key])[:, :3]
+        m["com_z_rmse_m"] = rmse(err[:, 2])
+        m["com_rmse_m"] = rmse(np.linalg.norm(err, axis=1))
+        m["com_z_max_abs_error_m"] = float(np.max(np.abs(err[:, 2])))
+    return m
+
+
+def arm_metrics(scenario, log, station) -> dict:
+    m = {"z_rmse_m": None, "z_rmse_per_period_m": None, "theta_final": theta_final(log, station.joint_names),
+         "torque_total_variation_nm_per_s": torque_total_variation(log["time_s"], log["commanded_torque_nm"])}
+    if "controller_ee_position_m" in log and "controller_ee_position_desired_m" in log:
+        t = np.asarray(log["time_s"])
+        err_z = np.asarray(log["controller_ee_position_m"])[:, 2] - np.asarray(log["controller_ee_position_desired_m"])[:, 2]
+        m["z_rmse_m"] = rmse(err_z)
+        arm = getattr(scenario.controller, "arm", None)
+        if arm is not None:
+            m["z_rmse_per_period_m"] = rmse_per_period(t, err_z, arm.period_s, getattr(arm, "start_s", 0.0))
+    return m
+
+
+def compute(scenario, log, wall_time_s: float, station, controller) -> dict:
+    sim_time = float(log["sim_end_time_s"])
+    ticks = np.asarray(time_controller_ticks(controller, log)) * 1e3
+    metrics = {
+        "scenario": scenario.name,
+        "sim_time_s": sim_time,
+        "wall_time_s": float(wall_time_s),
+        "realtime_factor": sim_time / wall_time_s if wall_time_s > 0 else None,
+        "controller_tick_p50_ms": float(np.percentile(ticks, 50)) if ticks.size else None,
+        "controller_tick_p99_ms": float(np.percentile(ticks, 99)) if ticks.size else None,
+        "error": log.get("error"),
+    }
+    if station.robot.floating:
+        metrics.update(humanoid_metrics(scenario, log, station))
+    else:
+        metrics.update(arm_metrics(scenario, log, station))
+    return metrics

@@ -1,0 +1,326 @@
+"""The scenario: one typed dataclass tree that is the whole configuration of a run.
+
+Loaded from ``diagrams/*.yaml`` with Drake's ``yaml_load_typed`` (unknown keys and wrong types
+are errors that name the key), then YAML text from the command line is merged on top, as in
+Drake's ``examples/hardware_sim``. :func:`validate` then checks the values (ranges, joint names,
+mode names) and raises a :class:`ScenarioError` naming the offending key.
+"""
+
+
+import math
+import typing
+from dataclasses import dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Optional
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+from afc_drake.actuator import ActuatorConfig
+from afc_drake.lugre import LuGreParams
+from afc_drake.models import MODELS_DIR
+from afc_drake.sensor_noise import NoiseConfig
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override is invalid; the message names the key."""
+
+
+# ------------------------------------------------------------------------------------------
+# The robot's drive table (models/<robot>/drives.yaml): the simulated robot's truth.
+
+
+@dataclass
+class DriveParams:
+    #: Joint-side N m per motor A (nominal; the controller and the LCM bridge use it).
+    torque_per_amp_nm: float = 10.0
+    friction: LuGreParams = field(default_factory=LuGreParams)
+
+
+@dataclass
+class DriveTable:
+    joints: dict[str, DriveParams] = field(default_factory=dict)
+
+
+DRIVE_TABLES = {
+    "humanoid": MODELS_DIR / "reemc_c" / "drives.yaml",
+    "arm3dof": MODELS_DIR / "arm3dof" / "drives.yaml",
+}
+
+
+def load_drive_table(robot: str) -> DriveTable:
+    return yaml_load_typed(schema=DriveTable, filename=str(DRIVE_TABLES[robot]))
+
+
+# ------------------------------------------------------------------------------------------
+# The simulated robot.
+
+
+@dataclass
+class EncoderConfig:
+    """Joint encoders: position and velocity measurement noise (rad, rad/s)."""
+
+    position: NoiseConfig = field(default_factory=lambda: NoiseConfig(sigma=2e-5, quantum=1.2e-5))
+    velocity: NoiseConfig = field(default_factory=lambda: NoiseConfig(sigma=2e-3))
+
+
+@dataclass
+class ImuConfig:
+    """The pelvis IMU (gyroscope rad/s, accelerometer m/s^2, both in the IMU frame)."""
+
+    rate_hz: float = 1000.0
+    gyro: NoiseConfig = field(default_factory=lambda: NoiseConfig(sigma=2e-4, bias_sigma=5e-4))
+    accelerometer: NoiseConfig = field(
+        default_factory=lambda: NoiseConfig(sigma=1.7e-2, bias_sigma=0.05)
+    )
+
+
+@dataclass
+class InitialConfig:
+    """Initial pose. Humanoid: standing, feet flat, legs bent as given; arm: joint angles."""
+
+    hip_pitch_rad: float = -0.3
+    knee_rad: float = 0.6
+    #: Joint angles by name, overriding the stance above (the arm uses only these).
+    joint_positions_rad: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class FrictionChange:
+    """At ``time_s`` every LuGre torque of the plant is multiplied by ``scale`` (heating, wear)."""
+
+    time_s: float = 0.0
+    scale: float = 2.0
+
+
+@dataclass
+class PushConfig:
+    """A constant force on the pelvis for ``duration_s``, of total impulse ``impulse_ns`` (world)."""
+
+    start_s: float = 1.0
+    duration_s: float = 0.1
+    impulse_ns: list[float] = field(default_factory=lambda: [0.0, 15.0, 0.0])
+
+
+@dataclass
+class PlantConfig:
+    #: "humanoid" (REEM-C-class, 12 leg joints) or "arm3dof" (Sec. IV-A test arm).
+    robot: str = "humanoid"
+    time_step_s: float = 0.001
+    #: Multiplies every friction torque of the plant: 0 = frictionless, 1 = nominal LuGre.
+    friction_scale: float = 1.0
+    #: Per-joint LuGre parameters replacing those of the robot's drives.yaml.
+    friction: dict[str, LuGreParams] = field(default_factory=dict)
+    friction_change: Optional[FrictionChange] = None
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    encoders: EncoderConfig = field(default_factory=EncoderConfig)
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    initial: InitialConfig = field(default_factory=InitialConfig)
+    pushes: list[PushConfig] = field(default_factory=list)
+
+
+# ------------------------------------------------------------------------------------------
+# The controller.
+
+
+@dataclass
+class JointPdConfig:
+    """Temporary joint-space hold (plant checks only): tau = tau_ff + Kp (q0 - q) - Kd qdot."""
+
+    kp_nm_per_rad: float = 600.0
+    kd_nms_per_rad: float = 30.0
+
+
+CONTROLLER_KINDS = ("joint_pd_hold", "gravity_hold")
+COMPENSATOR_MODES = ("none", "coulomb_viscous", "first_order", "hosm", "oracle")
+STATE_SOURCES = ("ekf", "ground_truth")
+DISTRIBUTIONS = ("pseudoinverse", "qp")
+
+
+@dataclass
+class ControllerConfig:
+    #: Which controller diagram faces the robot (see afc_drake.simulate).
+    kind: str = "joint_pd_hold"
+    #: The robot's interface rate; the controller's discrete blocks run at it.
+    rate_hz: float = 200.0
+    #: "ekf" (estimate from IMU and encoders) or "ground_truth" (tests and comparison only).
+    state_source: str = "ekf"
+    compensator: str = "none"
+    distribution: str = "pseudoinverse"
+    joint_pd: JointPdConfig = field(default_factory=JointPdConfig)
+    #: gravity_hold: constant torque added on top of gravity compensation, per joint (N m).
+    extra_torque_nm: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class LoggingConfig:
+    #: Sampling period of the logged signals (s).
+    period_s: float = 0.005
+
+
+@dataclass
+class Scenario:
+    name: str = "unnamed"
+    #: Simulated time (s).
+    duration: float = 5.0
+    #: Seeds every noise stream of the run.
+    random_seed: int = 0
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    logging: LoggingConfig = field(default_factory=LoggingConfig)
+
+
+# ------------------------------------------------------------------------------------------
+# Loading and validation.
+
+
+def check_schema(data, schema, key: str = "") -> None:
+    """Raises ScenarioError naming the full key of the first unknown key or mistyped value.
+
+    ``yaml_load_typed`` rejects the same documents, but its messages do not say where
+    ("could not convert string to float: 'abc'"); this walk does, before it runs.
+    """
+    where = key or "scenario"
+    origin = typing.get_origin(schema)
+    if origin is typing.Union:  # Optional[X]
+        if data is None:
+            return
+        (schema,) = [a for a in typing.get_args(schema) if a is not type(None)]
+        return check_schema(data, schema, key)
+    if is_dataclass(schema):
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{where}: expected a mapping of {schema.__name__} fields, got {data!r}")
+        hints = typing.get_type_hints(schema)
+        for name, value in data.items():
+            if name not in hints:
+                known = ", ".join(f.name for f in fields(schema))
+                raise ScenarioError(f"{key + '.' if key else ''}{name}: unknown key (known: {known})")
+            check_schema(value, hints[name], f"{key + '.' if key else ''}{name}")
+    elif origin is dict:
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{where}: expected a mapping, got {data!r}")
+        _, value_type = typing.get_args(schema)
+        for name, value in data.items():
+            check_schema(value, value_type, f"{where}.{name}")
+    elif origin is list:
+        if not isinstance(data, list):
+            raise ScenarioError(f"{where}: expected a list, got {data!r}")
+        (item_type,) = typing.get_args(schema)
+        for i, value in enumerate(data):
+            check_schema(value, item_type, f"{where}[{i}]")
+    elif schema is float:
+        if isinstance(data, bool) or not isinstance(data, (int, float)):
+            raise ScenarioError(f"{where}: expected a number, got {data!r}")
+    elif schema is int:
+        if isinstance(data, bool) or not isinstance(data, int):
+            raise ScenarioError(f"{where}: expected an integer, got {data!r}")
+    elif schema is bool:
+        if not isinstance(data, bool):
+            raise ScenarioError(f"{where}: expected true or false, got {data!r}")
+    elif schema is str:
+        if not isinstance(data, str):
+            raise ScenarioError(f"{where}: expected a string, got {data!r}")
+
+
+def _load_yaml_over(scenario: Scenario, text: str, source: str) -> Scenario:
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{source}: not valid YAML: {e}") from None
+    if data is None:
+        return scenario
+    check_schema(data, Scenario)
+    try:
+        return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+    except Exception as e:  # not expected after check_schema; keep the message, not the trace
+        raise ScenarioError(f"{source}: {e}") from None
+
+
+def load_scenario(filename: "str | Path | None" = None, scenario_text: str = "") -> Scenario:
+    """Loads ``filename`` (if any), merges ``scenario_text`` on top, and validates."""
+    scenario = Scenario()
+    if filename is not None:
+        path = Path(filename)
+        if not path.is_file():
+            raise ScenarioError(f"scenario file not found: {path}")
+        scenario = _load_yaml_over(scenario, path.read_text(), str(path))
+    if scenario_text.strip():
+        scenario = _load_yaml_over(scenario, scenario_text, "--scenario-text")
+    validate(scenario)
+    return scenario
+
+
+def _require(cond: bool, key: str, message: str) -> None:
+    if not cond:
+        raise ScenarioError(f"{key}: {message}")
+
+
+def _check_finite(obj, prefix: str) -> None:
+    """Every float in the dataclass tree must be finite."""
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        key = f"{prefix}.{f.name}" if prefix else f.name
+        if isinstance(value, float):
+            _require(math.isfinite(value), key, f"must be finite, got {value}")
+        elif is_dataclass(value):
+            _check_finite(value, key)
+
+
+def joint_friction(scenario: Scenario, joint_names) -> list[LuGreParams]:
+    """The plant's LuGre parameters per joint (drive table, overrides, friction_scale)."""
+    table = load_drive_table(scenario.plant.robot)
+    params = []
+    for j in joint_names:
+        p = scenario.plant.friction.get(j, table.joints[j].friction)
+        params.append(p.scaled(scenario.plant.friction_scale))
+    return params
+
+
+def validate(s: Scenario) -> None:
+    """Raises ScenarioError naming the first invalid key of ``s``."""
+    from afc_drake.models import ARM_JOINTS, HUMANOID_JOINTS  # noqa: PLC0415
+
+    _check_finite(s, "")
+    _require(s.duration > 0, "duration", f"must be > 0 s, got {s.duration}")
+    p = s.plant
+    robots = {"humanoid": HUMANOID_JOINTS, "arm3dof": ARM_JOINTS}
+    _require(p.robot in robots, "plant.robot", f"must be one of {sorted(robots)}, got {p.robot!r}")
+    joints = robots[p.robot]
+    _require(0 < p.time_step_s <= 0.01, "plant.time_step_s", f"must be in (0, 0.01] s, got {p.time_step_s}")
+    _require(p.friction_scale >= 0, "plant.friction_scale", f"must be >= 0, got {p.friction_scale}")
+    for j, params in p.friction.items():
+        _require(j in joints, f"plant.friction.{j}", f"unknown joint; joints are {list(joints)}")
+        try:
+            params.validate(f"plant.friction.{j}")
+        except ValueError as e:
+            raise ScenarioError(str(e)) from None
+    if p.friction_change is not None:
+        _require(p.friction_change.time_s >= 0, "plant.friction_change.time_s", "must be >= 0")
+        _require(p.friction_change.scale >= 0, "plant.friction_change.scale", "must be >= 0")
+    try:
+        p.actuator.validate(joints)
+        p.encoders.position.validate("plant.encoders.position")
+        p.encoders.velocity.validate("plant.encoders.velocity")
+        p.imu.gyro.validate("plant.imu.gyro")
+        p.imu.accelerometer.validate("plant.imu.accelerometer")
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+    _require(p.imu.rate_hz > 0, "plant.imu.rate_hz", f"must be > 0, got {p.imu.rate_hz}")
+    for j in p.initial.joint_positions_rad:
+        _require(j in joints, f"plant.initial.joint_positions_rad.{j}", f"unknown joint; joints are {list(joints)}")
+    for i, push in enumerate(p.pushes):
+        _require(len(push.impulse_ns) == 3, f"plant.pushes[{i}].impulse_ns", "must have 3 elements (N s)")
+        _require(push.duration_s > 0, f"plant.pushes[{i}].duration_s", "must be > 0")
+    c = s.controller
+    _require(c.kind in CONTROLLER_KINDS, "controller.kind", f"must be one of {list(CONTROLLER_KINDS)}, got {c.kind!r}")
+    _require(0 < c.rate_hz <= 1.0 / p.time_step_s + 1e-9, "controller.rate_hz",
+             f"must be in (0, {1.0 / p.time_step_s:g}] Hz (the plant rate), got {c.rate_hz}")
+    _require(c.state_source in STATE_SOURCES, "controller.state_source",
+             f"must be one of {list(STATE_SOURCES)}, got {c.state_source!r}")
+    _require(c.compensator in COMPENSATOR_MODES, "controller.compensator",
+             f"must be one of {list(COMPENSATOR_MODES)}, got {c.compensator!r}")
+    _require(c.distribution in DISTRIBUTIONS, "controller.distribution",
+             f"must be one of {list(DISTRIBUTIONS)}, got {c.distribution!r}")
+    for j in c.extra_torque_nm:
+        _require(j in joints, f"controller.extra_torque_nm.{j}", f"unknown joint; joints are {list(joints)}")
+    _require(s.logging.period_s > 0, "logging.period_s", "must be > 0 s")

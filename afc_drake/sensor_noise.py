@@ -1,0 +1,84 @@
+"""Seeded, stateless sensor noise: white noise, constant bias, quantisation.
+
+Every sensor of the simulated robot (encoders, gyroscope, accelerometer) is the true signal passed
+through a :class:`SensorNoise` block. The noise of sample ``k`` (``k = round(t / period)``; ``k = -1`` draws the bias) is
+drawn from a generator seeded by ``(seed, stream, k)``: it is a pure function of time, so the
+block has no state, two contexts never share a random stream, and the same scenario always gives
+the same measurements.
+"""
+
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+
+@dataclass
+class NoiseConfig:
+    """Noise of one vector sensor; scalars apply to every element."""
+
+    #: Standard deviation of the white noise per sample (sensor units).
+    sigma: float = 0.0
+    #: Constant bias (sensor units); ``bias_sigma`` draws an extra per-element bias once per run.
+    bias: float = 0.0
+    bias_sigma: float = 0.0
+    #: Quantisation step (sensor units), 0 = none.
+    quantum: float = 0.0
+
+    def validate(self, where: str) -> None:
+        for name in ("sigma", "bias_sigma", "quantum"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{where}.{name} must be finite and >= 0, got {value}")
+        if not np.isfinite(self.bias):
+            raise ValueError(f"{where}.bias must be finite, got {self.bias}")
+
+
+def noise_sample(seed: int, stream: int, k: int, n: int) -> np.ndarray:
+    """Standard normal vector (n) of sample ``k`` of noise stream ``stream``."""
+    # Sample index k + 1 so that the bias draw can use k = -1 -> 0.
+    return np.random.default_rng((seed, stream, k + 1)).standard_normal(n)
+
+
+def corrupt(signal, config: NoiseConfig, bias: np.ndarray, white: np.ndarray) -> np.ndarray:
+    """signal + bias + sigma * white, then quantised to ``config.quantum``."""
+    y = np.asarray(signal) + bias + config.sigma * white
+    if config.quantum > 0:
+        y = config.quantum * np.round(y / config.quantum)
+    return y
+
+
+class SensorNoise(LeafSystem):
+    """Adds seeded noise and a bias to a vector signal (input ``true``, output ``measured``).
+
+    ``stream`` tells independent sensors apart under one scenario seed.
+    """
+
+    def __init__(self, size: int, config: NoiseConfig, *, seed: int, stream: int, period_s: float,
+                 name: str = "sensor_noise"):
+        super().__init__()
+        self.set_name(name)
+        config.validate(name)
+        self._config = config
+        self._seed, self._stream, self._period = int(seed), int(stream), float(period_s)
+        self._n = size
+        self._bias = config.bias + config.bias_sigma * noise_sample(seed, stream, -1, size)
+        port = self.DeclareVectorInputPort("true", size)
+        self.DeclareVectorOutputPort(
+            "measured", size, self._calc, prerequisites_of_calc={port.ticket(), self.time_ticket()}
+        )
+
+    @property
+    def bias(self) -> np.ndarray:
+        """The bias of this run (true value, for tests and metrics only)."""
+        return self._bias.copy()
+
+    def _calc(self, context, output):
+        signal = self.get_input_port(0).Eval(context)
+        if self._config.sigma > 0:
+            k = int(round(context.get_time() / self._period))
+            white = noise_sample(self._seed, self._stream, k, self._n)
+        else:
+            white = 0.0
+        output.SetFromVector(corrupt(signal, self._config, self._bias, white))

@@ -1,0 +1,141 @@
+"""Run one scenario: station + controller + loggers, simulate, write metrics, log and plots.
+
+:func:`run` reads top to bottom as the diagram it builds (Drake's hardware_sim style):
+station, controller, wiring by port name, loggers, simulator, outputs.
+"""
+
+import json
+import logging
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import VectorLogSink
+
+from afc_drake import metrics as metrics_mod
+from afc_drake.contact_summary import ContactSummary
+from afc_drake.controllers import build_controller, connect_by_name
+from afc_drake.scenario import Scenario
+from afc_drake.station import make_simulated_station
+
+_log = logging.getLogger(__name__)
+
+#: Units appended to station port names in log.npz.
+STATION_LOG_UNITS = {
+    "joint_position": "rad",
+    "joint_velocity": "radps",
+    "imu_angular_velocity": "radps",
+    "imu_linear_acceleration": "mps2",
+    "motor_current": "a",
+    "ground_truth_state": "",  # [q; v], SI, Drake ordering
+    "ground_truth_friction_torque": "nm",
+    "ground_truth_bristle_deflection": "rad",
+    "ground_truth_applied_torque": "nm",
+    "sole_contact_forces": "n",
+}
+
+
+def log_key(port_name: str, unit: str = "") -> str:
+    return f"{port_name}_{unit}" if unit and not port_name.endswith(f"_{unit}") else port_name
+
+
+def build_diagram(scenario: Scenario, *, meshcat=None):
+    """The closed loop of ``scenario``: returns (diagram, station, controller, loggers)."""
+    builder = DiagramBuilder()
+    station = make_simulated_station(scenario, meshcat=meshcat)
+    station_sys = builder.AddNamedSystem("station", station.diagram)
+    controller = builder.AddNamedSystem("controller", build_controller(scenario))
+    connect_by_name(builder, station_sys, controller)
+
+    period = scenario.logging.period_s
+    loggers = {}
+
+    def log(port, key):
+        sink = builder.AddNamedSystem(f"log_{key}", VectorLogSink(port.size(), period))
+        builder.Connect(port, sink.get_input_port())
+        loggers[key] = sink
+
+    for name, unit in STATION_LOG_UNITS.items():
+        if station_sys.HasOutputPort(name):
+            log(station_sys.GetOutputPort(name), log_key(name, unit))
+    if station.robot.floating:
+        summary = builder.AddNamedSystem("contact_summary", ContactSummary(station.plant))
+        builder.Connect(station_sys.GetOutputPort("ground_truth_contact_results"), summary.get_input_port())
+        log(summary.get_output_port(), log_key("sole_contact_forces", "n"))
+    for i in range(controller.num_output_ports()):
+        port = controller.get_output_port(i)
+        key = "commanded_torque_nm" if port.get_name() == "joint_torque" else f"controller_{port.get_name()}"
+        log(port, key)
+    diagram = builder.Build()
+    diagram.set_name(f"scenario_{scenario.name}")
+    return diagram, station, controller, loggers
+
+
+def simulate(scenario: Scenario, *, meshcat=None, progress: bool = True):
+    """Builds and simulates ``scenario``. Returns (log dict, wall time s, diagram, station, controller).
+
+    Stops early if the simulation throws (e.g. a fall that makes the contact solver fail); the
+    log then ends there and the error is recorded under ``"error"``.
+    """
+    diagram, station, controller, loggers = build_diagram(scenario, meshcat=meshcat)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    error = None
+    if meshcat is not None:
+        meshcat.StartRecording()
+    simulator.Initialize()
+    wall_start = time.perf_counter()
+    chunks = max(1, int(np.ceil(scenario.duration / 0.1)))
+    bar = None
+    if progress:
+        from tqdm import tqdm  # noqa: PLC0415
+
+        bar = tqdm(total=scenario.duration, unit="sim s", desc=scenario.name, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
+    try:
+        for k in range(1, chunks + 1):
+            t = min(scenario.duration, k * scenario.duration / chunks)
+            simulator.AdvanceTo(t)
+            if bar is not None:
+                bar.update(t - bar.n)
+    except RuntimeError as e:
+        error = str(e)
+        _log.error("simulation stopped at t=%.3f s: %s", context.get_time(), e)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - wall_start
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    log = {"time_s": None}
+    for key, sink in loggers.items():
+        data = sink.FindLog(context)
+        if log["time_s"] is None:
+            log["time_s"] = data.sample_times().copy()
+        log[key] = data.data().T.copy()
+    if error is not None:
+        log["error"] = error
+    log["sim_end_time_s"] = context.get_time()
+    return log, wall, diagram, station, controller
+
+
+def run(scenario: Scenario, out_dir, *, meshcat=None, progress: bool = True, plots: bool = True) -> dict:
+    """Simulates ``scenario`` and writes ``metrics.json``, ``log.npz`` and plots to ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    log, wall, diagram, station, controller = simulate(scenario, meshcat=meshcat, progress=progress)
+    metrics = metrics_mod.compute(scenario, log, wall, station, controller)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    (out / "scenario.json").write_text(json.dumps(asdict(scenario), indent=2) + "\n")
+    np.savez_compressed(out / "log.npz", **{k: np.asarray(v) for k, v in log.items() if v is not None})
+    (out / "diagram.dot").write_text(diagram.GetGraphvizString(max_depth=2))
+    if meshcat is not None:
+        (out / "replay.html").write_text(meshcat.StaticHtml())
+    if plots:
+        from afc_drake import plots as plots_mod  # noqa: PLC0415
+
+        plots_mod.plot_run(scenario, log, station, out)
+    return metrics

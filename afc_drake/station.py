@@ -1,0 +1,257 @@
+"""The friction-affected plant of Fig. 2: the "real robot" of every simulation.
+
+:func:`make_simulated_station` builds one ``Diagram``:
+
+    joint_torque --> ActuatorModel --> MultibodyPlant (discrete, SAP) --> encoders + IMU --> measurements
+                                          ^                |
+                     LuGreJointFriction --+-- joint qdot <-+
+
+It takes the controller's ``joint_torque`` (or ``motor_current`` for the LCM robot) and exports
+**measurements only**: ``joint_position``, ``joint_velocity``, ``motor_current`` and, for the
+humanoid, ``imu_angular_velocity``, ``imu_linear_acceleration``. Ground truth leaves on ports whose
+names start with ``ground_truth_``; they are for logging, metrics and the ``oracle`` comparison,
+and a controller reaches them only through the ``controller.state_source: ground_truth`` switch.
+The LCM hardware station exports the same measurement port names.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import HalfSpace, ProximityProperties
+from pydrake.geometry import AddContactMaterial
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    ExternallyAppliedSpatialForce,
+    MultibodyPlantConfig,
+)
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.sensors import Accelerometer, Gyroscope
+
+from afc_drake import models
+from afc_drake.actuator import ActuatorModel
+from afc_drake.lugre import LuGreJointFriction
+from afc_drake.scenario import PushConfig, Scenario, joint_friction, load_drive_table
+from afc_drake.sensor_noise import SensorNoise
+
+GRAVITY_MPS2 = 9.81
+
+# Noise streams: one per sensor, so that changing one sensor's noise leaves the others alone.
+_STREAM_ENCODER_Q, _STREAM_ENCODER_V, _STREAM_GYRO, _STREAM_ACCEL = 1, 2, 3, 4
+
+
+@dataclass
+class Station:
+    """The built station and what a caller needs to know about it."""
+
+    diagram: object
+    plant: object
+    scene_graph: object
+    robot: models.RobotInfo
+    joint_names: tuple
+    lugre: LuGreJointFriction
+    actuator: ActuatorModel
+    #: Nominal joint-side N m per A of each drive (what a robot's driver would use).
+    torque_per_amp_nm: np.ndarray
+    effort_limit_nm: np.ndarray
+    #: Noise blocks, for tests that compare estimates with the true biases.
+    sensors: dict
+
+
+def add_ground(plant, *, mu: float = 1.0, stiffness_n_per_m: float = 1.0e7) -> None:
+    """A flat ground half-space at z = 0 with contact properties for point contact and SAP."""
+    props = ProximityProperties()
+    AddContactMaterial(
+        dissipation=20.0,
+        point_stiffness=stiffness_n_per_m,
+        friction=CoulombFriction(mu, mu),
+        properties=props,
+    )
+    props.AddProperty("material", "relaxation_time", 0.002)
+    plant.RegisterCollisionGeometry(
+        plant.world_body(), RigidTransform(), HalfSpace(), "ground_collision", props
+    )
+    plant.RegisterVisualGeometry(
+        plant.world_body(), RigidTransform([0, 0, -0.005]), HalfSpace(), "ground_visual",
+        np.array([0.85, 0.85, 0.8, 1.0]),
+    )
+
+
+def joint_selector(plant, joint_names, *, velocities: bool) -> np.ndarray:
+    """Matrix (n x (nq + nv)) picking joint positions or velocities out of the plant state."""
+    nq = plant.num_positions()
+    index = (
+        models.joint_velocity_indices(plant, joint_names) + nq
+        if velocities
+        else models.joint_position_indices(plant, joint_names)
+    )
+    S = np.zeros((len(joint_names), nq + plant.num_velocities()))
+    S[np.arange(len(joint_names)), index] = 1.0
+    return S
+
+
+def initial_positions(plant, scenario: Scenario, joint_names) -> np.ndarray:
+    """Generalized positions of the scenario's initial pose."""
+    context = plant.CreateDefaultContext()
+    init = scenario.plant.initial
+    if scenario.plant.robot == "humanoid":
+        q = models.standing_positions(
+            plant, context, hip_pitch_rad=init.hip_pitch_rad, knee_rad=init.knee_rad
+        )
+    else:
+        q = plant.GetDefaultPositions().copy()
+    for name, value in init.joint_positions_rad.items():
+        q[plant.GetJointByName(name).position_start()] = value
+    if scenario.plant.robot == "humanoid" and init.joint_positions_rad:
+        # Re-level: keep the soles on the ground after the overrides.
+        plant.SetPositions(context, q)
+        soles = [plant.GetFrameByName(f).CalcPoseInWorld(context).translation() for f in models.SOLE_FRAMES]
+        q[4:7] -= [0.0, 0.0, min(s[2] for s in soles)]
+    return q
+
+
+class PushDisturbance(LeafSystem):
+    """Constant world-frame forces on the pelvis during the scenario's push windows."""
+
+    def __init__(self, plant, pushes: list[PushConfig]):
+        super().__init__()
+        self._body_index = plant.GetBodyByName(models.BASE_BODY).index()
+        self._pushes = [(p.start_s, p.start_s + p.duration_s, np.asarray(p.impulse_ns) / p.duration_s) for p in pushes]
+        self.DeclareAbstractOutputPort(
+            "spatial_forces",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc,
+            prerequisites_of_calc={self.time_ticket()},
+        )
+
+    def force_at(self, time_s: float) -> np.ndarray:
+        f = np.zeros(3)
+        for start, end, force in self._pushes:
+            if start <= time_s < end:
+                f += force
+        return f
+
+    def _calc(self, context, output):
+        push = ExternallyAppliedSpatialForce()
+        push.body_index = self._body_index
+        push.p_BoBq_B = np.zeros(3)
+        push.F_Bq_W = SpatialForce(np.zeros(3), self.force_at(context.get_time()))
+        output.set_value([push])
+
+
+def make_simulated_station(scenario: Scenario, *, command: str = "torque", meshcat=None) -> Station:
+    """Builds the friction-affected plant of ``scenario`` (see the module docstring).
+
+    ``command`` is "torque" (port ``joint_torque``, N m) or "current" (port ``motor_current``,
+    A; the LCM robot). ``meshcat``: a ``Meshcat`` instance to draw the robot in, or None.
+    """
+    p = scenario.plant
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=p.time_step_s, discrete_contact_approximation="sap"), builder
+    )
+    robot = models.add_robot(plant, p.robot)
+    if robot.floating:
+        add_ground(plant)
+    plant.Finalize()
+    joints = robot.joint_names
+    models.check_actuation_order(plant, joints)
+    plant.SetDefaultPositions(initial_positions(plant, scenario, joints))
+
+    # Drives.
+    table = load_drive_table(p.robot)
+    k_nom = np.array([table.joints[j].torque_per_amp_nm for j in joints])
+    effort = models.effort_limits(plant, joints)
+    actuator = builder.AddNamedSystem("actuator", ActuatorModel(joints, k_nom, effort, p.actuator, command=command))
+    builder.Connect(actuator.get_output_port(0), plant.get_actuation_input_port())
+    builder.ExportInput(actuator.get_input_port(0), actuator.get_input_port(0).get_name())
+
+    # LuGre friction: joint velocities in, minus the friction torque into the joint rows.
+    state = plant.get_state_output_port()
+    changes = [(p.friction_change.time_s, p.friction_change.scale)] if p.friction_change else []
+    lugre = builder.AddNamedSystem(
+        "lugre_friction", LuGreJointFriction(joint_friction(scenario, joints), p.time_step_s, scale_changes=changes)
+    )
+    qdot_true = builder.AddNamedSystem("friction_velocity_selector", MatrixGain(joint_selector(plant, joints, velocities=True)))
+    builder.Connect(state, qdot_true.get_input_port())
+    builder.Connect(qdot_true.get_output_port(), lugre.get_input_port())
+    S_T = np.zeros((plant.num_velocities(), len(joints)))
+    S_T[models.joint_velocity_indices(plant, joints), np.arange(len(joints))] = -1.0
+    friction_force = builder.AddNamedSystem("friction_to_generalized_force", MatrixGain(S_T))
+    builder.Connect(lugre.GetOutputPort("friction_torque"), friction_force.get_input_port())
+    builder.Connect(friction_force.get_output_port(), plant.get_applied_generalized_force_input_port())
+
+    if p.pushes:
+        push = builder.AddNamedSystem("push_disturbance", PushDisturbance(plant, p.pushes))
+        builder.Connect(push.get_output_port(), plant.get_applied_spatial_force_input_port())
+
+    # Encoders.
+    sensors = {}
+    dt = p.time_step_s
+    seed = scenario.random_seed
+    for name, velocities, noise, stream in (
+        ("joint_position", False, p.encoders.position, _STREAM_ENCODER_Q),
+        ("joint_velocity", True, p.encoders.velocity, _STREAM_ENCODER_V),
+    ):
+        select = builder.AddNamedSystem(f"{name}_selector", MatrixGain(joint_selector(plant, joints, velocities=velocities)))
+        sensor = builder.AddSystem(SensorNoise(len(joints), noise, seed=seed, stream=stream, period_s=dt, name=f"{name}_encoder"))
+        builder.Connect(state, select.get_input_port())
+        builder.Connect(select.get_output_port(), sensor.get_input_port())
+        builder.ExportOutput(sensor.get_output_port(), name)
+        sensors[name] = sensor
+
+    # IMU on the pelvis (humanoid only).
+    if robot.floating:
+        imu_frame = plant.GetFrameByName(models.IMU_FRAME)
+        body = imu_frame.body()
+        X_BS = imu_frame.GetFixedPoseInBodyFrame()
+        gyro = builder.AddNamedSystem("gyroscope", Gyroscope(body, X_BS))
+        accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, X_BS, [0.0, 0.0, -GRAVITY_MPS2]))
+        builder.Connect(plant.get_body_poses_output_port(), gyro.get_input_port(0))
+        builder.Connect(plant.get_body_spatial_velocities_output_port(), gyro.get_input_port(1))
+        builder.Connect(plant.get_body_poses_output_port(), accel.GetInputPort("body_poses"))
+        builder.Connect(plant.get_body_spatial_velocities_output_port(), accel.GetInputPort("body_spatial_velocities"))
+        builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.GetInputPort("body_spatial_accelerations"))
+        imu_dt = 1.0 / p.imu.rate_hz
+        for name, src, noise, stream in (
+            ("imu_angular_velocity", gyro, p.imu.gyro, _STREAM_GYRO),
+            ("imu_linear_acceleration", accel, p.imu.accelerometer, _STREAM_ACCEL),
+        ):
+            sensor = builder.AddSystem(SensorNoise(3, noise, seed=seed, stream=stream, period_s=imu_dt, name=name))
+            builder.Connect(src.get_output_port(0), sensor.get_input_port())
+            builder.ExportOutput(sensor.get_output_port(), name)
+            sensors[name] = sensor
+
+    builder.ExportOutput(actuator.GetOutputPort("motor_current"), "motor_current")
+
+    # Ground truth: logging, metrics and the oracle only.
+    builder.ExportOutput(state, "ground_truth_state")
+    builder.ExportOutput(lugre.GetOutputPort("friction_torque"), "ground_truth_friction_torque")
+    builder.ExportOutput(lugre.GetOutputPort("bristle_deflection"), "ground_truth_bristle_deflection")
+    builder.ExportOutput(actuator.GetOutputPort("applied_torque"), "ground_truth_applied_torque")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "ground_truth_contact_results")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "ground_truth_body_poses")
+
+    if meshcat is not None:
+        from pydrake.visualization import AddDefaultVisualization  # noqa: PLC0415
+
+        AddDefaultVisualization(builder, meshcat)
+
+    diagram = builder.Build()
+    diagram.set_name("simulated_station")
+    return Station(
+        diagram=diagram,
+        plant=plant,
+        scene_graph=scene_graph,
+        robot=robot,
+        joint_names=joints,
+        lugre=lugre,
+        actuator=actuator,
+        torque_per_amp_nm=k_nom,
+        effort_limit_nm=effort,
+        sensors=sensors,
+    )

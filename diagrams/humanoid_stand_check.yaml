@@ -1,0 +1,13 @@
+# Plant check: the humanoid on its soles under a temporary joint PD hold (not the paper's
+# controller), nominal LuGre friction. Stands for 5 s; metrics give contact forces vs m g.
+name: humanoid_stand_check
+duration: 5.0
+random_seed: 0
+plant:
+  robot: humanoid
+  friction_scale: 1.0
+  initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
+controller:
+  kind: joint_pd_hold
+  rate_hz: 200.0
+  joint_pd: {kp_nm_per_rad: 600.0, kd_nms_per_rad: 30.0}

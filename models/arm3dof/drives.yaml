@@ -1,0 +1,12 @@
+# Drives of the 3-DoF test arm (Sec. IV-A): the simulated arm's truth.
+# Friction large enough that an uncompensated task-space controller visibly lags (Fig. 4).
+joints:
+  arm_joint_1:
+    torque_per_amp_nm: 10.0
+    friction: {coulomb_nm: 2.5, stiction_nm: 3.2, stribeck_velocity_radps: 0.05, sigma0_nm_per_rad: 1.0e4, sigma1_nms_per_rad: 2.0, viscous_nms_per_rad: 1.0}
+  arm_joint_2:
+    torque_per_amp_nm: 10.0
+    friction: {coulomb_nm: 3.0, stiction_nm: 3.8, stribeck_velocity_radps: 0.05, sigma0_nm_per_rad: 1.0e4, sigma1_nms_per_rad: 2.0, viscous_nms_per_rad: 1.0}
+  arm_joint_3:
+    torque_per_amp_nm: 10.0
+    friction: {coulomb_nm: 2.0, stiction_nm: 2.6, stribeck_velocity_radps: 0.05, sigma0_nm_per_rad: 1.0e4, sigma1_nms_per_rad: 2.0, viscous_nms_per_rad: 0.8}
