@@ -1,0 +1,732 @@
+"""The EKF block of Fig. 2: floating-base state from the IMU and the leg encoders.
+
+`FloatingBaseEkf` is an error-state ("multiplicative") extended Kalman filter after Bloesch et al.,
+"State Estimation for Legged Robots" (RSS 2012), with the flat-foot extension of Rotella et al.,
+"State Estimation for a Humanoid Robot" (IROS 2014): the state holds the base, both soles (position
+AND orientation) and the IMU biases; the IMU drives the prediction and the leg forward kinematics
+(sole pose relative to the base, from the encoders) is the measurement. The paper ([13] in
+Sec. II-A) uses such a filter but prints no equations for it; equations.md has none either, so
+this docstring numbers them (E1)-(E6) and the functions cite those numbers.
+
+Frames and symbols: W world (z up), B the base (pelvis) body, I the IMU frame (`imu_link`: on the
+pelvis origin, rotated pi about x, so z down, y right; ``X_BI`` comes from the controller plant),
+S_L / S_R the sole frames. ``g`` is the world gravity vector (0, 0, -9.81). Gyro ``omega_I`` and
+accelerometer ``f_I`` are in I; ``f_I = R_IW (a_WI - g)`` (specific force, Drake's
+`Accelerometer`).
+
+Nominal state x (`EkfNominal`, world frame unless noted):
+    p_WI, v_WI   position and velocity of the IMU origin (not of the base origin: filtering the
+                 IMU point makes the lever arm ``p_BI`` exact without an angular acceleration;
+                 the output converts to the base origin),
+    R_WB         base orientation (a unit quaternion [w x y z] in the context),
+    p_WS, R_WS   each sole's position and orientation (stationary while in contact),
+    b_a, b_g     accelerometer and gyro biases, in I.
+Error state (27): ``[dp, dv, dtheta, dp_L, dtheta_L, dp_R, dtheta_R, db_a, db_g]``, rotations
+local (right) errors: ``R = R_hat Exp(dtheta)`` (`retract`).
+
+    (E1) IMU in the base: ``omega_B = R_BI (omega_I - b_g)``, ``f_B = R_BI (f_I - b_a)``,
+         ``a_WI = R_WB f_B + g``.
+    (E2) prediction over dt: ``p += v dt + a dt^2 / 2``, ``v += a dt``, ``R_WB <- R_WB Exp(omega_B
+         dt)``; soles and biases constant (random walks).
+    (E3) error transition ``F`` (`predict_jacobian`) and process noise ``Q`` (`process_noise`):
+         white IMU noise, bias random walks, sole random walks (small in contact, large in swing).
+    (E4) kinematic measurement per sole S (`kinematics_measurement`): ``p_BS = R_WB^T (p_WS -
+         p_WI) + p_BI`` and ``R_BS = R_WB^T R_WS``, compared with forward kinematics of the
+         encoder readings on the controller's own plant.
+    (E5) residual (`kinematics_residual`): ``p_BS_meas - p_BS``, ``Log(R_BS^T R_BS_meas)``; its
+         Jacobian ``H`` (`kinematics_jacobian`).
+    (E6) update (`kalman_update`): ``K = P H^T (H P H^T + N)^-1``, ``x <- x [+] K r``, Joseph form
+         ``P <- (I - K H) P (I - K H)^T + K N K^T`` (the small reset Jacobian of the rotation
+         errors is neglected, as in Bloesch et al.).
+
+Observability (standing, both soles in contact): relative base-sole pose and base velocity
+(through the stationary soles) are measured directly; the gyro bias is fully observable (the
+sole orientations are stationary states, so even the yaw-rate bias shows up as relative rotation);
+of the accelerometer bias only the component along gravity is observable from the IMU and the
+kinematics alone, its horizontal components are indistinguishable from base tilt. What separates
+them is the prior that the ground is level: the default initialisation (`initial_state_from_legs`)
+puts both soles flat on z = 0 with a tight orientation covariance, so the tilt stays anchored to
+the soles and the horizontal accelerometer bias converges too. Absolute x, y and yaw are not
+observable (they are conventions of the initialisation: sole midpoint at ``initial_sole_midpoint
+_xy_m``, base yaw ``initial_yaw_rad``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RollPitchYaw
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import LeafSystem
+
+from afc_drake.models import BASE_BODY, HUMANOID_JOINTS, IMU_FRAME, SOLE_FRAMES
+
+_log = logging.getLogger(__name__)
+
+#: Number of soles tracked (left, right: the order of `SOLE_FRAMES`).
+NUM_SOLES = len(SOLE_FRAMES)
+#: Error-state slices (27 elements, see the module docstring).
+ERR_P, ERR_V, ERR_THETA = slice(0, 3), slice(3, 6), slice(6, 9)
+ERR_SOLE_P = (slice(9, 12), slice(15, 18))
+ERR_SOLE_THETA = (slice(12, 15), slice(18, 21))
+ERR_BA, ERR_BG = slice(21, 24), slice(24, 27)
+ERROR_DIM = 27
+#: Names of the 27 error-state elements (the order of `covariance_diagonal`).
+ERROR_NAMES = tuple(
+    f"{block}_{axis}"
+    for block in ("p", "v", "theta", "p_left", "theta_left", "p_right", "theta_right", "b_a", "b_g")
+    for axis in "xyz"
+)
+#: Length of the packed nominal state vector: p(3) v(3) q_WB(4) 2 x [p_WS(3) q_WS(4)] b_a(3) b_g(3).
+NOMINAL_DIM = 30
+INITIALIZATIONS = ("leg_kinematics", "given")
+
+
+# --------------------------------------------------------------------------------------------
+# Rotation helpers (pure).
+# --------------------------------------------------------------------------------------------
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """The cross-product matrix ``[w]x`` (``skew(w) @ u == cross(w, u)``)."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _rotation_series(phi, c0: float, c1: float, c2: float) -> np.ndarray:
+    """``c0 I + c1 [phi]x + c2 [phi]x^2`` in scalar math (``[phi]x^2 = phi phi^T - |phi|^2 I``)."""
+    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
+    return np.array(
+        [
+            [c0 - c2 * (y * y + z * z), -c1 * z + c2 * x * y, c1 * y + c2 * x * z],
+            [c1 * z + c2 * x * y, c0 - c2 * (x * x + z * z), -c1 * x + c2 * y * z],
+            [-c1 * y + c2 * x * z, c1 * x + c2 * y * z, c0 - c2 * (x * x + y * y)],
+        ]
+    )
+
+
+def so3_exp(phi: np.ndarray) -> np.ndarray:
+    """Rotation matrix of the rotation vector ``phi`` (Rodrigues)."""
+    a2 = float(phi[0]) ** 2 + float(phi[1]) ** 2 + float(phi[2]) ** 2
+    if a2 < 1e-8:  # series; the first neglected terms are O(a^4) ~ 1e-16
+        return _rotation_series(phi, 1.0, 1.0 - a2 / 6.0, 0.5 - a2 / 24.0)
+    a = math.sqrt(a2)
+    return _rotation_series(phi, 1.0, math.sin(a) / a, (1.0 - math.cos(a)) / a2)
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of the rotation matrix ``R`` (inverse of `so3_exp`, angle in [0, pi])."""
+    return quat_to_rotvec(rotation_to_quat(R))
+
+
+def so3_right_jacobian(phi: np.ndarray) -> np.ndarray:
+    """Right Jacobian ``J_r``: ``Exp(phi + d) ~= Exp(phi) Exp(J_r(phi) d)``."""
+    a2 = float(phi[0]) ** 2 + float(phi[1]) ** 2 + float(phi[2]) ** 2
+    if a2 < 1e-8:
+        return _rotation_series(phi, 1.0, -(0.5 - a2 / 24.0), 1.0 / 6.0 - a2 / 120.0)
+    a = math.sqrt(a2)
+    return _rotation_series(phi, 1.0, -(1.0 - math.cos(a)) / a2, (a - math.sin(a)) / (a2 * a))
+
+
+def quat_to_rotation(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of the quaternion ``q = [w, x, y, z]`` (normalised first)."""
+    w, x, y, z = (float(v) for v in q)
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    return np.array(
+        [
+            [1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+            [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
+            [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)],
+        ]
+    )
+
+
+def rotation_to_quat(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``[w, x, y, z]`` (w >= 0) of the rotation matrix ``R`` (Shepperd)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    trace = r00 + r11 + r22
+    if trace > max(r00, r11, r22):
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
+    elif r00 >= r11 and r00 >= r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
+    elif r11 >= r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
+    norm = math.sqrt(sum(v * v for v in q))
+    sign = 1.0 if q[0] >= 0.0 else -1.0
+    return np.array(q) * (sign / norm)
+
+
+def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
+    """Rotation vector of the unit quaternion ``[w, x, y, z]`` (angle in [0, pi])."""
+    w, x, y, z = (float(v) for v in q)
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    sin_half = math.sqrt(x * x + y * y + z * z)
+    scale = 2.0 if sin_half < 1e-12 else 2.0 * math.atan2(sin_half, w) / sin_half
+    return np.array([scale * x, scale * y, scale * z])
+
+
+def tilt_angle_rad(R_WB_a: np.ndarray, R_WB_b: np.ndarray) -> float:
+    """Angle (rad) between the world vertical seen from two base orientations (yaw-independent)."""
+    za, zb = R_WB_a[2, :], R_WB_b[2, :]  # world z in the base frame: R_WB^T e_z
+    return float(np.arctan2(np.linalg.norm(np.cross(za, zb)), za @ zb))
+
+
+# --------------------------------------------------------------------------------------------
+# Configuration.
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class EkfConfig:
+    """Tunables of `FloatingBaseEkf` (the scenario's ``controller.ekf``).
+
+    Noise densities are of continuous white noise (per sqrt(Hz) = sqrt(s) units). The defaults
+    match the simulated sensors: a 1 kHz gyro with sigma 2e-4 rad/s and a 1 kHz accelerometer with
+    sigma 1.7e-2 m/s^2 per sample, sampled (not averaged) by the filter at ``rate_hz``, i.e.
+    density = sigma / sqrt(rate_hz).
+    """
+
+    rate_hz: float = 200.0
+    gyro_noise_density_rad_per_s_sqrt_hz: float = 2e-4 / 200.0**0.5
+    accel_noise_density_m_per_s2_sqrt_hz: float = 1.7e-2 / 200.0**0.5
+    gyro_bias_random_walk_rad_per_s2_sqrt_hz: float = 1e-5
+    accel_bias_random_walk_m_per_s3_sqrt_hz: float = 1e-4
+    #: Sole random walks while in contact (slip, compliance) and in swing (free motion).
+    sole_position_noise_density_m_per_sqrt_s: float = 5e-4
+    sole_orientation_noise_density_rad_per_sqrt_s: float = 1e-4
+    swing_sole_position_noise_density_m_per_sqrt_s: float = 1.0
+    swing_sole_orientation_noise_density_rad_per_sqrt_s: float = 1.0
+    #: Standard deviation of the leg forward kinematics (encoder noise, model error) per sample.
+    kinematics_position_sigma_m: float = 1e-3
+    kinematics_orientation_sigma_rad: float = 1e-3
+    #: Initial standard deviations (diagonal initial covariance).
+    initial_position_sigma_m: float = 1e-3
+    initial_velocity_sigma_m_per_s: float = 0.05
+    initial_orientation_sigma_rad: float = 2e-3
+    initial_sole_position_sigma_m: float = 1e-3
+    initial_sole_orientation_sigma_rad: float = 1e-3
+    initial_accel_bias_sigma_m_per_s2: float = 0.2
+    initial_gyro_bias_sigma_rad_per_s: float = 2e-3
+    initial_accel_bias_m_per_s2: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    initial_gyro_bias_rad_per_s: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    #: Samples beyond these ranges (any component) are rejected as absurd.
+    gyro_range_rad_per_s: float = 35.0
+    accel_range_m_per_s2: float = 160.0
+    #: "leg_kinematics" (recommended): at the first valid encoder sample, both soles are assumed
+    #: flat on level ground at z = 0, their midpoint at ``initial_sole_midpoint_xy_m`` and the base
+    #: yaw ``initial_yaw_rad``; the base pose follows from the leg kinematics. "given": the base
+    #: pose is ``initial_base_position_m`` / ``initial_base_rpy_rad`` and the soles follow from it.
+    initialization: str = "leg_kinematics"
+    initial_sole_midpoint_xy_m: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    initial_yaw_rad: float = 0.0
+    initial_base_position_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.85])
+    initial_base_rpy_rad: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def validate(self, where: str = "ekf") -> None:
+        """Raises ValueError naming the first invalid field."""
+        positive = ["rate_hz", "kinematics_position_sigma_m", "kinematics_orientation_sigma_rad",
+                    "gyro_range_rad_per_s", "accel_range_m_per_s2"]
+        positive += [n for n in self.__dataclass_fields__ if n.startswith("initial_")
+                     and "_sigma_" in n]
+        for name in positive:
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{where}.{name} must be finite and > 0, got {value}")
+        for name in self.__dataclass_fields__:
+            if "density" in name:
+                value = getattr(self, name)
+                if not (np.isfinite(value) and value >= 0):
+                    raise ValueError(f"{where}.{name} must be finite and >= 0, got {value}")
+        for name, n in (("initial_accel_bias_m_per_s2", 3), ("initial_gyro_bias_rad_per_s", 3),
+                        ("initial_sole_midpoint_xy_m", 2), ("initial_base_position_m", 3),
+                        ("initial_base_rpy_rad", 3)):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (n,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"{where}.{name} must be {n} finite numbers, got {value}")
+        if self.initialization not in INITIALIZATIONS:
+            raise ValueError(
+                f"{where}.initialization must be one of {INITIALIZATIONS}, "
+                f"got '{self.initialization}'"
+            )
+
+    def initial_covariance(self) -> np.ndarray:
+        """Diagonal initial error covariance (27 x 27)."""
+        sig = np.zeros(ERROR_DIM)
+        sig[ERR_P] = self.initial_position_sigma_m
+        sig[ERR_V] = self.initial_velocity_sigma_m_per_s
+        sig[ERR_THETA] = self.initial_orientation_sigma_rad
+        for k in range(NUM_SOLES):
+            sig[ERR_SOLE_P[k]] = self.initial_sole_position_sigma_m
+            sig[ERR_SOLE_THETA[k]] = self.initial_sole_orientation_sigma_rad
+        sig[ERR_BA] = self.initial_accel_bias_sigma_m_per_s2
+        sig[ERR_BG] = self.initial_gyro_bias_sigma_rad_per_s
+        return np.diag(sig**2)
+
+    def measurement_covariance(self, in_contact=(True, True)) -> np.ndarray:
+        """Covariance N of the stacked kinematic residual of the soles in contact, Eq. (E6)."""
+        per_sole = np.concatenate([np.full(3, self.kinematics_position_sigma_m**2),
+                                   np.full(3, self.kinematics_orientation_sigma_rad**2)])
+        return np.diag(np.concatenate([per_sole for c in in_contact if c]))
+
+
+# --------------------------------------------------------------------------------------------
+# Filter math (pure).
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EkfNominal:
+    """The filter's nominal state (see the module docstring); arrays are not to be mutated."""
+
+    p_WI: np.ndarray
+    v_WI: np.ndarray
+    R_WB: np.ndarray
+    p_WS: tuple[np.ndarray, ...]
+    R_WS: tuple[np.ndarray, ...]
+    b_a: np.ndarray
+    b_g: np.ndarray
+
+
+def pack_nominal(x: EkfNominal) -> np.ndarray:
+    """`EkfNominal` -> the 30-vector kept in the context (rotations as [w x y z] quaternions)."""
+    parts = [x.p_WI, x.v_WI, rotation_to_quat(x.R_WB)]
+    for k in range(NUM_SOLES):
+        parts += [x.p_WS[k], rotation_to_quat(x.R_WS[k])]
+    return np.concatenate(parts + [x.b_a, x.b_g])
+
+
+def unpack_nominal(vec: np.ndarray) -> EkfNominal:
+    """Inverse of `pack_nominal`."""
+    vec = np.asarray(vec, dtype=float)
+    return EkfNominal(
+        p_WI=vec[0:3].copy(),
+        v_WI=vec[3:6].copy(),
+        R_WB=quat_to_rotation(vec[6:10]),
+        p_WS=(vec[10:13].copy(), vec[17:20].copy()),
+        R_WS=(quat_to_rotation(vec[13:17]), quat_to_rotation(vec[20:24])),
+        b_a=vec[24:27].copy(),
+        b_g=vec[27:30].copy(),
+    )
+
+
+def retract(x: EkfNominal, dx: np.ndarray) -> EkfNominal:
+    """``x [+] dx``: vectors add, rotations compose on the right, ``R Exp(dtheta)``."""
+    return EkfNominal(
+        p_WI=x.p_WI + dx[ERR_P],
+        v_WI=x.v_WI + dx[ERR_V],
+        R_WB=x.R_WB @ so3_exp(dx[ERR_THETA]),
+        p_WS=tuple(x.p_WS[k] + dx[ERR_SOLE_P[k]] for k in range(NUM_SOLES)),
+        R_WS=tuple(x.R_WS[k] @ so3_exp(dx[ERR_SOLE_THETA[k]]) for k in range(NUM_SOLES)),
+        b_a=x.b_a + dx[ERR_BA],
+        b_g=x.b_g + dx[ERR_BG],
+    )
+
+
+def local_difference(a: EkfNominal, b: EkfNominal) -> np.ndarray:
+    """``a [-] b``: the error dx with ``b [+] dx == a`` (inverse of `retract`)."""
+    dx = np.zeros(ERROR_DIM)
+    dx[ERR_P] = a.p_WI - b.p_WI
+    dx[ERR_V] = a.v_WI - b.v_WI
+    dx[ERR_THETA] = so3_log(b.R_WB.T @ a.R_WB)
+    for k in range(NUM_SOLES):
+        dx[ERR_SOLE_P[k]] = a.p_WS[k] - b.p_WS[k]
+        dx[ERR_SOLE_THETA[k]] = so3_log(b.R_WS[k].T @ a.R_WS[k])
+    dx[ERR_BA] = a.b_a - b.b_a
+    dx[ERR_BG] = a.b_g - b.b_g
+    return dx
+
+
+def imu_in_base(x: EkfNominal, omega_I, f_I, R_BI) -> tuple[np.ndarray, np.ndarray]:
+    """Bias-corrected angular velocity and specific force in the base frame, Eq. (E1)."""
+    return R_BI @ (np.asarray(omega_I) - x.b_g), R_BI @ (np.asarray(f_I) - x.b_a)
+
+
+def predict(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarray,
+            gravity_W: np.ndarray) -> EkfNominal:
+    """Propagates the nominal state by ``dt`` with one IMU sample, Eq. (E1), (E2)."""
+    omega_B, f_B = imu_in_base(x, omega_I, f_I, R_BI)
+    a_W = x.R_WB @ f_B + gravity_W
+    return EkfNominal(
+        p_WI=x.p_WI + x.v_WI * dt + 0.5 * a_W * dt * dt,
+        v_WI=x.v_WI + a_W * dt,
+        R_WB=x.R_WB @ so3_exp(omega_B * dt),
+        p_WS=x.p_WS,
+        R_WS=x.R_WS,
+        b_a=x.b_a,
+        b_g=x.b_g,
+    )
+
+
+def predict_jacobian(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarray) -> np.ndarray:
+    """Error-state transition ``F`` (27 x 27) of `predict` at ``x``, Eq. (E3).
+
+    ``dtheta' = Exp(omega_B dt)^T dtheta - J_r(omega_B dt) R_BI dt db_g``,
+    ``dv' = dv - R_WB [f_B]x dt dtheta - R_WB R_BI dt db_a`` and ``dp'`` likewise with ``dt^2/2``.
+    """
+    omega_B, f_B = imu_in_base(x, omega_I, f_I, R_BI)
+    F = np.eye(ERROR_DIM)
+    dv_dtheta = -x.R_WB @ skew(f_B) * dt
+    dv_dba = -x.R_WB @ R_BI * dt
+    F[ERR_P, ERR_V] = np.eye(3) * dt
+    F[ERR_P, ERR_THETA] = 0.5 * dt * dv_dtheta
+    F[ERR_P, ERR_BA] = 0.5 * dt * dv_dba
+    F[ERR_V, ERR_THETA] = dv_dtheta
+    F[ERR_V, ERR_BA] = dv_dba
+    F[ERR_THETA, ERR_THETA] = so3_exp(omega_B * dt).T
+    F[ERR_THETA, ERR_BG] = -so3_right_jacobian(omega_B * dt) @ R_BI * dt
+    return F
+
+
+def process_noise(config: EkfConfig, dt: float, in_contact=(True, True)) -> np.ndarray:
+    """Discrete process noise ``Q`` (27 x 27) over ``dt``, Eq. (E3).
+
+    The accelerometer's white noise integrates into velocity (``s^2 dt``) and position
+    (``s^2 dt^3 / 3``, cross term ``s^2 dt^2 / 2``); its isotropy makes ``Q`` independent of the
+    orientation. A sole not in contact gets the (large) swing noise instead of the contact noise.
+    """
+    Q = np.zeros((ERROR_DIM, ERROR_DIM))
+    i3 = np.eye(3)
+    sa2 = config.accel_noise_density_m_per_s2_sqrt_hz**2
+    Q[ERR_P, ERR_P] = sa2 * dt**3 / 3.0 * i3
+    Q[ERR_P, ERR_V] = Q[ERR_V, ERR_P] = sa2 * dt**2 / 2.0 * i3
+    Q[ERR_V, ERR_V] = sa2 * dt * i3
+    Q[ERR_THETA, ERR_THETA] = config.gyro_noise_density_rad_per_s_sqrt_hz**2 * dt * i3
+    for k in range(NUM_SOLES):
+        if in_contact[k]:
+            sp = config.sole_position_noise_density_m_per_sqrt_s
+            so = config.sole_orientation_noise_density_rad_per_sqrt_s
+        else:
+            sp = config.swing_sole_position_noise_density_m_per_sqrt_s
+            so = config.swing_sole_orientation_noise_density_rad_per_sqrt_s
+        Q[ERR_SOLE_P[k], ERR_SOLE_P[k]] = sp**2 * dt * i3
+        Q[ERR_SOLE_THETA[k], ERR_SOLE_THETA[k]] = so**2 * dt * i3
+    Q[ERR_BA, ERR_BA] = config.accel_bias_random_walk_m_per_s3_sqrt_hz**2 * dt * i3
+    Q[ERR_BG, ERR_BG] = config.gyro_bias_random_walk_rad_per_s2_sqrt_hz**2 * dt * i3
+    return Q
+
+
+def kinematics_measurement(x: EkfNominal, p_BI: np.ndarray, k: int):
+    """Predicted pose of sole ``k`` in the base frame ``(p_BS, R_BS)``, Eq. (E4)."""
+    p_BS = x.R_WB.T @ (x.p_WS[k] - x.p_WI) + p_BI
+    R_BS = x.R_WB.T @ x.R_WS[k]
+    return p_BS, R_BS
+
+
+def kinematics_residual(x: EkfNominal, sole_poses_B, p_BI: np.ndarray,
+                        in_contact=(True, True)) -> np.ndarray:
+    """Stacked residual (6 per sole in contact: position, rotation vector), Eq. (E5).
+
+    ``sole_poses_B[k] = (p_BS, R_BS)`` from the forward kinematics of the encoder readings.
+    """
+    rows = []
+    for k in range(NUM_SOLES):
+        if not in_contact[k]:
+            continue
+        p_pred, R_pred = kinematics_measurement(x, p_BI, k)
+        p_meas, R_meas = sole_poses_B[k]
+        rows += [p_meas - p_pred, so3_log(R_pred.T @ R_meas)]
+    return np.concatenate(rows)
+
+
+def kinematics_jacobian(x: EkfNominal, p_BI: np.ndarray, in_contact=(True, True)) -> np.ndarray:
+    """Jacobian ``H`` of `kinematics_residual`'s prediction wrt the error state, Eq. (E5).
+
+    Position rows: ``-R_WB^T`` (dp), ``[R_WB^T (p_WS - p_WI)]x`` (dtheta), ``R_WB^T`` (dp_S).
+    Rotation rows: ``-R_WS^T R_WB`` (dtheta), ``I`` (dtheta_S).
+    """
+    rows = [k for k in range(NUM_SOLES) if in_contact[k]]
+    H = np.zeros((6 * len(rows), ERROR_DIM))
+    R_T = x.R_WB.T
+    for i, k in enumerate(rows):
+        r = 6 * i
+        H[r:r + 3, ERR_P] = -R_T
+        H[r:r + 3, ERR_THETA] = skew(R_T @ (x.p_WS[k] - x.p_WI))
+        H[r:r + 3, ERR_SOLE_P[k]] = R_T
+        H[r + 3:r + 6, ERR_THETA] = -x.R_WS[k].T @ x.R_WB
+        H[r + 3:r + 6, ERR_SOLE_THETA[k]] = np.eye(3)
+    return H
+
+
+def kalman_update(x: EkfNominal, P: np.ndarray, r: np.ndarray, H: np.ndarray,
+                  N: np.ndarray) -> tuple[EkfNominal, np.ndarray]:
+    """Error-state Kalman update with the Joseph-form covariance, Eq. (E6)."""
+    PHt = P @ H.T
+    S = H @ PHt + N
+    K = PHt @ np.linalg.inv(S)
+    IKH = np.eye(P.shape[0]) - K @ H
+    P_new = IKH @ P @ IKH.T + K @ N @ K.T
+    return retract(x, K @ r), 0.5 * (P_new + P_new.T)
+
+
+def initial_state_from_legs(sole_poses_B, X_BI, config: EkfConfig) -> EkfNominal:
+    """Initial nominal state with both soles flat on level ground at z = 0.
+
+    The base tilt makes the mean sole normal (from the leg kinematics) vertical; the base yaw is
+    ``config.initial_yaw_rad``; the base position puts the sole midpoint at
+    ``(initial_sole_midpoint_xy_m, 0)``. Velocity zero, biases from the config.
+    """
+    R_BI, p_BI = X_BI
+    n_B = sum(R_BS[:, 2] for _, R_BS in sole_poses_B)
+    n_B = n_B / np.linalg.norm(n_B)
+    # Minimal rotation R0 with R0 n_B = e_z, then a yaw about world z to the configured heading.
+    axis = np.cross(n_B, [0.0, 0.0, 1.0])
+    angle = np.arctan2(np.linalg.norm(axis), n_B[2])
+    R0 = so3_exp(axis / np.linalg.norm(axis) * angle) if np.linalg.norm(axis) > 1e-12 else np.eye(3)
+    yaw0 = np.arctan2(R0[1, 0], R0[0, 0])
+    R_WB = so3_exp(np.array([0.0, 0.0, config.initial_yaw_rad - yaw0])) @ R0
+    mid_B = sum(p for p, _ in sole_poses_B) / len(sole_poses_B)
+    xy = config.initial_sole_midpoint_xy_m
+    p_WB = np.array([xy[0], xy[1], 0.0]) - R_WB @ mid_B
+    return _state_from_base_pose(R_WB, p_WB, sole_poses_B, p_BI, config)
+
+
+def initial_state_from_base_pose(sole_poses_B, X_BI, config: EkfConfig) -> EkfNominal:
+    """Initial nominal state at the configured base pose; the soles follow from the kinematics."""
+    R_WB = RollPitchYaw(config.initial_base_rpy_rad).ToRotationMatrix().matrix()
+    p_WB = np.asarray(config.initial_base_position_m, dtype=float)
+    return _state_from_base_pose(R_WB, p_WB, sole_poses_B, X_BI[1], config)
+
+
+def _state_from_base_pose(R_WB, p_WB, sole_poses_B, p_BI, config: EkfConfig) -> EkfNominal:
+    return EkfNominal(
+        p_WI=p_WB + R_WB @ p_BI,
+        v_WI=np.zeros(3),
+        R_WB=R_WB,
+        p_WS=tuple(p_WB + R_WB @ p for p, _ in sole_poses_B),
+        R_WS=tuple(R_WB @ R for _, R in sole_poses_B),
+        b_a=np.asarray(config.initial_accel_bias_m_per_s2, dtype=float),
+        b_g=np.asarray(config.initial_gyro_bias_rad_per_s, dtype=float),
+    )
+
+
+def base_state(x: EkfNominal, omega_I, X_BI) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                       np.ndarray]:
+    """Base pose and twist from the filter state: ``(quat_wxyz, p_WB, w_WB_W, v_WB_W)``.
+
+    The filter tracks the IMU origin; ``p_WB = p_WI - R_WB p_BI`` and ``v_WB = v_WI - w x (R_WB
+    p_BI)``, with the bias-corrected gyro ``w = R_WB R_BI (omega_I - b_g)`` (Eq. (E1)).
+    """
+    R_BI, p_BI = X_BI
+    w_W = x.R_WB @ (R_BI @ (np.asarray(omega_I) - x.b_g))
+    r_W = x.R_WB @ p_BI
+    return rotation_to_quat(x.R_WB), x.p_WI - r_W, w_W, x.v_WI - np.cross(w_W, r_W)
+
+
+def imu_sample_is_valid(omega_I, f_I, config: EkfConfig) -> bool:
+    """True if both IMU vectors are finite and within the configured ranges."""
+    # A NaN makes the maximum NaN and the comparison False; an inf exceeds any range.
+    return bool(
+        np.max(np.abs(omega_I)) <= config.gyro_range_rad_per_s
+        and np.max(np.abs(f_I)) <= config.accel_range_m_per_s2
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The Drake system.
+# --------------------------------------------------------------------------------------------
+
+
+class FloatingBaseEkf(LeafSystem):
+    """EKF block of Fig. 2: the controller chain's one discrete block, at ``config.rate_hz``.
+
+    Each tick (period ``1 / rate_hz``): validate the samples, predict with the IMU over one
+    period (Eq. (E1)-(E3)), update with the forward kinematics of both soles (Eq. (E4)-(E6)). The
+    outputs are computed from the discrete state only (a clean sample-and-hold of the tick).
+    Both soles are taken to be in contact (double support); the math takes a per-sole contact
+    flag, so an input port for it can be added without touching the filter.
+
+    Invalid samples (non-finite, or beyond the gyro / accelerometer range) are rejected for that
+    tick: a bad IMU sample is replaced by the last valid one (the filter keeps predicting), bad
+    encoder samples skip the kinematic update and the output holds the last valid joint state.
+    Each rejected tick is counted; a warning is logged at counts 1, 2, 4, 8, ...
+
+    Initialisation happens at the first tick with valid encoders (an initialization event, so at
+    ``Simulator.Initialize()``), see `EkfConfig.initialization`.
+
+    Input ports:
+        joint_position: 12 (rad), `HUMANOID_JOINTS` order.
+        joint_velocity: 12 (rad/s).
+        imu_angular_velocity: 3 (rad/s), in the IMU frame.
+        imu_linear_acceleration: 3 (m/s^2), specific force ``a - g`` in the IMU frame.
+    Output ports:
+        state_estimate: 37, ``[quat_wxyz(4), p_WB(3), q_j(12), w_WB(3), v_WB(3), qdot_j(12)]``
+            (Drake's ordering; base twist in world).
+        covariance_diagonal: 27, error-state variances (`ERROR_NAMES`).
+        rejected_sample_count: 1, ticks with a rejected sample so far.
+
+    Args:
+        plant: the controller's own finalized plant (from `add_humanoid`); a private context of it
+            is the forward-kinematics workspace (overwritten every tick, it holds no state).
+        config: `EkfConfig`.
+    """
+
+    def __init__(self, plant: MultibodyPlant, config: EkfConfig | None = None):
+        super().__init__()
+        self.set_name("floating_base_ekf")
+        config = config if config is not None else EkfConfig()
+        config.validate()
+        if not plant.is_finalized():
+            raise ValueError("FloatingBaseEkf: the controller plant must be finalized")
+        self._config = config
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        self._base_frame = plant.GetBodyByName(BASE_BODY).body_frame()
+        self._sole_frames = [plant.GetFrameByName(name) for name in SOLE_FRAMES]
+        X_BI = plant.CalcRelativeTransform(
+            self._plant_context, self._base_frame, plant.GetFrameByName(IMU_FRAME)
+        )
+        self._X_BI = (X_BI.rotation().matrix().copy(), X_BI.translation().copy())
+        self._gravity_W = plant.gravity_field().gravity_vector().copy()
+        self._q_index = np.array(
+            [plant.GetJointByName(name).position_start() for name in HUMANOID_JOINTS]
+        )
+        self._n = len(HUMANOID_JOINTS)
+        self._dt = 1.0 / config.rate_hz
+        self._in_contact = (True,) * NUM_SOLES
+        self._Q = process_noise(config, self._dt, self._in_contact)
+        self._N = config.measurement_covariance(self._in_contact)
+        n = self._n
+
+        self._q_port = self.DeclareVectorInputPort("joint_position", n)
+        self._v_port = self.DeclareVectorInputPort("joint_velocity", n)
+        self._gyro_port = self.DeclareVectorInputPort("imu_angular_velocity", 3)
+        self._accel_port = self.DeclareVectorInputPort("imu_linear_acceleration", 3)
+
+        # Default state: identity pose, the at-rest IMU reading, not initialised.
+        x0 = _state_from_base_pose(np.eye(3), np.zeros(3), [(np.zeros(3), np.eye(3))] * NUM_SOLES,
+                                   self._X_BI[1], config)
+        rest_f_I = -(self._X_BI[0].T @ self._gravity_W)
+        self._nominal_group = self.DeclareDiscreteState(pack_nominal(x0))
+        self._cov_group = self.DeclareDiscreteState(config.initial_covariance().ravel())
+        # Last valid samples: q_j (n), qdot_j (n), omega_I (3), f_I (3).
+        self._sample_group = self.DeclareDiscreteState(
+            np.concatenate([np.zeros(2 * n + 3), rest_f_I])
+        )
+        # [initialised (0/1), rejected tick count].
+        self._status_group = self.DeclareDiscreteState(2)
+
+        self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, self._dt, self._on_tick)
+
+        xd = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("state_estimate", plant.num_positions()
+                                     + plant.num_velocities(), self._calc_state,
+                                     prerequisites_of_calc=xd)
+        self.DeclareVectorOutputPort("covariance_diagonal", ERROR_DIM, self._calc_covariance,
+                                     prerequisites_of_calc=xd)
+        self.DeclareVectorOutputPort("rejected_sample_count", 1, self._calc_rejected,
+                                     prerequisites_of_calc=xd)
+
+    @property
+    def config(self) -> EkfConfig:
+        return self._config
+
+    @property
+    def X_BI(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_BI, p_BI)``: the IMU frame's pose on the base, from the controller plant."""
+        return self._X_BI
+
+    def sole_poses_in_base(self, q_j: np.ndarray):
+        """Forward kinematics of the controller plant: ``[(p_BS, R_BS)]`` per sole, Eq. (E4)."""
+        q = self._plant.GetDefaultPositions()
+        q[self._q_index] = q_j
+        self._plant.SetPositions(self._plant_context, q)
+        poses = []
+        for frame in self._sole_frames:
+            X_BS = self._plant.CalcRelativeTransform(self._plant_context, self._base_frame, frame)
+            poses.append((X_BS.translation().copy(), X_BS.rotation().matrix().copy()))
+        return poses
+
+    def nominal(self, context) -> EkfNominal:
+        """The nominal state in ``context`` (for tests and logging)."""
+        return unpack_nominal(context.get_discrete_state(self._nominal_group).value())
+
+    def covariance(self, context) -> np.ndarray:
+        """The error covariance (27 x 27) in ``context``."""
+        return context.get_discrete_state(self._cov_group).value().reshape(ERROR_DIM, ERROR_DIM)
+
+    def set_filter_state(self, context, x: EkfNominal, P: np.ndarray | None = None) -> None:
+        """Overwrites the nominal state (and covariance) in ``context`` (tests, resets)."""
+        context.SetDiscreteState(self._nominal_group, pack_nominal(x))
+        if P is not None:
+            context.SetDiscreteState(self._cov_group, np.asarray(P).ravel())
+
+    def _on_initialize(self, context, discrete_state):
+        # Initialise from the first samples unless the context already holds a filter state.
+        if context.get_discrete_state(self._status_group).value()[0] == 0.0:
+            self._on_tick(context, discrete_state)
+
+    def _on_tick(self, context, discrete_state):
+        cfg, n = self._config, self._n
+        q_j = self._q_port.Eval(context)
+        v_j = self._v_port.Eval(context)
+        omega_I = self._gyro_port.Eval(context)
+        f_I = self._accel_port.Eval(context)
+        status = context.get_discrete_state(self._status_group).value().copy()
+        sample = context.get_discrete_state(self._sample_group).value().copy()
+        x = unpack_nominal(context.get_discrete_state(self._nominal_group).value())
+        P = context.get_discrete_state(self._cov_group).value().reshape(ERROR_DIM, ERROR_DIM)
+
+        encoders_ok = bool(np.all(np.isfinite(q_j)) and np.all(np.isfinite(v_j)))
+        imu_ok = imu_sample_is_valid(omega_I, f_I, cfg)
+        if imu_ok:
+            sample[2 * n:2 * n + 3], sample[2 * n + 3:] = omega_I, f_I
+        if encoders_ok:
+            sample[:n], sample[n:2 * n] = q_j, v_j
+        if not (imu_ok and encoders_ok):
+            status[1] += 1
+            self._warn_rejected(context.get_time(), int(status[1]), imu_ok, encoders_ok)
+
+        if status[0] == 0.0:
+            if encoders_ok:
+                poses = self.sole_poses_in_base(q_j)
+                if cfg.initialization == "leg_kinematics":
+                    x = initial_state_from_legs(poses, self._X_BI, cfg)
+                else:
+                    x = initial_state_from_base_pose(poses, self._X_BI, cfg)
+                P = cfg.initial_covariance()
+                status[0] = 1.0
+        else:
+            gyro, accel = sample[2 * n:2 * n + 3], sample[2 * n + 3:]
+            F = predict_jacobian(x, gyro, accel, self._dt, self._X_BI[0])
+            x = predict(x, gyro, accel, self._dt, self._X_BI[0], self._gravity_W)
+            P = F @ P @ F.T + self._Q
+            if encoders_ok:
+                poses = self.sole_poses_in_base(q_j)
+                r = kinematics_residual(x, poses, self._X_BI[1], self._in_contact)
+                H = kinematics_jacobian(x, self._X_BI[1], self._in_contact)
+                x, P = kalman_update(x, P, r, H, self._N)
+
+        discrete_state.get_mutable_vector(self._nominal_group).SetFromVector(pack_nominal(x))
+        discrete_state.get_mutable_vector(self._cov_group).SetFromVector(P.ravel())
+        discrete_state.get_mutable_vector(self._sample_group).SetFromVector(sample)
+        discrete_state.get_mutable_vector(self._status_group).SetFromVector(status)
+
+    @staticmethod
+    def _warn_rejected(t: float, count: int, imu_ok: bool, encoders_ok: bool) -> None:
+        if count & (count - 1) == 0:  # rate limit: counts 1, 2, 4, 8, ...
+            bad = [name for name, ok in (("IMU", imu_ok), ("encoders", encoders_ok)) if not ok]
+            _log.warning("FloatingBaseEkf: rejected %s sample at t = %.3f s (%d rejected ticks)",
+                         " and ".join(bad), t, count)
+
+    def _calc_state(self, context, output):
+        n = self._n
+        x = unpack_nominal(context.get_discrete_state(self._nominal_group).value())
+        sample = context.get_discrete_state(self._sample_group).value()
+        quat, p_WB, w_W, v_W = base_state(x, sample[2 * n:2 * n + 3], self._X_BI)
+        output.SetFromVector(np.concatenate([quat, p_WB, sample[:n], w_W, v_W, sample[n:2 * n]]))
+
+    def _calc_covariance(self, context, output):
+        output.SetFromVector(np.diag(self.covariance(context)).copy())
+
+    def _calc_rejected(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._status_group).value()[1:2])
