@@ -1,0 +1,436 @@
+"""The centroidal PD block of Fig. 2: desired momentum rate and its distribution to the soles.
+
+Centroidal momentum control (Sec. II-C): a PD law on the CoM and the base orientation gives the
+desired rate of centroidal momentum `e^d` (Eq. (6), plus the feed-forward `m rddot_C^d`); the
+contact wrench map `X` of Eq. (4)/(5) turns the stacked sole wrenches into the wrench about the
+CoM, and the sole wrenches are chosen so that `X F = e^d - F_g`, either
+
+- ``pseudoinverse``: the paper's minimum-norm `F = X^# (e^d - F_g)`, Eq. (7), which ignores the
+  contact limits, or
+- ``qp``: the wrench closest to `e^d - F_g` in a weighted norm that keeps every sole's normal force
+  above a minimum, inside a linearised friction pyramid and its centre of pressure (CoP) inside
+  the sole rectangle with a margin (equations.md, note under (7)).
+
+Stacked wrench order: `com_kinematics.WRENCH_ORDER` (``[force; torque]`` per sole, world frame,
+moment about the sole origin; left, right). The block also outputs the scaled sliding variable
+`sigma` of Eq. (13) ("Scaling") for the friction compensator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.solvers import (
+    ClarabelSolver,
+    MathematicalProgram,
+    OsqpSolver,
+    SolverOptions,
+)
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from afc_drake.com_kinematics import NUM_SOLES, TaskKinematics
+from afc_drake.models import sole_corners
+
+#: Gravity, world frame, m/s^2 (Eq. (5)).
+GRAVITY_W = np.array([0.0, 0.0, -9.81])
+
+DISTRIBUTIONS = ("pseudoinverse", "qp")
+QP_SOLVERS = ("osqp", "clarabel")
+
+
+@dataclass
+class CentroidalPdConfig:
+    """Gains of Eq. (6) and the limits of the wrench distribution (prototype values)."""
+
+    #: CoM stiffness K_PC, N/m (m w^2 for w = 15 rad/s, m = 86 kg).
+    kp_com_n_per_m: float = 19350.0
+    #: CoM damping K_DC, N s/m (2 zeta m w, zeta = 0.9).
+    kd_com_ns_per_m: float = 2322.0
+    #: Base-orientation stiffness K_PO, N m/rad.
+    kp_orientation_nm_per_rad: float = 1000.0
+    #: Base-orientation damping K_DO, N m s/rad.
+    kd_orientation_nms_per_rad: float = 200.0
+    #: ``pseudoinverse`` (Eq. (7)) or ``qp`` (contact-constrained).
+    distribution: str = "pseudoinverse"
+    #: QP only: minimum normal force of each sole, N.
+    min_normal_force_n: float = 10.0
+    #: QP only: friction coefficient of the linearised pyramid |f_t,i| <= mu f_n (per axis).
+    friction_coefficient: float = 0.5
+    #: QP only: the CoP stays this far inside each edge of the sole rectangle, m.
+    cop_margin_m: float = 0.01
+    #: QP only: |n_z| <= this x f_n (torsion about the sole normal), m; 0 disables the bound.
+    torsion_coefficient_m: float = 0.0
+    #: QP only: weights of the residual rows [Pdot (3); Ldot (3)] of ||X F - (e^d - F_g)||^2.
+    wrench_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    #: QP only: weight of the internal wrench ||z||^2 (relative to the residual weights); picks
+    #: the least-norm split among those that deliver the same wrench (`ContactWrenchQp`).
+    regularization: float = 1e-5
+    #: QP only: ``clarabel`` (interior point: ~1 ms per solve here, steady) or ``osqp``.
+    qp_solver: str = "clarabel"
+    #: QP only: absolute and relative tolerance of the solver.
+    qp_tolerance: float = 1e-9
+
+    def validate(self) -> None:
+        for name in (
+            "kp_com_n_per_m",
+            "kd_com_ns_per_m",
+            "kp_orientation_nm_per_rad",
+            "kd_orientation_nms_per_rad",
+            "friction_coefficient",
+            "regularization",
+            "qp_tolerance",
+        ):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"centroidal_pd.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("min_normal_force_n", "cop_margin_m", "torsion_coefficient_m"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"centroidal_pd.{name} must be >= 0, got {getattr(self, name)}")
+        if self.distribution not in DISTRIBUTIONS:
+            raise ValueError(
+                f"centroidal_pd.distribution must be one of {DISTRIBUTIONS}, "
+                f"got '{self.distribution}'"
+            )
+        if self.qp_solver not in QP_SOLVERS:
+            raise ValueError(
+                f"centroidal_pd.qp_solver must be one of {QP_SOLVERS}, got '{self.qp_solver}'"
+            )
+        if len(self.wrench_weights) != 6 or not all(w > 0.0 for w in self.wrench_weights):
+            raise ValueError(
+                f"centroidal_pd.wrench_weights must be 6 positive numbers, got {self.wrench_weights}"
+            )
+        half_x = 0.5 * (SOLE_RECTANGLE_M[1] - SOLE_RECTANGLE_M[0])
+        half_y = 0.5 * (SOLE_RECTANGLE_M[3] - SOLE_RECTANGLE_M[2])
+        if not self.cop_margin_m < min(half_x, half_y):
+            raise ValueError(
+                f"centroidal_pd.cop_margin_m must be < {min(half_x, half_y)} (half the sole), "
+                f"got {self.cop_margin_m}"
+            )
+
+
+def _sole_rectangle(side: str) -> np.ndarray:
+    corners = sole_corners(side)
+    return np.array([corners[:, 0].min(), corners[:, 0].max(), corners[:, 1].min(), corners[:, 1].max()])
+
+
+#: Left sole rectangle (x_min, x_max, y_min, y_max) in its sole frame, m; used for the margin check.
+SOLE_RECTANGLE_M = _sole_rectangle("left")
+#: Sole rectangles of (left, right), each (x_min, x_max, y_min, y_max) in its sole frame, m.
+SOLE_RECTANGLES_M = np.array([_sole_rectangle("left"), _sole_rectangle("right")])
+
+
+def skew(a: np.ndarray) -> np.ndarray:
+    """The cross-product matrix: ``skew(a) @ b == np.cross(a, b)``."""
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def wrench_map(sole_positions_m: np.ndarray, com_position_m: np.ndarray) -> np.ndarray:
+    """Contact wrench map X (6 x 6k) of Eq. (4)/(5): stacked sole wrenches -> wrench about the CoM.
+
+    Block k is ``[[I, 0], [skew(r_Sk), I]]``, ``r_Sk = p_Sk - r_C``, for ``[f_k; n_k]`` with
+    `n_k` the moment about the sole origin `p_Sk`.
+    """
+    k = len(sole_positions_m)
+    X = np.zeros((6, 6 * k))
+    for i, p in enumerate(sole_positions_m):
+        X[:, 6 * i : 6 * i + 6] = np.block(
+            [[np.eye(3), np.zeros((3, 3))], [skew(p - com_position_m), np.eye(3)]]
+        )
+    return X
+
+
+def gravity_wrench(mass_kg: float) -> np.ndarray:
+    """F_g = [m g; 0] of Eq. (5), gravity about the CoM."""
+    return np.concatenate([mass_kg * GRAVITY_W, np.zeros(3)])
+
+
+def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of quaternions [w, x, y, z]."""
+    aw, av = a[0], a[1:]
+    bw, bv = b[0], b[1:]
+    return np.concatenate([[aw * bw - av @ bv], aw * bv + bw * av + np.cross(av, bv)])
+
+
+def orientation_error(q_wxyz: np.ndarray, q_d_wxyz: np.ndarray) -> tuple[float, np.ndarray]:
+    """(eta, eps) of `Q_e = Q * Q_d^{-1}` (actual relative to desired, world frame), Eq. (6).
+
+    The sign of the quaternion is chosen with eta >= 0 (the short way round).
+    """
+    q_d_inv = np.array([q_d_wxyz[0], -q_d_wxyz[1], -q_d_wxyz[2], -q_d_wxyz[3]])
+    q_e = quaternion_multiply(q_wxyz / np.linalg.norm(q_wxyz), q_d_inv / np.linalg.norm(q_d_wxyz))
+    if q_e[0] < 0.0:
+        q_e = -q_e
+    return float(q_e[0]), q_e[1:]
+
+
+@dataclass(frozen=True)
+class TaskError:
+    """The task-space error at one tick: `e^d` of Eq. (6) and `sigma` of Eq. (13)."""
+
+    e_d: np.ndarray  # (6,) desired centroidal momentum rate [Pdot; Ldot], N and N m
+    sigma: np.ndarray  # (6,) scaled sliding variable, m/s and rad/s, actual minus desired
+
+
+def centroidal_pd(
+    config: CentroidalPdConfig,
+    kin: TaskKinematics,
+    com_reference: np.ndarray,
+    orientation_reference: np.ndarray,
+) -> TaskError:
+    """Eq. (6) with feed-forward `m rddot_C^d`, and the scaled sliding variable of Eq. (13).
+
+    ``e^d = [m rddot_d - K_PC (r - r_d) - K_DC (rdot - rdot_d);
+             -2 (eta I + skew(eps)) K_PO eps - K_DO (w - w_d)]`` with `Q_e = Q Q_d^{-1}`;
+    ``sigma = [(rdot - rdot_d) + K_PC/K_DC (r - r_d); (w - w_d) + K_PO/K_DO 2 eta eps]``.
+
+    Args:
+        com_reference: 9, CoM position, velocity, acceleration (world), m, m/s, m/s^2.
+        orientation_reference: 7, base quaternion [w x y z] and angular velocity (world), rad/s.
+    """
+    c = config
+    r_err = kin.com_position_m - com_reference[0:3]
+    v_err = kin.com_velocity_mps - com_reference[3:6]
+    eta, eps = orientation_error(kin.base_quaternion_wxyz, orientation_reference[0:4])
+    w_err = kin.base_angular_velocity_rps - orientation_reference[4:7]
+    linear = kin.mass_kg * com_reference[6:9] - c.kp_com_n_per_m * r_err - c.kd_com_ns_per_m * v_err
+    angular = (
+        -2.0 * (eta * np.eye(3) + skew(eps)) @ (c.kp_orientation_nm_per_rad * eps)
+        - c.kd_orientation_nms_per_rad * w_err
+    )
+    sigma = np.concatenate(
+        [
+            v_err + (c.kp_com_n_per_m / c.kd_com_ns_per_m) * r_err,
+            w_err
+            + (c.kp_orientation_nm_per_rad / c.kd_orientation_nms_per_rad) * 2.0 * eta * eps,
+        ]
+    )
+    return TaskError(e_d=np.concatenate([linear, angular]), sigma=sigma)
+
+
+def distribute_pseudoinverse(X: np.ndarray, wrench_about_com: np.ndarray) -> np.ndarray:
+    """Minimum-norm sole wrenches `F = X^# (e^d - F_g)`, Eq. (7)."""
+    return np.linalg.pinv(X) @ wrench_about_com
+
+
+def contact_constraint_rows(
+    config: CentroidalPdConfig, sole_rotations: np.ndarray, use_margin: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Linear contact limits ``A F <= b`` on the stacked world-frame sole wrenches.
+
+    Per sole, in the sole frame (``f_S = R_WS^T f``, ``n_S = R_WS^T n`` about the sole origin,
+    CoP ``(-n_y / f_z, n_x / f_z)``):
+    unilateral ``f_z >= f_min``; friction ``|f_x|, |f_y| <= mu f_z``; CoP inside the rectangle
+    shrunk by the margin; torsion ``|n_z| <= c f_z`` if enabled. Returns ``(A, b, group)``, with
+    `group` labelling each row 0 = unilateral, 1 = friction, 2 = CoP, 3 = torsion.
+    """
+    mu = config.friction_coefficient
+    m = config.cop_margin_m if use_margin else 0.0
+    rows, rhs, groups = [], [], []
+    for k in range(NUM_SOLES):
+        x_min, x_max, y_min, y_max = SOLE_RECTANGLES_M[k] + np.array([m, -m, m, -m])
+        # Local rows on [f_S (3); n_S (3)].
+        local = [
+            ([0, 0, -1, 0, 0, 0], -config.min_normal_force_n, 0),
+            ([1, 0, -mu, 0, 0, 0], 0.0, 1),
+            ([-1, 0, -mu, 0, 0, 0], 0.0, 1),
+            ([0, 1, -mu, 0, 0, 0], 0.0, 1),
+            ([0, -1, -mu, 0, 0, 0], 0.0, 1),
+            ([0, 0, -x_max, 0, -1, 0], 0.0, 2),  # -n_y / f_z <= x_max
+            ([0, 0, x_min, 0, 1, 0], 0.0, 2),  # -n_y / f_z >= x_min
+            ([0, 0, -y_max, 1, 0, 0], 0.0, 2),  # n_x / f_z <= y_max
+            ([0, 0, y_min, -1, 0, 0], 0.0, 2),  # n_x / f_z >= y_min
+        ]
+        if config.torsion_coefficient_m > 0.0:
+            c = config.torsion_coefficient_m
+            local += [([0, 0, -c, 0, 0, 1], 0.0, 3), ([0, 0, -c, 0, 0, -1], 0.0, 3)]
+        R_T = sole_rotations[k].T
+        to_local = np.block([[R_T, np.zeros((3, 3))], [np.zeros((3, 3)), R_T]])
+        for a, b, g in local:
+            row = np.zeros(6 * NUM_SOLES)
+            row[6 * k : 6 * k + 6] = np.asarray(a, dtype=float) @ to_local
+            rows.append(row)
+            rhs.append(b)
+            groups.append(g)
+    return np.array(rows), np.array(rhs), np.array(groups)
+
+
+def constraint_margins(
+    config: CentroidalPdConfig, sole_rotations: np.ndarray, F: np.ndarray
+) -> np.ndarray:
+    """Worst margins [unilateral (N), friction (N), CoP (N m)] of the wrenches ``F``.
+
+    Each is ``min(b - A F)`` over its rows of `contact_constraint_rows`: the unilateral margin is
+    against the configured minimum force, the friction margin against the pyramid, and the CoP
+    margin against the bare sole rectangle (no margin; it is `f_z` times the CoP's distance to
+    the nearest edge). Positive means the limit holds.
+    """
+    A, b, group = contact_constraint_rows(config, sole_rotations, use_margin=False)
+    slack = b - A @ F
+    return np.array([slack[group == g].min() for g in (0, 1, 2)])
+
+
+def centers_of_pressure(sole_rotations: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """CoP (x, y) of each sole in its sole frame, m (NaN where the normal force is not positive)."""
+    cops = np.full((NUM_SOLES, 2), np.nan)
+    for k in range(NUM_SOLES):
+        f_S = sole_rotations[k].T @ F[6 * k : 6 * k + 3]
+        n_S = sole_rotations[k].T @ F[6 * k + 3 : 6 * k + 6]
+        if f_S[2] > 0.0:
+            cops[k] = [-n_S[1] / f_S[2], n_S[0] / f_S[2]]
+    return cops
+
+
+class ContactWrenchQp:
+    """The constrained distribution: a QP built once, its coefficients updated each solve.
+
+    The sole wrenches are split as ``F = X^# w + N z``: `w` (6) is the wrench delivered about
+    the CoM (``X F = w``) and `z` (6) the internal wrench, `N` an orthonormal basis of the null
+    space of X (the feet squeezing or twisting against each other). The QP is
+    ``min_{w, z} (w - w_d)^T W (w - w_d) + rho ||z||^2  s.t.  contact_constraint_rows(F)``,
+    `w_d = e^d - F_g`. When no contact limit binds its solution is exactly Eq. (7)'s (w = w_d,
+    z = 0); for a fixed delivered wrench, ``||z||`` is ``||F||`` less a constant, so the
+    regularisation still picks the least-norm split. This form keeps the Hessian diagonal and
+    constant (only the linear term and the constraint matrix change each tick), which a
+    first-order solver such as OSQP converges on far better than ``||X F - w_d||^2 + rho ||F||^2``
+    (condition number ~1/rho). A solver workspace: it holds no state between solves.
+    """
+
+    def __init__(self, config: CentroidalPdConfig):
+        self._config = config
+        self._W = np.diag(config.wrench_weights)
+        self._prog = MathematicalProgram()
+        self._w = self._prog.NewContinuousVariables(6, "w")
+        self._z = self._prog.NewContinuousVariables(6 * NUM_SOLES - 6, "z")
+        hessian = 2.0 * np.diag(np.concatenate([config.wrench_weights, np.full(6, config.regularization)]))
+        self._cost = self._prog.AddQuadraticCost(
+            hessian, np.zeros(12), np.concatenate([self._w, self._z]), is_convex=True
+        )
+        self._hessian = hessian
+        A, b, _ = contact_constraint_rows(config, np.tile(np.eye(3), (NUM_SOLES, 1, 1)))
+        self._constraint = self._prog.AddLinearConstraint(
+            A, np.full(len(b), -np.inf), b, np.concatenate([self._w, self._z])
+        )
+        self._options = SolverOptions()
+        if config.qp_solver == "osqp":
+            self._solver = OsqpSolver()
+            for key, value in (
+                ("eps_abs", config.qp_tolerance),
+                ("eps_rel", config.qp_tolerance),
+                ("polishing", 1),
+                ("verbose", 0),
+            ):
+                self._options.SetOption(self._solver.solver_id(), key, value)
+        else:
+            self._solver = ClarabelSolver()
+            for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+                self._options.SetOption(self._solver.solver_id(), key, config.qp_tolerance)
+
+    def solve(
+        self, X: np.ndarray, wrench_about_com: np.ndarray, sole_rotations: np.ndarray
+    ) -> tuple[np.ndarray, bool]:
+        """Returns ``(F, success)``; on failure F is the pseudoinverse solution of Eq. (7)."""
+        _, _, Vt = np.linalg.svd(X)
+        T = np.hstack([np.linalg.pinv(X), Vt[6:].T])  # F = T [w; z]
+        b = np.concatenate([-2.0 * self._W @ wrench_about_com, np.zeros(6)])
+        self._cost.evaluator().UpdateCoefficients(self._hessian, b, 0.0, True)
+        A, ub, _ = contact_constraint_rows(self._config, sole_rotations)
+        self._constraint.evaluator().UpdateCoefficients(A @ T, np.full(len(ub), -np.inf), ub)
+        result = self._solver.Solve(self._prog, None, self._options)
+        if not result.is_success():
+            return distribute_pseudoinverse(X, wrench_about_com), False
+        return T @ np.concatenate([result.GetSolution(self._w), result.GetSolution(self._z)]), True
+
+
+@dataclass(frozen=True)
+class CentroidalPdResult:
+    """Everything `CentroidalPd` outputs at one tick."""
+
+    wrenches: np.ndarray  # (12,)
+    e_d: np.ndarray  # (6,)
+    sigma: np.ndarray  # (6,)
+    margins: np.ndarray  # (3,)
+
+
+class CentroidalPd(LeafSystem):
+    """Centroidal PD block of Fig. 2: Eq. (6), the wrench map (4)/(5), the distribution (7).
+
+    Input ports:
+        kinematics: abstract `TaskKinematics`.
+        com_reference: 9, CoM position, velocity, acceleration (world), m, m/s, m/s^2.
+        orientation_reference (optional): 7, base quaternion [w x y z] and angular velocity
+            (world, rad/s). Unconnected: hold the upright, initial-yaw orientation given at
+            construction (`hold_orientation_wxyz`, default identity) at zero angular velocity.
+    Output ports:
+        desired_wrenches: 12, sole wrenches on the robot, `WRENCH_ORDER` per sole, N and N m.
+        task_error: 6, `e^d` of Eq. (6), N and N m.
+        sliding_sigma: 6, scaled sliding variable of Eq. (13), m/s and rad/s.
+        constraint_status: 3, worst margins [unilateral N, friction N, CoP N m] of the
+            distributed wrenches (`constraint_margins`; positive = limit holds).
+    """
+
+    def __init__(
+        self,
+        config: CentroidalPdConfig | None = None,
+        *,
+        hold_orientation_wxyz=(1.0, 0.0, 0.0, 0.0),
+    ):
+        super().__init__()
+        self._config = config if config is not None else CentroidalPdConfig()
+        self._config.validate()
+        self._hold = np.concatenate([np.asarray(hold_orientation_wxyz, dtype=float), np.zeros(3)])
+        if self._hold.shape != (7,) or not np.linalg.norm(self._hold[0:4]) > 0.0:
+            raise ValueError("hold_orientation_wxyz must be a non-zero quaternion [w, x, y, z]")
+        self._qp = ContactWrenchQp(self._config) if self._config.distribution == "qp" else None
+
+        self._kinematics_port = self.DeclareAbstractInputPort(
+            "kinematics", AbstractValue.Make(None)
+        )
+        self._com_ref_port = self.DeclareVectorInputPort("com_reference", 9)
+        self._orientation_ref_port = self.DeclareVectorInputPort("orientation_reference", 7)
+        on_inputs = {
+            self.input_port_ticket(p.get_index())
+            for p in (self._kinematics_port, self._com_ref_port, self._orientation_ref_port)
+        }
+        model = AbstractValue.Make(
+            CentroidalPdResult(np.zeros(12), np.zeros(6), np.zeros(6), np.zeros(3))
+        )
+        self._result_cache = self.DeclareCacheEntry(
+            "centroidal PD result",
+            ValueProducer(allocate=model.Clone, calc=self._calc_result),
+            prerequisites_of_calc=on_inputs,
+        )
+        on_result = {self._result_cache.ticket()}
+        for name, size, attr in (
+            ("desired_wrenches", 6 * NUM_SOLES, "wrenches"),
+            ("task_error", 6, "e_d"),
+            ("sliding_sigma", 6, "sigma"),
+            ("constraint_status", 3, "margins"),
+        ):
+            self.DeclareVectorOutputPort(
+                name, size, self._make_output(attr), prerequisites_of_calc=on_result
+            )
+
+    def _make_output(self, attr: str):
+        def calc(context, output: BasicVector) -> None:
+            output.SetFromVector(getattr(self._result_cache.Eval(context), attr))
+
+        return calc
+
+    def _calc_result(self, context, value: AbstractValue) -> None:
+        kin: TaskKinematics = self._kinematics_port.Eval(context)
+        orientation_ref = (
+            self._orientation_ref_port.Eval(context)
+            if self._orientation_ref_port.HasValue(context)
+            else self._hold
+        )
+        error = centroidal_pd(self._config, kin, self._com_ref_port.Eval(context), orientation_ref)
+        X = wrench_map(kin.sole_positions_m, kin.com_position_m)
+        target = error.e_d - gravity_wrench(kin.mass_kg)
+        if self._qp is None:
+            F = distribute_pseudoinverse(X, target)
+        else:
+            F, _ = self._qp.solve(X, target, kin.sole_rotations)
+        margins = constraint_margins(self._config, kin.sole_rotations, F)
+        value.set_value(CentroidalPdResult(F, error.e_d, error.sigma, margins))
+

@@ -1,0 +1,280 @@
+"""Centroidal PD, Eq. (4)-(7) and the constrained distribution: statics, signs and contact limits."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from afc_drake.centroidal_pd import (
+    SOLE_RECTANGLES_M,
+    CentroidalPd,
+    CentroidalPdConfig,
+    ContactWrenchQp,
+    centers_of_pressure,
+    centroidal_pd,
+    constraint_margins,
+    distribute_pseudoinverse,
+    gravity_wrench,
+    wrench_map,
+)
+from afc_drake.com_kinematics import CenterOfMassKinematics, compute_task_kinematics
+from afc_drake.models import BASE_BODY, add_humanoid, standing_positions
+
+G = 9.81
+UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def plant():
+    p = MultibodyPlant(0.0)
+    add_humanoid(p)
+    p.Finalize()
+    return p
+
+
+def standing_state(plant, roll_rad=0.0):
+    """Bent-knee stance at rest; with ``roll_rad`` the pelvis is rolled about world x."""
+    ctx = plant.CreateDefaultContext()
+    q = standing_positions(plant, ctx, hip_pitch_rad=-0.3, knee_rad=0.6)
+    if roll_rad:
+        plant.SetPositions(ctx, q)
+        base = plant.GetBodyByName(BASE_BODY)
+        X = plant.EvalBodyPoseInWorld(ctx, base)
+        plant.SetFreeBodyPose(
+            ctx, base, RigidTransform(RollPitchYaw(roll_rad, 0, 0).ToRotationMatrix() @ X.rotation(), X.translation())
+        )
+        q = plant.GetPositions(ctx)
+    return np.concatenate([q, np.zeros(plant.num_velocities())])
+
+
+def holding_reference(kin):
+    """Hold the current CoM at rest."""
+    return np.concatenate([kin.com_position_m, np.zeros(6)])
+
+
+@pytest.fixture(scope="module")
+def standing(plant):
+    return compute_task_kinematics(plant, plant.CreateDefaultContext(), standing_state(plant))
+
+
+def test_wrench_map_is_the_wrench_about_the_com():
+    """X F equals the sum of forces and of moments about the CoM computed point by point."""
+    rng = np.random.default_rng(0)
+    soles = rng.standard_normal((2, 3))
+    com = rng.standard_normal(3)
+    F = rng.standard_normal(12)
+    total_f = F[0:3] + F[6:9]
+    total_n = sum(F[6 * k + 3 : 6 * k + 6] + np.cross(soles[k] - com, F[6 * k : 6 * k + 3]) for k in range(2))
+    np.testing.assert_allclose(wrench_map(soles, com) @ F, np.concatenate([total_f, total_n]), atol=1e-12)
+
+
+@pytest.mark.parametrize("distribution", ["pseudoinverse", "qp"])
+def test_static_equilibrium_carries_the_weight(standing, distribution):
+    """At rest on the reference, e^d = 0 and the soles carry m g with no moment about the CoM."""
+    config = CentroidalPdConfig(distribution=distribution)
+    error = centroidal_pd(config, standing, holding_reference(standing), UPRIGHT)
+    np.testing.assert_allclose(error.e_d, 0.0, atol=1e-9)
+    np.testing.assert_allclose(error.sigma, 0.0, atol=1e-12)
+    X = wrench_map(standing.sole_positions_m, standing.com_position_m)
+    target = error.e_d - gravity_wrench(standing.mass_kg)
+    if distribution == "pseudoinverse":
+        F, rtol = distribute_pseudoinverse(X, target), 1e-6
+    else:
+        F, ok = ContactWrenchQp(config).solve(X, target, standing.sole_rotations)
+        assert ok
+        rtol = 10 * config.qp_tolerance  # solver tolerance (plus regularisation ~1e-6 of F)
+    weight = standing.mass_kg * G
+    np.testing.assert_allclose(F[0:3] + F[6:9], [0.0, 0.0, weight], rtol=0, atol=rtol * weight)
+    np.testing.assert_allclose(X @ F, target, rtol=0, atol=rtol * weight)
+    assert np.all(constraint_margins(config, standing.sole_rotations, F) > 0.0)
+
+
+def test_qp_equals_pseudoinverse_when_no_limit_binds(standing):
+    """With every contact limit inactive, the regularised QP is the minimum-norm split of Eq. (7)."""
+    config = CentroidalPdConfig(distribution="qp")
+    X = wrench_map(standing.sole_positions_m, standing.com_position_m)
+    target = np.array([5.0, -8.0, 20.0, 3.0, -2.0, 1.0]) - gravity_wrench(standing.mass_kg)
+    F_pinv = distribute_pseudoinverse(X, target)
+    assert np.all(constraint_margins(config, standing.sole_rotations, F_pinv) > 1.0)
+    F_qp, ok = ContactWrenchQp(config).solve(X, target, standing.sole_rotations)
+    assert ok
+    weight = standing.mass_kg * G
+    np.testing.assert_allclose(X @ F_qp, target, atol=10 * config.qp_tolerance * weight)
+    # The internal wrench is left to the (small) regularisation: equal to ~0.02% of the weight.
+    np.testing.assert_allclose(F_qp, F_pinv, atol=2e-4 * weight)
+
+
+@pytest.mark.parametrize("roll_rad", [0.05, -0.05])
+def test_pelvis_roll_is_rotated_back(plant, roll_rad):
+    """A rolled pelvis (held upright by the reference) gets a centroidal angular momentum rate
+    about x of the opposite sign, Eq. (6) with Q_e = Q Q_d^{-1}, and the soles deliver it."""
+    config = CentroidalPdConfig()
+    kin = compute_task_kinematics(plant, plant.CreateDefaultContext(), standing_state(plant, roll_rad))
+    assert kin.base_quaternion_wxyz[1] * roll_rad > 0.0  # really rolled that way
+    error = centroidal_pd(config, kin, holding_reference(kin), UPRIGHT)
+    L_dot = error.e_d[3:6]
+    assert L_dot[0] * roll_rad < 0.0
+    # Small angle: a rotational spring of stiffness K_PO.
+    assert L_dot[0] == pytest.approx(-config.kp_orientation_nm_per_rad * roll_rad, rel=1e-3)
+    np.testing.assert_allclose(L_dot[1:], 0.0, atol=1e-3 * abs(L_dot[0]))
+    # The sliding variable is actual minus desired: positive roll error, positive sigma_x.
+    assert error.sigma[3] * roll_rad > 0.0
+    X = wrench_map(kin.sole_positions_m, kin.com_position_m)
+    F = distribute_pseudoinverse(X, error.e_d - gravity_wrench(kin.mass_kg))
+    H_dot = X @ F + gravity_wrench(kin.mass_kg)  # Eq. (5)
+    np.testing.assert_allclose(H_dot, error.e_d, atol=1e-8)
+
+
+def test_rolling_back_reduces_the_error(plant):
+    """Integrating the commanded Ldot about a pure roll axis decreases the roll: Ldot opposes the
+    error and, with the pelvis rolling at the speed Ldot pushes towards, the damping opposes it."""
+    config = CentroidalPdConfig()
+    kin = compute_task_kinematics(plant, plant.CreateDefaultContext(), standing_state(plant, 0.05))
+    moving = dataclasses.replace(kin, base_angular_velocity_rps=np.array([0.2, 0.0, 0.0]))
+    e = centroidal_pd(config, moving, holding_reference(kin), UPRIGHT).e_d
+    expected = -config.kp_orientation_nm_per_rad * 0.05 - config.kd_orientation_nms_per_rad * 0.2
+    assert e[3] == pytest.approx(expected, rel=1e-3)
+
+
+def test_com_pd_and_sigma_are_consistent(standing):
+    """CoM error restores (N per m of K_PC), feed-forward adds m a_d, and the feedback part of
+    e^d is -K_D sigma, Eq. (6) and (13)."""
+    config = CentroidalPdConfig()
+    ref = holding_reference(standing)
+    offset = np.array([0.01, -0.02, 0.005])
+    ref[0:3] -= offset  # actual is above/beside the desired by `offset`
+    ref[3:6] = [0.1, 0.0, -0.05]
+    ref[6:9] = [0.0, 0.0, 0.3]
+    error = centroidal_pd(config, standing, ref, UPRIGHT)
+    v_err = standing.com_velocity_mps - ref[3:6]
+    np.testing.assert_allclose(
+        error.sigma[0:3], v_err + config.kp_com_n_per_m / config.kd_com_ns_per_m * offset
+    )
+    feedback = error.e_d[0:3] - standing.mass_kg * ref[6:9]
+    np.testing.assert_allclose(feedback, -config.kd_com_ns_per_m * error.sigma[0:3], rtol=1e-12)
+    assert np.all(np.sign(-config.kp_com_n_per_m * offset) == np.sign(feedback - (-config.kd_com_ns_per_m * v_err)))
+
+
+def roll_moment_request(standing, roll_moment_nm):
+    """A large roll-moment request about the CoM, as a lateral push would cause."""
+    X = wrench_map(standing.sole_positions_m, standing.com_position_m)
+    e_d = np.array([0.0, 0.0, 0.0, roll_moment_nm, 0.0, 0.0])
+    return X, e_d - gravity_wrench(standing.mass_kg)
+
+
+def cop_inside(cops, margin):
+    return all(
+        SOLE_RECTANGLES_M[k][0] + margin <= cops[k, 0] <= SOLE_RECTANGLES_M[k][1] - margin
+        and SOLE_RECTANGLES_M[k][2] + margin <= cops[k, 1] <= SOLE_RECTANGLES_M[k][3] - margin
+        for k in range(2)
+    )
+
+
+def test_qp_keeps_cop_in_the_sole_where_the_pseudoinverse_does_not(standing):
+    config = CentroidalPdConfig(distribution="qp")
+    X, target = roll_moment_request(standing, 80.0)
+    F_pinv = distribute_pseudoinverse(X, target)
+    F_qp, ok = ContactWrenchQp(config).solve(X, target, standing.sole_rotations)
+    assert ok
+    R = standing.sole_rotations
+    # Eq. (7) puts the moment into the sole moments: both CoPs leave their soles.
+    assert not cop_inside(centers_of_pressure(R, F_pinv), 0.0)
+    assert constraint_margins(config, R, F_pinv)[2] < 0.0
+    # The QP shifts weight between the feet instead, keeping every CoP inside with its margin ...
+    tol = 1e-6
+    assert cop_inside(centers_of_pressure(R, F_qp), config.cop_margin_m - tol)
+    margins = constraint_margins(config, R, F_qp)
+    assert margins[0] >= -tol and margins[1] >= -tol and margins[2] > 0.0
+    assert F_qp[2] > F_pinv[2] + 100.0  # more weight on the left foot (positive roll moment)
+    # ... and still delivers the request, which is feasible (within 0.1%: the regularisation
+    # of the internal wrench the limits need costs a little).
+    np.testing.assert_allclose(X @ F_qp, target, atol=1e-3 * 80.0)
+
+
+def test_qp_respects_unilateral_and_friction_when_the_request_is_infeasible(standing):
+    """A request that would need a pulling foot and too much tangential force: the QP stays within
+    the minimum normal force and the friction pyramid, and does its best on the rest."""
+    config = CentroidalPdConfig(distribution="qp", torsion_coefficient_m=0.02)
+    X = wrench_map(standing.sole_positions_m, standing.com_position_m)
+    target = np.array([600.0, 0.0, 0.0, 400.0, 0.0, 50.0]) - gravity_wrench(standing.mass_kg)
+    F, ok = ContactWrenchQp(config).solve(X, target, standing.sole_rotations)
+    assert ok
+    for k in range(2):
+        f, n = F[6 * k : 6 * k + 3], F[6 * k + 3 : 6 * k + 6]
+        assert f[2] >= config.min_normal_force_n - 1e-4
+        assert abs(f[0]) <= config.friction_coefficient * f[2] + 1e-4
+        assert abs(f[1]) <= config.friction_coefficient * f[2] + 1e-4
+        assert abs(n[2]) <= config.torsion_coefficient_m * f[2] + 1e-4
+    assert min(constraint_margins(config, standing.sole_rotations, F)) >= -1e-4
+    F_pinv = distribute_pseudoinverse(X, target)
+    pinv_margins = constraint_margins(config, standing.sole_rotations, F_pinv)
+    assert pinv_margins[1] < 0.0 and pinv_margins[2] < 0.0  # Eq. (7) slips and tips
+
+
+def test_solver_clarabel_agrees_with_osqp(standing):
+    X, target = roll_moment_request(standing, 80.0)
+    solutions = {}
+    for solver in ("osqp", "clarabel"):
+        qp = ContactWrenchQp(CentroidalPdConfig(distribution="qp", qp_solver=solver))
+        solutions[solver], ok = qp.solve(X, target, standing.sole_rotations)
+        assert ok
+    F_o, F_c = solutions["osqp"], solutions["clarabel"]
+    # Same delivered wrench and weight split; the internal wrench is only as sharp as its small
+    # regularisation makes it, so it is not compared.
+    np.testing.assert_allclose(X @ F_o, X @ F_c, atol=1e-3 * 80.0)
+    np.testing.assert_allclose(F_o[[2, 8]], F_c[[2, 8]], atol=0.1)
+
+
+@pytest.mark.parametrize("distribution", ["pseudoinverse", "qp"])
+def test_system_in_a_diagram(plant, distribution):
+    """FK -> centroidal PD: ports, the optional orientation reference, and a static stance."""
+    x = standing_state(plant, roll_rad=0.03)
+    builder = DiagramBuilder()
+    fk = builder.AddSystem(CenterOfMassKinematics(plant))
+    pd = builder.AddSystem(CentroidalPd(CentroidalPdConfig(distribution=distribution)))
+    state = builder.AddSystem(ConstantVectorSource(x))
+    kin0 = compute_task_kinematics(plant, plant.CreateDefaultContext(), x)
+    ref = builder.AddSystem(ConstantVectorSource(holding_reference(kin0)))
+    builder.Connect(state.get_output_port(), fk.get_input_port())
+    builder.Connect(fk.GetOutputPort("kinematics"), pd.GetInputPort("kinematics"))
+    builder.Connect(ref.get_output_port(), pd.GetInputPort("com_reference"))
+    diagram = builder.Build()
+    ctx = pd.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    F = pd.GetOutputPort("desired_wrenches").Eval(ctx)
+    e_d = pd.GetOutputPort("task_error").Eval(ctx)
+    sigma = pd.GetOutputPort("sliding_sigma").Eval(ctx)
+    status = pd.GetOutputPort("constraint_status").Eval(ctx)
+    assert e_d[3] < 0.0 and sigma[3] > 0.0  # upright held when no orientation reference is wired
+    np.testing.assert_allclose((F[0:3] + F[6:9])[2], kin0.mass_kg * G + e_d[2], rtol=1e-5)
+    np.testing.assert_allclose(status, constraint_margins(CentroidalPdConfig(), kin0.sole_rotations, F))
+    if distribution == "qp":
+        assert np.all(status > -1e-6)
+    # An orientation reference equal to the actual pose removes the orientation error.
+    pd_ctx = pd.CreateDefaultContext()
+    pd.GetInputPort("kinematics").FixValue(pd_ctx, kin0)
+    pd.GetInputPort("com_reference").FixValue(pd_ctx, holding_reference(kin0))
+    pd.GetInputPort("orientation_reference").FixValue(
+        pd_ctx, np.concatenate([kin0.base_quaternion_wxyz, kin0.base_angular_velocity_rps])
+    )
+    np.testing.assert_allclose(pd.GetOutputPort("task_error").Eval(pd_ctx), 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("kp_com_n_per_m", 0.0),
+        ("kd_orientation_nms_per_rad", -1.0),
+        ("distribution", "lsq"),
+        ("qp_solver", "gurobi"),
+        ("min_normal_force_n", -1.0),
+        ("cop_margin_m", 0.5),
+        ("wrench_weights", [1.0, 1.0]),
+    ],
+)
+def test_config_validation_names_field(field, value):
+    with pytest.raises(ValueError, match=f"centroidal_pd.{field}"):
+        CentroidalPd(CentroidalPdConfig(**{field: value}))
