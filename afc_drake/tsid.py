@@ -1,0 +1,150 @@
+"""The TSID block of Fig. 2: joint torques that realise desired contact wrenches, Eq. (2).
+
+Complete force control (Sec. II-B): eliminating the base acceleration from the base rows of the
+floating-base dynamics (1a) and imposing the fixed-contact constraint (1b) gives the joint torque
+`tau^d` that makes the contact wrenches equal `F^d` (Eq. (2a)) together with the joint
+accelerations this implies (Eq. (2b)). The stacked wrench order is `com_kinematics.WRENCH_ORDER`
+(``[force; torque]`` per sole, world frame, moment about the sole origin).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from afc_drake.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
+
+
+@dataclass
+class TsidConfig:
+    """Tunables of `TsidTorqueSolver`."""
+
+    #: Diagonal joint damping D of Eq. (2a) (one value for all joints), N m s/rad.
+    damping_nms_per_rad: float = 1.0
+    #: Null-space joint acceleration qddot_j0 of Eq. (2b), rad/s^2; empty = zero. It only acts
+    #: where `J_c S_bar` is rank deficient (not in the biped's double support).
+    qddot_j0_rps2: list[float] = field(default_factory=list)
+
+    def validate(self, num_joints: int) -> None:
+        if not self.damping_nms_per_rad >= 0.0:
+            raise ValueError(
+                f"tsid.damping_nms_per_rad must be >= 0, got {self.damping_nms_per_rad}"
+            )
+        if len(self.qddot_j0_rps2) not in (0, num_joints):
+            raise ValueError(
+                f"tsid.qddot_j0_rps2 must be empty or have {num_joints} elements, "
+                f"got {len(self.qddot_j0_rps2)}"
+            )
+
+
+@dataclass(frozen=True)
+class TsidSolution:
+    """Joint torque of Eq. (2a) and the accelerations of Eq. (2b) and the base rows of (1a)."""
+
+    tau: np.ndarray  # (n,) tau^d, N m
+    qddot_j: np.ndarray  # (n,) qddot_j^d, rad/s^2
+    vdot_base: np.ndarray  # (6,) base acceleration [wdot; vdot] implied, world
+
+
+def solve_tsid(
+    M: np.ndarray,
+    h: np.ndarray,
+    Jc: np.ndarray,
+    Jcdot_v: np.ndarray,
+    F_d: np.ndarray,
+    qdot_j: np.ndarray,
+    D,
+    n_base: int = NUM_BASE_VELOCITIES,
+    qddot_j0: np.ndarray | None = None,
+) -> TsidSolution:
+    """Eq. (2a)/(2b) with the implied base acceleration.
+
+    Args:
+        M: mass matrix (nv x nv); h: `C v - tau_g` (nv); Jc: stacked contact Jacobians (k x nv);
+        Jcdot_v: `Jdot_c v` (k); F_d: desired contact wrenches on the robot (k), rows matching Jc;
+        qdot_j: joint velocities (n); D: joint damping, scalar or (n,) diagonal, N m s/rad;
+        n_base: number of base velocities (leading entries of v); qddot_j0: null-space joint
+        acceleration of Eq. (2b) (n), zero if None.
+    """
+    M_b, M_bj, M_j = M[:n_base, :n_base], M[:n_base, n_base:], M[n_base:, n_base:]
+    h_b, h_j = h[:n_base], h[n_base:]
+    J_cb, J_cj = Jc[:, :n_base], Jc[:, n_base:]
+    n = M.shape[0] - n_base
+    Mb_inv_Mbj = np.linalg.solve(M_b, M_bj)
+    Mb_inv_hb = np.linalg.solve(M_b, h_b)
+    JcS = J_cj - J_cb @ Mb_inv_Mbj  # J_c S_bar
+    N_inv = M_j - M_bj.T @ Mb_inv_Mbj  # N_j^{-1}, Schur complement
+    Sbar_h = h_j - M_bj.T @ Mb_inv_hb  # S_bar^T h
+    JcS_pinv = np.linalg.pinv(JcS)
+    # Eq. (2b)
+    qddot_j = JcS_pinv @ (J_cb @ np.linalg.solve(M_b, h_b - J_cb.T @ F_d) - Jcdot_v)
+    if qddot_j0 is not None:
+        qddot_j = qddot_j + (np.eye(n) - JcS_pinv @ JcS) @ qddot_j0
+    # Eq. (2a)
+    tau = -JcS.T @ F_d + N_inv @ qddot_j + Sbar_h - np.asarray(D) * qdot_j
+    # Base rows of (1a): vdot_b = M_b^{-1} (J_cb^T F - h_b - M_bj qddot_j).
+    vdot_base = np.linalg.solve(M_b, J_cb.T @ F_d - h_b - M_bj @ qddot_j)
+    return TsidSolution(tau=tau, qddot_j=qddot_j, vdot_base=vdot_base)
+
+
+def tsid_torque(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base=NUM_BASE_VELOCITIES, qddot_j0=None):
+    """Joint torque `tau^d` of Eq. (2a) (with (2b)); see `solve_tsid` for the arguments."""
+    return solve_tsid(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base, qddot_j0).tau
+
+
+class TsidTorqueSolver(LeafSystem):
+    """TSID block of Fig. 2, Eq. (2a)/(2b).
+
+    Input ports:
+        kinematics: abstract `TaskKinematics` (from `CenterOfMassKinematics`).
+        desired_wrenches: 12, `F^d` in `WRENCH_ORDER` per sole (left, right), world frame.
+    Output ports:
+        joint_torque: n, `tau^d` in the order of the model's joints, N m.
+    """
+
+    def __init__(self, num_joints: int, config: TsidConfig | None = None):
+        super().__init__()
+        self._config = config if config is not None else TsidConfig()
+        self._config.validate(num_joints)
+        self._qddot_j0 = (
+            np.asarray(self._config.qddot_j0_rps2, dtype=float)
+            if self._config.qddot_j0_rps2
+            else None
+        )
+        self._kinematics_port = self.DeclareAbstractInputPort(
+            "kinematics", AbstractValue.Make(None)
+        )
+        self._wrench_port = self.DeclareVectorInputPort("desired_wrenches", 6 * NUM_SOLES)
+        self.DeclareVectorOutputPort(
+            "joint_torque",
+            num_joints,
+            self._calc_torque,
+            prerequisites_of_calc={
+                self.input_port_ticket(self._kinematics_port.get_index()),
+                self.input_port_ticket(self._wrench_port.get_index()),
+            },
+        )
+        self._num_joints = num_joints
+
+    def _calc_torque(self, context, output: BasicVector) -> None:
+        kin: TaskKinematics = self._kinematics_port.Eval(context)
+        if kin.num_joints != self._num_joints:
+            raise ValueError(
+                f"TsidTorqueSolver: kinematics has {kin.num_joints} joints, expected "
+                f"{self._num_joints}"
+            )
+        tau = tsid_torque(
+            kin.M,
+            kin.h,
+            kin.J_c,
+            kin.Jcdot_v,
+            self._wrench_port.Eval(context),
+            kin.qdot_j,
+            self._config.damping_nms_per_rad,
+            NUM_BASE_VELOCITIES,
+            self._qddot_j0,
+        )
+        output.SetFromVector(tau)

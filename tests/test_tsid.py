@@ -1,0 +1,201 @@
+"""TSID, Eq. (2): the torque that realises desired contact wrenches, checked against Drake."""
+
+import numpy as np
+import pytest
+from pydrake.geometry import HalfSpace
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.tree import MultibodyForces
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from afc_drake.centroidal_pd import distribute_pseudoinverse, gravity_wrench, wrench_map
+from afc_drake.com_kinematics import compute_task_kinematics, paper_to_drake_order
+from afc_drake.models import SOLE_FRAMES, add_humanoid, standing_positions
+from afc_drake.tsid import TsidConfig, TsidTorqueSolver, solve_tsid, tsid_torque
+
+DAMPING = 1.0
+PLANT_STEP_S = 1e-3
+
+
+@pytest.fixture(scope="module")
+def model():
+    plant = MultibodyPlant(0.0)
+    add_humanoid(plant)
+    plant.Finalize()
+    return plant
+
+
+def random_kinematics(plant, seed):
+    rng = np.random.default_rng(seed)
+    ctx = plant.CreateDefaultContext()
+    q = standing_positions(plant, ctx, hip_pitch_rad=-0.3, knee_rad=0.6)
+    q[7:] += 0.05 * rng.standard_normal(len(q) - 7)
+    v = rng.standard_normal(plant.num_velocities())
+    return compute_task_kinematics(plant, ctx, np.concatenate([q, v])), ctx, rng
+
+
+def static_wrenches(kin, e_d=np.zeros(6)):
+    """The Eq. (7) split of e^d - F_g (world, WRENCH_ORDER)."""
+    X = wrench_map(kin.sole_positions_m, kin.com_position_m)
+    return distribute_pseudoinverse(X, e_d - gravity_wrench(kin.mass_kg))
+
+
+def test_agrees_with_drake_inverse_dynamics(model):
+    """Drake's inverse dynamics, given Eq. (2)'s accelerations and F^d as external sole wrenches,
+    needs no base force and exactly tau^d + D qdot_j at the joints; the soles do not accelerate."""
+    plant = model
+    kin, ctx, rng = random_kinematics(plant, 0)
+    F_d = static_wrenches(kin) + 20.0 * rng.standard_normal(12)
+    sol = solve_tsid(kin.M, kin.h, kin.J_c, kin.Jcdot_v, F_d, kin.qdot_j, DAMPING)
+    vdot = np.concatenate([sol.vdot_base, sol.qddot_j])
+    forces = MultibodyForces(plant)
+    plant.CalcForceElementsContribution(ctx, forces)  # gravity
+    for k, name in enumerate(SOLE_FRAMES):
+        frame = plant.GetFrameByName(name)
+        assert frame.is_body_frame()
+        wrench = paper_to_drake_order(F_d[6 * k : 6 * k + 6])  # [torque; force] about the origin
+        frame.body().AddInForceInWorld(ctx, SpatialForce(wrench[0:3], wrench[3:6]), forces)
+    tau_id = plant.CalcInverseDynamics(ctx, vdot, forces)
+    np.testing.assert_allclose(tau_id[:6], 0.0, atol=1e-8)
+    np.testing.assert_allclose(tau_id[6:], sol.tau + DAMPING * kin.qdot_j, atol=1e-8)
+    np.testing.assert_allclose(kin.J_c @ vdot + kin.Jcdot_v, 0.0, atol=1e-8)  # Eq. (1b)
+    assert np.abs(kin.qdot_j).max() > 0.1  # the damping term was exercised
+
+
+def test_null_space_acceleration_only_where_contacts_leave_freedom(model):
+    """qddot_j0 changes nothing in double support (J_c S_bar square, full rank); with one sole it
+    moves the joints without changing that sole's acceleration (Eq. (1b) still holds)."""
+    kin, _, rng = random_kinematics(model, 1)
+    F_d = static_wrenches(kin)
+    qddot_j0 = rng.standard_normal(kin.num_joints)
+    args = (kin.M, kin.h, kin.J_c, kin.Jcdot_v, F_d, kin.qdot_j, DAMPING)
+    np.testing.assert_allclose(
+        tsid_torque(*args, qddot_j0=qddot_j0), tsid_torque(*args), rtol=1e-9, atol=1e-8
+    )
+    left = (kin.M, kin.h, kin.J_c[:6], kin.Jcdot_v[:6], F_d[:6], kin.qdot_j, DAMPING)
+    with_null = solve_tsid(*left, qddot_j0=qddot_j0)
+    without = solve_tsid(*left)
+    assert np.linalg.norm(with_null.qddot_j - without.qddot_j) > 1e-3
+    for sol in (with_null, without):
+        vdot = np.concatenate([sol.vdot_base, sol.qddot_j])
+        np.testing.assert_allclose(kin.J_c[:6] @ vdot + kin.Jcdot_v[:6], 0.0, atol=1e-8)
+
+
+def sole_wrenches_from_contact_results(plant, plant_ctx):
+    """Sum of contact forces on each sole and their moment about the sole origin (world)."""
+    results = plant.get_contact_results_output_port().Eval(plant_ctx)
+    out = np.zeros(12)
+    for k, name in enumerate(SOLE_FRAMES):
+        frame = plant.GetFrameByName(name)
+        p_WS = frame.CalcPoseInWorld(plant_ctx).translation()
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            if info.bodyB_index() == frame.body().index():
+                f = info.contact_force()  # on body B
+            elif info.bodyA_index() == frame.body().index():
+                f = -info.contact_force()
+            else:
+                continue
+            out[6 * k : 6 * k + 3] += f
+            out[6 * k + 3 : 6 * k + 6] += np.cross(info.contact_point() - p_WS, f)
+    return out
+
+
+def test_exact_model_realises_desired_wrenches_on_sap_plant(model):
+    """For the exact model, tau^d applied open loop to a SAP plant standing on flat ground yields
+    the desired sole wrenches (forces and moments about the sole origins, within 5%)."""
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(
+        MultibodyPlantConfig(
+            time_step=PLANT_STEP_S, discrete_contact_approximation="sap", contact_model="point"
+        ),
+        builder,
+    )
+    add_humanoid(plant)
+    plant.RegisterCollisionGeometry(
+        plant.world_body(), RigidTransform(), HalfSpace(), "ground", CoulombFriction(1.0, 1.0)
+    )
+    plant.Finalize()
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    plant_ctx = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    q0 = standing_positions(plant, plant_ctx, hip_pitch_rad=-0.3, knee_rad=0.6)
+    plant.SetPositions(plant_ctx, q0)
+    model_ctx = model.CreateDefaultContext()
+    actuation = plant.get_actuation_input_port()
+
+    def kinematics():
+        return compute_task_kinematics(model, model_ctx, plant.GetPositionsAndVelocities(plant_ctx))
+
+    # Settle into contact (~0.3 s): the static Eq. (7) split through Eq. (2) as gravity
+    # compensation, plus a joint PD hold.
+    F_hold = static_wrenches(kinematics())
+    kp, kd = 300.0, 10.0
+    for step in range(300):
+        kin = kinematics()
+        tau = tsid_torque(kin.M, kin.h, kin.J_c, kin.Jcdot_v, F_hold, kin.qdot_j, DAMPING)
+        actuation.FixValue(plant_ctx, tau + kp * (q0[7:] - kin.q_j) - kd * kin.qdot_j)
+        simulator.AdvanceTo((step + 1) * PLANT_STEP_S)
+    assert np.abs(plant.GetVelocities(plant_ctx)).max() < 1e-2
+    settled = sole_wrenches_from_contact_results(plant, plant_ctx)
+
+    # A request far from the settled wrenches: shift, lean and twist.
+    kin = kinematics()
+    F_d = static_wrenches(kin, e_d=np.array([10.0, 30.0, -20.0, 40.0, 15.0, 5.0]))
+    tau_d = tsid_torque(kin.M, kin.h, kin.J_c, kin.Jcdot_v, F_d, kin.qdot_j, DAMPING)
+    actuation.FixValue(plant_ctx, tau_d)
+    # SAP's contact is compliant: one 1 ms step realises ~85% of a change of the moments, the
+    # third step all of it (measured); hold tau^d for 3 steps (the robot moves by micrometres).
+    for step in range(3):
+        simulator.AdvanceTo(simulator.get_context().get_time() + PLANT_STEP_S)
+    measured = sole_wrenches_from_contact_results(plant, plant_ctx)
+    for k in range(2):
+        f, n = slice(6 * k, 6 * k + 3), slice(6 * k + 3, 6 * k + 6)
+        # The request is a real change: the settled wrenches were well outside the tolerance.
+        assert np.linalg.norm(settled[n] - F_d[n]) > 0.5 * np.linalg.norm(F_d[n])
+        assert np.linalg.norm(settled[f] - F_d[f]) > 0.03 * np.linalg.norm(F_d[f])
+        assert np.linalg.norm(measured[f] - F_d[f]) <= 0.05 * np.linalg.norm(F_d[f])
+        assert np.linalg.norm(measured[n] - F_d[n]) <= 0.05 * np.linalg.norm(F_d[n])
+        # Component-wise on the tangential forces, which are small next to the normal force.
+        np.testing.assert_allclose(measured[f][:2], F_d[f][:2], atol=0.05 * np.abs(F_d[f][:2]).max())
+
+
+def test_system_matches_function(model):
+    from afc_drake.com_kinematics import CenterOfMassKinematics
+
+    kin, _, _ = random_kinematics(model, 2)
+    F_d = static_wrenches(kin)
+    config = TsidConfig(damping_nms_per_rad=2.5)
+    solver = TsidTorqueSolver(kin.num_joints, config)
+    ctx = solver.CreateDefaultContext()
+    solver.GetInputPort("kinematics").FixValue(ctx, kin)
+    solver.GetInputPort("desired_wrenches").FixValue(ctx, F_d)
+    tau = solver.GetOutputPort("joint_torque").Eval(ctx)
+    np.testing.assert_allclose(
+        tau, tsid_torque(kin.M, kin.h, kin.J_c, kin.Jcdot_v, F_d, kin.qdot_j, 2.5), atol=1e-10
+    )
+    # Wires to the FK block's abstract port.
+    builder = DiagramBuilder()
+    fk = builder.AddSystem(CenterOfMassKinematics(model))
+    ts = builder.AddSystem(TsidTorqueSolver(kin.num_joints))
+    builder.Connect(fk.GetOutputPort("kinematics"), ts.GetInputPort("kinematics"))
+    builder.ExportInput(fk.get_input_port(), "state")
+    builder.ExportInput(ts.GetInputPort("desired_wrenches"), "wrenches")
+    builder.ExportOutput(ts.get_output_port(), "tau")
+    builder.Build()
+
+
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [({"damping_nms_per_rad": -1.0}, "damping_nms_per_rad"), ({"qddot_j0_rps2": [0.0]}, "qddot_j0_rps2")],
+)
+def test_config_validation_names_field(kwargs, field):
+    with pytest.raises(ValueError, match=f"tsid.{field}"):
+        TsidTorqueSolver(12, TsidConfig(**kwargs))
