@@ -51,8 +51,6 @@ observable (they are conventions of the initialisation: sole midpoint at ``initi
 _xy_m``, base yaw ``initial_yaw_rad``).
 """
 
-from __future__ import annotations
-
 import logging
 import math
 from dataclasses import dataclass, field

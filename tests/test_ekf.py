@@ -472,3 +472,12 @@ def test_tick_compute_time_report(plant, capsys):
     with capsys.disabled():
         print(f"\nFloatingBaseEkf: {per_tick_us:.0f} us per tick")
     assert np.all(np.isfinite(h.output("state_estimate")))
+
+
+def test_config_loads_from_yaml_with_drakes_typed_loader():
+    from pydrake.common.yaml import yaml_load_typed
+
+    cfg = yaml_load_typed(schema=E.EkfConfig, data="rate_hz: 100\ninitialization: given\n")
+    assert cfg.rate_hz == 100.0 and cfg.initialization == "given"
+    with pytest.raises(RuntimeError, match="bogus"):
+        yaml_load_typed(schema=E.EkfConfig, data="bogus: 1\n")
