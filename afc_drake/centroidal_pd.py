@@ -134,9 +134,9 @@ def wrench_map(sole_positions_m: np.ndarray, com_position_m: np.ndarray) -> np.n
     k = len(sole_positions_m)
     X = np.zeros((6, 6 * k))
     for i, p in enumerate(sole_positions_m):
-        X[:, 6 * i : 6 * i + 6] = np.block(
-            [[np.eye(3), np.zeros((3, 3))], [skew(p - com_position_m), np.eye(3)]]
-        )
+        X[0:3, 6 * i : 6 * i + 3] = np.eye(3)
+        X[3:6, 6 * i : 6 * i + 3] = skew(p - com_position_m)
+        X[3:6, 6 * i + 3 : 6 * i + 6] = np.eye(3)
     return X
 
 
@@ -209,8 +209,11 @@ def centroidal_pd(
 
 
 def distribute_pseudoinverse(X: np.ndarray, wrench_about_com: np.ndarray) -> np.ndarray:
-    """Minimum-norm sole wrenches `F = X^# (e^d - F_g)`, Eq. (7)."""
-    return np.linalg.pinv(X) @ wrench_about_com
+    """Minimum-norm sole wrenches `F = X^# (e^d - F_g)`, Eq. (7).
+
+    X has full row rank whenever a sole is in contact, so ``X^# = X^T (X X^T)^{-1}``.
+    """
+    return X.T @ np.linalg.solve(X @ X.T, wrench_about_com)
 
 
 def contact_constraint_rows(
@@ -224,35 +227,43 @@ def contact_constraint_rows(
     shrunk by the margin; torsion ``|n_z| <= c f_z`` if enabled. Returns ``(A, b, group)``, with
     `group` labelling each row 0 = unilateral, 1 = friction, 2 = CoP, 3 = torsion.
     """
-    mu = config.friction_coefficient
-    m = config.cop_margin_m if use_margin else 0.0
     rows, rhs, groups = [], [], []
     for k in range(NUM_SOLES):
-        x_min, x_max, y_min, y_max = SOLE_RECTANGLES_M[k] + np.array([m, -m, m, -m])
-        # Local rows on [f_S (3); n_S (3)].
-        local = [
-            ([0, 0, -1, 0, 0, 0], -config.min_normal_force_n, 0),
-            ([1, 0, -mu, 0, 0, 0], 0.0, 1),
-            ([-1, 0, -mu, 0, 0, 0], 0.0, 1),
-            ([0, 1, -mu, 0, 0, 0], 0.0, 1),
-            ([0, -1, -mu, 0, 0, 0], 0.0, 1),
-            ([0, 0, -x_max, 0, -1, 0], 0.0, 2),  # -n_y / f_z <= x_max
-            ([0, 0, x_min, 0, 1, 0], 0.0, 2),  # -n_y / f_z >= x_min
-            ([0, 0, -y_max, 1, 0, 0], 0.0, 2),  # n_x / f_z <= y_max
-            ([0, 0, y_min, -1, 0, 0], 0.0, 2),  # n_x / f_z >= y_min
-        ]
-        if config.torsion_coefficient_m > 0.0:
-            c = config.torsion_coefficient_m
-            local += [([0, 0, -c, 0, 0, 1], 0.0, 3), ([0, 0, -c, 0, 0, -1], 0.0, 3)]
+        A_local, b_local, g_local = sole_constraint_rows(config, k, use_margin)
         R_T = sole_rotations[k].T
-        to_local = np.block([[R_T, np.zeros((3, 3))], [np.zeros((3, 3)), R_T]])
-        for a, b, g in local:
-            row = np.zeros(6 * NUM_SOLES)
-            row[6 * k : 6 * k + 6] = np.asarray(a, dtype=float) @ to_local
-            rows.append(row)
-            rhs.append(b)
-            groups.append(g)
-    return np.array(rows), np.array(rhs), np.array(groups)
+        A = np.zeros((len(b_local), 6 * NUM_SOLES))
+        A[:, 6 * k : 6 * k + 3] = A_local[:, 0:3] @ R_T
+        A[:, 6 * k + 3 : 6 * k + 6] = A_local[:, 3:6] @ R_T
+        rows.append(A)
+        rhs.append(b_local)
+        groups.append(g_local)
+    return np.vstack(rows), np.concatenate(rhs), np.concatenate(groups)
+
+
+def sole_constraint_rows(
+    config: CentroidalPdConfig, k: int, use_margin: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The limits of `contact_constraint_rows` for sole ``k`` in its own frame, on
+    ``[f_S (3); n_S (3)]``: ``(A_local, b, group)``."""
+    mu = config.friction_coefficient
+    m = config.cop_margin_m if use_margin else 0.0
+    x_min, x_max, y_min, y_max = SOLE_RECTANGLES_M[k] + np.array([m, -m, m, -m])
+    rows = [
+        ([0, 0, -1, 0, 0, 0], -config.min_normal_force_n, 0),
+        ([1, 0, -mu, 0, 0, 0], 0.0, 1),
+        ([-1, 0, -mu, 0, 0, 0], 0.0, 1),
+        ([0, 1, -mu, 0, 0, 0], 0.0, 1),
+        ([0, -1, -mu, 0, 0, 0], 0.0, 1),
+        ([0, 0, -x_max, 0, -1, 0], 0.0, 2),  # -n_y / f_z <= x_max
+        ([0, 0, x_min, 0, 1, 0], 0.0, 2),  # -n_y / f_z >= x_min
+        ([0, 0, -y_max, 1, 0, 0], 0.0, 2),  # n_x / f_z <= y_max
+        ([0, 0, y_min, -1, 0, 0], 0.0, 2),  # n_x / f_z >= y_min
+    ]
+    if config.torsion_coefficient_m > 0.0:
+        c = config.torsion_coefficient_m
+        rows += [([0, 0, -c, 0, 0, 1], 0.0, 3), ([0, 0, -c, 0, 0, -1], 0.0, 3)]
+    A, b, g = zip(*rows)
+    return np.array(A, dtype=float), np.array(b), np.array(g)
 
 
 def constraint_margins(

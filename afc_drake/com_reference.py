@@ -93,11 +93,25 @@ class ComReference(LeafSystem):
     Input ports (only when no ``initial_com_m`` is given):
         com_position_m: 3, the measured CoM; latched once, at initialization, as the initial CoM.
 
-    The initial CoM is discrete state (`initial_com_m`), so the output depends on time and state
-    only (no direct feedthrough).
+    Args:
+        config: the squat profile.
+        initial_com_m: the initial CoM (3, world); None = latch it from `com_position_m`.
+        sample_period_s: None = the output follows time continuously (it then changes at every
+            plant step and makes every downstream block recompute at the plant rate); a period
+            (the controller's, e.g. 1 / 200 Hz) = the reference is evaluated at each sample time
+            ``k * sample_period_s`` and held until the next, without delay.
+
+    The initial CoM (and the held sample) are discrete state, so the output depends on time and
+    state only (no direct feedthrough).
     """
 
-    def __init__(self, config: ComReferenceConfig | None = None, initial_com_m=None):
+    def __init__(
+        self,
+        config: ComReferenceConfig | None = None,
+        initial_com_m=None,
+        *,
+        sample_period_s: float | None = None,
+    ):
         super().__init__()
         self._config = config if config is not None else ComReferenceConfig()
         self._config.validate()
@@ -109,20 +123,41 @@ class ComReference(LeafSystem):
         else:
             initial = np.zeros(3)
             self._com_port = self.DeclareVectorInputPort("com_position_m", 3)
-            self.DeclareInitializationDiscreteUpdateEvent(self._latch_initial_com)
-        self._initial_state = self.DeclareDiscreteState(initial)
-        self.DeclareVectorOutputPort(
-            "com_reference",
-            9,
-            self._calc_reference,
-            prerequisites_of_calc={self.time_ticket(), self.xd_ticket()},
+        if sample_period_s is not None and not sample_period_s > 0.0:
+            raise ValueError(f"sample_period_s must be > 0 or None, got {sample_period_s}")
+        # State: [initial CoM (3); held reference sample (9)].
+        self._state = self.DeclareDiscreteState(
+            np.concatenate([initial, squat_offset(0.0, self._config) + np.pad(initial, (0, 6))])
+        )
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        if sample_period_s is None:
+            calc, prerequisites = self._calc_continuous, {self.time_ticket(), self.xd_ticket()}
+        else:
+            self.DeclarePeriodicDiscreteUpdateEvent(sample_period_s, 0.0, self._sample)
+            calc, prerequisites = self._calc_held, {self.xd_ticket()}
+        self.DeclareVectorOutputPort("com_reference", 9, calc, prerequisites_of_calc=prerequisites)
+
+    def _reference(self, t: float, initial: np.ndarray) -> np.ndarray:
+        ref = squat_offset(t, self._config)
+        ref[0:3] += initial
+        return ref
+
+    def _initialize(self, context, discrete_state) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        initial = self._com_port.Eval(context) if self._com_port is not None else x[0:3]
+        discrete_state.set_value(
+            self._state, np.concatenate([initial, self._reference(context.get_time(), initial)])
         )
 
-    def _latch_initial_com(self, context, discrete_state) -> None:
-        discrete_state.set_value(self._initial_state, self._com_port.Eval(context))
+    def _sample(self, context, discrete_state) -> None:
+        initial = context.get_discrete_state(self._state).get_value()[0:3]
+        discrete_state.set_value(
+            self._state, np.concatenate([initial, self._reference(context.get_time(), initial)])
+        )
 
-    def _calc_reference(self, context, output: BasicVector) -> None:
-        initial = context.get_discrete_state(self._initial_state).get_value()
-        ref = squat_offset(context.get_time(), self._config)
-        ref[0:3] += initial
-        output.SetFromVector(ref)
+    def _calc_continuous(self, context, output: BasicVector) -> None:
+        initial = context.get_discrete_state(self._state).get_value()[0:3]
+        output.SetFromVector(self._reference(context.get_time(), initial))
+
+    def _calc_held(self, context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[3:12])

@@ -109,3 +109,20 @@ def test_config_validation_names_field(field, value):
     config = ComReferenceConfig(**{field: value})
     with pytest.raises(ValueError, match=f"com_reference.{field}"):
         ComReference(config, initial_com_m=[0, 0, 0])
+
+
+def test_sampled_reference_holds_each_sample_without_delay():
+    """With a sample period the output is the profile at the last sample time, held."""
+    period = 0.005
+    ref = ComReference(CONFIG, initial_com_m=[0.0, 0.0, 0.8], sample_period_s=period)
+    simulator = Simulator(ref)
+    ctx = simulator.get_mutable_context()
+    simulator.Initialize()
+    for t in (0.0, 0.7003, 1.2012, 1.50249):  # off the sample times (Drake applies an update
+        # due at the end time of AdvanceTo only when the next step starts)
+        simulator.AdvanceTo(t)
+        sample_time = np.floor(t / period + 1e-9) * period
+        expected = squat_offset(sample_time, CONFIG) + np.r_[0.0, 0.0, 0.8, np.zeros(6)]
+        np.testing.assert_allclose(ref.get_output_port().Eval(ctx), expected, atol=1e-12)
+    with pytest.raises(ValueError, match="sample_period_s"):
+        ComReference(CONFIG, initial_com_m=[0, 0, 0], sample_period_s=0.0)
