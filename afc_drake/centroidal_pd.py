@@ -16,8 +16,6 @@ moment about the sole origin; left, right). The block also outputs the scaled sl
 `sigma` of Eq. (13) ("Scaling") for the friction compensator.
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -98,7 +96,8 @@ class CentroidalPdConfig:
             )
         if len(self.wrench_weights) != 6 or not all(w > 0.0 for w in self.wrench_weights):
             raise ValueError(
-                f"centroidal_pd.wrench_weights must be 6 positive numbers, got {self.wrench_weights}"
+                "centroidal_pd.wrench_weights must be 6 positive numbers, "
+                f"got {self.wrench_weights}"
             )
         half_x = 0.5 * (SOLE_RECTANGLE_M[1] - SOLE_RECTANGLE_M[0])
         half_y = 0.5 * (SOLE_RECTANGLE_M[3] - SOLE_RECTANGLE_M[2])
@@ -111,7 +110,8 @@ class CentroidalPdConfig:
 
 def _sole_rectangle(side: str) -> np.ndarray:
     corners = sole_corners(side)
-    return np.array([corners[:, 0].min(), corners[:, 0].max(), corners[:, 1].min(), corners[:, 1].max()])
+    x, y = corners[:, 0], corners[:, 1]
+    return np.array([x.min(), x.max(), y.min(), y.max()])
 
 
 #: Left sole rectangle (x_min, x_max, y_min, y_max) in its sole frame, m; used for the margin check.
@@ -313,7 +313,9 @@ class ContactWrenchQp:
         self._prog = MathematicalProgram()
         self._w = self._prog.NewContinuousVariables(6, "w")
         self._z = self._prog.NewContinuousVariables(6 * NUM_SOLES - 6, "z")
-        hessian = 2.0 * np.diag(np.concatenate([config.wrench_weights, np.full(6, config.regularization)]))
+        hessian = 2.0 * np.diag(
+            np.concatenate([config.wrench_weights, np.full(6, config.regularization)])
+        )
         self._cost = self._prog.AddQuadraticCost(
             hessian, np.zeros(12), np.concatenate([self._w, self._z]), is_convex=True
         )

@@ -19,8 +19,6 @@ velocity, world frame), so `J_c^T F` is the generalized force of the sole wrench
 `paper_to_drake_order` convert at that boundary.
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass
 
 import numpy as np
@@ -149,7 +147,9 @@ def compute_task_kinematics(plant: MultibodyPlant, plant_context, x: np.ndarray)
         J_c[rows] = drake_to_paper_order(
             plant.CalcJacobianSpatialVelocity(plant_context, kV, frame, np.zeros(3), world, world)
         )
-        bias = plant.CalcBiasSpatialAcceleration(plant_context, kV, frame, np.zeros(3), world, world)
+        bias = plant.CalcBiasSpatialAcceleration(
+            plant_context, kV, frame, np.zeros(3), world, world
+        )
         Jcdot_v[rows] = np.concatenate([bias.translational(), bias.rotational()])
         X_WS = frame.CalcPoseInWorld(plant_context)
         sole_p[k] = X_WS.translation()

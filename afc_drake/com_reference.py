@@ -5,8 +5,6 @@ blend with zero velocity, acceleration and jerk at both ends; x and y are held. 
 the initial CoM plus this offset, i.e. it is relative to where the robot stands on its feet.
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass
 
 import numpy as np

@@ -7,8 +7,6 @@ accelerations this implies (Eq. (2b)). The stacked wrench order is `com_kinemati
 (``[force; torque]`` per sole, world frame, moment about the sole origin).
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Centroidal PD, Eq. (4)-(7) and the constrained distribution: statics, signs and contact limits."""
+"""Centroidal PD, Eq. (4)-(7), and the constrained distribution: statics, signs, contact limits."""
 
 import dataclasses
 
@@ -37,16 +37,15 @@ def plant():
 
 
 def standing_state(plant, roll_rad=0.0):
-    """Bent-knee stance at rest; with ``roll_rad`` the pelvis is rolled about world x."""
+    """Bent-knee stance at rest; with ``roll_rad`` the whole robot is rolled about world x."""
     ctx = plant.CreateDefaultContext()
     q = standing_positions(plant, ctx, hip_pitch_rad=-0.3, knee_rad=0.6)
     if roll_rad:
         plant.SetPositions(ctx, q)
         base = plant.GetBodyByName(BASE_BODY)
         X = plant.EvalBodyPoseInWorld(ctx, base)
-        plant.SetFreeBodyPose(
-            ctx, base, RigidTransform(RollPitchYaw(roll_rad, 0, 0).ToRotationMatrix() @ X.rotation(), X.translation())
-        )
+        R = RollPitchYaw(roll_rad, 0, 0).ToRotationMatrix() @ X.rotation()
+        plant.SetFreeBodyPose(ctx, base, RigidTransform(R, X.translation()))
         q = plant.GetPositions(ctx)
     return np.concatenate([q, np.zeros(plant.num_velocities())])
 
@@ -68,8 +67,12 @@ def test_wrench_map_is_the_wrench_about_the_com():
     com = rng.standard_normal(3)
     F = rng.standard_normal(12)
     total_f = F[0:3] + F[6:9]
-    total_n = sum(F[6 * k + 3 : 6 * k + 6] + np.cross(soles[k] - com, F[6 * k : 6 * k + 3]) for k in range(2))
-    np.testing.assert_allclose(wrench_map(soles, com) @ F, np.concatenate([total_f, total_n]), atol=1e-12)
+    total_n = sum(
+        F[6 * k + 3 : 6 * k + 6] + np.cross(soles[k] - com, F[6 * k : 6 * k + 3]) for k in range(2)
+    )
+    np.testing.assert_allclose(
+        wrench_map(soles, com) @ F, np.concatenate([total_f, total_n]), atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("distribution", ["pseudoinverse", "qp"])
@@ -94,7 +97,7 @@ def test_static_equilibrium_carries_the_weight(standing, distribution):
 
 
 def test_qp_equals_pseudoinverse_when_no_limit_binds(standing):
-    """With every contact limit inactive, the regularised QP is the minimum-norm split of Eq. (7)."""
+    """With no contact limit active, the regularised QP is the minimum-norm split of Eq. (7)."""
     config = CentroidalPdConfig(distribution="qp")
     X = wrench_map(standing.sole_positions_m, standing.com_position_m)
     target = np.array([5.0, -8.0, 20.0, 3.0, -2.0, 1.0]) - gravity_wrench(standing.mass_kg)
@@ -113,7 +116,8 @@ def test_pelvis_roll_is_rotated_back(plant, roll_rad):
     """A rolled pelvis (held upright by the reference) gets a centroidal angular momentum rate
     about x of the opposite sign, Eq. (6) with Q_e = Q Q_d^{-1}, and the soles deliver it."""
     config = CentroidalPdConfig()
-    kin = compute_task_kinematics(plant, plant.CreateDefaultContext(), standing_state(plant, roll_rad))
+    x = standing_state(plant, roll_rad)
+    kin = compute_task_kinematics(plant, plant.CreateDefaultContext(), x)
     assert kin.base_quaternion_wxyz[1] * roll_rad > 0.0  # really rolled that way
     error = centroidal_pd(config, kin, holding_reference(kin), UPRIGHT)
     L_dot = error.e_d[3:6]
@@ -156,7 +160,10 @@ def test_com_pd_and_sigma_are_consistent(standing):
     )
     feedback = error.e_d[0:3] - standing.mass_kg * ref[6:9]
     np.testing.assert_allclose(feedback, -config.kd_com_ns_per_m * error.sigma[0:3], rtol=1e-12)
-    assert np.all(np.sign(-config.kp_com_n_per_m * offset) == np.sign(feedback - (-config.kd_com_ns_per_m * v_err)))
+    # The position part restores: it pushes against the offset.
+    np.testing.assert_allclose(
+        feedback + config.kd_com_ns_per_m * v_err, -config.kp_com_n_per_m * offset, rtol=1e-12
+    )
 
 
 def roll_moment_request(standing, roll_moment_nm):
@@ -250,7 +257,8 @@ def test_system_in_a_diagram(plant, distribution):
     status = pd.GetOutputPort("constraint_status").Eval(ctx)
     assert e_d[3] < 0.0 and sigma[3] > 0.0  # upright held when no orientation reference is wired
     np.testing.assert_allclose((F[0:3] + F[6:9])[2], kin0.mass_kg * G + e_d[2], rtol=1e-5)
-    np.testing.assert_allclose(status, constraint_margins(CentroidalPdConfig(), kin0.sole_rotations, F))
+    expected = constraint_margins(CentroidalPdConfig(), kin0.sole_rotations, F)
+    np.testing.assert_allclose(status, expected)
     if distribution == "qp":
         assert np.all(status > -1e-6)
     # An orientation reference equal to the actual pose removes the orientation error.
@@ -278,3 +286,13 @@ def test_system_in_a_diagram(plant, distribution):
 def test_config_validation_names_field(field, value):
     with pytest.raises(ValueError, match=f"centroidal_pd.{field}"):
         CentroidalPd(CentroidalPdConfig(**{field: value}))
+
+
+def test_config_loads_from_yaml():
+    from pydrake.common.yaml import yaml_load_typed
+
+    config = yaml_load_typed(
+        schema=CentroidalPdConfig, data="{distribution: qp, wrench_weights: [1, 1, 1, 2, 2, 2]}"
+    )
+    assert config.distribution == "qp" and config.wrench_weights[3] == 2.0
+    config.validate()

@@ -130,7 +130,8 @@ def test_mass_error_scales_the_controller_model_only(plant):
     assert plant.CalcTotalMass(ctx) == pytest.approx(1.1 * HUMANOID_MASS_KG, rel=1e-3)
     # Uniform scaling moves no CoM.
     np.testing.assert_allclose(plant.CalcCenterOfMassPositionInWorld(ctx), com_before, atol=1e-12)
-    assert plant.CalcTotalMass(plant.CreateDefaultContext()) == pytest.approx(HUMANOID_MASS_KG, rel=1e-3)
+    untouched = plant.CalcTotalMass(plant.CreateDefaultContext())
+    assert untouched == pytest.approx(HUMANOID_MASS_KG, rel=1e-3)
 
     block = CenterOfMassKinematics(plant, mass_error=-0.2)
     bctx = block.CreateDefaultContext()

@@ -30,7 +30,8 @@ def test_blend_derivatives_are_derivatives():
     d = 1e-6
     for tau in np.linspace(0.05, 0.95, 7):
         lo, hi = septic_blend(tau - d), septic_blend(tau + d)
-        np.testing.assert_allclose((hi[:3] - lo[:3]) / (2 * d), septic_blend(tau)[1:], rtol=1e-6, atol=1e-6)
+        fd = (hi[:3] - lo[:3]) / (2 * d)
+        np.testing.assert_allclose(fd, septic_blend(tau)[1:], rtol=1e-6, atol=1e-6)
 
 
 def test_depth_reached_and_xy_held():
@@ -47,7 +48,8 @@ def test_depth_reached_and_xy_held():
 
 def test_endpoints_at_rest():
     """Before the start, at each cycle's ends, at the bottom and after the end: zero v, a, jerk."""
-    events = [CONFIG.start_delay_s + 0.5 * k * CONFIG.period_s for k in range(2 * CONFIG.cycles + 1)]
+    half = 0.5 * CONFIG.period_s
+    events = [CONFIG.start_delay_s + k * half for k in range(2 * CONFIG.cycles + 1)]
     d = 1e-5
     for te in events:
         for t in (te - d, te + d):
@@ -83,9 +85,8 @@ def test_system_adds_initial_com_latched_from_input():
     ctx = ref.GetMyContextFromRoot(simulator.get_context())
     np.testing.assert_allclose(ref.GetOutputPort("com_reference").Eval(ctx)[0:3], initial)
     # Change the measured CoM afterwards: the reference keeps the latched initial CoM.
-    com.get_mutable_source_value(com.GetMyMutableContextFromRoot(simulator.get_mutable_context())).SetFromVector(
-        initial + 1.0
-    )
+    com_ctx = com.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    com.get_mutable_source_value(com_ctx).SetFromVector(initial + 1.0)
     simulator.AdvanceTo(CONFIG.start_delay_s + 0.5 * CONFIG.period_s)
     out = ref.GetOutputPort("com_reference").Eval(ctx)
     np.testing.assert_allclose(out[0:3], initial + [0, 0, -CONFIG.depth_m], atol=1e-12)
@@ -126,3 +127,10 @@ def test_sampled_reference_holds_each_sample_without_delay():
         np.testing.assert_allclose(ref.get_output_port().Eval(ctx), expected, atol=1e-12)
     with pytest.raises(ValueError, match="sample_period_s"):
         ComReference(CONFIG, initial_com_m=[0, 0, 0], sample_period_s=0.0)
+
+
+def test_config_loads_from_yaml():
+    from pydrake.common.yaml import yaml_load_typed
+
+    config = yaml_load_typed(schema=ComReferenceConfig, data="{depth_m: 0.05, cycles: 2}")
+    assert (config.depth_m, config.cycles, config.period_s) == (0.05, 2, 4.0)

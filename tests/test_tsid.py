@@ -164,7 +164,8 @@ def test_exact_model_realises_desired_wrenches_on_sap_plant(model):
         assert np.linalg.norm(measured[f] - F_d[f]) <= 0.05 * np.linalg.norm(F_d[f])
         assert np.linalg.norm(measured[n] - F_d[n]) <= 0.05 * np.linalg.norm(F_d[n])
         # Component-wise on the tangential forces, which are small next to the normal force.
-        np.testing.assert_allclose(measured[f][:2], F_d[f][:2], atol=0.05 * np.abs(F_d[f][:2]).max())
+        tangential = np.abs(F_d[f][:2]).max()
+        np.testing.assert_allclose(measured[f][:2], F_d[f][:2], atol=0.05 * tangential)
 
 
 def test_system_matches_function(model):
@@ -194,8 +195,18 @@ def test_system_matches_function(model):
 
 @pytest.mark.parametrize(
     "kwargs,field",
-    [({"damping_nms_per_rad": -1.0}, "damping_nms_per_rad"), ({"qddot_j0_rps2": [0.0]}, "qddot_j0_rps2")],
+    [
+        ({"damping_nms_per_rad": -1.0}, "damping_nms_per_rad"),
+        ({"qddot_j0_rps2": [0.0]}, "qddot_j0_rps2"),
+    ],
 )
 def test_config_validation_names_field(kwargs, field):
     with pytest.raises(ValueError, match=f"tsid.{field}"):
         TsidTorqueSolver(12, TsidConfig(**kwargs))
+
+
+def test_config_loads_from_yaml():
+    from pydrake.common.yaml import yaml_load_typed
+
+    config = yaml_load_typed(schema=TsidConfig, data="{damping_nms_per_rad: 2.0}")
+    assert config.damping_nms_per_rad == 2.0 and config.qddot_j0_rps2 == []
