@@ -134,14 +134,13 @@ def lugre_step(p: LuGreArrays, xi: np.ndarray, qdot: np.ndarray, h: float):
     xi = np.asarray(xi, float)
     qdot = np.asarray(qdot, float)
     g = stribeck_curve(p, qdot)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = p.sigma0 * np.abs(qdot) / g  # 1/s, >= 0
-    a = np.where(p.sigma0 > 0, a, 0.0)
+    # g = 0 only for a frictionless joint (all parameters 0), where sigma_0 = 0 makes a = 0.
+    a = p.sigma0 * np.abs(qdot) / np.where(g > 0.0, g, 1.0)  # 1/s, >= 0
     ah = a * h
     # xi(h) = xi e^{-ah} + qdot (1 - e^{-ah}) / a ;  (1 - e^{-ah}) / a = h * phi(ah)
     decay = np.exp(-ah)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        phi = np.where(ah > 1e-12, -np.expm1(-ah) / ah, 1.0 - 0.5 * ah)
+    nonzero = ah > 1e-12
+    phi = np.where(nonzero, -np.expm1(-ah) / np.where(nonzero, ah, 1.0), 1.0 - 0.5 * ah)
     xi_next = xi * decay + qdot * h * phi
     xidot_mean = (xi_next - xi) / h
     tau = p.sigma0 * xi_next + p.sigma1 * xidot_mean + p.sigma2 * qdot
@@ -221,7 +220,7 @@ class LuGreJointFriction(LeafSystem):
     def params(self, context) -> LuGreArrays:
         """The parameters in force in ``context`` (its numeric parameter, times the scale)."""
         v = context.get_numeric_parameter(self._param_index).get_value().reshape(6, self._n)
-        p = LuGreArrays(*v.copy())
+        p = LuGreArrays(*v)
         scale = self.scale_at(context.get_time())
         return p if scale == 1.0 else p.scaled(scale)
 

@@ -1,0 +1,102 @@
+#!/usr/bin/env python3
+"""Benchmark: real-time factor of the friction-affected humanoid plant (issue 2, item 6).
+
+Simulates the humanoid standing for ``--duration`` seconds (default 10 s, 1 ms SAP step) in three
+set-ups and prints the real-time factor (simulated / wall time) of each, best of ``--repeats``:
+
+  bare_plant      MultibodyPlant + SceneGraph only, the joints held by Drake's own joint PD
+                  (PdControllerGains on the actuators): what Drake costs by itself;
+  station         the full friction-affected station (LuGre at 1 kHz, drives, encoders, IMU,
+                  noise) with the temporary joint PD hold at 200 Hz;
+  station_no_fric the same with plant.friction_scale = 0 (LuGre still runs, on zero parameters).
+
+The ratio station / bare_plant is the price of our Python blocks. Not a test: the machine is
+shared, so run it alone; the load average is printed with the figures.
+
+    python scripts/benchmark_plant.py [--duration 10] [--repeats 2]
+"""
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import PdControllerGains
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from afc_drake import models
+from afc_drake.controllers import build_controller, connect_by_name
+from afc_drake.scenario import load_scenario
+from afc_drake.station import add_ground, initial_positions, make_simulated_station
+
+
+def timed_run(diagram, duration: float, fix=None) -> float:
+    simulator = Simulator(diagram)
+    if fix is not None:
+        fix(simulator.get_mutable_context())
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return duration / (time.perf_counter() - start)
+
+
+def bare_plant(scenario):
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="sap"), builder)
+    models.add_humanoid(plant)
+    add_ground(plant)
+    for index in plant.GetJointActuatorIndices():
+        plant.get_joint_actuator(index).set_controller_gains(PdControllerGains(p=600.0, d=30.0))
+    plant.Finalize()
+    q0 = initial_positions(plant, scenario, models.HUMANOID_JOINTS)
+    plant.SetDefaultPositions(q0)
+    diagram = builder.Build()
+    qj = q0[models.joint_position_indices(plant, models.HUMANOID_JOINTS)]
+
+    def fix(context):
+        pc = plant.GetMyContextFromRoot(context)
+        plant.get_desired_state_input_port(plant.GetModelInstanceByName("reemc_c")).FixValue(
+            pc, np.concatenate([qj, np.zeros(12)])
+        )
+
+    return diagram, fix
+
+
+def station_loop(scenario):
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", make_simulated_station(scenario).diagram)
+    controller = builder.AddNamedSystem("controller", build_controller(scenario))
+    connect_by_name(builder, station, controller)
+    return builder.Build(), None
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
+    parser.add_argument("--repeats", type=int, default=2, help="runs per set-up (best is reported)")
+    args = parser.parse_args()
+    base = load_scenario("diagrams/humanoid_stand_check.yaml", f"duration: {args.duration}")
+    frictionless = load_scenario("diagrams/humanoid_stand_check.yaml", f"duration: {args.duration}\nplant: {{friction_scale: 0.0}}")
+    setups = {
+        "bare_plant": lambda: bare_plant(base),
+        "station": lambda: station_loop(base),
+        "station_no_fric": lambda: station_loop(frictionless),
+    }
+    results = {}
+    for name, make in setups.items():
+        rtfs = []
+        for _ in range(args.repeats):
+            diagram, fix = make()
+            rtfs.append(timed_run(diagram, args.duration, fix))
+        results[name] = max(rtfs)
+        print(f"{name:16s} real-time factor {results[name]:5.2f}x  (runs: {', '.join(f'{r:.2f}' for r in rtfs)})", flush=True)
+    results["station_over_bare_plant"] = results["station"] / results["bare_plant"]
+    results["load_average_1min"] = os.getloadavg()[0]
+    print(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
