@@ -178,7 +178,10 @@ class LuGreJointFriction(LeafSystem):
         self._param_index = self.DeclareNumericParameter(BasicVector(self._pack(arrays)))
         self._velocity = self.DeclareVectorInputPort("joint_velocity", n)
         self._state = self.DeclareDiscreteState(n)
-        self.DeclarePeriodicDiscreteUpdateEvent(time_step_s, 0.0, self._update)
+        # An unrestricted update, like the plant's own (sampled output ports): both are then
+        # computed from the same pre-step context, so the bristles advance with the very velocity
+        # that the step's torque was computed from, and the step is computed once.
+        self.DeclarePeriodicUnrestrictedUpdateEvent(time_step_s, 0.0, self._update)
         # [xi_next (n); tau_f (n)] of the coming step, computed once per (xi, qdot, params).
         self._step_cache = self.DeclareCacheEntry(
             "lugre_step",
@@ -233,7 +236,7 @@ class LuGreJointFriction(LeafSystem):
         xi_next, tau = lugre_step(self.params(context), xi, self._velocity.Eval(context), self._h)
         cache_value.get_mutable_value().SetFromVector(np.concatenate([xi_next, tau]))
 
-    def _update(self, context, discrete_state):
-        discrete_state.get_mutable_vector(self._state).set_value(
+    def _update(self, context, state):
+        state.get_mutable_discrete_state(self._state).set_value(
             self._step_cache.Eval(context).value()[: self._n]
         )
