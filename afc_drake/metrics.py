@@ -101,6 +101,55 @@ def theta_final(log, joint_names):
     return {j: [float(theta[i]), float(theta[n + i])] for i, j in enumerate(joint_names)}
 
 
+def relative_to_soles(plant, X) -> tuple[np.ndarray, np.ndarray]:
+    """Base origin and CoM minus the sole midpoint (world axes, m) at each state row of ``X``.
+
+    ``X`` holds ``[q; v]`` rows (true or estimated); the sole midpoint is the mean of the sole
+    frames' origins by forward kinematics of the same row. Returns ``(base_rel, com_rel)``, each
+    ``len(X) x 3``.
+    """
+    context = plant.CreateDefaultContext()
+    nq = plant.num_positions()
+    soles = [plant.GetFrameByName(f) for f in models.SOLE_FRAMES]
+    base = plant.GetBodyByName(models.BASE_BODY)
+    X = np.asarray(X)
+    base_rel, com_rel = np.zeros((len(X), 3)), np.zeros((len(X), 3))
+    for k in range(len(X)):
+        q = X[k, :nq].copy()
+        q[0:4] /= np.linalg.norm(q[0:4])
+        plant.SetPositions(context, q)
+        mid = 0.5 * sum(s.CalcPoseInWorld(context).translation() for s in soles)
+        base_rel[k] = plant.EvalBodyPoseInWorld(context, base).translation() - mid
+        com_rel[k] = plant.CalcCenterOfMassPositionInWorld(context) - mid
+    return base_rel, com_rel
+
+
+def ekf_metrics(plant, X_true, X_est) -> dict:
+    """RMS errors of a floating-base estimate against the ground truth, sample by sample.
+
+    ``ekf_position_rmse_m``: base origin relative to the sole midpoint (forward kinematics of
+    the estimate and of the truth: absolute x, y and yaw are not observable), 3-D norm;
+    ``ekf_velocity_rmse_mps``: base linear velocity (world), 3-D norm; ``ekf_tilt_rmse_rad``:
+    angle between the world vertical seen from the estimated and the true base orientation.
+    """
+    from afc_drake.ekf import quat_to_rotation, tilt_angle_rad  # noqa: PLC0415
+
+    X_true, X_est = np.asarray(X_true), np.asarray(X_est)
+    nq = plant.num_positions()
+    base_true, _ = relative_to_soles(plant, X_true)
+    base_est, _ = relative_to_soles(plant, X_est)
+    v_err = X_est[:, nq + 3 : nq + 6] - X_true[:, nq + 3 : nq + 6]
+    tilt = [
+        tilt_angle_rad(quat_to_rotation(a[:4]), quat_to_rotation(b[:4]))
+        for a, b in zip(X_est, X_true)
+    ]
+    return {
+        "ekf_position_rmse_m": rmse(np.linalg.norm(base_est - base_true, axis=1)),
+        "ekf_velocity_rmse_mps": rmse(np.linalg.norm(v_err, axis=1)),
+        "ekf_tilt_rmse_rad": rmse(tilt),
+    }
+
+
 def humanoid_metrics(scenario, log, station) -> dict:
     plant = station.plant
     context = plant.CreateDefaultContext()
@@ -146,6 +195,9 @@ def humanoid_metrics(scenario, log, station) -> dict:
         ) if settled.any() else None,
         "min_active_contacts": int(np.min(forces[settled][:, 6])) if settled.any() else None,
     }
+    est_key = "controller_state_estimate"
+    if est_key in log and getattr(scenario.controller, "state_source", None) == "ekf":
+        m.update(ekf_metrics(plant, X, log[est_key]))
     ref_key = "controller_com_reference"
     if ref_key in log:
         err = com_rel - np.asarray(log[ref_key])[:, :3]

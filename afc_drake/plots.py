@@ -8,6 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from afc_drake.balance_plots import plot_balance  # noqa: E402
+
 
 def _save(fig, path: Path) -> None:
     fig.tight_layout()
@@ -43,6 +45,7 @@ def plot_plant_check(log, station, out: Path) -> None:
 #: controller.kind -> plotting function(scenario, log, station, out); kinds without one get
 #: the plant-check plot.
 PLOTTERS = {}
+PLOTTERS["balance"] = plot_balance
 
 
 def plot_run(scenario, log, station, out) -> None:

@@ -17,9 +17,13 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 from afc_drake.actuator import ActuatorConfig
+from afc_drake.centroidal_pd import CentroidalPdConfig
+from afc_drake.com_reference import ComReferenceConfig
+from afc_drake.ekf import EkfConfig
 from afc_drake.lugre import LuGreParams
 from afc_drake.models import MODELS_DIR
 from afc_drake.sensor_noise import NoiseConfig
+from afc_drake.tsid import TsidConfig
 
 
 class ScenarioError(ValueError):
@@ -131,7 +135,7 @@ class JointPdConfig:
     kd_nms_per_rad: float = 30.0
 
 
-CONTROLLER_KINDS = ("joint_pd_hold", "gravity_hold")
+CONTROLLER_KINDS = ("joint_pd_hold", "gravity_hold", "balance")
 COMPENSATOR_MODES = ("none", "coulomb_viscous", "first_order", "hosm", "oracle")
 STATE_SOURCES = ("ekf", "ground_truth")
 DISTRIBUTIONS = ("pseudoinverse", "qp")
@@ -150,6 +154,18 @@ class ControllerConfig:
     joint_pd: JointPdConfig = field(default_factory=JointPdConfig)
     #: gravity_hold: constant torque added on top of gravity compensation, per joint (N m).
     extra_torque_nm: dict[str, float] = field(default_factory=dict)
+    #: balance: centroidal PD gains and contact limits, Eq. (6)/(7). Its ``distribution`` is
+    #: set by ``controller.distribution``.
+    centroidal: CentroidalPdConfig = field(default_factory=CentroidalPdConfig)
+    #: balance: TSID damping and null-space acceleration, Eq. (2).
+    tsid: TsidConfig = field(default_factory=TsidConfig)
+    #: balance: the CoM squat reference (Fig. 5a), relative to the sole midpoint.
+    reference: ComReferenceConfig = field(default_factory=ComReferenceConfig)
+    #: balance with ``state_source: ekf``: the floating-base EKF. It runs at ``controller.rate_hz``;
+    #: its white-noise densities are given for ``ekf.rate_hz`` and rescaled to the controller rate.
+    ekf: EkfConfig = field(default_factory=EkfConfig)
+    #: balance: relative error of every body mass of the controller's model (0.1 = 10 % heavier).
+    mass_error: float = 0.0
 
 
 @dataclass
@@ -323,4 +339,23 @@ def validate(s: Scenario) -> None:
              f"must be one of {list(DISTRIBUTIONS)}, got {c.distribution!r}")
     for j in c.extra_torque_nm:
         _require(j in joints, f"controller.extra_torque_nm.{j}", f"unknown joint; joints are {list(joints)}")
+    if c.kind == "balance":
+        _validate_balance(c, joints)
     _require(s.logging.period_s > 0, "logging.period_s", "must be > 0 s")
+
+
+def _validate_balance(c: ControllerConfig, joints) -> None:
+    """The balance controller's blocks' configs, with errors naming the scenario key."""
+    _require(c.mass_error > -1.0, "controller.mass_error", f"must be > -1, got {c.mass_error}")
+    _require(c.centroidal.distribution in (DISTRIBUTIONS[0], c.distribution), "controller.centroidal.distribution",
+             f"is set by controller.distribution ({c.distribution!r}); got {c.centroidal.distribution!r}")
+    for validate, block_prefix, key in (
+        (c.centroidal.validate, "centroidal_pd.", "controller.centroidal."),
+        (lambda: c.tsid.validate(len(joints)), "tsid.", "controller.tsid."),
+        (c.reference.validate, "com_reference.", "controller.reference."),
+        (lambda: c.ekf.validate(where="controller.ekf"), "controller.ekf.", "controller.ekf."),
+    ):
+        try:
+            validate()
+        except ValueError as e:
+            raise ScenarioError(str(e).replace(block_prefix, key, 1)) from None

@@ -1,0 +1,273 @@
+"""The humanoid balance controller of Fig. 2 as one Diagram (``controller.kind: balance``).
+
+:func:`build_balance_controller` wires, for ``scenario.controller``::
+
+    state source --state_estimate--> CenterOfMassKinematics --kinematics--+--> CentroidalPd
+      (ekf: FloatingBaseEkf on the measurements;                         |     ^     |
+       ground_truth: StateSampleHold on ground_truth_state)              |     |     | F^d
+                                                                         |     |     v
+    ComReference --com_reference (sole frame)--> SoleFrameReference -----+--> TsidTorqueSolver
+                                                   (world) ----------------^         |
+                                                                                     v
+                                                joint_torque <-- (issue 6: + compensator)
+
+The one discrete block of the chain is the state source (the EKF at ``controller.rate_hz``, or the
+ground-truth sample-and-hold at the same rate); everything downstream is stateless and computes
+once per tick (``ComReference`` is sampled at the same period and holds). The plant therefore sees
+a new torque one plant step after each tick.
+
+The squat reference is defined relative to the feet: ``com_reference`` is the desired CoM minus
+the midpoint of the two sole frames' origins (what ``metrics.humanoid_metrics`` compares with the
+true CoM minus the true sole midpoint). Its initial value is the CoM of the controller's model in
+the scenario's initial stance, relative to the sole midpoint. `SoleFrameReference` adds the
+estimated sole midpoint to it before the centroidal PD, so the controller tracks the CoM relative
+to its feet, the quantity a proprioceptive estimator observes (absolute x, y and yaw are not).
+
+Exported outputs (logged by ``afc_drake.simulate`` as ``controller_<name>``):
+    joint_torque (12, N m): the command (TSID torque; the compensator of issue 6 adds here).
+    tsid_torque_nm (12): tau^d of Eq. (2a), before any compensation.
+    com_reference (9): desired CoM position, velocity, acceleration relative to the sole
+        midpoint (world axes), m, m/s, m/s^2.
+    state_estimate (37): ``[q; v]`` the chain uses (Drake ordering, world frame).
+    com_position_m (3), com_velocity_mps (3): CoM of the model at the estimate, world.
+    desired_wrenches_n (12): F^d, ``[f (N); n (N m)]`` per sole (left, right), world.
+    task_error (6): e^d of Eq. (6), ``[Pdot (N); Ldot (N m)]``.
+    sliding_sigma (6): sigma of Eq. (13), m/s and rad/s (the compensator's input in issue 6).
+    constraint_status (3): worst contact margins [unilateral N, friction N, CoP N m].
+    ekf_covariance_diagonal (27), ekf_rejected_sample_count (1): only with the EKF.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+
+from afc_drake import models
+from afc_drake.centroidal_pd import CentroidalPd, CentroidalPdConfig
+from afc_drake.com_kinematics import CenterOfMassKinematics, TaskKinematics
+from afc_drake.com_reference import ComReference
+from afc_drake.ekf import EkfConfig, FloatingBaseEkf
+from afc_drake.tsid import TsidTorqueSolver
+
+#: Size of a CoM reference: position, velocity, acceleration.
+REFERENCE_SIZE = 9
+#: The station outputs the EKF reads.
+MEASUREMENTS = (
+    "joint_position", "joint_velocity", "imu_angular_velocity", "imu_linear_acceleration"
+)
+#: Rate that ``EkfConfig``'s default white-noise densities are written for (its ``rate_hz``).
+EKF_DEFAULT_RATE_HZ = EkfConfig().rate_hz
+
+
+# --------------------------------------------------------------------------------------------
+# Pure functions.
+# --------------------------------------------------------------------------------------------
+
+
+def sole_midpoint(sole_positions_m: np.ndarray) -> np.ndarray:
+    """Midpoint of the sole frames' origins (world), m."""
+    return np.mean(np.asarray(sole_positions_m), axis=0)
+
+
+def reference_in_world(
+    reference_sole_frame: np.ndarray, sole_positions_m: np.ndarray
+) -> np.ndarray:
+    """A CoM reference relative to the sole midpoint, expressed about the world origin.
+
+    Position is shifted by the sole midpoint; velocity and acceleration are unchanged (the soles
+    are taken to be stationary in double support).
+    """
+    out = np.array(reference_sole_frame, dtype=float, copy=True)
+    out[0:3] += sole_midpoint(sole_positions_m)
+    return out
+
+
+def ekf_config_at_rate(config: EkfConfig, rate_hz: float) -> EkfConfig:
+    """``config`` running at ``rate_hz``, its sensor white-noise densities rescaled to match.
+
+    The densities describe a 1 kHz sensor sampled (not averaged) at the filter rate, ``density
+    = sigma / sqrt(rate)`` (see `EkfConfig`), so a rate change from ``config.rate_hz`` to
+    ``rate_hz`` multiplies them by ``sqrt(config.rate_hz / rate_hz)``. The random walks (bias,
+    sole) are physical densities and do not change.
+    """
+    if not rate_hz > 0.0:
+        raise ValueError(f"controller.rate_hz must be > 0, got {rate_hz}")
+    scale = (config.rate_hz / rate_hz) ** 0.5
+    return dataclasses.replace(
+        config,
+        rate_hz=rate_hz,
+        gyro_noise_density_rad_per_s_sqrt_hz=config.gyro_noise_density_rad_per_s_sqrt_hz * scale,
+        accel_noise_density_m_per_s2_sqrt_hz=config.accel_noise_density_m_per_s2_sqrt_hz * scale,
+    )
+
+
+def initial_com_relative_to_soles(plant, q: np.ndarray) -> np.ndarray:
+    """CoM minus the sole midpoint (world axes, m) of ``plant`` at positions ``q``.
+
+    Uniform mass errors do not move the CoM, so the nominal model gives the same answer as a
+    mass-scaled one.
+    """
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    soles = [
+        plant.GetFrameByName(f).CalcPoseInWorld(context).translation()
+        for f in models.SOLE_FRAMES
+    ]
+    return plant.CalcCenterOfMassPositionInWorld(context) - sole_midpoint(soles)
+
+
+# --------------------------------------------------------------------------------------------
+# Systems.
+# --------------------------------------------------------------------------------------------
+
+
+class StateSampleHold(LeafSystem):
+    """Sample-and-hold of a vector at the controller period, also sampled at initialization.
+
+    The ``ground_truth`` state source: like Drake's ``ZeroOrderHold`` at ``period_s`` (offset 0),
+    except that it samples at initialization and on forced discrete updates too, so its output
+    is never the all-zero vector (an invalid base quaternion) before the first periodic sample.
+
+    Input ``sampled`` (n); output ``held`` (n), the last sample (discrete state).
+    """
+
+    def __init__(self, size: int, period_s: float):
+        super().__init__()
+        if not period_s > 0.0:
+            raise ValueError(f"StateSampleHold: period_s must be > 0, got {period_s}")
+        self._input = self.DeclareVectorInputPort("sampled", size)
+        self._state = self.DeclareDiscreteState(size)
+        self.DeclareStateOutputPort("held", self._state)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._sample)
+        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+        self.DeclareForcedDiscreteUpdateEvent(self._sample)
+
+    def _sample(self, context, discrete_state) -> None:
+        discrete_state.set_value(self._state, self._input.Eval(context))
+
+
+class SoleFrameReference(LeafSystem):
+    """CoM reference relative to the sole midpoint -> about the world origin (`reference_in_world`).
+
+    Input ports:
+        kinematics: abstract `TaskKinematics` (the estimated sole positions).
+        com_reference: 9, relative to the sole midpoint, m, m/s, m/s^2.
+    Output ports:
+        com_reference_world: 9, the same reference about the world origin.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
+        self._reference = self.DeclareVectorInputPort("com_reference", REFERENCE_SIZE)
+        self.DeclareVectorOutputPort(
+            "com_reference_world",
+            REFERENCE_SIZE,
+            self._calc,
+            prerequisites_of_calc={
+                self.input_port_ticket(self._kinematics.get_index()),
+                self.input_port_ticket(self._reference.get_index()),
+            },
+        )
+
+    def _calc(self, context, output: BasicVector) -> None:
+        kin: TaskKinematics = self._kinematics.Eval(context)
+        reference = self._reference.Eval(context)
+        output.SetFromVector(reference_in_world(reference, kin.sole_positions_m))
+
+
+# --------------------------------------------------------------------------------------------
+# The diagram.
+# --------------------------------------------------------------------------------------------
+
+
+def centroidal_config(controller) -> CentroidalPdConfig:
+    """``controller.centroidal`` with the distribution of ``controller.distribution``."""
+    return dataclasses.replace(controller.centroidal, distribution=controller.distribution)
+
+
+def build_balance_controller(scenario):
+    """``balance``: the humanoid controller of Fig. 2 as one Diagram (see the module docstring).
+
+    Inputs: ``joint_position``, ``joint_velocity``, ``imu_angular_velocity``,
+    ``imu_linear_acceleration`` (``state_source: ekf``) or ``ground_truth_state``
+    (``state_source: ground_truth``). Raises ValueError for a robot other than the humanoid and
+    for compensator modes not wired yet (issue 6).
+    """
+    from afc_drake.controllers import make_model_plant  # noqa: PLC0415
+    from afc_drake.station import initial_positions  # noqa: PLC0415
+
+    if scenario.plant.robot != "humanoid":
+        raise ValueError(
+            "controller.kind: balance needs plant.robot humanoid, "
+            f"got {scenario.plant.robot!r}"
+        )
+    c = scenario.controller
+    if c.compensator != "none":
+        raise ValueError(
+            f"controller.compensator: the balance controller has no compensator wired yet "
+            f"(issue 6); only 'none' is supported, got {c.compensator!r}"
+        )
+    period_s = 1.0 / c.rate_hz
+    joints = models.HUMANOID_JOINTS
+    plant = make_model_plant("humanoid")
+    nx = plant.num_positions() + plant.num_velocities()
+    com0_rel = initial_com_relative_to_soles(plant, initial_positions(plant, scenario, joints))
+
+    builder = DiagramBuilder()
+    if c.state_source == "ekf":
+        ekf_config = ekf_config_at_rate(c.ekf, c.rate_hz)
+        ekf = builder.AddNamedSystem("ekf", FloatingBaseEkf(plant, ekf_config))
+        for name in MEASUREMENTS:
+            builder.ExportInput(ekf.GetInputPort(name), name)
+        state = ekf.GetOutputPort("state_estimate")
+        for name in ("covariance_diagonal", "rejected_sample_count"):
+            builder.ExportOutput(ekf.GetOutputPort(name), f"ekf_{name}")
+    elif c.state_source == "ground_truth":
+        hold = builder.AddNamedSystem("sample_ground_truth_state", StateSampleHold(nx, period_s))
+        builder.ExportInput(hold.get_input_port(), "ground_truth_state")
+        state = hold.get_output_port()
+    else:
+        raise ValueError(
+            f"controller.state_source must be 'ekf' or 'ground_truth', got {c.state_source!r}"
+        )
+
+    kinematics = builder.AddNamedSystem(
+        "com_kinematics", CenterOfMassKinematics(plant, mass_error=c.mass_error)
+    )
+    reference = builder.AddNamedSystem(
+        "com_reference", ComReference(c.reference, initial_com_m=com0_rel, sample_period_s=period_s)
+    )
+    to_world = builder.AddNamedSystem("sole_frame_reference", SoleFrameReference())
+    centroidal = builder.AddNamedSystem("centroidal_pd", CentroidalPd(centroidal_config(c)))
+    tsid = builder.AddNamedSystem("tsid", TsidTorqueSolver(len(joints), c.tsid))
+
+    builder.Connect(state, kinematics.GetInputPort("state_estimate"))
+    kin = kinematics.GetOutputPort("kinematics")
+    for system in (to_world, centroidal, tsid):
+        builder.Connect(kin, system.GetInputPort("kinematics"))
+    for source, out, sink, into in (
+        (reference, "com_reference", to_world, "com_reference"),
+        (to_world, "com_reference_world", centroidal, "com_reference"),
+        (centroidal, "desired_wrenches", tsid, "desired_wrenches"),
+    ):
+        builder.Connect(source.GetOutputPort(out), sink.GetInputPort(into))
+
+    # Issue 6 adds the friction compensator here: sigma (Eq. (13)) in, tau^c out, summed with
+    # tau^d (Eq. (15)) into joint_torque.
+    command = tsid.GetOutputPort("joint_torque")
+    builder.ExportOutput(command, "joint_torque")
+
+    builder.ExportOutput(tsid.GetOutputPort("joint_torque"), "tsid_torque_nm")
+    builder.ExportOutput(reference.GetOutputPort("com_reference"), "com_reference")
+    builder.ExportOutput(state, "state_estimate")
+    builder.ExportOutput(kinematics.GetOutputPort("com_position_m"), "com_position_m")
+    builder.ExportOutput(kinematics.GetOutputPort("com_velocity_mps"), "com_velocity_mps")
+    builder.ExportOutput(centroidal.GetOutputPort("desired_wrenches"), "desired_wrenches_n")
+    builder.ExportOutput(centroidal.GetOutputPort("task_error"), "task_error")
+    builder.ExportOutput(centroidal.GetOutputPort("sliding_sigma"), "sliding_sigma")
+    builder.ExportOutput(centroidal.GetOutputPort("constraint_status"), "constraint_status")
+    diagram = builder.Build()
+    diagram.set_name(f"controller_{c.kind}")
+    return diagram
