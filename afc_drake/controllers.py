@@ -16,6 +16,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ZeroOrderHold
 
 from afc_drake import models
+from afc_drake.arm_controller import build_arm_controller
 from afc_drake.balance_controller import build_balance_controller
 from afc_drake.joint_hold import JointHoldController, static_holding_torque
 from afc_drake.scenario import Scenario
@@ -95,6 +96,7 @@ def build_joint_hold(scenario: Scenario):
 CONTROLLER_BUILDERS = {
     "joint_pd_hold": build_joint_hold,
     "gravity_hold": build_joint_hold,
+    "arm_task_space": build_arm_controller,
     "balance": build_balance_controller,
 }
 

@@ -42,9 +42,38 @@ def plot_plant_check(log, station, out: Path) -> None:
     _save(fig, out / "plant_check.png")
 
 
+def plot_arm_task(scenario, log, station, out: Path) -> None:
+    """Fig. 4: end-effector z desired vs actual, and the adapted theta_c, theta_s per joint.
+
+    Writes ``arm_task.png`` (and the plant-check plot of the joints).
+    """
+    t = np.asarray(log["time_s"])
+    z = np.asarray(log["controller_ee_position_m"])[:, 2]
+    z_d = np.asarray(log["controller_ee_position_desired_m"])[:, 2]
+    theta = np.asarray(log["controller_theta_hat"])
+    n = len(station.joint_names)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    axes[0].plot(t, z_d, "k--", lw=1.0, label="desired")
+    axes[0].plot(t, z, lw=1.0, label="actual")
+    axes[0].set_ylabel("end effector z [m]")
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[0].set_title(f"{scenario.name}: compensator {scenario.controller.compensator}")
+    axes[1].plot(t, 1e3 * (z - z_d), lw=0.8)
+    axes[1].set_ylabel("z - z_d [mm]")
+    for i, name in enumerate(station.joint_names):
+        axes[2].plot(t, theta[:, i], lw=1.0, label=name)
+        axes[3].plot(t, theta[:, n + i], lw=1.0, label=name)
+    axes[2].set_ylabel("theta_c [N m]")
+    axes[3].set_ylabel("theta_s [N m s/rad]")
+    axes[2].legend(loc="lower right", fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    _save(fig, out / "arm_task.png")
+    plot_plant_check(log, station, out)
+
+
 #: controller.kind -> plotting function(scenario, log, station, out); kinds without one get
 #: the plant-check plot.
-PLOTTERS = {}
+PLOTTERS = {"arm_task_space": plot_arm_task}
 PLOTTERS["balance"] = plot_balance
 
 

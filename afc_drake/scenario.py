@@ -20,6 +20,8 @@ from afc_drake.actuator import ActuatorConfig
 from afc_drake.centroidal_pd import CentroidalPdConfig
 from afc_drake.com_reference import ComReferenceConfig
 from afc_drake.ekf import EkfConfig
+from afc_drake.arm_controller import ArmTaskConfig
+from afc_drake.compensator import CompensatorConfig
 from afc_drake.lugre import LuGreParams
 from afc_drake.models import MODELS_DIR
 from afc_drake.sensor_noise import NoiseConfig
@@ -135,7 +137,7 @@ class JointPdConfig:
     kd_nms_per_rad: float = 30.0
 
 
-CONTROLLER_KINDS = ("joint_pd_hold", "gravity_hold", "balance")
+CONTROLLER_KINDS = ("joint_pd_hold", "gravity_hold", "arm_task_space", "balance")
 COMPENSATOR_MODES = ("none", "coulomb_viscous", "first_order", "hosm", "oracle")
 STATE_SOURCES = ("ekf", "ground_truth")
 DISTRIBUTIONS = ("pseudoinverse", "qp")
@@ -154,6 +156,10 @@ class ControllerConfig:
     joint_pd: JointPdConfig = field(default_factory=JointPdConfig)
     #: gravity_hold: constant torque added on top of gravity compensation, per joint (N m).
     extra_torque_nm: dict[str, float] = field(default_factory=dict)
+    #: arm_task_space: the z sine and task-space PD of Sec. IV-A, Eq. (17).
+    arm: ArmTaskConfig = field(default_factory=ArmTaskConfig)
+    #: Gains, bounds and fixed feed-forward values of the friction compensator, Eq. (12)-(16).
+    compensator_gains: CompensatorConfig = field(default_factory=CompensatorConfig)
     #: balance: centroidal PD gains and contact limits, Eq. (6)/(7). Its ``distribution`` is
     #: set by ``controller.distribution``.
     centroidal: CentroidalPdConfig = field(default_factory=CentroidalPdConfig)
@@ -339,6 +345,11 @@ def validate(s: Scenario) -> None:
              f"must be one of {list(DISTRIBUTIONS)}, got {c.distribution!r}")
     for j in c.extra_torque_nm:
         _require(j in joints, f"controller.extra_torque_nm.{j}", f"unknown joint; joints are {list(joints)}")
+    try:
+        c.arm.validate(where="controller.arm")
+        c.compensator_gains.validate(joints, where="controller.compensator_gains")
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
     if c.kind == "balance":
         _validate_balance(c, joints)
     _require(s.logging.period_s > 0, "logging.period_s", "must be > 0 s")
