@@ -23,14 +23,15 @@ from afc_drake.scenario import Scenario
 from afc_drake.station import initial_positions
 
 
-def make_model_plant(robot: str, *, mass_scale: float = 1.0) -> MultibodyPlant:
+def make_model_plant(robot: str, *, mass_scale: float = 1.0, hung: bool = False) -> MultibodyPlant:
     """A continuous-time plant of ``robot`` for a controller's own model.
 
     ``mass_scale`` multiplies every body's mass (and so its inertia) in the plant's default
     parameters: the controller believes the robot is that much heavier (model error).
+    ``hung``: the humanoid with its pelvis welded (see ``models.add_robot``).
     """
     plant = MultibodyPlant(0.0)
-    models.add_robot(plant, robot)
+    models.add_robot(plant, robot, hung=hung)
     plant.Finalize()
     if mass_scale != 1.0:
         for index in range(plant.num_bodies()):
@@ -92,8 +93,29 @@ def build_joint_hold(scenario: Scenario):
     return diagram
 
 
+def build_identification_controller(scenario: Scenario):
+    """``identification``: Eq. (18) excitation of the hung humanoid, one joint at a time."""
+    from afc_drake.identification import ExcitationController  # noqa: PLC0415
+
+    plant = make_model_plant(scenario.plant.robot, hung=True)
+    joints = models.HUMANOID_JOINTS
+    c = scenario.controller
+    builder = DiagramBuilder()
+    system = builder.AddNamedSystem("excitation", ExcitationController(plant, joints, c.excitation))
+    n = len(joints)
+    held = add_sampled_inputs(builder, ["joint_position", "joint_velocity"], [n, n], 1.0 / c.rate_hz)
+    builder.Connect(held["joint_position"], system.GetInputPort("joint_position"))
+    builder.Connect(held["joint_velocity"], system.GetInputPort("joint_velocity"))
+    builder.ExportOutput(system.GetOutputPort("joint_torque"), "joint_torque")
+    builder.ExportOutput(system.GetOutputPort("joint_position_desired_rad"), "joint_position_desired_rad")
+    diagram = builder.Build()
+    diagram.set_name("controller_identification")
+    return diagram
+
+
 #: controller.kind -> function(scenario) -> controller Diagram.
 CONTROLLER_BUILDERS = {
+    "identification": build_identification_controller,
     "joint_pd_hold": build_joint_hold,
     "gravity_hold": build_joint_hold,
     "arm_task_space": build_arm_controller,

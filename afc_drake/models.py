@@ -81,12 +81,30 @@ def add_arm(plant: MultibodyPlant, *, X_WB: RigidTransform | None = None) -> Rob
 ROBOTS = {"humanoid": add_humanoid, "arm3dof": add_arm}
 
 
-def add_robot(plant: MultibodyPlant, robot: str) -> RobotInfo:
-    """Adds the robot named ``robot`` ("humanoid" or "arm3dof")."""
-    try:
-        return ROBOTS[robot](plant)
-    except KeyError:
-        raise ValueError(f"plant.robot: unknown robot '{robot}'; choose one of {sorted(ROBOTS)}") from None
+#: Height (m) of the pelvis of the hung humanoid (identification, Sec. IV-B): the soles clear
+#: the floor with straight legs.
+HUNG_PELVIS_HEIGHT_M = 1.2
+
+
+def add_robot(plant: MultibodyPlant, robot: str, *, hung: bool = False) -> RobotInfo:
+    """Adds the robot named ``robot`` ("humanoid" or "arm3dof").
+
+    ``hung``: the humanoid's pelvis is welded to the world at ``HUNG_PELVIS_HEIGHT_M`` (the robot
+    hanging from its crane, as for friction identification); it then has no floating base.
+    """
+    if robot not in ROBOTS:
+        raise ValueError(f"plant.robot: unknown robot '{robot}'; choose one of {sorted(ROBOTS)}")
+    info = ROBOTS[robot](plant)
+    if hung:
+        if not info.floating:
+            raise ValueError(f"plant.hung: only a floating-base robot can hang, not '{robot}'")
+        plant.WeldFrames(
+            plant.world_frame(),
+            plant.GetFrameByName(BASE_BODY, info.model_instance),
+            RigidTransform([0.0, 0.0, HUNG_PELVIS_HEIGHT_M]),
+        )
+        info = RobotInfo(info.name, info.model_instance, info.joint_names, floating=False)
+    return info
 
 
 def joint_position_indices(plant: MultibodyPlant, joint_names) -> np.ndarray:

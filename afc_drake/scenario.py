@@ -20,6 +20,7 @@ from afc_drake.actuator import ActuatorConfig
 from afc_drake.centroidal_pd import CentroidalPdConfig
 from afc_drake.com_reference import ComReferenceConfig
 from afc_drake.ekf import EkfConfig
+from afc_drake.identification import ExcitationConfig
 from afc_drake.arm_controller import ArmTaskConfig
 from afc_drake.compensator import CompensatorConfig
 from afc_drake.lugre import LuGreParams
@@ -112,6 +113,8 @@ class PushConfig:
 class PlantConfig:
     #: "humanoid" (REEM-C-class, 12 leg joints) or "arm3dof" (Sec. IV-A test arm).
     robot: str = "humanoid"
+    #: The humanoid hangs with its pelvis welded to the world (friction identification).
+    hung: bool = False
     time_step_s: float = 0.001
     #: Multiplies every friction torque of the plant: 0 = frictionless, 1 = nominal LuGre.
     friction_scale: float = 1.0
@@ -137,7 +140,7 @@ class JointPdConfig:
     kd_nms_per_rad: float = 30.0
 
 
-CONTROLLER_KINDS = ("joint_pd_hold", "gravity_hold", "arm_task_space", "balance")
+CONTROLLER_KINDS = ("joint_pd_hold", "gravity_hold", "arm_task_space", "balance", "identification")
 COMPENSATOR_MODES = ("none", "coulomb_viscous", "first_order", "hosm", "oracle")
 STATE_SOURCES = ("ekf", "ground_truth")
 DISTRIBUTIONS = ("pseudoinverse", "qp")
@@ -172,6 +175,8 @@ class ControllerConfig:
     ekf: EkfConfig = field(default_factory=EkfConfig)
     #: balance: relative error of every body mass of the controller's model (0.1 = 10 % heavier).
     mass_error: float = 0.0
+    #: identification: the Eq. (18) excitation of the hung humanoid, one joint at a time.
+    excitation: ExcitationConfig = field(default_factory=ExcitationConfig)
 
 
 @dataclass
@@ -352,6 +357,16 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(str(e)) from None
     if c.kind == "balance":
         _validate_balance(c, joints)
+    _require(not p.hung or p.robot == "humanoid", "plant.hung", "only the humanoid can hang")
+    if c.kind == "identification":
+        _require(p.hung, "plant.hung", "controller.kind: identification needs the robot hung (plant.hung: true)")
+        try:
+            c.excitation.validate(joints, where="controller.excitation")
+        except ValueError as e:
+            raise ScenarioError(str(e)) from None
+        needed = len(c.excitation.joint_order(joints)) * c.excitation.seconds_per_joint
+        _require(s.duration >= needed - 1e-9, "duration",
+                 f"must cover controller.excitation ({needed:g} s for its joints), got {s.duration:g}")
     _require(s.logging.period_s > 0, "logging.period_s", "must be > 0 s")
 
 

@@ -98,15 +98,20 @@ def initial_positions(plant, scenario: Scenario, joint_names) -> np.ndarray:
     """Generalized positions of the scenario's initial pose."""
     context = plant.CreateDefaultContext()
     init = scenario.plant.initial
-    if scenario.plant.robot == "humanoid":
+    if scenario.plant.robot == "humanoid" and not scenario.plant.hung:
         q = models.standing_positions(
             plant, context, hip_pitch_rad=init.hip_pitch_rad, knee_rad=init.knee_rad
         )
+    elif scenario.plant.hung:  # hanging: every joint mid-range, where the excitation is centred
+        q = plant.GetDefaultPositions().copy()
+        for name in joint_names:
+            joint = plant.GetJointByName(name)
+            q[joint.position_start()] = 0.5 * (joint.position_lower_limits()[0] + joint.position_upper_limits()[0])
     else:
         q = plant.GetDefaultPositions().copy()
     for name, value in init.joint_positions_rad.items():
         q[plant.GetJointByName(name).position_start()] = value
-    if scenario.plant.robot == "humanoid" and init.joint_positions_rad:
+    if scenario.plant.robot == "humanoid" and not scenario.plant.hung and init.joint_positions_rad:
         # Re-level: keep the soles on the ground after the overrides.
         plant.SetPositions(context, q)
         soles = [plant.GetFrameByName(f).CalcPoseInWorld(context).translation() for f in models.SOLE_FRAMES]
@@ -154,8 +159,8 @@ def make_simulated_station(scenario: Scenario, *, command: str = "torque", meshc
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=p.time_step_s, discrete_contact_approximation="sap"), builder
     )
-    robot = models.add_robot(plant, p.robot)
-    if robot.floating:
+    robot = models.add_robot(plant, p.robot, hung=p.hung)
+    if p.robot == "humanoid":
         add_ground(plant)
     plant.Finalize()
     joints = robot.joint_names
@@ -205,7 +210,7 @@ def make_simulated_station(scenario: Scenario, *, command: str = "torque", meshc
         sensors[name] = sensor
 
     # IMU on the pelvis (humanoid only).
-    if robot.floating:
+    if p.robot == "humanoid":
         imu_frame = plant.GetFrameByName(models.IMU_FRAME)
         body = imu_frame.body()
         X_BS = imu_frame.GetFixedPoseInBodyFrame()
