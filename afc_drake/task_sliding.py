@@ -1,0 +1,40 @@
+"""The compensator's sliding variable from the task-space error, Eq. (13), double support.
+
+``s = J_s_bar^# sigma + (I - J_s_bar^# J_s_bar) qdot_d``, with ``J_s_bar`` the joint-space task
+Jacobian of the stacked CoM and base-orientation tasks with both soles fixed (equations.md (13),
+computed by `CenterOfMassKinematics`) and ``sigma`` the scaled task error of `CentroidalPd`
+(velocity units, actual minus desired, no feed-forward). ``s`` is in rad/s, per joint, and has the
+sign of "actual minus desired": the compensator's ``u ~ -sign(s)`` pushes against the error.
+The null-space velocity ``qdot_d`` is zero here (no posture task).
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from afc_drake.com_kinematics import TaskKinematics
+
+
+def joint_sliding_variable(J_s_bar: np.ndarray, sigma: np.ndarray, qdot_d: np.ndarray | None = None) -> np.ndarray:
+    """Eq. (13): the task error ``sigma`` (6) mapped to the joints (n), plus a null-space term."""
+    J_pinv = np.linalg.pinv(J_s_bar)
+    s = J_pinv @ sigma
+    if qdot_d is not None:
+        s = s + (np.eye(J_s_bar.shape[1]) - J_pinv @ J_s_bar) @ qdot_d
+    return s
+
+
+class TaskSlidingVariable(LeafSystem):
+    """Inputs ``kinematics`` (TaskKinematics), ``sliding_sigma`` (6); output ``sliding_variable`` (n, rad/s)."""
+
+    def __init__(self, num_joints: int):
+        super().__init__()
+        kin = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
+        sigma = self.DeclareVectorInputPort("sliding_sigma", 6)
+        self.DeclareVectorOutputPort(
+            "sliding_variable", num_joints, self._calc, prerequisites_of_calc={kin.ticket(), sigma.ticket()}
+        )
+
+    def _calc(self, context, output):
+        kin: TaskKinematics = self.get_input_port(0).Eval(context)
+        output.SetFromVector(joint_sliding_variable(kin.J_s_bar, self.get_input_port(1).Eval(context)))

@@ -1,0 +1,58 @@
+"""Eq. (13) in double support: the task error mapped to the joints, with the right sign."""
+
+import numpy as np
+import pytest
+from pydrake.multibody.plant import MultibodyPlant
+
+from afc_drake import models
+from afc_drake.com_kinematics import compute_task_kinematics
+from afc_drake.task_sliding import TaskSlidingVariable, joint_sliding_variable
+
+
+@pytest.fixture(scope="module")
+def kinematics():
+    plant = MultibodyPlant(0.0)
+    models.add_humanoid(plant)
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    q = models.standing_positions(plant, context, hip_pitch_rad=-0.3, knee_rad=0.6)
+    x = np.concatenate([q, np.zeros(plant.num_velocities())])
+    return compute_task_kinematics(plant, context, x)
+
+
+def test_joint_sliding_variable_reproduces_the_task_error(kinematics):
+    """J_s_bar s = sigma: moving the joints along s produces exactly the task-velocity error."""
+    sigma = np.array([0.01, -0.02, 0.03, 0.05, -0.01, 0.02])
+    s = joint_sliding_variable(kinematics.J_s_bar, sigma)
+    np.testing.assert_allclose(kinematics.J_s_bar @ s, sigma, atol=1e-10)
+
+
+def test_com_too_low_gives_knee_flexion_sign(kinematics):
+    """CoM below its reference (sigma_z < 0, actual minus desired): s at the knees is along
+    further flexion (knee > 0 bends), so the compensator's u ~ -sign(s) extends them."""
+    s = joint_sliding_variable(kinematics.J_s_bar, np.array([0, 0, -0.01, 0, 0, 0]))
+    knees = [models.HUMANOID_JOINTS.index(j) for j in ("leg_left_4_joint", "leg_right_4_joint")]
+    assert np.all(s[knees] > 0)
+    # Symmetric stance, symmetric error: both legs do the same.
+    assert s[knees[0]] == pytest.approx(s[knees[1]], rel=1e-6)
+
+
+def test_null_space_term_does_not_change_the_task(kinematics):
+    qdot_d = np.linspace(-0.1, 0.1, 12)
+    s0 = joint_sliding_variable(kinematics.J_s_bar, np.zeros(6))
+    s1 = joint_sliding_variable(kinematics.J_s_bar, np.zeros(6), qdot_d)
+    np.testing.assert_allclose(s0, 0.0)
+    np.testing.assert_allclose(kinematics.J_s_bar @ s1, 0.0, atol=1e-10)
+
+
+def test_system_wraps_the_function(kinematics):
+    from pydrake.common.value import AbstractValue  # noqa: PLC0415
+
+    system = TaskSlidingVariable(12)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(kinematics))
+    sigma = np.array([0.0, 0.01, -0.01, 0.0, 0.02, 0.0])
+    system.GetInputPort("sliding_sigma").FixValue(context, sigma)
+    np.testing.assert_allclose(
+        system.GetOutputPort("sliding_variable").Eval(context), joint_sliding_variable(kinematics.J_s_bar, sigma)
+    )
