@@ -1,0 +1,136 @@
+"""Benchmark of the balance controller: per-tick wall time and the closed-loop real-time factor.
+
+1. Closed loop: simulates the scenario (default ``diagrams/squat.yaml``: the three-cycle squat on
+   the EKF) without Meshcat and reports ``sim time / wall time``. With ``--baseline`` it also
+   runs the same station under the plant-check joint PD hold for a short time (the cost of the
+   plant, LuGre, sensors and loggers alone).
+2. Controller tick: the logged station measurements of that run are replayed, tick by tick, into
+   a fresh copy of the controller Diagram advanced by its own ``Simulator`` (the same events as in
+   the loop: the EKF update, the reference sample), and then ``joint_torque`` is evaluated (CoM
+   kinematics, centroidal PD, TSID). Reported: p50 / p99 / max of the whole tick, of the
+   discrete update alone (EKF, or the ground-truth hold) and of the output chain alone.
+
+The machine's load average is printed before and after: on a shared machine, the numbers are
+only as good as the share of a core the benchmark got.
+
+Usage: ``python scripts/benchmark_controller.py [SCENARIO.yaml] [--scenario-text YAML]
+[--ticks 600] [--baseline]``; writes ``runs/benchmark_controller.json`` (``--out``).
+"""
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from afc_drake.controllers import build_controller
+from afc_drake.scenario import load_scenario
+from afc_drake.simulate import STATION_LOG_UNITS, log_key, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def percentiles_ms(seconds) -> dict:
+    ms = 1e3 * np.asarray(seconds)
+    return {
+        "p50_ms": float(np.percentile(ms, 50)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "max_ms": float(ms.max()),
+        "n": int(ms.size),
+    }
+
+
+def time_ticks(scenario, log, max_ticks: int) -> dict:
+    """Replays ``log``'s measurements into a fresh controller, one tick at a time (see above)."""
+    controller = build_controller(scenario)
+    period = 1.0 / scenario.controller.rate_hz
+    times = np.asarray(log["time_s"])
+    inputs = []
+    for i in range(controller.num_input_ports()):
+        port = controller.get_input_port(i)
+        data = np.asarray(log[log_key(port.get_name(), STATION_LOG_UNITS.get(port.get_name(), ""))])
+        inputs.append((port, data))
+    simulator = Simulator(controller)
+    context = simulator.get_mutable_context()
+
+    def fix(k):
+        for port, data in inputs:
+            port.FixValue(context, data[k])
+
+    fix(0)
+    simulator.Initialize()
+    torque = controller.GetOutputPort("joint_torque")
+    torque.Eval(context)
+    update, chain, whole = [], [], []
+    n = min(max_ticks, int(times[-1] / period) - 1)
+    for k in range(1, n + 1):
+        t_k = k * period
+        fix(int(np.searchsorted(times, t_k - 1e-9)))
+        start = time.perf_counter()
+        simulator.AdvanceTo(t_k + 0.5 * period)  # handles the events at t_k
+        mid = time.perf_counter()
+        torque.Eval(context)
+        end = time.perf_counter()
+        update.append(mid - start)
+        chain.append(end - mid)
+        whole.append(end - start)
+    return {
+        "whole_tick": percentiles_ms(whole),
+        "discrete_update": percentiles_ms(update),
+        "output_chain": percentiles_ms(chain),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", nargs="?", default=str(ROOT / "diagrams" / "squat.yaml"))
+    parser.add_argument("--scenario-text", default="")
+    parser.add_argument("--ticks", type=int, default=600, help="controller ticks to replay")
+    parser.add_argument("--baseline", action="store_true",
+                        help="also time the station under the joint PD hold (2 s)")
+    parser.add_argument("--out", default="runs/benchmark_controller.json")
+    args = parser.parse_args()
+    scenario = load_scenario(args.scenario, args.scenario_text)
+    c = scenario.controller
+    result = {
+        "scenario": scenario.name,
+        "state_source": c.state_source,
+        "distribution": c.distribution,
+        "rate_hz": c.rate_hz,
+        "cpu_count": os.cpu_count(),
+        "load_average_before": os.getloadavg(),
+    }
+    log, wall, *_ = simulate(scenario, progress=False)
+    sim_time = float(log["sim_end_time_s"])
+    result["closed_loop"] = {
+        "sim_time_s": sim_time,
+        "wall_time_s": wall,
+        "realtime_factor": sim_time / wall,
+        "error": log.get("error"),
+    }
+    print(f"closed loop: {sim_time:.1f} s simulated in {wall:.1f} s, "
+          f"{sim_time / wall:.2f}x real time", flush=True)
+    if args.baseline:
+        base = load_scenario(ROOT / "diagrams" / "humanoid_stand_check.yaml", "{duration: 2.0}")
+        base_log, base_wall, *_ = simulate(base, progress=False)
+        base_rtf = float(base_log["sim_end_time_s"]) / base_wall
+        result["station_with_joint_pd_realtime_factor"] = base_rtf
+        print(f"station + joint PD hold: {result['station_with_joint_pd_realtime_factor']:.2f}x "
+              "real time", flush=True)
+    result["tick"] = time_ticks(scenario, log, args.ticks)
+    result["load_average_after"] = os.getloadavg()
+    for name, stats in result["tick"].items():
+        print(f"{name:16s} p50 {stats['p50_ms']:.3f} ms  p99 {stats['p99_ms']:.3f} ms  "
+              f"max {stats['max_ms']:.3f} ms  (n = {stats['n']})")
+    print(f"load average before {result['load_average_before']}, "
+          f"after {result['load_average_after']} ({result['cpu_count']} cores)")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,92 @@
+"""Largest lateral push the balance controller survives, per wrench distribution.
+
+Standing on the frictionless plant (``plant.friction_scale: 0``) with the ground-truth state, a
+0.1 s lateral (+y) force on the pelvis at t = 1 s; the run lasts 2.5 s. For each distribution the
+impulse is bisected for two thresholds:
+
+- survived: the robot does not fall (``metrics.fell`` is false),
+- feet flat: additionally every sole corner stays in contact the whole run and no sole moves
+  more than 1 mm (``min_active_contacts == 8``, ``foot_slip_max_m <= 0.001``).
+
+Usage: ``python scripts/push_recovery.py [--max-impulse 40] [--resolution 0.5]``; prints a table
+and writes ``runs/push_recovery.json``.
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+from afc_drake import metrics as metrics_mod
+from afc_drake.scenario import load_scenario
+from afc_drake.simulate import simulate
+
+SQUAT = Path(__file__).resolve().parents[1] / "diagrams" / "squat.yaml"
+
+
+def push_metrics(impulse_ns: float, distribution: str) -> dict:
+    scenario = load_scenario(
+        SQUAT,
+        "{duration: 2.5, plant: {friction_scale: 0.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
+        f"impulse_ns: [0.0, {impulse_ns}, 0.0]}}]}}, controller: {{state_source: ground_truth, "
+        f"distribution: {distribution}, reference: {{cycles: 0}}}}}}",
+    )
+    log, wall, _, station, controller = simulate(scenario, progress=False)
+    return metrics_mod.compute(scenario, log, wall, station, controller)
+
+
+def survived(m: dict) -> bool:
+    return not m["fell"]
+
+
+def feet_flat(m: dict) -> bool:
+    return survived(m) and m["min_active_contacts"] == 8 and m["foot_slip_max_m"] <= 0.001
+
+
+def largest(distribution: str, ok, hi: float, resolution: float, cache: dict) -> float:
+    """Bisection for the largest impulse (N s) in [0, hi] with ``ok``; assumes monotonicity."""
+
+    def check(impulse):
+        key = (distribution, round(impulse, 6))
+        if key not in cache:
+            cache[key] = push_metrics(impulse, distribution)
+            m = cache[key]
+            print(f"  {distribution:13s} {impulse:6.2f} N s: fell={m['fell']} "
+                  f"contacts_min={m['min_active_contacts']} slip_max={m['foot_slip_max_m']:.4f} m",
+                  flush=True)
+        return ok(cache[key])
+
+    lo = 0.0
+    if check(hi):
+        return hi
+    while hi - lo > resolution:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if check(mid) else (lo, mid)
+    return lo
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--max-impulse", type=float, default=40.0, help="upper bound, N s")
+    parser.add_argument("--resolution", type=float, default=0.5, help="bisection resolution, N s")
+    parser.add_argument("--out", default="runs/push_recovery.json")
+    args = parser.parse_args()
+    cache = {}
+    result = {}
+    for distribution in ("pseudoinverse", "qp"):
+        result[distribution] = {
+            "largest_survived_impulse_ns": largest(
+                distribution, survived, args.max_impulse, args.resolution, cache
+            ),
+            "largest_feet_flat_impulse_ns": largest(
+                distribution, feet_flat, args.max_impulse, args.resolution, cache
+            ),
+        }
+    result["resolution_ns"] = args.resolution
+    print(json.dumps(result, indent=2))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

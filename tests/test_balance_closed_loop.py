@@ -1,0 +1,234 @@
+"""The balance controller of Fig. 2 (issue 4) in closed loop with the simulated humanoid.
+
+Fast checks of the diagram's wiring and configuration first; then the closed-loop criteria,
+on the ground-truth state: the frictionless squat (three cycles, both distributions), the squat
+on the nominal LuGre plant without compensation, the lateral push, and the saved replay.
+"""
+
+import base64
+import re
+
+import numpy as np
+import pytest
+
+from afc_drake import metrics as metrics_mod
+from afc_drake.balance_controller import (
+    EKF_DEFAULT_RATE_HZ,
+    build_balance_controller,
+    ekf_config_at_rate,
+    initial_com_relative_to_soles,
+    reference_in_world,
+)
+from afc_drake.controllers import make_model_plant
+from afc_drake.ekf import EkfConfig, process_noise
+from afc_drake.scenario import ScenarioError, load_scenario
+from afc_drake.simulate import run, simulate
+from afc_drake.station import initial_positions
+from afc_drake import models
+
+SQUAT = "diagrams/squat.yaml"
+#: One squat cycle after the 1 s start delay.
+ONE_CYCLE_S = 5.0
+GROUND_TRUTH = "{controller: {state_source: ground_truth}}"
+FRICTIONLESS_GT = (
+    "{plant: {friction_scale: 0.0}, controller: {state_source: ground_truth, distribution: %s}}"
+)
+
+
+def squat(text: str = "", duration=None):
+    scenario = load_scenario(SQUAT, text)
+    if duration is not None:
+        scenario.duration = duration
+    return scenario
+
+
+def run_metrics(scenario):
+    log, wall, _, station, controller = simulate(scenario, progress=False)
+    return metrics_mod.compute(scenario, log, wall, station, controller), log, station
+
+
+def window_com_z_rmse(log, station, end_s: float) -> float:
+    """com_z_rmse_m of ``log`` over [0, end_s) (the definition of metrics.humanoid_metrics)."""
+    t = np.asarray(log["time_s"])
+    keep = t < end_s
+    X = np.asarray(log["ground_truth_state"])[keep]
+    _, com_rel = metrics_mod.relative_to_soles(station.plant, X)
+    return metrics_mod.rmse(com_rel[:, 2] - np.asarray(log["controller_com_reference"])[keep, 2])
+
+
+# ------------------------------------------------------------------------------------------
+# Fast: wiring, configuration, pure helpers.
+
+
+def test_ports_follow_the_state_source():
+    def inputs(diagram):
+        return sorted(diagram.get_input_port(i).get_name() 
+                      for i in range(diagram.num_input_ports()))
+
+    assert inputs(build_balance_controller(squat(GROUND_TRUTH))) == ["ground_truth_state"]
+    ekf = build_balance_controller(squat())
+    assert inputs(ekf) == sorted(
+        ["joint_position", "joint_velocity", "imu_angular_velocity", "imu_linear_acceleration"]
+    )
+    outputs = [ekf.get_output_port(i) for i in range(ekf.num_output_ports())]
+    sizes = {port.get_name(): port.size() for port in outputs}
+    for name, size in {
+        "joint_torque": 12, "com_reference": 9, "state_estimate": 37, "desired_wrenches_n": 12,
+        "constraint_status": 3, "sliding_sigma": 6, "task_error": 6, "com_position_m": 3,
+        "ekf_covariance_diagonal": 27,
+    }.items():
+        assert sizes[name] == size, name
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("centroidal: {kp_com_n_per_m: -1.0}", "controller.centroidal.kp_com_n_per_m"),
+        ("tsid: {damping_nms_per_rad: -1.0}", "controller.tsid.damping_nms_per_rad"),
+        ("reference: {period_s: 0.0}", "controller.reference.period_s"),
+        ("ekf: {kinematics_position_sigma_m: 0.0}", "controller.ekf.kinematics_position_sigma_m"),
+        ("mass_error: -1.5", "controller.mass_error"),
+        ("distribution: pseudoinverse, centroidal: {distribution: qp}",
+         "controller.centroidal.distribution"),
+    ],
+)
+def test_invalid_balance_config_names_the_key(text, key):
+    with pytest.raises(ScenarioError, match=key.replace(".", r"\.")):
+        load_scenario(SQUAT, f"controller: {{{text}}}")
+
+
+def test_controller_distribution_drives_the_centroidal_pd():
+    from afc_drake.balance_controller import centroidal_config  # noqa: PLC0415
+
+    controller = squat("{controller: {distribution: qp}}").controller
+    assert centroidal_config(controller).distribution == "qp"
+
+
+def test_ekf_noise_is_rescaled_so_the_per_tick_velocity_noise_stays_that_of_one_sample():
+    """An accelerometer sample with sigma s held over one tick dt gives a velocity error s dt."""
+    sigma_accel = 1.7e-2  # the default's per-sample sigma (EkfConfig docstring)
+    for rate in (EKF_DEFAULT_RATE_HZ, 500.0, 100.0):
+        config = ekf_config_at_rate(EkfConfig(), rate)
+        assert config.rate_hz == rate
+        dt = 1.0 / rate
+        Q = process_noise(config, dt)
+        assert Q[3, 3] == pytest.approx((sigma_accel * dt) ** 2, rel=1e-12)
+
+
+def test_reference_in_world_shifts_position_only():
+    ref = np.arange(9.0)
+    soles = np.array([[0.1, 0.1, 0.0], [0.1, -0.1, 0.02]])
+    out = reference_in_world(ref, soles)
+    np.testing.assert_allclose(out[0:3], ref[0:3] + [0.1, 0.0, 0.01])
+    np.testing.assert_allclose(out[3:], ref[3:])
+
+
+def test_initial_reference_is_the_true_com_over_the_feet():
+    """The reference starts where the robot's CoM is, in the frame metrics compares it in."""
+    scenario = squat(GROUND_TRUTH, duration=0.05)
+    plant = make_model_plant("humanoid")
+    q0 = initial_positions(plant, scenario, models.HUMANOID_JOINTS)
+    com0 = initial_com_relative_to_soles(plant, q0)
+    assert 0.6 < com0[2] < 1.0 and np.linalg.norm(com0[:2]) < 0.05  # over the feet, standing
+    m, log, station = run_metrics(scenario)
+    X0 = np.asarray(log["ground_truth_state"])[:1]
+    _, com_true = metrics_mod.relative_to_soles(station.plant, X0)
+    reference0 = np.asarray(log["controller_com_reference"])[0, :3]
+    np.testing.assert_allclose(reference0, com_true[0], atol=1e-4)
+    assert m["com_z_max_abs_error_m"] < 1e-4
+
+
+def test_replay_html_is_written_and_self_contained(tmp_path):
+    from pydrake.geometry import StartMeshcat  # noqa: PLC0415
+
+    meshcat = StartMeshcat()
+    scenario = squat(GROUND_TRUTH, duration=0.2)
+    run(scenario, tmp_path, meshcat=meshcat, progress=False, plots=False)
+    html = (tmp_path / "replay.html").read_text()
+    assert (tmp_path / "diagram.dot").read_text().startswith("digraph")
+    # Self-contained: no script fetched from the (local, temporary) Meshcat server; the scene
+    # comes as embedded data URIs of Meshcat commands (msgpack).
+    assert f"localhost:{meshcat.port()}" not in html and 'src="http' not in html
+    data_uris = re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"', html)
+    commands = [base64.b64decode(b) for b in data_uris]
+    # It holds the recorded animation, and the animation moves the robot's pelvis.
+    animations = [c for c in commands if b"set_animation" in c]
+    assert len(animations) == 1 and b"base_link" in animations[0]
+
+
+# ------------------------------------------------------------------------------------------
+# Closed loop.
+
+
+@pytest.fixture(scope="module")
+def frictionless_squat():
+    """Three full squat cycles, frictionless plant, ground truth, Eq. (7) distribution."""
+    return run_metrics(squat(FRICTIONLESS_GT % "pseudoinverse"))
+
+
+def assert_frictionless_criteria(m):
+    assert not m["fell"]
+    assert m["com_z_rmse_m"] <= 0.0015
+    assert m["base_tilt_max_rad"] <= 0.01
+    assert m["foot_slip_max_m"] <= 0.001
+    assert m["min_foot_normal_force_n"] >= 200.0
+
+
+@pytest.mark.closed_loop
+def test_frictionless_squat_three_cycles_pseudoinverse(frictionless_squat):
+    m, log, _ = frictionless_squat
+    assert log["time_s"][-1] >= squat().controller.reference.end_time_s  # all three cycles ran
+    assert_frictionless_criteria(m)
+
+
+@pytest.mark.closed_loop
+def test_frictionless_squat_qp_distribution():
+    """One cycle with the contact-constrained QP (the three-cycle run is reported in the README)."""
+    m, _, _ = run_metrics(squat(FRICTIONLESS_GT % "qp", duration=ONE_CYCLE_S))
+    assert_frictionless_criteria(m)
+
+
+@pytest.mark.closed_loop
+def test_nominal_friction_without_compensation_balances_but_tracks_worse(frictionless_squat):
+    m, log, station = run_metrics(squat(GROUND_TRUTH, duration=ONE_CYCLE_S))
+    assert not m["fell"] and m["foot_slip_max_m"] <= 0.001 and m["min_foot_normal_force_n"] >= 200.0
+    _, log0, station0 = frictionless_squat
+    frictionless = window_com_z_rmse(log0, station0, ONE_CYCLE_S)
+    with_friction = window_com_z_rmse(log, station, ONE_CYCLE_S)
+    print(f"first-cycle com_z_rmse_m: frictionless {frictionless:.3e}, LuGre {with_friction:.3e}, "
+          f"ratio {with_friction / frictionless:.1f}")
+    assert with_friction >= 3.0 * frictionless
+
+
+@pytest.mark.closed_loop
+def push_scenario(impulse_ns: float, distribution: str):
+    """Standing (no squat), frictionless plant, ground truth: a 0.1 s lateral (+y) push at 1 s."""
+    return squat(
+        "{duration: 2.5, plant: {friction_scale: 0.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
+        f"impulse_ns: [0.0, {impulse_ns}, 0.0]}}]}}, controller: {{state_source: ground_truth, "
+        f"distribution: {distribution}, reference: {{cycles: 0}}}}}}"
+    )
+
+
+@pytest.mark.closed_loop
+def test_lateral_push_of_15_ns_is_survived_with_the_qp():
+    """Survived: no fall, and after the push both soles stand flat again, carrying the weight.
+
+    Not claimed: that the soles never move. 150 N for 0.1 s at the pelvis is 96 % of the force
+    that would tip a rigid body of this stance about the outer edge of the loaded sole
+    (m g 0.155 m / 0.834 m = 157 N); the controller does not estimate the push and adds its own
+    lateral ground force against the CoM motion, and the unloaded sole lifts for about 0.2 s and
+    lands a few millimetres away (see scripts/push_recovery.py for the thresholds).
+    """
+    m, log, station = run_metrics(push_scenario(15.0, "qp"))
+    assert not m["fell"]
+    t = np.asarray(log["time_s"])
+    forces = np.asarray(log["sole_contact_forces_n"])
+    after = t >= 2.0
+    assert np.all(forces[after, 6] == 8)  # every sole corner back on the ground
+    weight = station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * 9.81
+    np.testing.assert_allclose(forces[after][:, [2, 5]].sum(axis=1), weight, rtol=0.02)
+    assert m["base_tilt_max_rad"] <= 0.01
+    # The push did move the robot: the pelvis went sideways by more than a millimetre.
+    base_y = np.asarray(log["ground_truth_state"])[:, 5]
+    assert np.ptp(base_y) > 1e-3

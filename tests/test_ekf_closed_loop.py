@@ -1,0 +1,70 @@
+"""The EKF in the balance loop (issue 5): the squat of ``diagrams/squat.yaml`` on the estimate.
+
+The scenario as shipped: nominal LuGre friction, no compensation, every sensor noisy (encoders,
+gyro and accelerometer with white noise and per-run biases), ``state_source: ekf`` at 200 Hz.
+The estimate is compared with the ground truth sample by sample (``metrics.ekf_metrics``), and
+the CoM tracking with the same run on the ground-truth state.
+"""
+
+import numpy as np
+import pytest
+
+from afc_drake import metrics as metrics_mod
+from afc_drake.scenario import load_scenario
+from afc_drake.simulate import simulate
+
+SQUAT = "diagrams/squat.yaml"
+#: The first squat cycle (1 s start delay + one 4 s cycle).
+ONE_CYCLE_S = 5.0
+
+
+def run_metrics(scenario):
+    log, wall, _, station, controller = simulate(scenario, progress=False)
+    return metrics_mod.compute(scenario, log, wall, station, controller), log, station
+
+
+def com_z_rmse_until(log, station, end_s: float) -> float:
+    """com_z_rmse_m (as in metrics.humanoid_metrics) over the samples before ``end_s``."""
+    keep = np.asarray(log["time_s"]) < end_s
+    X = np.asarray(log["ground_truth_state"])[keep]
+    _, com_rel = metrics_mod.relative_to_soles(station.plant, X)
+    return metrics_mod.rmse(com_rel[:, 2] - np.asarray(log["controller_com_reference"])[keep, 2])
+
+
+@pytest.fixture(scope="module")
+def ekf_squat():
+    scenario = load_scenario(SQUAT)
+    assert scenario.controller.state_source == "ekf" and scenario.plant.encoders.velocity.sigma > 0
+    assert scenario.plant.imu.gyro.sigma > 0 and scenario.plant.imu.accelerometer.bias_sigma > 0
+    return run_metrics(scenario)
+
+
+@pytest.mark.closed_loop
+def test_ekf_tracks_the_floating_base_through_the_squat(ekf_squat):
+    m, log, _ = ekf_squat
+    assert log["time_s"][-1] >= load_scenario(SQUAT).controller.reference.end_time_s
+    assert not m["fell"]
+    assert m["ekf_position_rmse_m"] <= 0.005
+    assert m["ekf_velocity_rmse_mps"] <= 0.02
+    assert m["ekf_tilt_rmse_rad"] <= 0.005
+    # No sample was rejected: the simulated sensors stay in range.
+    assert np.asarray(log["controller_ekf_rejected_sample_count"])[-1, 0] == 0
+
+
+@pytest.mark.closed_loop
+def test_balancing_on_the_ekf_is_as_good_as_on_the_ground_truth(ekf_squat):
+    """com_z_rmse_m on the EKF within 1.5x of the same run on the ground-truth state.
+
+    Compared over the first cycle (the ground-truth run is cut there to keep the test short; the
+    loop is causal, so the EKF run's first cycle is the same experiment).
+    """
+    _, log, station = ekf_squat
+    gt_scenario = load_scenario(SQUAT, "{controller: {state_source: ground_truth}}")
+    gt_scenario.duration = ONE_CYCLE_S
+    m_gt, log_gt, station_gt = run_metrics(gt_scenario)
+    assert not m_gt["fell"]
+    on_ekf = com_z_rmse_until(log, station, ONE_CYCLE_S)
+    on_truth = com_z_rmse_until(log_gt, station_gt, ONE_CYCLE_S)
+    print(f"first-cycle com_z_rmse_m: EKF {on_ekf:.3e}, ground truth {on_truth:.3e}, "
+          f"ratio {on_ekf / on_truth:.3f}")
+    assert on_ekf <= 1.5 * on_truth
