@@ -23,6 +23,7 @@ from afc_drake.ekf import EkfConfig
 from afc_drake.identification import ExcitationConfig
 from afc_drake.arm_controller import ArmTaskConfig
 from afc_drake.compensator import CompensatorConfig
+from afc_drake.lcm_bridge import LcmConfig
 from afc_drake.lugre import LuGreParams
 from afc_drake.models import MODELS_DIR
 from afc_drake.sensor_noise import NoiseConfig
@@ -195,6 +196,8 @@ class Scenario:
     plant: PlantConfig = field(default_factory=PlantConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     logging: LoggingConfig = field(default_factory=LoggingConfig)
+    #: The robot's LCM interface (afc-lcm-robot / afc-lcm-controller); None = simulation only.
+    lcm: Optional[LcmConfig] = None
 
 
 # ------------------------------------------------------------------------------------------
@@ -368,6 +371,11 @@ def validate(s: Scenario) -> None:
         _require(s.duration >= needed - 1e-9, "duration",
                  f"must cover controller.excitation ({needed:g} s for its joints), got {s.duration:g}")
     _require(s.logging.period_s > 0, "logging.period_s", "must be > 0 s")
+    if s.lcm is not None:
+        try:
+            s.lcm.validate(where="lcm")
+        except ValueError as e:
+            raise ScenarioError(str(e)) from None
 
 
 def _validate_balance(c: ControllerConfig, joints) -> None:
