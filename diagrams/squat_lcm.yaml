@@ -1,0 +1,24 @@
+# squat.yaml with the LCM interface and nothing else changed: run afc-lcm-robot and
+# afc-lcm-controller on this file in two shells (lock-step), compare metrics with squat.yaml.
+# The squat of Fig. 5: the humanoid stands on bent knees and squats three times (CoM down 8 cm
+# and back, 4 s a cycle, orientation held), balance controller of Fig. 2 on the EKF, nominal
+# LuGre friction, no friction compensation yet (issue 6 adds it).
+name: squat_lcm
+duration: 14.0
+random_seed: 0
+plant:
+  robot: humanoid
+  friction_scale: 1.0
+  initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
+controller:
+  kind: balance
+  rate_hz: 200.0
+  state_source: ekf
+  compensator: none
+  distribution: pseudoinverse
+  reference: {depth_m: 0.08, period_s: 4.0, cycles: 3, start_delay_s: 1.0}
+lcm:
+  url: "udpm://239.255.76.67:7667?ttl=0"
+  status_channel: AFC_ROBOT_STATUS
+  command_channel: AFC_ROBOT_COMMAND
+  lockstep: true

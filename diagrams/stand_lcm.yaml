@@ -1,0 +1,18 @@
+# humanoid_stand_check.yaml over LCM: the same plant and joint PD hold, the controller in its
+# own process (afc-lcm-controller) and the robot in another (afc-lcm-robot), lock-step.
+name: stand_lcm
+duration: 5.0
+random_seed: 0
+plant:
+  robot: humanoid
+  friction_scale: 1.0
+  initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
+controller:
+  kind: joint_pd_hold
+  rate_hz: 200.0
+  joint_pd: {kp_nm_per_rad: 600.0, kd_nms_per_rad: 30.0}
+lcm:
+  url: "udpm://239.255.76.67:7667?ttl=0"
+  status_channel: AFC_ROBOT_STATUS
+  command_channel: AFC_ROBOT_COMMAND
+  lockstep: true
