@@ -138,6 +138,27 @@ def test_initial_reference_is_the_true_com_over_the_feet():
     assert m["com_z_max_abs_error_m"] < 1e-4
 
 
+def standing_torque(mass_error: float) -> np.ndarray:
+    """The balance controller's torque at rest in the initial stance, on the ground truth."""
+    scenario = squat(f"{{controller: {{state_source: ground_truth, mass_error: {mass_error}}}}}")
+    controller = build_balance_controller(scenario)
+    plant = make_model_plant("humanoid")
+    q0 = initial_positions(plant, scenario, models.HUMANOID_JOINTS)
+    context = controller.CreateDefaultContext()
+    state = np.concatenate([q0, np.zeros(plant.num_velocities())])
+    controller.GetInputPort("ground_truth_state").FixValue(context, state)
+    controller.ExecuteInitializationEvents(context)
+    return controller.GetOutputPort("joint_torque").Eval(context)
+
+
+def test_mass_error_scales_the_static_torque():
+    """At rest on the reference, Eq. (2a) with Eq. (7) holds the weight: tau is linear in mass."""
+    nominal, heavier = standing_torque(0.0), standing_torque(0.1)
+    knees = [models.HUMANOID_JOINTS.index(f"leg_{side}_4_joint") for side in ("left", "right")]
+    assert np.all(np.abs(nominal[knees]) > 10.0)  # the bent knees carry load
+    np.testing.assert_allclose(heavier, 1.1 * nominal, rtol=1e-6, atol=1e-6)
+
+
 def test_replay_html_is_written_and_self_contained(tmp_path):
     from pydrake.geometry import StartMeshcat  # noqa: PLC0415
 
