@@ -31,6 +31,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from afc_drake import models
 from afc_drake.compensator import AdaptiveLuGreCompensator, CompensatorConfig
+from afc_drake.sample_hold import add_sampled_inputs
 
 #: Layout of the 9-vector ``ee_reference``: position, velocity, acceleration (world, m, m/s, m/s^2).
 REFERENCE_SIZE = 9
@@ -151,45 +152,6 @@ def end_effector_kinematics(plant, plant_context, q: np.ndarray, qdot: np.ndarra
 # ---------------------------------------------------------------------------------------------
 
 
-class MeasurementHold(LeafSystem):
-    """Zero-order hold of one measurement at the controller period, sampled at start too.
-
-    Unlike Drake's ``ZeroOrderHold`` (which outputs zeros until its first periodic sample), it
-    also samples at initialization, so the torque of the very first plant step is computed from
-    the robot's actual pose (the arm's task Jacobian is singular at q = 0). It samples on forced
-    discrete updates too (one replayed controller tick, ``metrics.time_controller_ticks``).
-
-    Input ``measurement`` (n); output ``held`` (n), the last sample (discrete state).
-    """
-
-    def __init__(self, size: int, period_s: float):
-        super().__init__()
-        if not (np.isfinite(period_s) and period_s > 0):
-            raise ValueError(f"MeasurementHold period_s must be > 0, got {period_s}")
-        self._input = self.DeclareVectorInputPort("measurement", size)
-        self._state = self.DeclareDiscreteState(size)
-        self.DeclareStateOutputPort("held", self._state)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._sample)
-        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclareForcedDiscreteUpdateEvent(self._sample)
-
-    def _sample(self, context, discrete_state) -> None:
-        discrete_state.set_value(self._state, self._input.Eval(context))
-
-
-def add_held_inputs(builder, names, sizes, period_s) -> dict:
-    """Exports inputs ``names`` through `MeasurementHold` blocks; returns name -> held port.
-
-    The arm's counterpart of ``afc_drake.controllers.add_sampled_inputs``.
-    """
-    held = {}
-    for name, size in zip(names, sizes):
-        hold = builder.AddNamedSystem(f"sample_{name}", MeasurementHold(size, period_s))
-        builder.ExportInput(hold.get_input_port(), name)
-        held[name] = hold.get_output_port()
-    return held
-
-
 class SineTaskReference(LeafSystem):
     """The reference block of the arm study: :func:`sine_z_reference` about ``initial_position_m``.
 
@@ -290,7 +252,7 @@ def build_arm_controller(scenario):
     """``arm_task_space``: the arm controller of Sec. IV-A as one Diagram (see module docstring).
 
     Inputs ``joint_position``, ``joint_velocity`` (and ``ground_truth_friction_torque`` in the
-    ``oracle`` mode), all sampled by `MeasurementHold` blocks at ``controller.rate_hz``. Outputs
+    ``oracle`` mode), all sampled by `SampleHold` blocks at ``controller.rate_hz``. Outputs
     ``joint_torque`` (3, N m) and, for logging, ``ee_position_m``, ``ee_position_desired_m``,
     ``sliding_variable_radps``, ``theta_hat``, ``u``, ``compensation_torque_nm``.
     """
@@ -315,7 +277,7 @@ def build_arm_controller(scenario):
     if c.compensator == "oracle":
         names.append("ground_truth_friction_torque")
         sizes.append(n)
-    held = add_held_inputs(builder, names, sizes, period_s)
+    held = add_sampled_inputs(builder, names, sizes, period_s)
 
     reference = builder.AddNamedSystem("sine_reference", SineTaskReference(x0, c.arm))
     task = builder.AddNamedSystem("task_space_controller", ArmTaskSpaceController(plant, joints, c.arm))

@@ -4,7 +4,7 @@
 
     state source --state_estimate--> CenterOfMassKinematics --kinematics--+--> CentroidalPd
       (ekf: FloatingBaseEkf on the measurements;                         |     ^     |
-       ground_truth: StateSampleHold on ground_truth_state)              |     |     | F^d
+       ground_truth: SampleHold on ground_truth_state)                    |     |     | F^d
                                                                          |     |     v
     ComReference --com_reference (sole frame)--> SoleFrameReference -----+--> TsidTorqueSolver
                                                    (world) ----------------^         |
@@ -48,6 +48,7 @@ from afc_drake.centroidal_pd import CentroidalPd, CentroidalPdConfig
 from afc_drake.com_kinematics import CenterOfMassKinematics, TaskKinematics
 from afc_drake.com_reference import ComReference
 from afc_drake.ekf import EkfConfig, FloatingBaseEkf
+from afc_drake.sample_hold import SampleHold
 from afc_drake.tsid import TsidTorqueSolver
 
 #: Size of a CoM reference: position, velocity, acceleration.
@@ -120,31 +121,6 @@ def initial_com_relative_to_soles(plant, q: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # Systems.
 # --------------------------------------------------------------------------------------------
-
-
-class StateSampleHold(LeafSystem):
-    """Sample-and-hold of a vector at the controller period, also sampled at initialization.
-
-    The ``ground_truth`` state source: like Drake's ``ZeroOrderHold`` at ``period_s`` (offset 0),
-    except that it samples at initialization and on forced discrete updates too, so its output
-    is never the all-zero vector (an invalid base quaternion) before the first periodic sample.
-
-    Input ``sampled`` (n); output ``held`` (n), the last sample (discrete state).
-    """
-
-    def __init__(self, size: int, period_s: float):
-        super().__init__()
-        if not period_s > 0.0:
-            raise ValueError(f"StateSampleHold: period_s must be > 0, got {period_s}")
-        self._input = self.DeclareVectorInputPort("sampled", size)
-        self._state = self.DeclareDiscreteState(size)
-        self.DeclareStateOutputPort("held", self._state)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._sample)
-        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclareForcedDiscreteUpdateEvent(self._sample)
-
-    def _sample(self, context, discrete_state) -> None:
-        discrete_state.set_value(self._state, self._input.Eval(context))
 
 
 class SoleFrameReference(LeafSystem):
@@ -225,7 +201,7 @@ def build_balance_controller(scenario):
         for name in ("covariance_diagonal", "rejected_sample_count"):
             builder.ExportOutput(ekf.GetOutputPort(name), f"ekf_{name}")
     elif c.state_source == "ground_truth":
-        hold = builder.AddNamedSystem("sample_ground_truth_state", StateSampleHold(nx, period_s))
+        hold = builder.AddNamedSystem("sample_ground_truth_state", SampleHold(nx, period_s))
         builder.ExportInput(hold.get_input_port(), "ground_truth_state")
         state = hold.get_output_port()
     else:

@@ -13,12 +13,12 @@ never the simulator's.
 
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ZeroOrderHold
 
 from afc_drake import models
 from afc_drake.arm_controller import build_arm_controller
 from afc_drake.balance_controller import build_balance_controller
 from afc_drake.joint_hold import JointHoldController, static_holding_torque
+from afc_drake.sample_hold import add_sampled_inputs
 from afc_drake.scenario import Scenario
 from afc_drake.station import initial_positions
 
@@ -39,22 +39,6 @@ def make_model_plant(robot: str, *, mass_scale: float = 1.0, hung: bool = False)
             if body.default_mass() > 0:
                 body.SetDefaultMass(body.default_mass() * mass_scale)
     return plant
-
-
-def add_sampled_inputs(builder, names, sizes, period_s) -> dict:
-    """Exports inputs ``names`` through zero-order holds at the controller period.
-
-    This is the controller's one discrete boundary when it reads the robot directly: the blocks
-    downstream are stateless, so they compute once per tick and the plant sees the new torque
-    one plant step after the tick (what a real robot's compute latency would give).
-    Returns name -> the held output port.
-    """
-    held = {}
-    for name, size in zip(names, sizes):
-        zoh = builder.AddNamedSystem(f"sample_{name}", ZeroOrderHold(period_s, size))
-        builder.ExportInput(zoh.get_input_port(), name)
-        held[name] = zoh.get_output_port()
-    return held
 
 
 def build_joint_hold(scenario: Scenario):

@@ -16,7 +16,6 @@ from afc_drake import models
 from afc_drake.arm_controller import (
     ArmTaskConfig,
     ArmTaskSpaceController,
-    MeasurementHold,
     SineTaskReference,
     build_arm_controller,
     end_effector_kinematics,
@@ -26,6 +25,7 @@ from afc_drake.arm_controller import (
 )
 from afc_drake.compare import comparison_table, parse_modes
 from afc_drake.controllers import make_model_plant
+from afc_drake.sample_hold import SampleHold
 from afc_drake.scenario import ScenarioError, load_scenario
 
 SCENARIO = models.MODELS_DIR.parent / "diagrams" / "manipulator_3dof.yaml"
@@ -128,13 +128,13 @@ def test_task_space_controller_system_matches_the_functions(arm):
     np.testing.assert_allclose(system.GetOutputPort("sliding_variable").Eval(ctx), task_sliding_variable(J, x, qdot, ref, **GAINS))
 
 
-def test_measurement_hold_samples_at_initialization_and_then_holds():
+def test_sample_hold_samples_at_initialization_and_then_holds():
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.primitives import ConstantVectorSource
 
     builder = DiagramBuilder()
     source = builder.AddSystem(ConstantVectorSource([1.0, -0.6, 1.2]))
-    hold = builder.AddSystem(MeasurementHold(3, 0.001))
+    hold = builder.AddSystem(SampleHold(3, 0.001))
     builder.Connect(source.get_output_port(), hold.get_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
