@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 
 from afc_drake import models
 
@@ -56,40 +58,67 @@ def tilt_angle(quat_wxyz) -> float:
     return float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
 
 
-def time_controller_ticks(controller, log, max_ticks: int = 200) -> list[float]:
-    """Wall time (s) of one controller tick, replayed on logged inputs.
+class LogPlayback(LeafSystem):
+    """Plays logged signals back: one vector output per signal, the last sample at or before t."""
 
-    One tick = the controller's discrete update (if it has state) plus the evaluation of
-    ``joint_torque``, on a fresh context with the logged measurements fixed on its inputs.
-    Replaying outside the closed loop measures the controller alone, not the plant.
+    def __init__(self, times, signals: dict):
+        super().__init__()
+        self._times = np.asarray(times)
+        for name, data in signals.items():
+            data = np.asarray(data)
+            self.DeclareVectorOutputPort(
+                name, data.shape[1],
+                lambda context, output, data=data: output.SetFromVector(data[self._index(context.get_time())]),
+                prerequisites_of_calc={self.time_ticket()},
+            )
+
+    def _index(self, t: float) -> int:
+        return int(np.clip(np.searchsorted(self._times, t + 1e-9, side="right") - 1, 0, len(self._times) - 1))
+
+
+def time_controller_ticks(scenario, log, max_ticks: int = 200) -> list[float]:
+    """Wall time (s) of each controller tick, replayed on the run's logged measurements.
+
+    A fresh controller diagram (``build_controller(scenario)``) is driven by :class:`LogPlayback`
+    in its own Simulator for up to ``max_ticks`` controller periods; one tick is everything the
+    simulator does from one controller event to the next (the discrete updates of the EKF, the
+    holds, the compensator) plus the evaluation of ``joint_torque``. Replaying outside the closed
+    loop times the controller alone, not the plant. The first tick (initialization) is dropped.
     """
+    from afc_drake.controllers import build_controller  # noqa: PLC0415
     from afc_drake.simulate import STATION_LOG_UNITS, log_key  # noqa: PLC0415
 
-    context = controller.CreateDefaultContext()
-    inputs = []
+    controller = build_controller(scenario)
+    signals = {}
     for i in range(controller.num_input_ports()):
         name = controller.get_input_port(i).get_name()
         key = log_key(name, STATION_LOG_UNITS.get(name, ""))
         if key not in log:
             return []
-        inputs.append((controller.get_input_port(i), np.asarray(log[key])))
+        signals[name] = log[key]
     times = np.asarray(log["time_s"])
-    samples = np.unique(np.linspace(0, len(times) - 1, min(max_ticks, len(times))).astype(int))
+    builder = DiagramBuilder()
+    playback = builder.AddSystem(LogPlayback(times, signals))
+    controller = builder.AddSystem(controller)
+    for name in signals:
+        builder.Connect(playback.GetOutputPort(name), controller.GetInputPort(name))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    controller_context = controller.GetMyContextFromRoot(context)
     output = controller.GetOutputPort("joint_torque")
-    has_state = controller.num_discrete_state_groups() > 0
-    discrete = controller.AllocateDiscreteVariables() if has_state else None
-    ticks = []
-    for k in samples:
-        context.SetTime(times[k])
-        for port, data in inputs:
-            port.FixValue(context, data[k])
-        start = time.perf_counter()
-        if has_state:
-            controller.CalcForcedDiscreteVariableUpdate(context, discrete)
-            context.SetDiscreteState(discrete)
-        output.Eval(context)
-        ticks.append(time.perf_counter() - start)
-    return ticks
+    stamps = []
+
+    def monitor(root_context):
+        output.Eval(controller_context)
+        stamps.append(time.perf_counter())
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    simulator.Initialize()
+    period = 1.0 / scenario.controller.rate_hz
+    simulator.AdvanceTo(min(times[-1], (max_ticks + 1) * period))
+    return list(np.diff(stamps)[1:])
 
 
 def theta_final(log, joint_names):
@@ -207,12 +236,27 @@ def humanoid_metrics(scenario, log, station) -> dict:
     return m
 
 
+def true_end_effector_positions(station, log) -> np.ndarray:
+    """End-effector positions (T x 3, m, world) of the simulated arm, from its true state."""
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    frame = plant.GetFrameByName(models.ARM_END_EFFECTOR)
+    X = np.asarray(log["ground_truth_state"])
+    out = np.zeros((len(X), 3))
+    for k, x in enumerate(X):
+        plant.SetPositions(context, x[: plant.num_positions()])
+        out[k] = frame.CalcPoseInWorld(context).translation()
+    return out
+
+
 def arm_metrics(scenario, log, station) -> dict:
+    """Arm keys. The z error is the TRUE end-effector z (forward kinematics of the simulated
+    arm's state) minus the desired z, not the controller's encoder-based estimate of it."""
     m = {"z_rmse_m": None, "z_rmse_per_period_m": None, "theta_final": theta_final(log, station.joint_names),
          "torque_total_variation_nm_per_s": torque_total_variation(log["time_s"], log["commanded_torque_nm"])}
-    if "controller_ee_position_m" in log and "controller_ee_position_desired_m" in log:
+    if "controller_ee_position_desired_m" in log and station.plant.HasFrameNamed(models.ARM_END_EFFECTOR):
         t = np.asarray(log["time_s"])
-        err_z = np.asarray(log["controller_ee_position_m"])[:, 2] - np.asarray(log["controller_ee_position_desired_m"])[:, 2]
+        err_z = true_end_effector_positions(station, log)[:, 2] - np.asarray(log["controller_ee_position_desired_m"])[:, 2]
         m["z_rmse_m"] = rmse(err_z)
         arm = getattr(scenario.controller, "arm", None)
         if arm is not None:
@@ -222,7 +266,7 @@ def arm_metrics(scenario, log, station) -> dict:
 
 def compute(scenario, log, wall_time_s: float, station, controller) -> dict:
     sim_time = float(log["sim_end_time_s"])
-    ticks = np.asarray(time_controller_ticks(controller, log)) * 1e3
+    ticks = np.asarray(time_controller_ticks(scenario, log)) * 1e3
     metrics = {
         "scenario": scenario.name,
         "sim_time_s": sim_time,
