@@ -30,7 +30,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from afc_drake import models
-from afc_drake.compensator import AdaptiveLuGreCompensator, CompensatorConfig
+from afc_drake.compensator import AdaptiveLuGreCompensator
 from afc_drake.sample_hold import add_sampled_inputs
 
 #: Layout of the 9-vector ``ee_reference``: position, velocity, acceleration (world, m, m/s, m/s^2).

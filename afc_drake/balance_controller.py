@@ -9,7 +9,8 @@
     ComReference --com_reference (sole frame)--> SoleFrameReference -----+--> TsidTorqueSolver
                                                    (world) ----------------^         |
                                                                                      v
-                                                joint_torque <-- (issue 6: + compensator)
+    sliding_sigma --> TaskSlidingVariable (Eq. (13)) --> AdaptiveLuGreCompensator --+--> joint_torque
+                                                                   tau^c  (Eq. 15) ^ tau^d
 
 The one discrete block of the chain is the state source (the EKF at ``controller.rate_hz``, or the
 ground-truth sample-and-hold at the same rate); everything downstream is stateless and computes
@@ -24,7 +25,10 @@ estimated sole midpoint to it before the centroidal PD, so the controller tracks
 to its feet, the quantity a proprioceptive estimator observes (absolute x, y and yaw are not).
 
 Exported outputs (logged by ``afc_drake.simulate`` as ``controller_<name>``):
-    joint_torque (12, N m): the command (TSID torque; the compensator of issue 6 adds here).
+    joint_torque (12, N m): the command, tau^d + tau^c + tau^s of Eq. (15).
+    compensation_torque_nm (12): tau^c + tau^s of the friction compensator.
+    theta_hat (24): [theta_c (12, N m); theta_s (12, N m s/rad)]; u (12): Eq. (16) direction.
+    sliding_variable_radps (12): s of Eq. (13), the task error mapped to the joints.
     tsid_torque_nm (12): tau^d of Eq. (2a), before any compensation.
     com_reference (9): desired CoM position, velocity, acceleration relative to the sole
         midpoint (world axes), m, m/s, m/s^2.
@@ -42,13 +46,17 @@ import dataclasses
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Adder, MatrixGain
 
 from afc_drake import models
 from afc_drake.centroidal_pd import CentroidalPd, CentroidalPdConfig
 from afc_drake.com_kinematics import CenterOfMassKinematics, TaskKinematics
 from afc_drake.com_reference import ComReference
+from afc_drake.compensator import AdaptiveLuGreCompensator, CompensatorConfig
 from afc_drake.ekf import EkfConfig, FloatingBaseEkf
+from afc_drake.identification import load_fit
 from afc_drake.sample_hold import SampleHold
+from afc_drake.task_sliding import TaskSlidingVariable
 from afc_drake.tsid import TsidTorqueSolver
 
 #: Size of a CoM reference: position, velocity, acceleration.
@@ -158,6 +166,33 @@ class SoleFrameReference(LeafSystem):
 # --------------------------------------------------------------------------------------------
 
 
+def joint_velocity_selector(plant, joints) -> np.ndarray:
+    """Matrix (n x (nq + nv)) picking the joint velocities out of a state estimate."""
+    S = np.zeros((len(joints), plant.num_positions() + plant.num_velocities()))
+    S[np.arange(len(joints)), plant.num_positions() + models.joint_velocity_indices(plant, joints)] = 1.0
+    return S
+
+
+def compensator_gains(scenario) -> CompensatorConfig:
+    """``controller.compensator_gains``, with the identified friction of
+    ``controller.friction_fit`` (a ``friction_fit.json`` of afc-identify) where one is named:
+    the starting ``theta_c`` of every identified joint, and the fixed Coulomb and viscous values
+    of the ``coulomb_viscous`` baseline. Values given per joint in the scenario win."""
+    gains = scenario.controller.compensator_gains
+    if not scenario.controller.friction_fit:
+        return gains
+    fit = load_fit(scenario.controller.friction_fit)
+    return dataclasses.replace(
+        gains,
+        theta_c0_nm_by_joint={**{j: f["theta_c0_nm"] for j, f in fit.items()}, **gains.theta_c0_nm_by_joint},
+        theta_s0_by_joint={**{j: f["theta_s0"] for j, f in fit.items()}, **gains.theta_s0_by_joint},
+        coulomb_nm_by_joint={**{j: f["coulomb_nm"] for j, f in fit.items()}, **gains.coulomb_nm_by_joint},
+        viscous_nm_s_per_rad_by_joint={
+            **{j: f["viscous_nms_per_rad"] for j, f in fit.items()}, **gains.viscous_nm_s_per_rad_by_joint
+        },
+    )
+
+
 def centroidal_config(controller) -> CentroidalPdConfig:
     """``controller.centroidal`` with the distribution of ``controller.distribution``."""
     return dataclasses.replace(controller.centroidal, distribution=controller.distribution)
@@ -168,8 +203,8 @@ def build_balance_controller(scenario):
 
     Inputs: ``joint_position``, ``joint_velocity``, ``imu_angular_velocity``,
     ``imu_linear_acceleration`` (``state_source: ekf``) or ``ground_truth_state``
-    (``state_source: ground_truth``). Raises ValueError for a robot other than the humanoid and
-    for compensator modes not wired yet (issue 6).
+    (``state_source: ground_truth``); ``ground_truth_friction_torque`` only for the ``oracle``
+    compensator. Raises ValueError for a robot other than the humanoid.
     """
     from afc_drake.controllers import make_model_plant  # noqa: PLC0415
     from afc_drake.station import initial_positions  # noqa: PLC0415
@@ -180,11 +215,6 @@ def build_balance_controller(scenario):
             f"got {scenario.plant.robot!r}"
         )
     c = scenario.controller
-    if c.compensator != "none":
-        raise ValueError(
-            f"controller.compensator: the balance controller has no compensator wired yet "
-            f"(issue 6); only 'none' is supported, got {c.compensator!r}"
-        )
     period_s = 1.0 / c.rate_hz
     joints = models.HUMANOID_JOINTS
     plant = make_model_plant("humanoid")
@@ -230,10 +260,34 @@ def build_balance_controller(scenario):
     ):
         builder.Connect(source.GetOutputPort(out), sink.GetInputPort(into))
 
-    # Issue 6 adds the friction compensator here: sigma (Eq. (13)) in, tau^c out, summed with
-    # tau^d (Eq. (15)) into joint_torque.
-    command = tsid.GetOutputPort("joint_torque")
-    builder.ExportOutput(command, "joint_torque")
+    # The friction compensator of Sec. III-B on the task-space error: sigma (Eq. (13), scaled)
+    # mapped to the joints through the double-support task Jacobian, Eq. (12)-(16); then
+    # tau = tau^d + tau^c + tau^s (Eq. (15); tau^s = -K_P s is inside the compensator's output).
+    sliding = builder.AddNamedSystem("task_sliding_variable", TaskSlidingVariable(len(joints)))
+    builder.Connect(kin, sliding.GetInputPort("kinematics"))
+    builder.Connect(centroidal.GetOutputPort("sliding_sigma"), sliding.GetInputPort("sliding_sigma"))
+    qdot = builder.AddNamedSystem("estimated_joint_velocity", MatrixGain(joint_velocity_selector(plant, joints)))
+    builder.Connect(state, qdot.get_input_port())
+    compensator = builder.AddNamedSystem(
+        "friction_compensator",
+        AdaptiveLuGreCompensator(joints, c.compensator, compensator_gains(scenario), period_s),
+    )
+    builder.Connect(sliding.GetOutputPort("sliding_variable"), compensator.GetInputPort("sliding_variable"))
+    builder.Connect(qdot.get_output_port(), compensator.GetInputPort("joint_velocity"))
+    if c.compensator == "oracle":
+        # Ground truth, for the comparison only; sampled at the controller rate like everything
+        # the controller reads.
+        truth = builder.AddNamedSystem("sample_ground_truth_friction", SampleHold(len(joints), period_s))
+        builder.ExportInput(truth.get_input_port(), "ground_truth_friction_torque")
+        builder.Connect(truth.get_output_port(), compensator.GetInputPort("true_friction_torque"))
+    total = builder.AddNamedSystem("torque_sum", Adder(2, len(joints)))
+    builder.Connect(tsid.GetOutputPort("joint_torque"), total.get_input_port(0))
+    builder.Connect(compensator.GetOutputPort("compensation_torque"), total.get_input_port(1))
+    builder.ExportOutput(total.get_output_port(), "joint_torque")
+    builder.ExportOutput(compensator.GetOutputPort("compensation_torque"), "compensation_torque_nm")
+    builder.ExportOutput(compensator.GetOutputPort("theta_hat"), "theta_hat")
+    builder.ExportOutput(compensator.GetOutputPort("u"), "u")
+    builder.ExportOutput(sliding.GetOutputPort("sliding_variable"), "sliding_variable_radps")
 
     builder.ExportOutput(tsid.GetOutputPort("joint_torque"), "tsid_torque_nm")
     builder.ExportOutput(reference.GetOutputPort("com_reference"), "com_reference")

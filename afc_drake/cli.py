@@ -14,7 +14,8 @@ from afc_drake.scenario import ScenarioError, load_scenario
 def _common_parser(description: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("scenario", help="scenario YAML file (diagrams/*.yaml)")
-    parser.add_argument("--scenario-text", default="", help="YAML merged over the file, e.g. 'duration: 2.0'")
+    parser.add_argument("--scenario-text", action="append", default=[],
+                        help="YAML merged over the file, e.g. 'duration: 2.0' (repeatable; later ones win)")
     parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser

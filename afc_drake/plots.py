@@ -74,11 +74,18 @@ def plot_arm_task(scenario, log, station, out: Path) -> None:
 #: controller.kind -> plotting function(scenario, log, station, out); kinds without one get
 #: the plant-check plot.
 PLOTTERS = {"arm_task_space": plot_arm_task}
+
 PLOTTERS["balance"] = plot_balance
 
 
-def plot_run(scenario, log, station, out) -> None:
+def plot_run(scenario, log, station, out, *, baseline=None) -> None:
+    """The plots of ``controller.kind``; with a ``baseline`` run (``logging.baseline_compensator``)
+    a balance run also gets the six panels of Fig. 5 (``fig5.png``)."""
     out = Path(out)
     PLOTTERS.get(scenario.controller.kind, lambda s, l, st, o: plot_plant_check(l, st, o))(
         scenario, log, station, out
     )
+    if baseline is not None and scenario.controller.kind == "balance":
+        from afc_drake.balance_plots import plot_fig5  # noqa: PLC0415
+
+        plot_fig5(scenario, log, station, out, baseline)

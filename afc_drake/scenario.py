@@ -176,6 +176,9 @@ class ControllerConfig:
     ekf: EkfConfig = field(default_factory=EkfConfig)
     #: balance: relative error of every body mass of the controller's model (0.1 = 10 % heavier).
     mass_error: float = 0.0
+    #: balance: a friction_fit.json of afc-identify; its fits seed the compensator (starting
+    #: theta_c, and the fixed values of coulomb_viscous). Empty: the compensator_gains alone.
+    friction_fit: str = ""
     #: identification: the Eq. (18) excitation of the hung humanoid, one joint at a time.
     excitation: ExcitationConfig = field(default_factory=ExcitationConfig)
 
@@ -184,6 +187,9 @@ class ControllerConfig:
 class LoggingConfig:
     #: Sampling period of the logged signals (s).
     period_s: float = 0.005
+    #: Also run the scenario with this compensator mode, for the "without compensation" curves of
+    #: the plots (Fig. 5) and ``baseline_metrics.json``; empty: no baseline run.
+    baseline_compensator: str = ""
 
 
 @dataclass
@@ -266,16 +272,20 @@ def _load_yaml_over(scenario: Scenario, text: str, source: str) -> Scenario:
         raise ScenarioError(f"{source}: {e}") from None
 
 
-def load_scenario(filename: "str | Path | None" = None, scenario_text: str = "") -> Scenario:
-    """Loads ``filename`` (if any), merges ``scenario_text`` on top, and validates."""
+def load_scenario(filename: "str | Path | None" = None, scenario_text: "str | list[str]" = "") -> Scenario:
+    """Loads ``filename`` (if any), merges ``scenario_text`` on top, and validates.
+
+    ``scenario_text`` is one YAML text or a list of them, merged in order (later ones win).
+    """
     scenario = Scenario()
     if filename is not None:
         path = Path(filename)
         if not path.is_file():
             raise ScenarioError(f"scenario file not found: {path}")
         scenario = _load_yaml_over(scenario, path.read_text(), str(path))
-    if scenario_text.strip():
-        scenario = _load_yaml_over(scenario, scenario_text, "--scenario-text")
+    for text in [scenario_text] if isinstance(scenario_text, str) else scenario_text:
+        if text.strip():
+            scenario = _load_yaml_over(scenario, text, "--scenario-text")
     validate(scenario)
     return scenario
 
@@ -360,6 +370,8 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(str(e)) from None
     if c.kind == "balance":
         _validate_balance(c, joints)
+    if c.friction_fit:
+        _require(Path(c.friction_fit).is_file(), "controller.friction_fit", f"file not found: {c.friction_fit}")
     _require(not p.hung or p.robot == "humanoid", "plant.hung", "only the humanoid can hang")
     if c.kind == "identification":
         _require(p.hung, "plant.hung", "controller.kind: identification needs the robot hung (plant.hung: true)")
@@ -371,6 +383,8 @@ def validate(s: Scenario) -> None:
         _require(s.duration >= needed - 1e-9, "duration",
                  f"must cover controller.excitation ({needed:g} s for its joints), got {s.duration:g}")
     _require(s.logging.period_s > 0, "logging.period_s", "must be > 0 s")
+    _require(s.logging.baseline_compensator in ("",) + COMPENSATOR_MODES, "logging.baseline_compensator",
+             f"must be empty or one of {list(COMPENSATOR_MODES)}, got {s.logging.baseline_compensator!r}")
     if s.lcm is not None:
         try:
             s.lcm.validate(where="lcm")

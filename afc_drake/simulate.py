@@ -7,7 +7,7 @@ station, controller, wiring by port name, loggers, simulator, outputs.
 import json
 import logging
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -134,8 +134,16 @@ def run(scenario: Scenario, out_dir, *, meshcat=None, progress: bool = True, plo
     (out / "diagram.dot").write_text(diagram.GetGraphvizString(max_depth=2))
     if meshcat is not None:
         (out / "replay.html").write_text(meshcat.StaticHtml())
+    baseline = None
+    mode = scenario.logging.baseline_compensator
+    if mode and mode != scenario.controller.compensator:
+        # The same scenario without (or with another) compensation, for the comparison plots.
+        base = replace(scenario, controller=replace(scenario.controller, compensator=mode))
+        baseline, base_wall, _, base_station, _ = simulate(base, progress=progress)
+        base_metrics = metrics_mod.compute(base, baseline, base_wall, base_station, None)
+        (out / "baseline_metrics.json").write_text(json.dumps(base_metrics, indent=2) + "\n")
     if plots:
         from afc_drake import plots as plots_mod  # noqa: PLC0415
 
-        plots_mod.plot_run(scenario, log, station, out)
+        plots_mod.plot_run(scenario, log, station, out, baseline=baseline)
     return metrics

@@ -35,8 +35,12 @@ FRICTIONLESS_GT = (
 )
 
 
+#: Issue 4 is the balance controller alone: no friction compensation.
+NO_COMPENSATION = "{controller: {compensator: none}}"
+
+
 def squat(text: str = "", duration=None):
-    scenario = load_scenario(SQUAT, text)
+    scenario = load_scenario(SQUAT, [NO_COMPENSATION, text])
     if duration is not None:
         scenario.duration = duration
     return scenario

@@ -5,7 +5,6 @@ import json
 import numpy as np
 import pytest
 
-from afc_drake.cli import identify_main
 from afc_drake.identification import (
     excitation,
     fit_coulomb_viscous,
@@ -51,19 +50,14 @@ def test_identification_needs_the_robot_hung():
 
 
 @pytest.mark.closed_loop
-def test_identified_coulomb_within_25_percent_of_the_plant(tmp_path):
-    """All 12 leg joints, 6 s each, torque read back from the motor currents."""
-    code = identify_main([
-        "diagrams/identification.yaml", "--out", str(tmp_path), "--no-progress",
-        "--scenario-text", "duration: 72.0\ncontroller: {excitation: {seconds_per_joint: 6.0}}",
-    ])
-    assert code == 0
-    report = json.loads((tmp_path / "identification_report.json").read_text())["joints"]
+def test_identified_coulomb_within_25_percent_of_the_plant(identified_friction):
+    """All 12 leg joints, 6 s each, torque read back from the motor currents (conftest)."""
+    out, report = identified_friction
     assert sorted(report) == sorted(HUMANOID_JOINTS)
     for joint, r in report.items():
         assert abs(r["coulomb_rel_error_cv"]) < 0.25, (joint, r)
         assert r["viscous_fit_nms_per_rad"] == pytest.approx(r["viscous_true_nms_per_rad"], rel=0.5), joint
-    fit = json.loads((tmp_path / "friction_fit.json").read_text())["joints"]
+    fit = json.loads((out / "friction_fit.json").read_text())["joints"]
     for joint, f in fit.items():
         assert f["theta_c0_nm"] >= f["coulomb_nm"] > 0
-    assert (tmp_path / "torque_velocity_map.png").stat().st_size > 10_000
+    assert (out / "torque_velocity_map.png").stat().st_size > 10_000

@@ -63,10 +63,7 @@ def test_standing_com_height_with_straight_legs(humanoid):
     assert abs(com[0]) < 0.02 and abs(com[1]) < 0.01  # above the feet
 
 
-def test_eight_sole_contact_points_in_sole_plane(humanoid):
-    plant, _ = humanoid
-    inspector = None
-    from pydrake.geometry import SceneGraph  # noqa: PLC0415
+def test_eight_sole_contact_points_in_sole_plane():
     from pydrake.systems.framework import DiagramBuilder  # noqa: PLC0415
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig  # noqa: PLC0415
 

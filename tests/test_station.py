@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
 
 from afc_drake.actuator import ActuatorConfig, ActuatorModel
 from afc_drake.scenario import load_scenario
