@@ -609,7 +609,7 @@ def definition(scenario_file, file_text, scenario_text, param_texts, modes, runs
     }
 
 
-def _local_cluster(workers: Optional[int]):
+def local_cluster(workers: Optional[int]):
     from distributed import LocalCluster  # noqa: PLC0415
 
     n = workers or len(os.sched_getaffinity(0))
@@ -681,7 +681,7 @@ def sweep(scenario_file, params, *, scenario_text: str = "", modes=None, runs: i
     failed = 0
     interrupted = False
     if todo:
-        cluster = None if scheduler else _local_cluster(workers)
+        cluster = None if scheduler else local_cluster(workers)
         client = Client(scheduler or cluster, set_as_default=False)
         token = uuid.uuid4().hex[:8]
         bar = None
