@@ -62,10 +62,16 @@ def double_support_task_jacobian(J_s: np.ndarray, J_c: np.ndarray, n_base: int =
         J_s: task Jacobian (k x nv), here the stacked CoM and base angular-velocity Jacobians.
         J_c: stacked sole Jacobians (6 NUM_SOLES x nv).
         n_base: number of base velocities (the first columns of v).
+
+    The base block `J_cb` (6 NUM_SOLES x n_base) has full column rank whenever a sole is in
+    contact (each sole's rows are ``[[-[p_S - p_B]x, I], [I, 0]]`` in the base twist), so its
+    pseudoinverse is the least-squares solution ``J_cb^# = (J_cb^T J_cb)^{-1} J_cb^T``: one small
+    SPD solve instead of an SVD.
     """
     J_sb, J_sj = J_s[:, :n_base], J_s[:, n_base:]
     J_cb, J_cj = J_c[:, :n_base], J_c[:, n_base:]
-    return J_sj - J_sb @ np.linalg.pinv(J_cb) @ J_cj
+    J_cb_T = J_cb.T
+    return J_sj - J_sb @ np.linalg.solve(J_cb_T @ J_cb, J_cb_T @ J_cj)
 
 
 @dataclass(frozen=True)
@@ -112,60 +118,90 @@ def scale_body_masses(plant: MultibodyPlant, plant_context, scale: float) -> Non
         body.SetMass(plant_context, body.get_mass(plant_context) * scale)
 
 
-def compute_task_kinematics(plant: MultibodyPlant, plant_context, x: np.ndarray) -> TaskKinematics:
+@dataclass(frozen=True)
+class ModelHandles:
+    """The frames of ``plant`` that `compute_task_kinematics` reads, looked up once."""
+
+    base_frame: object
+    sole_frames: tuple
+    world_frame: object
+
+    @staticmethod
+    def of(plant: MultibodyPlant) -> "ModelHandles":
+        return ModelHandles(
+            base_frame=plant.GetBodyByName(BASE_BODY).body_frame(),
+            sole_frames=tuple(plant.GetFrameByName(name) for name in SOLE_FRAMES),
+            world_frame=plant.world_frame(),
+        )
+
+
+_ORIGIN = np.zeros(3)
+_ORIGIN.flags.writeable = False
+
+
+def compute_task_kinematics(
+    plant: MultibodyPlant, plant_context, x: np.ndarray, handles: ModelHandles | None = None
+) -> TaskKinematics:
     """Evaluates the `TaskKinematics` of ``plant`` at the state ``x = [q; v]`` (Drake ordering).
 
     The base quaternion in ``x`` is normalised first (an estimator's quaternion need not be).
+    ``handles``: `ModelHandles.of(plant)`, to skip the frame look-ups (a system passes its own).
     """
     nq, nv = plant.num_positions(), plant.num_velocities()
     x = np.asarray(x, dtype=float)
     if x.shape != (nq + nv,):
         raise ValueError(f"state_estimate must have {nq + nv} elements, got shape {x.shape}")
+    if not np.isfinite(x).all():
+        raise ValueError("state_estimate: base quaternion must be finite and non-zero")
     q = x[:nq].copy()
-    quat_norm = np.linalg.norm(q[0:4])
-    if not quat_norm > 0.0 or not np.all(np.isfinite(x)):
+    qw, qx, qy, qz = q[0:4].tolist()
+    quat_norm = (qw * qw + qx * qx + qy * qy + qz * qz) ** 0.5
+    if not quat_norm > 0.0:
         raise ValueError("state_estimate: base quaternion must be finite and non-zero")
     q[0:4] /= quat_norm
+    v = x[nq:]
     plant.SetPositions(plant_context, q)
-    plant.SetVelocities(plant_context, x[nq:])
+    plant.SetVelocities(plant_context, v)
+    if handles is None:
+        handles = ModelHandles.of(plant)
 
-    world = plant.world_frame()
+    world = handles.world_frame
     kV = JacobianWrtVariable.kV
-    base = plant.GetBodyByName(BASE_BODY)
-    X_WB = plant.EvalBodyPoseInWorld(plant_context, base)
-    J_base = plant.CalcJacobianSpatialVelocity(
-        plant_context, kV, base.body_frame(), np.zeros(3), world, world
-    )
+    # The floating base's v is [w_WB; v_WB] in world: its angular-velocity Jacobian is [I 0] and
+    # its orientation the (normalised) quaternion of q, written with w >= 0 like Drake's
+    # RotationMatrix::ToQuaternion.
+    J_base_angular = np.zeros((3, nv))
+    J_base_angular[0, 0] = J_base_angular[1, 1] = J_base_angular[2, 2] = 1.0
+    base_quaternion = q[0:4].copy() if q[0] >= 0.0 else -q[0:4]
 
-    J_c = np.zeros((6 * NUM_SOLES, nv))
-    Jcdot_v = np.zeros(6 * NUM_SOLES)
-    sole_p = np.zeros((NUM_SOLES, 3))
-    sole_R = np.zeros((NUM_SOLES, 3, 3))
-    for k, name in enumerate(SOLE_FRAMES):
-        frame = plant.GetFrameByName(name)
-        rows = slice(6 * k, 6 * k + 6)
-        J_c[rows] = drake_to_paper_order(
-            plant.CalcJacobianSpatialVelocity(plant_context, kV, frame, np.zeros(3), world, world)
-        )
-        bias = plant.CalcBiasSpatialAcceleration(
-            plant_context, kV, frame, np.zeros(3), world, world
-        )
-        Jcdot_v[rows] = np.concatenate([bias.translational(), bias.rotational()])
+    J_c = np.empty((6 * NUM_SOLES, nv))
+    Jcdot_v = np.empty(6 * NUM_SOLES)
+    sole_p = np.empty((NUM_SOLES, 3))
+    sole_R = np.empty((NUM_SOLES, 3, 3))
+    for k, frame in enumerate(handles.sole_frames):
+        r = 6 * k
+        J = plant.CalcJacobianSpatialVelocity(plant_context, kV, frame, _ORIGIN, world, world)
+        # Drake's [w; v] rows -> the paper's [v; w] (`drake_to_paper_order`).
+        J_c[r : r + 3] = J[3:6]
+        J_c[r + 3 : r + 6] = J[0:3]
+        bias = plant.CalcBiasSpatialAcceleration(plant_context, kV, frame, _ORIGIN, world, world)
+        Jcdot_v[r : r + 3] = bias.translational()
+        Jcdot_v[r + 3 : r + 6] = bias.rotational()
         X_WS = frame.CalcPoseInWorld(plant_context)
         sole_p[k] = X_WS.translation()
         sole_R[k] = X_WS.rotation().matrix()
 
     J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(plant_context, kV, world, world)
-    J_s = np.vstack([J_com, J_base[0:3]])
+    J_s = np.vstack([J_com, J_base_angular])
     n_base = NUM_BASE_VELOCITIES
     return TaskKinematics(
         mass_kg=float(plant.CalcTotalMass(plant_context)),
-        com_position_m=plant.CalcCenterOfMassPositionInWorld(plant_context).copy(),
-        com_velocity_mps=plant.CalcCenterOfMassTranslationalVelocityInWorld(plant_context).copy(),
-        base_quaternion_wxyz=X_WB.rotation().ToQuaternion().wxyz().copy(),
-        base_angular_velocity_rps=J_base[0:3] @ x[nq:],
+        com_position_m=plant.CalcCenterOfMassPositionInWorld(plant_context),
+        com_velocity_mps=J_com @ v,
+        base_quaternion_wxyz=base_quaternion,
+        base_angular_velocity_rps=v[0:3].copy(),
         J_com=J_com,
-        J_base_angular=J_base[0:3].copy(),
+        J_base_angular=J_base_angular,
         J_c=J_c,
         Jcdot_v=Jcdot_v,
         sole_positions_m=sole_p,
@@ -173,7 +209,7 @@ def compute_task_kinematics(plant: MultibodyPlant, plant_context, x: np.ndarray)
         M=plant.CalcMassMatrix(plant_context),
         h=plant.CalcBiasTerm(plant_context) - plant.CalcGravityGeneralizedForces(plant_context),
         J_s_bar=double_support_task_jacobian(J_s, J_c, n_base),
-        q_j=q[7:].copy(),
+        q_j=q[7:],
         qdot_j=x[nq + n_base :].copy(),
     )
 
@@ -211,6 +247,7 @@ class CenterOfMassKinematics(LeafSystem):
         # parameters it carries (the scaled masses) are fixed at construction.
         self._plant_context = plant.CreateDefaultContext()
         scale_body_masses(plant, self._plant_context, 1.0 + mass_error)
+        self._handles = ModelHandles.of(plant)
 
         nx = plant.num_positions() + plant.num_velocities()
         self._state_port = self.DeclareVectorInputPort("state_estimate", nx)
@@ -236,7 +273,7 @@ class CenterOfMassKinematics(LeafSystem):
 
     def _calc_kinematics(self, context, output: AbstractValue) -> None:
         x = self._state_port.Eval(context)
-        output.set_value(compute_task_kinematics(self._plant, self._plant_context, x))
+        output.set_value(compute_task_kinematics(self._plant, self._plant_context, x, self._handles))
 
     def _calc_com_position(self, context, output: BasicVector) -> None:
         output.SetFromVector(self._kinematics_port.Eval(context).com_position_m)

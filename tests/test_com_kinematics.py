@@ -192,3 +192,54 @@ def test_rejects_bad_inputs(plant):
             plant.CreateDefaultContext(),
             np.zeros(plant.num_positions() + plant.num_velocities()),
         )
+
+
+def pinv_task_jacobian(J_s, J_c, n_base=6):
+    """Eq. (13) written with the SVD pseudoinverse (the definition)."""
+    return J_s[:, n_base:] - J_s[:, :n_base] @ np.linalg.pinv(J_c[:, :n_base]) @ J_c[:, n_base:]
+
+
+def test_structured_task_jacobian_equals_the_pseudoinverse_form(plant):
+    """The normal-equation solve of `double_support_task_jacobian` is the pinv of Eq. (13), on
+    the robot's own Jacobians (double and single support) and on random full-rank ones."""
+    for seed in range(3):
+        q, v = random_state(plant, 10 + seed)
+        kin = kin_at(plant, q, v)
+        J_s = np.vstack([kin.J_com, kin.J_base_angular])
+        for J_c in (kin.J_c, kin.J_c[:6], kin.J_c[6:]):
+            expected = pinv_task_jacobian(J_s, J_c)
+            np.testing.assert_allclose(
+                double_support_task_jacobian(J_s, J_c), expected, rtol=1e-10, atol=1e-12
+            )
+    rng = np.random.default_rng(7)
+    for rows in (6, 12, 18):
+        J_c = rng.standard_normal((rows, 18))
+        J_s = rng.standard_normal((6, 18))
+        assert np.linalg.cond(J_c[:, :6]) < 1e3  # well conditioned
+        np.testing.assert_allclose(
+            double_support_task_jacobian(J_s, J_c), pinv_task_jacobian(J_s, J_c),
+            rtol=1e-10, atol=1e-12,
+        )
+
+
+def test_base_rows_equal_drakes_base_jacobian_and_pose(plant):
+    """The base angular-velocity Jacobian [I 0] and the quaternion read from q (w >= 0) are
+    Drake's own base-frame Jacobian and pose, also for a quaternion given with w < 0."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    for seed, flip in ((20, 1.0), (21, -1.0)):
+        q, v = random_state(plant, seed)
+        q[0:4] *= flip
+        kin = kin_at(plant, q, v)
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositions(ctx, q)
+        base = plant.GetBodyByName(ck.BASE_BODY)
+        world = plant.world_frame()
+        J = plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, base.body_frame(), np.zeros(3), world, world
+        )
+        np.testing.assert_array_equal(kin.J_base_angular, J[0:3])
+        np.testing.assert_allclose(kin.base_angular_velocity_rps, J[0:3] @ v, atol=1e-15)
+        wxyz = base.EvalPoseInWorld(ctx).rotation().ToQuaternion().wxyz()
+        np.testing.assert_allclose(kin.base_quaternion_wxyz, wxyz, atol=1e-14)
+        assert kin.base_quaternion_wxyz[0] >= 0.0
