@@ -210,3 +210,50 @@ def test_config_loads_from_yaml():
 
     config = yaml_load_typed(schema=TsidConfig, data="{damping_nms_per_rad: 2.0}")
     assert config.damping_nms_per_rad == 2.0 and config.qddot_j0_rps2 == []
+
+
+def pinv_tsid(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base=6, qddot_j0=None):
+    """Eq. (2a)/(2b) written as in equations.md, with separate solves and the SVD pseudoinverse."""
+    M_b, M_bj, M_j = M[:n_base, :n_base], M[:n_base, n_base:], M[n_base:, n_base:]
+    h_b, h_j = h[:n_base], h[n_base:]
+    J_cb, J_cj = Jc[:, :n_base], Jc[:, n_base:]
+    Mb_inv_Mbj = np.linalg.solve(M_b, M_bj)
+    JcS = J_cj - J_cb @ Mb_inv_Mbj
+    JcS_pinv = np.linalg.pinv(JcS)
+    qddot_j = JcS_pinv @ (J_cb @ np.linalg.solve(M_b, h_b - J_cb.T @ F_d) - Jcdot_v)
+    if qddot_j0 is not None:
+        qddot_j = qddot_j + (np.eye(M.shape[0] - n_base) - JcS_pinv @ JcS) @ qddot_j0
+    tau = (-JcS.T @ F_d + (M_j - M_bj.T @ Mb_inv_Mbj) @ qddot_j
+           + h_j - M_bj.T @ np.linalg.solve(M_b, h_b) - D * qdot_j)
+    vdot_base = np.linalg.solve(M_b, J_cb.T @ F_d - h_b - M_bj @ qddot_j)
+    return tau, qddot_j, vdot_base
+
+
+def assert_same_solution(sol, expected):
+    for got, want in zip((sol.tau, sol.qddot_j, sol.vdot_base), expected):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(want).max()))
+
+
+def test_structured_solve_equals_the_pseudoinverse_form(model):
+    """`solve_tsid`'s solves (square J_c S_bar: inverse; wide: A^T (A A^T)^-1) equal the pinv
+    form of Eq. (2) on the robot's matrices (double and single support, with and without
+    qddot_j0) and on random well-conditioned ones."""
+    for seed in range(3):
+        kin, _, rng = random_kinematics(model, 20 + seed)
+        F_d = static_wrenches(kin) + 10.0 * rng.standard_normal(12)
+        qddot_j0 = rng.standard_normal(kin.num_joints)
+        for rows in (slice(0, 12), slice(0, 6), slice(6, 12)):
+            args = (kin.M, kin.h, kin.J_c[rows], kin.Jcdot_v[rows], F_d[rows], kin.qdot_j, DAMPING)
+            for null in (None, qddot_j0):
+                assert_same_solution(solve_tsid(*args, qddot_j0=null),
+                                     pinv_tsid(*args, qddot_j0=null))
+    rng = np.random.default_rng(3)
+    nv = 18
+    for k in (6, 12):
+        A = rng.standard_normal((nv, nv))
+        M = A @ A.T + nv * np.eye(nv)  # SPD, well conditioned
+        Jc = rng.standard_normal((k, nv))
+        args = (M, rng.standard_normal(nv), Jc, rng.standard_normal(k), rng.standard_normal(k),
+                rng.standard_normal(nv - 6), 0.5)
+        for null in (None, rng.standard_normal(nv - 6)):
+            assert_same_solution(solve_tsid(*args, qddot_j0=null), pinv_tsid(*args, qddot_j0=null))
