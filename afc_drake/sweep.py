@@ -654,8 +654,7 @@ def sweep(scenario_file, params, *, scenario_text: str = "", modes=None, runs: i
     scenario_for(tasks[plan[0].run_id])  # a wrong value or combination fails here, not on a worker
 
     out.mkdir(parents=True, exist_ok=True)
-    this = definition(scenario_file, file_text, scenario_text,
-                      params, modes, runs, seed)
+    this = definition(scenario_file, file_text, scenario_text, params, modes, runs, seed)
     def_path = out / DEFINITION
     journal = read_journal(out)
     if resume and def_path.is_file():
@@ -694,7 +693,11 @@ def sweep(scenario_file, params, *, scenario_text: str = "", modes=None, runs: i
             futures = {client.submit(run_task, tasks[r.run_id], key=f"afc-sweep-{r.run_id}-{token}",
                                      pure=False, retries=retries): r for r in todo}
             last_table = time.monotonic()
-            with (out / JOURNAL).open("a") as f:
+            with (out / JOURNAL).open("a+") as f:
+                if f.tell() > 0:  # a line cut by an interruption must not swallow the next row
+                    f.seek(f.tell() - 1)
+                    if f.read(1) != "\n":
+                        f.write("\n")
                 for future in as_completed(futures, loop=client.loop):
                     run = futures[future]
                     try:

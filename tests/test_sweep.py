@@ -183,11 +183,12 @@ def test_small_sweep_rows_reproducibility_and_resume(tmp_path):
     second = sweep(ARM, out=tmp_path / "b", **SMALL)
     assert [robot_columns(r) for r in second.rows] == [robot_columns(r) for r in rows]
 
-    # Interrupted after 5 runs (the journal is all a killed sweep leaves): --resume runs the
-    # other 3 only and keeps the 5 as they were.
+    # Killed while writing the 6th row (the journal is all a killed sweep leaves): --resume runs
+    # the other 3 only and keeps the 5 as they were.
     journal = tmp_path / "b" / JOURNAL
-    kept = journal.read_text().splitlines()[:5]
-    journal.write_text("\n".join(kept) + "\n")
+    lines = journal.read_text().splitlines()
+    kept = lines[:5]
+    journal.write_text("\n".join(kept) + "\n" + lines[5][:20])
     (tmp_path / "b" / "runs.parquet").unlink()
     kept_rows = [json.loads(line) for line in kept]
     with pytest.raises(ValueError, match="--resume"):
