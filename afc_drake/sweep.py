@@ -157,7 +157,7 @@ def check_key(key: str, value) -> None:
     try:
         check_schema(nested(key, value), Scenario)
     except ScenarioError as e:
-        raise ScenarioError(f"--param {key}: {e}") from None
+        raise ScenarioError(f"--param {e}") from None  # the message starts with the key
 
 
 def parse_param(text: str) -> ParamSpec:
