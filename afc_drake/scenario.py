@@ -277,16 +277,30 @@ def load_scenario(filename: "str | Path | None" = None, scenario_text: "str | li
 
     ``scenario_text`` is one YAML text or a list of them, merged in order (later ones win).
     """
-    scenario = Scenario()
+    documents = []
     if filename is not None:
         path = Path(filename)
         if not path.is_file():
             raise ScenarioError(f"scenario file not found: {path}")
-        scenario = _load_yaml_over(scenario, path.read_text(), str(path))
+        documents.append((path.read_text(), str(path)))
     for text in [scenario_text] if isinstance(scenario_text, str) else scenario_text:
-        if text.strip():
-            scenario = _load_yaml_over(scenario, text, "--scenario-text")
+        documents.append((text, "--scenario-text"))
+    scenario = _merge(Scenario(), documents)
+    # Second pass, now that plant.robot is known: the per-joint friction starts from the robot's
+    # drive table, so that an override of one field (plant.friction.<joint>.coulomb_nm) keeps
+    # the joint's other parameters instead of falling back to LuGreParams' defaults.
+    if scenario.plant.robot in DRIVE_TABLES:
+        defaults = Scenario()
+        defaults.plant.friction = {j: d.friction for j, d in load_drive_table(scenario.plant.robot).joints.items()}
+        scenario = _merge(defaults, documents)
     validate(scenario)
+    return scenario
+
+
+def _merge(scenario: Scenario, documents) -> Scenario:
+    for text, source in documents:
+        if text.strip():
+            scenario = _load_yaml_over(scenario, text, source)
     return scenario
 
 

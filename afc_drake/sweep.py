@@ -71,10 +71,8 @@ from afc_drake.compare import parse_modes, with_mode
 from afc_drake.scenario import (
     Scenario,
     ScenarioError,
-    _load_yaml_over,
     check_schema,
     load_scenario,
-    validate,
 )
 
 _log = logging.getLogger(__name__)
@@ -274,15 +272,7 @@ def plan_runs(params, modes, runs: int = 1, seed: int = 0) -> list[PlannedRun]:
 def scenario_for(task: dict) -> Scenario:
     """The run's scenario from the YAML texts of ``task`` (file, --scenario-text, overrides), in
     that order, then its compensator mode."""
-    scenario = Scenario()
-    for source, text in (
-        (task["scenario_file"], task["file_text"]),
-        ("--scenario-text", task["scenario_text"]),
-        (f"--param ({task['run_id']})", task["override_text"]),
-    ):
-        if text.strip():
-            scenario = _load_yaml_over(scenario, text, source)
-    validate(scenario)
+    scenario = load_scenario(None, [task["file_text"], task["scenario_text"], task["override_text"]])
     scenario = with_mode(scenario, task["mode"])
     scenario.name = f"{scenario.name}_{task['run_id']}"
     return scenario

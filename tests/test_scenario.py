@@ -67,3 +67,13 @@ def test_cli_reports_a_bad_key_without_a_traceback(tmp_path):
     assert result.returncode == 2
     assert "plant.friction.leg_left_1_joint.coulomb_nm" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_a_friction_override_keeps_the_joints_other_parameters():
+    scenario = load_scenario(None, "plant: {friction: {leg_left_4_joint: {coulomb_nm: 3.0}}}")
+    knee = scenario.plant.friction["leg_left_4_joint"]
+    assert knee.coulomb_nm == 3.0
+    assert knee.stiction_nm == 9.5 and knee.viscous_nms_per_rad == 5.0  # models/reemc_c/drives.yaml
+    assert scenario.plant.friction["leg_left_1_joint"].coulomb_nm == 6.0
+    arm = load_scenario(None, "plant: {robot: arm3dof, friction: {arm_joint_1: {viscous_nms_per_rad: 0.5}}}")
+    assert arm.plant.friction["arm_joint_1"].coulomb_nm == 2.5 and "leg_left_4_joint" not in arm.plant.friction
