@@ -45,6 +45,8 @@ from afc_drake.lcmtypes import afc_robot_command_t, afc_robot_status_t
 _log = logging.getLogger(__name__)
 
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+#: The controller loop advances this far past each tick (s): far below any event spacing.
+TICK_EPSILON_S = 1e-7
 IMU_AXES = 3
 
 
@@ -66,8 +68,10 @@ class LcmConfig:
     #: Robot side: no valid command for this many ticks -> damping-only mode. A command that
     #: answers a status older than this many ticks is rejected as stale.
     command_timeout_ticks: int = 3
-    #: Robot side, damping-only mode: joint torque -damping * qdot, N m s/rad.
-    damping_nms_per_rad: float = 30.0
+    #: Robot side, damping-only mode: joint torque -damping * qdot, N m s/rad. 400 lets the
+    #: humanoid sink and tip slowly (~3 cm, 0.26 rad in 2 s from the bent-knee stance); 30 lets
+    #: it collapse in 1 s. Too high for light links (the law is explicit at the plant step).
+    damping_nms_per_rad: float = 400.0
     #: Lock-step robot: wall time it waits for the command of a tick before going on without.
     lockstep_timeout_s: float = 0.5
     #: Lock-step robot: while waiting, the current status is re-sent at this wall period (s).
@@ -272,7 +276,8 @@ class StatusDecoder(LeafSystem):
 
     Input ``robot_status`` (abstract ``RawLcmMessage``, from an ``LcmSubscriberSystem``).
     Once per controller tick (a periodic *unrestricted* update, offset 0, so that it runs before
-    the controller's discrete updates of the same tick: no extra sample of delay) it runs
+    the controller's discrete updates of the same tick: no extra sample of delay), and on a
+    forced update (the controller loop's first tick, before initialization), it runs
     :func:`link_step` and holds the last accepted measurements.
     Outputs (state): ``joint_position`` (n, rad), ``joint_velocity`` (n, rad/s),
     ``motor_current`` (n, A), and with ``imu``: ``imu_angular_velocity`` (3, rad/s),
@@ -305,6 +310,7 @@ class StatusDecoder(LeafSystem):
             )
         self.DeclareStateOutputPort("bridge_counters", self._book)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._tick)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._tick)
 
     def _tick(self, context, state) -> None:
         data = self._input.Eval(context).data
@@ -344,12 +350,12 @@ class CommandEncoder(LeafSystem):
         )
 
     def _calc(self, context, output) -> None:
-        t = context.get_time()
+        k = tick_index(context.get_time(), self._period)
         current = command_currents(
             self.get_input_port(0).Eval(context), self.get_input_port(1).Eval(context)[0] > 0.5, self._k, self._i_max
         )
         output.set_value(make_command(
-            round(t * 1e6), tick_index(t, self._period), int(self.get_input_port(2).Eval(context)[0]),
+            round(k * self._period * 1e6), k, int(self.get_input_port(2).Eval(context)[0]),
             self._joints, current,
         ))
 
@@ -463,9 +469,9 @@ def make_lcm(config: LcmConfig) -> DrakeLcm:
 class LcmControllerLoop:
     """The controller process: the LCM station and the scenario's controller, ticked by status.
 
-    One tick at controller time ``k / rate_hz``: advance the diagram (the subscriber takes the
-    newest status in), run the tick's updates (``StatusDecoder`` first, then the controller's
-    discrete blocks), and publish the command. ``tick()`` does one; :meth:`run` waits for each
+    One tick at controller time ``k / rate_hz``: advance the diagram just past it (the subscriber
+    takes the newest status in; the tick's updates run, ``StatusDecoder`` first, then the
+    controller's discrete blocks), and publish the command. ``tick()`` does one; :meth:`run` waits for each
     new status (lock-step and, for a real robot, the normal mode) or ticks on the wall clock.
     """
 
@@ -503,10 +509,15 @@ class LcmControllerLoop:
         start = time.perf_counter()
         self.lcm.HandleSubscriptions(0)
         if self.ticks == 0:
+            # Before the controller's initialization events (EKF, sample holds) read the
+            # measurements: the subscriber stores the first status, the decoder takes it in.
+            context = self.simulator.get_mutable_context()
+            for system in (self.station.subscriber, self.station.decoder):
+                system.ExecuteForcedEvents(system.GetMyMutableContextFromRoot(context), publish=False)
             self.simulator.Initialize()
-        else:
-            self.simulator.AdvanceTo(self.ticks * self.period_s)
-        self.simulator.AdvancePendingEvents()
+        # Just past the tick, so that all of its events run, also those whose time
+        # (offset + k * period) rounds one ulp after k * period (the EKF's, offset = period).
+        self.simulator.AdvanceTo(self.ticks * self.period_s + TICK_EPSILON_S)
         self.station.publisher.ForcedPublish(self._publisher_context())
         self.ticks += 1
         self.tick_wall_s.append(time.perf_counter() - start)

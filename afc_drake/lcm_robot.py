@@ -8,8 +8,8 @@ the way a robot's firmware would be::
                                  damping mode)  <------+---- joint_velocity <------+
     measurements --> StatusEncoder --> LcmPublisherSystem (afc_robot_status_t, once per tick)
 
-Tick ``k`` (time ``k / controller.rate_hz``, the robot's interface rate): publish status ``k``,
-collect the commands that arrived (lock-step: wait until the one answering ``k`` is in, or
+Tick ``k`` (time ``k / controller.rate_hz``, the robot's interface rate): publish status ``k``
+(sampled alongside the plant step at ``k``), collect the commands that arrived (lock-step: wait until the one answering ``k`` is in, or
 ``lcm.lockstep_timeout_s``), hand them to the receiver, simulate to tick ``k + 1``. The receiver
 takes them in one plant step after the tick, as the direct simulation's controller output is
 (so a lock-step run reproduces the direct run).
@@ -148,9 +148,10 @@ class CommandReceiver(LeafSystem):
     """The robot's drive interface: received commands -> ``motor_current`` (n, A).
 
     Inputs ``received_commands`` (abstract list of bytes, the commands of this tick) and
-    ``joint_velocity`` (n, rad/s, for the damping law). Once per tick, one plant step after it
-    (periodic unrestricted update at offset ``plant_step_s``, before that step's plant update),
-    :func:`receive_commands` updates the held current and counters.
+    ``joint_velocity`` (n, rad/s, for the damping law). Once per tick, half a plant step after
+    it (periodic unrestricted update at offset ``plant_step_s / 2``: the next plant step uses it),
+    :func:`receive_commands` updates the held current and counters; a forced update does the
+    same at once (the robot's start: the first command drives the first plant step).
     Outputs ``motor_current`` (n, A): the held current, or the damping law in damping-only
     mode; ``commanded_torque`` (n, N m): the held current times the nominal factors (what the
     controller asked for); ``robot_interface`` (``RECEIVER_FIELDS``).
@@ -178,7 +179,10 @@ class CommandReceiver(LeafSystem):
             prerequisites_of_calc={held_ticket},
         )
         self.DeclareStateOutputPort("robot_interface", self._book)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, plant_step_s, self._tick)
+        # Half a plant step after the tick: before the next plant step whatever the rounding of
+        # the two event clocks (at the same time, unrestricted updates would run first too).
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.5 * plant_step_s, self._tick)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._tick)
 
     def _calc_current(self, context, output) -> None:
         if context.get_discrete_state(self._book).value()[_R["damping"]]:
@@ -204,8 +208,10 @@ class StatusEncoder(LeafSystem):
     """Station measurements -> ``robot_status`` (abstract ``afc_robot_status_t``).
 
     Inputs ``joint_position``, ``joint_velocity``, ``motor_current`` (n) and, with ``imu``,
-    ``imu_angular_velocity``, ``imu_linear_acceleration`` (3; zeros without). ``utime`` is the
-    robot's time in microseconds, ``sequence`` its tick.
+    ``imu_angular_velocity``, ``imu_linear_acceleration`` (3; zeros without). They are sampled
+    at each tick (periodic discrete update, and at initialization), alongside the tick's plant
+    step, as a controller reading the station directly samples them. ``utime`` is the robot's
+    time in microseconds, ``sequence`` its tick.
     """
 
     def __init__(self, joint_names, *, imu: bool, period_s: float):
@@ -215,19 +221,26 @@ class StatusEncoder(LeafSystem):
         n = len(self._joints)
         names = ["joint_position", "joint_velocity", "motor_current"] + (
             ["imu_angular_velocity", "imu_linear_acceleration"] if imu else [])
-        ports = [self.DeclareVectorInputPort(name, n if name.startswith(("joint", "motor")) else IMU_AXES)
-                 for name in names]
+        self._ports = [self.DeclareVectorInputPort(name, n if name.startswith(("joint", "motor")) else IMU_AXES)
+                       for name in names]
+        self._sample = self.DeclareDiscreteState(3 * n + 2 * IMU_AXES)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._take_sample)
+        self.DeclareInitializationDiscreteUpdateEvent(self._take_sample)
         self.DeclareAbstractOutputPort(
             "robot_status", lambda: AbstractValue.Make(afc_robot_status_t()), self._calc,
-            prerequisites_of_calc={p.ticket() for p in ports} | {self.time_ticket()},
+            prerequisites_of_calc={self.discrete_state_ticket(self._sample), self.time_ticket()},
         )
 
+    def _take_sample(self, context, discrete_state) -> None:
+        values = [port.Eval(context) for port in self._ports]
+        discrete_state.set_value(self._sample, np.concatenate(values + [np.zeros(2 * IMU_AXES)] * (len(values) == 3)))
+
     def _calc(self, context, output) -> None:
-        values = [self.get_input_port(i).Eval(context) for i in range(self.num_input_ports())]
-        if len(values) == 3:
-            values += [np.zeros(IMU_AXES), np.zeros(IMU_AXES)]
+        x = context.get_discrete_state(self._sample).value()
+        n = len(self._joints)
         t = context.get_time()
-        output.set_value(make_status(round(t * 1e6), tick_index(t, self._period), self._joints, *values))
+        output.set_value(make_status(round(t * 1e6), tick_index(t, self._period), self._joints,
+                                     x[:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:3 * n + 3], x[3 * n + 3:]))
 
 
 def scenario_com_reference(scenario, period_s: float):
@@ -296,6 +309,8 @@ class LcmRobot:
         lcm.Subscribe(self.config.command_channel, self._receive)
         self.tick = 0
         self.round_trip_s = []
+        #: Lock-step ticks that went on without the command (after lcm.lockstep_timeout_s).
+        self.lockstep_timeouts = 0
         self._status_wall = None
         self.simulator.Initialize()
 
@@ -356,16 +371,29 @@ class LcmRobot:
                 self.publish_status(resend=True)
                 next_resend += self.config.resend_period_s
         answered = self._answer_time()
+        if answered is None and wait_s > 0:
+            self.lockstep_timeouts += 1
         if answered is not None and self._status_wall is not None:
             self.round_trip_s.append(answered - self._status_wall)
         messages, self._inbox[:] = [data for data, _ in self._inbox], []
         return messages
 
     def advance(self, messages) -> None:
-        """Hands this tick's commands to the receiver and simulates to the next tick."""
-        self._commands_port.FixValue(self.simulator.get_mutable_context(), AbstractValue.Make(list(messages)))
+        """Hands this tick's commands to the receiver and simulates to the next tick.
+
+        At tick 0 the receiver takes them in at once, so that the first command drives the
+        first plant step (the robot waits for it, as the direct simulation's controller is
+        initialized from the first measurements).
+        """
+        context = self.simulator.get_mutable_context()
+        if self.tick == 0 and messages:
+            self._commands_port.FixValue(context, AbstractValue.Make(list(messages)))
+            self.receiver.ExecuteForcedEvents(self.receiver.GetMyMutableContextFromRoot(context), publish=False)
+            messages = []
+        self._commands_port.FixValue(context, AbstractValue.Make(list(messages)))
         self.tick += 1
         self.simulator.AdvanceTo(self.tick * self.period_s)
+        self.simulator.AdvancePendingEvents()  # the tick's plant step; the status is sampled
 
     def interface(self) -> dict:
         context = self.receiver.GetMyContextFromRoot(self.simulator.get_context())
@@ -416,6 +444,7 @@ class LcmRobot:
             "url": self.config.url,
             "lockstep": self.config.lockstep,
             "ticks": self.tick,
+            "lockstep_timeouts": self.lockstep_timeouts,
             **self.interface(),
             "round_trip_p50_ms": float(np.percentile(rt, 50)) if rt.size else None,
             "round_trip_p99_ms": float(np.percentile(rt, 99)) if rt.size else None,

@@ -1,8 +1,8 @@
 # squat.yaml with the LCM interface and nothing else changed: run afc-lcm-robot and
-# afc-lcm-controller on this file in two shells (lock-step), compare metrics with squat.yaml.
+# afc-lcm-controller on this file in two shells (lock-step); its metrics compare with squat.yaml.
 # The squat of Fig. 5: the humanoid stands on bent knees and squats three times (CoM down 8 cm
 # and back, 4 s a cycle, orientation held), balance controller of Fig. 2 on the EKF, nominal
-# LuGre friction, no friction compensation yet (issue 6 adds it).
+# LuGre friction, compensated by the adaptive LuGre compensator (hosm, Sec. III-B).
 name: squat_lcm
 duration: 14.0
 random_seed: 0
@@ -14,9 +14,13 @@ controller:
   kind: balance
   rate_hz: 200.0
   state_source: ekf
-  compensator: none
+  compensator: hosm
   distribution: pseudoinverse
   reference: {depth_m: 0.08, period_s: 4.0, cycles: 3, start_delay_s: 1.0}
+logging:
+  # afc-simulate also runs the squat without compensation, for Fig. 5's "without" curves
+  # (fig5.png) and baseline_metrics.json.
+  baseline_compensator: none
 lcm:
   url: "udpm://239.255.76.67:7667?ttl=0"
   status_channel: AFC_ROBOT_STATUS

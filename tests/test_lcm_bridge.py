@@ -224,4 +224,11 @@ def test_robot_rejects_injected_commands_and_damps_when_they_stop():
     assert state["stale_count"] == 1
     modes = [tick()["damping"] for _ in range(3)]
     assert modes == [0, 1, 1]  # no valid command since tick 1: damping from tick 4
-    assert state["damping"] == 0 and robot.interface()["damping_entered_s"] == pytest.approx(4 * 0.005 + 0.001)
+    assert state["damping"] == 0 and robot.interface()["damping_entered_s"] == pytest.approx(4 * 0.005 + 0.0005)
+
+
+def test_squat_lcm_is_the_squat_with_the_lcm_interface():
+    plain, over_lcm = load_scenario("diagrams/squat.yaml"), load_scenario("diagrams/squat_lcm.yaml")
+    assert over_lcm.lcm is not None and over_lcm.lcm.lockstep and plain.lcm is None
+    for key in ("duration", "random_seed", "plant", "controller"):
+        assert getattr(over_lcm, key) == getattr(plain, key), f"squat_lcm.yaml {key} differs from squat.yaml"
