@@ -17,6 +17,23 @@ controller:
   compensator: hosm
   distribution: pseudoinverse
   reference: {depth_m: 0.08, period_s: 4.0, cycles: 3, start_delay_s: 1.0}
+  compensator_gains:
+    # Eq. (14b), (16); theta_hat(0) = 0 (or from controller.friction_fit). Tuned on this squat:
+    # lambda 200 s/rad and gamma_2 5 1/s let u swing through zero at each velocity reversal
+    # (the equations.md starting values 100 and 2 leave the first cycles at ~2x the oracle);
+    # gamma_1 = 5 made the robot fall (u1 = -gamma_1 sqrt|s| tanh(lambda s) reacts to estimate noise).
+    gamma_c: 1000.0
+    gamma_s: 100.0
+    gamma_1: 1.0
+    gamma_2: 5.0
+    lambda_: 200.0
+    s_0: 1.0
+    theta_c_max_nm: 15.0
+    theta_s_max: 20.0
+    # coulomb_viscous (the classical model-based baseline): values as from a datasheet, the same
+    # for every joint, not the simulated plant's (true Coulomb 2.5-7.5 N m, viscous 3-8).
+    coulomb_nm: 4.0
+    viscous_nm_s_per_rad: 3.0
 logging:
   # afc-simulate also runs the squat without compensation, for Fig. 5's "without" curves
   # (fig5.png) and baseline_metrics.json.
