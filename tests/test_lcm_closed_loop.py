@@ -74,10 +74,12 @@ def squat_runs():
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "FloatingBaseEkf's periodic update has offset = period, so its event times (offset + k period) "
-    "round one ulp before or after the holds' and the plant's k period: in the direct run the EKF's "
-    "new torque then reaches the plant 1 ms early on some ticks. The LCM controller runs every tick's "
-    "events together (as a robot must), and the hosm squat is sensitive to that 1 ms."))
+    "Not met with the hosm compensator (com_z_rmse over LCM about 2x the direct run's; without "
+    "compensation they agree to 0.2 %). Partly explained: FloatingBaseEkf's update has offset = period, "
+    "so its event times (offset + k period) round one ulp off k period, and in the direct run its new "
+    "estimate then reaches the plant 1 ms early on some ticks (the runs agree to 1e-8 until the first "
+    "such tick, 0.035 s); the LCM loop runs each tick's events together. With the EKF at offset 0 in "
+    "both, a 3 s run still differs by about 40 %: not fully explained yet."))
 def test_squat_through_the_lcm_station_matches_the_direct_run(squat_runs):
     check_lcm_matches_direct(*squat_runs)
 
