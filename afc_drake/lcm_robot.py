@@ -37,10 +37,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, TriggerType
 from pydrake.systems.lcm import LcmPublisherSystem
-from pydrake.systems.primitives import VectorLogSink
 
 from afc_drake import metrics as metrics_mod
-from afc_drake.contact_summary import ContactSummary
 from afc_drake.lcm_bridge import (
     COMMAND_ARRAYS,
     IMU_AXES,
@@ -51,7 +49,7 @@ from afc_drake.lcm_bridge import (
     tick_index,
 )
 from afc_drake.lcmtypes import afc_robot_command_t, afc_robot_status_t
-from afc_drake.simulate import STATION_LOG_UNITS, log_key
+from afc_drake.simulate import add_logger, add_station_loggers
 from afc_drake.station import make_simulated_station
 
 _log = logging.getLogger(__name__)
@@ -318,26 +316,13 @@ class LcmRobot:
         """The log of a simulation run (simulate.STATION_LOG_UNITS keys), with the commanded
         torque as the robot received it and, for ``balance``, the scenario's CoM reference."""
         period = self.scenario.logging.period_s
-        loggers = {}
-
-        def log(port, key):
-            sink = builder.AddNamedSystem(f"log_{key}", VectorLogSink(port.size(), period))
-            builder.Connect(port, sink.get_input_port())
-            loggers[key] = sink
-
-        for name, unit in STATION_LOG_UNITS.items():
-            if station_sys.HasOutputPort(name):
-                log(station_sys.GetOutputPort(name), log_key(name, unit))
-        if self.station.robot.floating:
-            summary = builder.AddNamedSystem("contact_summary", ContactSummary(self.station.plant))
-            builder.Connect(station_sys.GetOutputPort("ground_truth_contact_results"), summary.get_input_port())
-            log(summary.get_output_port(), log_key("sole_contact_forces", "n"))
-        log(receiver.GetOutputPort("commanded_torque"), "commanded_torque_nm")
-        log(receiver.GetOutputPort("robot_interface"), "robot_interface")
+        loggers = add_station_loggers(builder, station_sys, self.station, period)
+        add_logger(builder, loggers, receiver.GetOutputPort("commanded_torque"), "commanded_torque_nm", period)
+        add_logger(builder, loggers, receiver.GetOutputPort("robot_interface"), "robot_interface", period)
         reference = scenario_com_reference(self.scenario, self.period_s)
         if reference is not None:
             builder.AddNamedSystem("scenario_com_reference", reference)
-            log(reference.get_output_port(), "controller_com_reference")
+            add_logger(builder, loggers, reference.get_output_port(), "controller_com_reference", period)
         return loggers
 
     # One tick, in three steps.

@@ -42,6 +42,27 @@ def log_key(port_name: str, unit: str = "") -> str:
     return f"{port_name}_{unit}" if unit and not port_name.endswith(f"_{unit}") else port_name
 
 
+def add_logger(builder, loggers: dict, port, key: str, period_s: float) -> None:
+    """Logs vector ``port`` every ``period_s`` under ``key`` (a VectorLogSink in ``loggers``)."""
+    sink = builder.AddNamedSystem(f"log_{key}", VectorLogSink(port.size(), period_s))
+    builder.Connect(port, sink.get_input_port())
+    loggers[key] = sink
+
+
+def add_station_loggers(builder, station_sys, station, period_s: float) -> dict:
+    """Loggers of a station's signals (``STATION_LOG_UNITS``; for the humanoid also the sole
+    contact forces from the ground-truth contact results). Returns key -> VectorLogSink."""
+    loggers = {}
+    for name, unit in STATION_LOG_UNITS.items():
+        if station_sys.HasOutputPort(name):
+            add_logger(builder, loggers, station_sys.GetOutputPort(name), log_key(name, unit), period_s)
+    if station.robot.floating:
+        summary = builder.AddNamedSystem("contact_summary", ContactSummary(station.plant))
+        builder.Connect(station_sys.GetOutputPort("ground_truth_contact_results"), summary.get_input_port())
+        add_logger(builder, loggers, summary.get_output_port(), log_key("sole_contact_forces", "n"), period_s)
+    return loggers
+
+
 def build_diagram(scenario: Scenario, *, meshcat=None):
     """The closed loop of ``scenario``: returns (diagram, station, controller, loggers)."""
     builder = DiagramBuilder()
@@ -50,25 +71,11 @@ def build_diagram(scenario: Scenario, *, meshcat=None):
     controller = builder.AddNamedSystem("controller", build_controller(scenario))
     connect_by_name(builder, station_sys, controller)
 
-    period = scenario.logging.period_s
-    loggers = {}
-
-    def log(port, key):
-        sink = builder.AddNamedSystem(f"log_{key}", VectorLogSink(port.size(), period))
-        builder.Connect(port, sink.get_input_port())
-        loggers[key] = sink
-
-    for name, unit in STATION_LOG_UNITS.items():
-        if station_sys.HasOutputPort(name):
-            log(station_sys.GetOutputPort(name), log_key(name, unit))
-    if station.robot.floating:
-        summary = builder.AddNamedSystem("contact_summary", ContactSummary(station.plant))
-        builder.Connect(station_sys.GetOutputPort("ground_truth_contact_results"), summary.get_input_port())
-        log(summary.get_output_port(), log_key("sole_contact_forces", "n"))
+    loggers = add_station_loggers(builder, station_sys, station, scenario.logging.period_s)
     for i in range(controller.num_output_ports()):
         port = controller.get_output_port(i)
         key = "commanded_torque_nm" if port.get_name() == "joint_torque" else f"controller_{port.get_name()}"
-        log(port, key)
+        add_logger(builder, loggers, port, key, scenario.logging.period_s)
     diagram = builder.Build()
     diagram.set_name(f"scenario_{scenario.name}")
     return diagram, station, controller, loggers
