@@ -16,6 +16,7 @@ moment about the sole origin; left, right). The block also outputs the scaled sl
 `sigma` of Eq. (13) ("Scaling") for the friction compensator.
 """
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -133,10 +134,16 @@ def wrench_map(sole_positions_m: np.ndarray, com_position_m: np.ndarray) -> np.n
     """
     k = len(sole_positions_m)
     X = np.zeros((6, 6 * k))
-    for i, p in enumerate(sole_positions_m):
-        X[0:3, 6 * i : 6 * i + 3] = np.eye(3)
-        X[3:6, 6 * i : 6 * i + 3] = skew(p - com_position_m)
-        X[3:6, 6 * i + 3 : 6 * i + 6] = np.eye(3)
+    cx, cy, cz = np.asarray(com_position_m, dtype=float).tolist()
+    for i, (px, py, pz) in enumerate(np.asarray(sole_positions_m, dtype=float).tolist()):
+        c = 6 * i
+        rx, ry, rz = px - cx, py - cy, pz - cz
+        X[0, c] = X[1, c + 1] = X[2, c + 2] = 1.0
+        X[3, c + 3] = X[4, c + 4] = X[5, c + 5] = 1.0
+        # skew(r) in rows 3:6, columns c:c+3.
+        X[3, c + 1], X[3, c + 2] = -rz, ry
+        X[4, c], X[4, c + 2] = rz, -rx
+        X[5, c], X[5, c + 1] = -ry, rx
     return X
 
 
@@ -147,9 +154,17 @@ def gravity_wrench(mass_kg: float) -> np.ndarray:
 
 def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of quaternions [w, x, y, z]."""
-    aw, av = a[0], a[1:]
-    bw, bv = b[0], b[1:]
-    return np.concatenate([[aw * bw - av @ bv], aw * bv + bw * av + np.cross(av, bv)])
+    aw, ax, ay, az = (float(v) for v in a)
+    bw, bx, by, bz = (float(v) for v in b)
+    # [aw bw - av . bv; aw bv + bw av + av x bv], written out.
+    return np.array(
+        [
+            aw * bw - (ax * bx + ay * by + az * bz),
+            aw * bx + bw * ax + (ay * bz - az * by),
+            aw * by + bw * ay + (az * bx - ax * bz),
+            aw * bz + bw * az + (ax * by - ay * bx),
+        ]
+    )
 
 
 def orientation_error(q_wxyz: np.ndarray, q_d_wxyz: np.ndarray) -> tuple[float, np.ndarray]:
@@ -157,8 +172,11 @@ def orientation_error(q_wxyz: np.ndarray, q_d_wxyz: np.ndarray) -> tuple[float, 
 
     The sign of the quaternion is chosen with eta >= 0 (the short way round).
     """
-    q_d_inv = np.array([q_d_wxyz[0], -q_d_wxyz[1], -q_d_wxyz[2], -q_d_wxyz[3]])
-    q_e = quaternion_multiply(q_wxyz / np.linalg.norm(q_wxyz), q_d_inv / np.linalg.norm(q_d_wxyz))
+    w, x, y, z = (float(v) for v in q_wxyz)
+    dw, dx, dy, dz = (float(v) for v in q_d_wxyz)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    nd = math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz)
+    q_e = quaternion_multiply((w / n, x / n, y / n, z / n), (dw / nd, -dx / nd, -dy / nd, -dz / nd))
     if q_e[0] < 0.0:
         q_e = -q_e
     return float(q_e[0]), q_e[1:]
@@ -194,18 +212,17 @@ def centroidal_pd(
     eta, eps = orientation_error(kin.base_quaternion_wxyz, orientation_reference[0:4])
     w_err = kin.base_angular_velocity_rps - orientation_reference[4:7]
     linear = kin.mass_kg * com_reference[6:9] - c.kp_com_n_per_m * r_err - c.kd_com_ns_per_m * v_err
-    angular = (
-        -2.0 * (eta * np.eye(3) + skew(eps)) @ (c.kp_orientation_nm_per_rad * eps)
-        - c.kd_orientation_nms_per_rad * w_err
+    # -2 (eta I + skew(eps)) K_PO eps = -2 K_PO eta eps: skew(eps) eps = eps x eps = 0.
+    angular = (-2.0 * c.kp_orientation_nm_per_rad * eta) * eps - c.kd_orientation_nms_per_rad * w_err
+    e_d = np.empty(6)
+    e_d[0:3] = linear
+    e_d[3:6] = angular
+    sigma = np.empty(6)
+    sigma[0:3] = v_err + (c.kp_com_n_per_m / c.kd_com_ns_per_m) * r_err
+    sigma[3:6] = (
+        w_err + (c.kp_orientation_nm_per_rad / c.kd_orientation_nms_per_rad) * 2.0 * eta * eps
     )
-    sigma = np.concatenate(
-        [
-            v_err + (c.kp_com_n_per_m / c.kd_com_ns_per_m) * r_err,
-            w_err
-            + (c.kp_orientation_nm_per_rad / c.kd_orientation_nms_per_rad) * 2.0 * eta * eps,
-        ]
-    )
-    return TaskError(e_d=np.concatenate([linear, angular]), sigma=sigma)
+    return TaskError(e_d=e_d, sigma=sigma)
 
 
 def distribute_pseudoinverse(X: np.ndarray, wrench_about_com: np.ndarray) -> np.ndarray:
@@ -276,9 +293,29 @@ def constraint_margins(
     margin against the bare sole rectangle (no margin; it is `f_z` times the CoP's distance to
     the nearest edge). Positive means the limit holds.
     """
-    A, b, group = contact_constraint_rows(config, sole_rotations, use_margin=False)
-    slack = b - A @ F
-    return np.array([slack[group == g].min() for g in (0, 1, 2)])
+    return margins_from_local_rows(margin_rows(config), sole_rotations, F)
+
+
+def margin_rows(config: CentroidalPdConfig) -> list:
+    """Per sole, the bare-rectangle limits of `sole_constraint_rows` split for
+    `margins_from_local_rows`: ``(A_force, A_moment, b, rows of each margin group)``."""
+    out = []
+    for k in range(NUM_SOLES):
+        A, b, group = sole_constraint_rows(config, k, use_margin=False)
+        out.append((A[:, 0:3].copy(), A[:, 3:6].copy(), b, [group == g for g in (0, 1, 2)]))
+    return out
+
+
+def margins_from_local_rows(rows: list, sole_rotations: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """`constraint_margins` with the sole-frame rows precomputed by `margin_rows` (a block
+    builds them once): per sole, ``b - A_f R_WS^T f - A_n R_WS^T n``, worst of each group."""
+    worst = np.full(3, np.inf)
+    for k, (A_f, A_n, b, groups) in enumerate(rows):
+        R = sole_rotations[k]
+        slack = b - A_f @ (F[6 * k : 6 * k + 3] @ R) - A_n @ (F[6 * k + 3 : 6 * k + 6] @ R)
+        for g, in_group in enumerate(groups):
+            worst[g] = min(worst[g], slack[in_group].min())
+    return worst
 
 
 def centers_of_pressure(sole_rotations: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -395,6 +432,7 @@ class CentroidalPd(LeafSystem):
         if self._hold.shape != (7,) or not np.linalg.norm(self._hold[0:4]) > 0.0:
             raise ValueError("hold_orientation_wxyz must be a non-zero quaternion [w, x, y, z]")
         self._qp = ContactWrenchQp(self._config) if self._config.distribution == "qp" else None
+        self._margin_rows = margin_rows(self._config)
 
         self._kinematics_port = self.DeclareAbstractInputPort(
             "kinematics", AbstractValue.Make(None)
@@ -444,6 +482,6 @@ class CentroidalPd(LeafSystem):
             F = distribute_pseudoinverse(X, target)
         else:
             F, _ = self._qp.solve(X, target, kin.sole_rotations)
-        margins = constraint_margins(self._config, kin.sole_rotations, F)
+        margins = margins_from_local_rows(self._margin_rows, kin.sole_rotations, F)
         value.set_value(CentroidalPdResult(F, error.e_d, error.sigma, margins))
 
