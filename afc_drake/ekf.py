@@ -81,6 +81,10 @@ ERROR_NAMES = tuple(
 #: Length of the packed nominal state vector: p(3) v(3) q_WB(4) 2 x [p_WS(3) q_WS(4)] b_a(3) b_g(3).
 NOMINAL_DIM = 30
 INITIALIZATIONS = ("leg_kinematics", "given")
+_EYE3 = np.eye(3)
+_EYE_ERROR = np.eye(ERROR_DIM)
+for _constant in (_EYE3, _EYE_ERROR):
+    _constant.flags.writeable = False
 
 
 # --------------------------------------------------------------------------------------------
@@ -90,7 +94,15 @@ INITIALIZATIONS = ("leg_kinematics", "given")
 
 def skew(w: np.ndarray) -> np.ndarray:
     """The cross-product matrix ``[w]x`` (``skew(w) @ u == cross(w, u)``)."""
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    x, y, z = np.asarray(w, dtype=float).tolist()
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def cross3(a, b) -> np.ndarray:
+    """``a x b`` of two 3-vectors, written out (``np.cross`` costs ~10x more on 3-vectors)."""
+    ax, ay, az = np.asarray(a, dtype=float).tolist()
+    bx, by, bz = np.asarray(b, dtype=float).tolist()
+    return np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
 
 
 def _rotation_series(phi, c0: float, c1: float, c2: float) -> np.ndarray:
@@ -130,7 +142,7 @@ def so3_right_jacobian(phi: np.ndarray) -> np.ndarray:
 
 def quat_to_rotation(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of the quaternion ``q = [w, x, y, z]`` (normalised first)."""
-    w, x, y, z = (float(v) for v in q)
+    w, x, y, z = np.asarray(q, dtype=float).tolist()
     s = 2.0 / (w * w + x * x + y * y + z * z)
     return np.array(
         [
@@ -157,14 +169,14 @@ def rotation_to_quat(R: np.ndarray) -> np.ndarray:
     else:
         s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
         q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
-    norm = math.sqrt(sum(v * v for v in q))
-    sign = 1.0 if q[0] >= 0.0 else -1.0
-    return np.array(q) * (sign / norm)
+    qw, qx, qy, qz = q
+    scale = (1.0 if qw >= 0.0 else -1.0) / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    return np.array([qw * scale, qx * scale, qy * scale, qz * scale])
 
 
 def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
     """Rotation vector of the unit quaternion ``[w, x, y, z]`` (angle in [0, pi])."""
-    w, x, y, z = (float(v) for v in q)
+    w, x, y, z = np.asarray(q, dtype=float).tolist()
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
     sin_half = math.sqrt(x * x + y * y + z * z)
@@ -296,23 +308,25 @@ class EkfNominal:
 
 def pack_nominal(x: EkfNominal) -> np.ndarray:
     """`EkfNominal` -> the 30-vector kept in the context (rotations as [w x y z] quaternions)."""
-    parts = [x.p_WI, x.v_WI, rotation_to_quat(x.R_WB)]
-    for k in range(NUM_SOLES):
-        parts += [x.p_WS[k], rotation_to_quat(x.R_WS[k])]
-    return np.concatenate(parts + [x.b_a, x.b_g])
+    vec = np.empty(NOMINAL_DIM)
+    vec[0:3], vec[3:6], vec[6:10] = x.p_WI, x.v_WI, rotation_to_quat(x.R_WB)
+    vec[10:13], vec[13:17] = x.p_WS[0], rotation_to_quat(x.R_WS[0])
+    vec[17:20], vec[20:24] = x.p_WS[1], rotation_to_quat(x.R_WS[1])
+    vec[24:27], vec[27:30] = x.b_a, x.b_g
+    return vec
 
 
 def unpack_nominal(vec: np.ndarray) -> EkfNominal:
     """Inverse of `pack_nominal`."""
-    vec = np.asarray(vec, dtype=float)
+    vec = np.array(vec, dtype=float)  # one private copy; the fields are views of it
     return EkfNominal(
-        p_WI=vec[0:3].copy(),
-        v_WI=vec[3:6].copy(),
+        p_WI=vec[0:3],
+        v_WI=vec[3:6],
         R_WB=quat_to_rotation(vec[6:10]),
-        p_WS=(vec[10:13].copy(), vec[17:20].copy()),
+        p_WS=(vec[10:13], vec[17:20]),
         R_WS=(quat_to_rotation(vec[13:17]), quat_to_rotation(vec[20:24])),
-        b_a=vec[24:27].copy(),
-        b_g=vec[27:30].copy(),
+        b_a=vec[24:27],
+        b_g=vec[27:30],
     )
 
 
@@ -322,8 +336,9 @@ def retract(x: EkfNominal, dx: np.ndarray) -> EkfNominal:
         p_WI=x.p_WI + dx[ERR_P],
         v_WI=x.v_WI + dx[ERR_V],
         R_WB=x.R_WB @ so3_exp(dx[ERR_THETA]),
-        p_WS=tuple(x.p_WS[k] + dx[ERR_SOLE_P[k]] for k in range(NUM_SOLES)),
-        R_WS=tuple(x.R_WS[k] @ so3_exp(dx[ERR_SOLE_THETA[k]]) for k in range(NUM_SOLES)),
+        p_WS=(x.p_WS[0] + dx[ERR_SOLE_P[0]], x.p_WS[1] + dx[ERR_SOLE_P[1]]),
+        R_WS=(x.R_WS[0] @ so3_exp(dx[ERR_SOLE_THETA[0]]),
+              x.R_WS[1] @ so3_exp(dx[ERR_SOLE_THETA[1]])),
         b_a=x.b_a + dx[ERR_BA],
         b_g=x.b_g + dx[ERR_BG],
     )
@@ -348,20 +363,41 @@ def imu_in_base(x: EkfNominal, omega_I, f_I, R_BI) -> tuple[np.ndarray, np.ndarr
     return R_BI @ (np.asarray(omega_I) - x.b_g), R_BI @ (np.asarray(f_I) - x.b_a)
 
 
-def predict(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarray,
-            gravity_W: np.ndarray) -> EkfNominal:
-    """Propagates the nominal state by ``dt`` with one IMU sample, Eq. (E1), (E2)."""
+def predict_with_jacobian(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarray,
+                          gravity_W: np.ndarray) -> tuple[EkfNominal, np.ndarray]:
+    """`predict` and `predict_jacobian` at ``x`` in one pass (the bias-corrected IMU sample and
+    ``Exp(omega_B dt)`` are shared), Eq. (E1)-(E3)."""
     omega_B, f_B = imu_in_base(x, omega_I, f_I, R_BI)
-    a_W = x.R_WB @ f_B + gravity_W
-    return EkfNominal(
+    phi = omega_B * dt
+    dR = so3_exp(phi)
+    R_WB = x.R_WB
+    a_W = R_WB @ f_B + gravity_W
+    x_next = EkfNominal(
         p_WI=x.p_WI + x.v_WI * dt + 0.5 * a_W * dt * dt,
         v_WI=x.v_WI + a_W * dt,
-        R_WB=x.R_WB @ so3_exp(omega_B * dt),
+        R_WB=R_WB @ dR,
         p_WS=x.p_WS,
         R_WS=x.R_WS,
         b_a=x.b_a,
         b_g=x.b_g,
     )
+    F = _EYE_ERROR.copy()
+    dv_dtheta = R_WB @ skew(f_B) * -dt
+    dv_dba = R_WB @ R_BI * -dt
+    F[ERR_P, ERR_V] = _EYE3 * dt
+    F[ERR_P, ERR_THETA] = 0.5 * dt * dv_dtheta
+    F[ERR_P, ERR_BA] = 0.5 * dt * dv_dba
+    F[ERR_V, ERR_THETA] = dv_dtheta
+    F[ERR_V, ERR_BA] = dv_dba
+    F[ERR_THETA, ERR_THETA] = dR.T
+    F[ERR_THETA, ERR_BG] = so3_right_jacobian(phi) @ R_BI * -dt
+    return x_next, F
+
+
+def predict(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarray,
+            gravity_W: np.ndarray) -> EkfNominal:
+    """Propagates the nominal state by ``dt`` with one IMU sample, Eq. (E1), (E2)."""
+    return predict_with_jacobian(x, omega_I, f_I, dt, R_BI, gravity_W)[0]
 
 
 def predict_jacobian(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarray) -> np.ndarray:
@@ -370,18 +406,7 @@ def predict_jacobian(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarray) -
     ``dtheta' = Exp(omega_B dt)^T dtheta - J_r(omega_B dt) R_BI dt db_g``,
     ``dv' = dv - R_WB [f_B]x dt dtheta - R_WB R_BI dt db_a`` and ``dp'`` likewise with ``dt^2/2``.
     """
-    omega_B, f_B = imu_in_base(x, omega_I, f_I, R_BI)
-    F = np.eye(ERROR_DIM)
-    dv_dtheta = -x.R_WB @ skew(f_B) * dt
-    dv_dba = -x.R_WB @ R_BI * dt
-    F[ERR_P, ERR_V] = np.eye(3) * dt
-    F[ERR_P, ERR_THETA] = 0.5 * dt * dv_dtheta
-    F[ERR_P, ERR_BA] = 0.5 * dt * dv_dba
-    F[ERR_V, ERR_THETA] = dv_dtheta
-    F[ERR_V, ERR_BA] = dv_dba
-    F[ERR_THETA, ERR_THETA] = so3_exp(omega_B * dt).T
-    F[ERR_THETA, ERR_BG] = -so3_right_jacobian(omega_B * dt) @ R_BI * dt
-    return F
+    return predict_with_jacobian(x, omega_I, f_I, dt, R_BI, np.zeros(3))[1]
 
 
 def process_noise(config: EkfConfig, dt: float, in_contact=(True, True)) -> np.ndarray:
@@ -444,22 +469,27 @@ def kinematics_jacobian(x: EkfNominal, p_BI: np.ndarray, in_contact=(True, True)
     rows = [k for k in range(NUM_SOLES) if in_contact[k]]
     H = np.zeros((6 * len(rows), ERROR_DIM))
     R_T = x.R_WB.T
+    minus_R_T = -R_T
     for i, k in enumerate(rows):
         r = 6 * i
-        H[r:r + 3, ERR_P] = -R_T
+        H[r:r + 3, ERR_P] = minus_R_T
         H[r:r + 3, ERR_THETA] = skew(R_T @ (x.p_WS[k] - x.p_WI))
         H[r:r + 3, ERR_SOLE_P[k]] = R_T
-        H[r + 3:r + 6, ERR_THETA] = -x.R_WS[k].T @ x.R_WB
-        H[r + 3:r + 6, ERR_SOLE_THETA[k]] = np.eye(3)
+        H[r + 3:r + 6, ERR_THETA] = x.R_WS[k].T @ minus_R_T.T
+        H[r + 3:r + 6, ERR_SOLE_THETA[k]] = _EYE3
     return H
 
 
 def kalman_update(x: EkfNominal, P: np.ndarray, r: np.ndarray, H: np.ndarray,
                   N: np.ndarray) -> tuple[EkfNominal, np.ndarray]:
-    """Error-state Kalman update with the Joseph-form covariance, Eq. (E6)."""
+    """Error-state Kalman update with the Joseph-form covariance, Eq. (E6).
+
+    ``K = P H^T S^-1`` comes from one solve with the symmetric innovation covariance S
+    (``K^T = S^-1 H P``), not an explicit inverse.
+    """
     PHt = P @ H.T
     S = H @ PHt + N
-    K = PHt @ np.linalg.inv(S)
+    K = np.linalg.solve(S, PHt.T).T
     IKH = np.eye(P.shape[0]) - K @ H
     P_new = IKH @ P @ IKH.T + K @ N @ K.T
     return retract(x, K @ r), 0.5 * (P_new + P_new.T)
@@ -516,7 +546,7 @@ def base_state(x: EkfNominal, omega_I, X_BI) -> tuple[np.ndarray, np.ndarray, np
     R_BI, p_BI = X_BI
     w_W = x.R_WB @ (R_BI @ (np.asarray(omega_I) - x.b_g))
     r_W = x.R_WB @ p_BI
-    return rotation_to_quat(x.R_WB), x.p_WI - r_W, w_W, x.v_WI - np.cross(w_W, r_W)
+    return rotation_to_quat(x.R_WB), x.p_WI - r_W, w_W, x.v_WI - cross3(w_W, r_W)
 
 
 def imu_sample_is_valid(omega_I, f_I, config: EkfConfig) -> bool:
@@ -587,6 +617,7 @@ class FloatingBaseEkf(LeafSystem):
         self._q_index = np.array(
             [plant.GetJointByName(name).position_start() for name in HUMANOID_JOINTS]
         )
+        self._default_q = plant.GetDefaultPositions().copy()
         self._n = len(HUMANOID_JOINTS)
         self._dt = 1.0 / config.rate_hz
         self._in_contact = (True,) * NUM_SOLES
@@ -635,7 +666,7 @@ class FloatingBaseEkf(LeafSystem):
 
     def sole_poses_in_base(self, q_j: np.ndarray):
         """Forward kinematics of the controller plant: ``[(p_BS, R_BS)]`` per sole, Eq. (E4)."""
-        q = self._plant.GetDefaultPositions()
+        q = self._default_q.copy()
         q[self._q_index] = q_j
         self._plant.SetPositions(self._plant_context, q)
         poses = []
@@ -695,8 +726,8 @@ class FloatingBaseEkf(LeafSystem):
                 status[0] = 1.0
         else:
             gyro, accel = sample[2 * n:2 * n + 3], sample[2 * n + 3:]
-            F = predict_jacobian(x, gyro, accel, self._dt, self._X_BI[0])
-            x = predict(x, gyro, accel, self._dt, self._X_BI[0], self._gravity_W)
+            x, F = predict_with_jacobian(x, gyro, accel, self._dt, self._X_BI[0],
+                                         self._gravity_W)
             P = F @ P @ F.T + self._Q
             if encoders_ok:
                 poses = self.sole_poses_in_base(q_j)
@@ -718,10 +749,21 @@ class FloatingBaseEkf(LeafSystem):
 
     def _calc_state(self, context, output):
         n = self._n
-        x = unpack_nominal(context.get_discrete_state(self._nominal_group).value())
+        vec = context.get_discrete_state(self._nominal_group).value()
         sample = context.get_discrete_state(self._sample_group).value()
-        quat, p_WB, w_W, v_W = base_state(x, sample[2 * n:2 * n + 3], self._X_BI)
-        output.SetFromVector(np.concatenate([quat, p_WB, sample[:n], w_W, v_W, sample[n:2 * n]]))
+        # `base_state` from the packed state: the stored quaternion is already the unit, w >= 0
+        # one of `rotation_to_quat`; only R_WB is needed (no sole rotations).
+        R_BI, p_BI = self._X_BI
+        R_WB = quat_to_rotation(vec[6:10])
+        w_W = R_WB @ (R_BI @ (sample[2 * n:2 * n + 3] - vec[27:30]))
+        r_W = R_WB @ p_BI
+        out = output.get_mutable_value()
+        out[0:4] = vec[6:10]
+        out[4:7] = vec[0:3] - r_W
+        out[7:7 + n] = sample[:n]
+        out[7 + n:10 + n] = w_W
+        out[10 + n:13 + n] = vec[3:6] - cross3(w_W, r_W)
+        out[13 + n:] = sample[n:2 * n]
 
     def _calc_covariance(self, context, output):
         output.SetFromVector(np.diag(self.covariance(context)).copy())
