@@ -15,6 +15,7 @@ system goes into the plant's ``applied_generalized_force``.
 """
 
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -147,6 +148,26 @@ def lugre_step(p: LuGreArrays, xi: np.ndarray, qdot: np.ndarray, h: float):
     return xi_next, tau
 
 
+def lugre_step_per_joint(params_by_joint, xi, qdot, h: float) -> list[float]:
+    """`lugre_step` joint by joint on Python floats: ``[xi_next (n); tau_f (n)]`` as one list.
+
+    The same arithmetic as `lugre_step` (equal to floating-point rounding); for the dozen joints
+    of one plant step a scalar loop costs half of the ~30 NumPy calls on 12-vectors.
+    ``params_by_joint``: per joint ``(alpha0, alpha1, qdot_s, sigma0, sigma1, sigma2)``.
+    """
+    exp, expm1 = math.exp, math.expm1
+    xi_next, tau = [], []
+    for (a0, a1, qs, s0, s1, s2), x, q in zip(params_by_joint, xi, qdot):
+        r = q / qs
+        g = a0 + a1 * exp(-(r * r))  # stribeck_curve
+        ah = s0 * abs(q) / (g if g > 0.0 else 1.0) * h
+        phi = expm1(-ah) / -ah if ah > 1e-12 else 1.0 - 0.5 * ah
+        x_next = x * exp(-ah) + q * h * phi
+        xi_next.append(x_next)
+        tau.append(s0 * x_next + s1 * ((x_next - x) / h) + s2 * q)
+    return xi_next + tau
+
+
 class LuGreJointFriction(LeafSystem):
     """Friction-affected joints: Eq. (8) per joint, advanced at the plant step.
 
@@ -232,9 +253,18 @@ class LuGreJointFriction(LeafSystem):
         context.get_mutable_numeric_parameter(self._param_index).set_value(self._pack(params))
 
     def _calc_step(self, context, cache_value):
-        xi = context.get_discrete_state(self._state).get_value()
-        xi_next, tau = lugre_step(self.params(context), xi, self._velocity.Eval(context), self._h)
-        cache_value.get_mutable_value().SetFromVector(np.concatenate([xi_next, tau]))
+        # `lugre_step` (as `lugre_step_per_joint`) on the raw parameter rows of the context.
+        v = context.get_numeric_parameter(self._param_index).get_value().reshape(6, self._n)
+        scale = self.scale_at(context.get_time()) if self._scale_changes else 1.0
+        if scale != 1.0:
+            v = v * np.array([[scale], [scale], [1.0], [scale], [scale], [scale]])  # `scaled`
+        step = lugre_step_per_joint(
+            v.T.tolist(),
+            context.get_discrete_state(self._state).get_value().tolist(),
+            self._velocity.Eval(context).tolist(),
+            self._h,
+        )
+        cache_value.get_mutable_value().get_mutable_value()[:] = step
 
     def _update(self, context, state):
         state.get_mutable_discrete_state(self._state).set_value(

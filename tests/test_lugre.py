@@ -168,3 +168,34 @@ def test_invalid_parameters_name_the_field():
         LuGreParams(coulomb_nm=-1.0).validate("joint")
     with pytest.raises(ValueError, match=r"joint\.stiction_nm"):
         LuGreParams(coulomb_nm=5.0, stiction_nm=4.0).validate("joint")
+
+
+def test_per_joint_step_equals_the_vectorised_step():
+    """`lugre_step_per_joint` (the system's scalar loop) is `lugre_step` to rounding: sliding,
+    pre-sliding, qdot = 0 exactly, and a frictionless (all-zero) joint; the system's cache holds
+    the same numbers, with and without a friction scale change."""
+    from afc_drake.lugre import lugre_step_per_joint
+
+    rng = np.random.default_rng(5)
+    params = [KNEE, LuGreParams(), KNEE.scaled(0.0), KNEE.scaled(2.0)] * 3
+    p = arrays(*params)
+    rows = np.stack([p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2]).T.tolist()
+    for scale_velocity in (1e-4, 1e-2, 1.0):
+        qdot = scale_velocity * rng.standard_normal(len(params))
+        qdot[::5] = 0.0
+        xi = 1e-4 * rng.standard_normal(len(params))
+        xi_next, tau = lugre_step(p, xi, qdot, H)
+        got = np.array(lugre_step_per_joint(rows, xi.tolist(), qdot.tolist(), H))
+        np.testing.assert_allclose(got, np.concatenate([xi_next, tau]), rtol=1e-13, atol=1e-18)
+
+    qdot = 0.05 * rng.standard_normal(len(params))
+    for scale_changes, t in (((), 0.0), (((0.5, 3.0),), 0.7)):
+        system = LuGreJointFriction(params, H, scale_changes=list(scale_changes))
+        context = system.CreateDefaultContext()
+        context.SetTime(t)
+        system.get_input_port().FixValue(context, qdot)
+        xi = 1e-5 * rng.standard_normal(len(params))
+        context.SetDiscreteState(xi)
+        expected = lugre_step(system.params(context), xi, qdot, H)[1]
+        np.testing.assert_allclose(system.GetOutputPort("friction_torque").Eval(context), expected,
+                                   rtol=1e-13, atol=1e-15)
