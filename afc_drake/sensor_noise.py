@@ -64,6 +64,11 @@ class SensorNoise(LeafSystem):
         self._seed, self._stream, self._period = int(seed), int(stream), float(period_s)
         self._n = size
         self._bias = config.bias + config.bias_sigma * noise_sample(seed, stream, -1, size)
+        # Memo of `noise_sample` for the latest sample index: a pure function of (seed, stream,
+        # k), so this holds no simulation state (any context, any order, gives the same noise);
+        # it saves re-seeding a generator (~50 us) when a sample is read twice at one time, e.g.
+        # by the controller's update and by a logger after the plant step.
+        self._memo_k, self._memo_white = None, None
         port = self.DeclareVectorInputPort("true", size)
         self.DeclareVectorOutputPort(
             "measured", size, self._calc, prerequisites_of_calc={port.ticket(), self.time_ticket()}
@@ -78,7 +83,10 @@ class SensorNoise(LeafSystem):
         signal = self.get_input_port(0).Eval(context)
         if self._config.sigma > 0:
             k = int(round(context.get_time() / self._period))
-            white = noise_sample(self._seed, self._stream, k, self._n)
+            if k != self._memo_k:
+                self._memo_white = noise_sample(self._seed, self._stream, k, self._n)
+                self._memo_k = k
+            white = self._memo_white
         else:
             white = 0.0
         output.SetFromVector(corrupt(signal, self._config, self._bias, white))
