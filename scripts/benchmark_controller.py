@@ -4,7 +4,7 @@
    the EKF) without Meshcat and reports ``sim time / wall time``. With ``--baseline`` it also
    runs the same station under the plant-check joint PD hold for a short time (the cost of the
    plant, LuGre, sensors and loggers alone).
-2. Controller tick: the logged station measurements of that run are replayed, tick by tick, into
+2. Controller tick (wall clock, and the thread's CPU time): the logged station measurements of that run are replayed, tick by tick, into
    a fresh copy of the controller Diagram advanced by its own ``Simulator`` (the same events as in
    the loop: the EKF update, the reference sample), and then ``joint_torque`` is evaluated (CoM
    kinematics, centroidal PD, TSID). Reported: p50 / p99 / max of the whole tick, of the
@@ -64,16 +64,17 @@ def time_ticks(scenario, log, max_ticks: int) -> dict:
     simulator.Initialize()
     torque = controller.GetOutputPort("joint_torque")
     torque.Eval(context)
-    update, chain, whole = [], [], []
+    update, chain, whole, whole_cpu = [], [], [], []
     n = min(max_ticks, int(times[-1] / period) - 1)
     for k in range(1, n + 1):
         t_k = k * period
         fix(int(np.searchsorted(times, t_k - 1e-9)))
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         simulator.AdvanceTo(t_k + 0.5 * period)  # handles the events at t_k
         mid = time.perf_counter()
         torque.Eval(context)
-        end = time.perf_counter()
+        end, end_cpu = time.perf_counter(), time.thread_time()
+        whole_cpu.append(end_cpu - start_cpu)
         update.append(mid - start)
         chain.append(end - mid)
         whole.append(end - start)
@@ -81,6 +82,9 @@ def time_ticks(scenario, log, max_ticks: int) -> dict:
         "whole_tick": percentiles_ms(whole),
         "discrete_update": percentiles_ms(update),
         "output_chain": percentiles_ms(chain),
+        # CPU time of this thread: what the tick costs without the other processes' share of
+        # the cores (the wall-clock figures above include it on a loaded machine).
+        "whole_tick_cpu": percentiles_ms(whole_cpu),
     }
 
 

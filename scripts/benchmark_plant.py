@@ -33,14 +33,17 @@ from afc_drake.scenario import load_scenario
 from afc_drake.station import add_ground, initial_positions, make_simulated_station
 
 
-def timed_run(diagram, duration: float, fix=None) -> float:
+def timed_run(diagram, duration: float, fix=None) -> tuple[float, float]:
+    """Real-time factors ``(wall clock, this process's CPU time)`` of one run: the second is
+    what the run would get from a core of its own on a machine shared with other processes."""
     simulator = Simulator(diagram)
     if fix is not None:
         fix(simulator.get_mutable_context())
     simulator.Initialize()
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(duration)
-    return duration / (time.perf_counter() - start)
+    return (duration / (time.perf_counter() - start),
+            duration / (time.process_time() - start_cpu))
 
 
 def bare_plant(scenario):
@@ -87,12 +90,16 @@ def main() -> None:
     }
     results = {}
     for name, make in setups.items():
-        rtfs = []
+        rtfs, cpu_rtfs = [], []
         for _ in range(args.repeats):
             diagram, fix = make()
-            rtfs.append(timed_run(diagram, args.duration, fix))
+            rtf, cpu_rtf = timed_run(diagram, args.duration, fix)
+            rtfs.append(rtf)
+            cpu_rtfs.append(cpu_rtf)
         results[name] = max(rtfs)
-        print(f"{name:16s} real-time factor {results[name]:5.2f}x  (runs: {', '.join(f'{r:.2f}' for r in rtfs)})", flush=True)
+        results[f"{name}_cpu_time"] = max(cpu_rtfs)
+        print(f"{name:16s} real-time factor {results[name]:5.2f}x  (runs: {', '.join(f'{r:.2f}' for r in rtfs)}); "
+              f"on CPU time {max(cpu_rtfs):5.2f}x", flush=True)
     results["station_over_bare_plant"] = results["station"] / results["bare_plant"]
     results["load_average_1min"] = os.getloadavg()[0]
     print(json.dumps(results, indent=2))
