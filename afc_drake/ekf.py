@@ -644,7 +644,12 @@ class FloatingBaseEkf(LeafSystem):
         self._status_group = self.DeclareDiscreteState(2)
 
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, self._dt, self._on_tick)
+        # Offset 0, on the same time grid as every other block of the controller (sample holds,
+        # reference, compensator) and the plant: Drake computes event times as offset + k period,
+        # and an offset of one period put this block's ticks one ulp off the others' at about a
+        # quarter of the ticks (split steps, the chain evaluated twice, the torque a plant step
+        # early). The tick at t = 0 does nothing: initialization already estimated t = 0.
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._on_periodic_tick)
 
         xd = {self.xd_ticket()}
         self.DeclareVectorOutputPort("state_estimate", plant.num_positions()
@@ -693,6 +698,11 @@ class FloatingBaseEkf(LeafSystem):
         # Initialise from the first samples unless the context already holds a filter state.
         if context.get_discrete_state(self._status_group).value()[0] == 0.0:
             self._on_tick(context, discrete_state)
+
+    def _on_periodic_tick(self, context, discrete_state):
+        if context.get_time() < 0.5 * self._dt:
+            return  # t = 0: the initialization event has estimated this instant
+        self._on_tick(context, discrete_state)
 
     def _on_tick(self, context, discrete_state):
         cfg, n = self._config, self._n

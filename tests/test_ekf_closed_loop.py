@@ -31,9 +31,13 @@ def com_z_rmse_until(log, station, end_s: float) -> float:
     return metrics_mod.rmse(com_rel[:, 2] - np.asarray(log["controller_com_reference"])[keep, 2])
 
 
+#: Issue 5 is the balance controller of issue 4 on the EKF: no friction compensation.
+NO_COMPENSATION = "{controller: {compensator: none}}"
+
+
 @pytest.fixture(scope="module")
 def ekf_squat():
-    scenario = load_scenario(SQUAT)
+    scenario = load_scenario(SQUAT, NO_COMPENSATION)
     assert scenario.controller.state_source == "ekf" and scenario.plant.encoders.velocity.sigma > 0
     assert scenario.plant.imu.gyro.sigma > 0 and scenario.plant.imu.accelerometer.bias_sigma > 0
     return run_metrics(scenario)
@@ -59,7 +63,7 @@ def test_balancing_on_the_ekf_is_as_good_as_on_the_ground_truth(ekf_squat):
     loop is causal, so the EKF run's first cycle is the same experiment).
     """
     _, log, station = ekf_squat
-    gt_scenario = load_scenario(SQUAT, "{controller: {state_source: ground_truth}}")
+    gt_scenario = load_scenario(SQUAT, [NO_COMPENSATION, "{controller: {state_source: ground_truth}}"])
     gt_scenario.duration = ONE_CYCLE_S
     m_gt, log_gt, station_gt = run_metrics(gt_scenario)
     assert not m_gt["fell"]
