@@ -73,14 +73,10 @@ def squat_runs():
     return lcm_and_direct("")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Not met with the hosm compensator (com_z_rmse over LCM about 2x the direct run's; without "
-    "compensation they agree to 0.2 %). Partly explained: FloatingBaseEkf's update has offset = period, "
-    "so its event times (offset + k period) round one ulp off k period, and in the direct run its new "
-    "estimate then reaches the plant 1 ms early on some ticks (the runs agree to 1e-8 until the first "
-    "such tick, 0.035 s); the LCM loop runs each tick's events together. With the EKF at offset 0 in "
-    "both, a 3 s run still differs by about 40 %: not fully explained yet."))
 def test_squat_through_the_lcm_station_matches_the_direct_run(squat_runs):
+    """Issue 7 item 1, with the squat as shipped (EKF, hosm). It matched once the EKF ticked on
+    the same time grid as the other blocks (before, its offset-by-one-period event times rounded
+    off k period and the direct run's torque reached the plant a step early on some ticks)."""
     check_lcm_matches_direct(*squat_runs)
 
 
