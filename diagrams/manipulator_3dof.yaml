@@ -26,7 +26,7 @@ controller:
     k_d_per_s: 40.0
   compensator_gains:
     # Adaptive modes (first_order, hosm), Eq. (14b), (16); theta_hat(0) = 0.
-    gamma_c: 4000.0
+    gamma_c: 6000.0        # with the true end-effector z as the metric: 8 periods, 1.8x oracle
     gamma_s: 100.0
     gamma_1: 3.0
     gamma_2: 100.0        # u must swing through zero within ~10 ms at each velocity reversal
