@@ -30,7 +30,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from afc_drake import models
-from afc_drake.compensator import AdaptiveLuGreCompensator
+from afc_drake.compensator import add_compensated_torque
 from afc_drake.sample_hold import add_sampled_inputs
 
 #: Layout of the 9-vector ``ee_reference``: position, velocity, acceleration (world, m, m/s, m/s^2).
@@ -257,7 +257,6 @@ def build_arm_controller(scenario):
     ``sliding_variable_radps``, ``theta_hat``, ``u``, ``compensation_torque_nm``.
     """
     from pydrake.systems.framework import DiagramBuilder  # noqa: PLC0415
-    from pydrake.systems.primitives import Adder  # noqa: PLC0415
 
     from afc_drake.controllers import make_model_plant  # noqa: PLC0415
     from afc_drake.station import initial_positions  # noqa: PLC0415
@@ -273,36 +272,19 @@ def build_arm_controller(scenario):
     x0, *_ = end_effector_kinematics(plant, plant.CreateDefaultContext(), q0, np.zeros(plant.num_velocities()))
 
     builder = DiagramBuilder()
-    names, sizes = ["joint_position", "joint_velocity"], [n, n]
-    if c.compensator == "oracle":
-        names.append("ground_truth_friction_torque")
-        sizes.append(n)
-    held = add_sampled_inputs(builder, names, sizes, period_s)
-
+    held = add_sampled_inputs(builder, ["joint_position", "joint_velocity"], [n, n], period_s)
     reference = builder.AddNamedSystem("sine_reference", SineTaskReference(x0, c.arm))
     task = builder.AddNamedSystem("task_space_controller", ArmTaskSpaceController(plant, joints, c.arm))
-    compensator = builder.AddNamedSystem(
-        "friction_compensator", AdaptiveLuGreCompensator(joints, c.compensator, c.compensator_gains, period_s)
-    )
-    total = builder.AddNamedSystem("torque_sum", Adder(2, n))
-
     builder.Connect(held["joint_position"], task.GetInputPort("joint_position"))
     builder.Connect(held["joint_velocity"], task.GetInputPort("joint_velocity"))
     builder.Connect(reference.GetOutputPort("ee_reference"), task.GetInputPort("ee_reference"))
-    builder.Connect(task.GetOutputPort("sliding_variable"), compensator.GetInputPort("sliding_variable"))
-    builder.Connect(held["joint_velocity"], compensator.GetInputPort("joint_velocity"))
-    if c.compensator == "oracle":
-        builder.Connect(held["ground_truth_friction_torque"], compensator.GetInputPort("true_friction_torque"))
-    builder.Connect(task.GetOutputPort("task_torque"), total.get_input_port(0))
-    builder.Connect(compensator.GetOutputPort("compensation_torque"), total.get_input_port(1))
-
-    builder.ExportOutput(total.get_output_port(), "joint_torque")
+    add_compensated_torque(
+        builder, joint_names=joints, mode=c.compensator, config=c.compensator_gains, period_s=period_s,
+        sliding_variable=task.GetOutputPort("sliding_variable"), joint_velocity=held["joint_velocity"],
+        torque=task.GetOutputPort("task_torque"),
+    )
     builder.ExportOutput(task.GetOutputPort("ee_position"), "ee_position_m")
     builder.ExportOutput(reference.GetOutputPort("ee_position_desired"), "ee_position_desired_m")
-    builder.ExportOutput(task.GetOutputPort("sliding_variable"), "sliding_variable_radps")
-    builder.ExportOutput(compensator.GetOutputPort("theta_hat"), "theta_hat")
-    builder.ExportOutput(compensator.GetOutputPort("u"), "u")
-    builder.ExportOutput(compensator.GetOutputPort("compensation_torque"), "compensation_torque_nm")
     diagram = builder.Build()
     diagram.set_name(f"controller_{c.kind}")
     return diagram

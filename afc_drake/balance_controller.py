@@ -46,13 +46,13 @@ import dataclasses
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Adder, MatrixGain
+from pydrake.systems.primitives import MatrixGain
 
 from afc_drake import models
 from afc_drake.centroidal_pd import CentroidalPd, CentroidalPdConfig
 from afc_drake.com_kinematics import CenterOfMassKinematics, TaskKinematics
 from afc_drake.com_reference import ComReference
-from afc_drake.compensator import AdaptiveLuGreCompensator, CompensatorConfig
+from afc_drake.compensator import CompensatorConfig, add_compensated_torque
 from afc_drake.ekf import EkfConfig, FloatingBaseEkf
 from afc_drake.identification import load_fit
 from afc_drake.sample_hold import SampleHold
@@ -268,26 +268,11 @@ def build_balance_controller(scenario):
     builder.Connect(centroidal.GetOutputPort("sliding_sigma"), sliding.GetInputPort("sliding_sigma"))
     qdot = builder.AddNamedSystem("estimated_joint_velocity", MatrixGain(joint_velocity_selector(plant, joints)))
     builder.Connect(state, qdot.get_input_port())
-    compensator = builder.AddNamedSystem(
-        "friction_compensator",
-        AdaptiveLuGreCompensator(joints, c.compensator, compensator_gains(scenario), period_s),
+    add_compensated_torque(
+        builder, joint_names=joints, mode=c.compensator, config=compensator_gains(scenario), period_s=period_s,
+        sliding_variable=sliding.GetOutputPort("sliding_variable"), joint_velocity=qdot.get_output_port(),
+        torque=tsid.GetOutputPort("joint_torque"),
     )
-    builder.Connect(sliding.GetOutputPort("sliding_variable"), compensator.GetInputPort("sliding_variable"))
-    builder.Connect(qdot.get_output_port(), compensator.GetInputPort("joint_velocity"))
-    if c.compensator == "oracle":
-        # Ground truth, for the comparison only; sampled at the controller rate like everything
-        # the controller reads.
-        truth = builder.AddNamedSystem("sample_ground_truth_friction", SampleHold(len(joints), period_s))
-        builder.ExportInput(truth.get_input_port(), "ground_truth_friction_torque")
-        builder.Connect(truth.get_output_port(), compensator.GetInputPort("true_friction_torque"))
-    total = builder.AddNamedSystem("torque_sum", Adder(2, len(joints)))
-    builder.Connect(tsid.GetOutputPort("joint_torque"), total.get_input_port(0))
-    builder.Connect(compensator.GetOutputPort("compensation_torque"), total.get_input_port(1))
-    builder.ExportOutput(total.get_output_port(), "joint_torque")
-    builder.ExportOutput(compensator.GetOutputPort("compensation_torque"), "compensation_torque_nm")
-    builder.ExportOutput(compensator.GetOutputPort("theta_hat"), "theta_hat")
-    builder.ExportOutput(compensator.GetOutputPort("u"), "u")
-    builder.ExportOutput(sliding.GetOutputPort("sliding_variable"), "sliding_variable_radps")
 
     builder.ExportOutput(tsid.GetOutputPort("joint_torque"), "tsid_torque_nm")
     builder.ExportOutput(reference.GetOutputPort("com_reference"), "com_reference")

@@ -426,3 +426,37 @@ class AdaptiveLuGreCompensator(LeafSystem):
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             np.concatenate([theta, u_2])
         )
+
+
+def add_compensated_torque(builder, *, joint_names, mode: str, config: CompensatorConfig, period_s: float,
+                           sliding_variable, joint_velocity, torque) -> None:
+    """Adds the compensator to a controller diagram and exports its command, Eq. (15).
+
+    ``tau = torque + tau^c + tau^s``: ``torque`` is the controller's own torque (the TSID tau^d
+    of Eq. (2), or the arm's Eq. (17) law), ``sliding_variable`` and ``joint_velocity`` the output
+    ports the compensator reads. For ``oracle`` the diagram gets an input
+    ``ground_truth_friction_torque`` (the comparison only), sampled at ``period_s`` like every
+    other signal the controller reads. Exports ``joint_torque`` and, for logging,
+    ``compensation_torque_nm``, ``theta_hat``, ``u`` and ``sliding_variable_radps``.
+    """
+    from pydrake.systems.primitives import Adder  # noqa: PLC0415
+
+    from afc_drake.sample_hold import add_sampled_inputs  # noqa: PLC0415
+
+    n = len(joint_names)
+    compensator = builder.AddNamedSystem(
+        "friction_compensator", AdaptiveLuGreCompensator(joint_names, mode, config, period_s)
+    )
+    builder.Connect(sliding_variable, compensator.GetInputPort("sliding_variable"))
+    builder.Connect(joint_velocity, compensator.GetInputPort("joint_velocity"))
+    if mode == "oracle":
+        truth = add_sampled_inputs(builder, ["ground_truth_friction_torque"], [n], period_s)
+        builder.Connect(truth["ground_truth_friction_torque"], compensator.GetInputPort("true_friction_torque"))
+    total = builder.AddNamedSystem("torque_sum", Adder(2, n))
+    builder.Connect(torque, total.get_input_port(0))
+    builder.Connect(compensator.GetOutputPort("compensation_torque"), total.get_input_port(1))
+    builder.ExportOutput(total.get_output_port(), "joint_torque")
+    builder.ExportOutput(compensator.GetOutputPort("compensation_torque"), "compensation_torque_nm")
+    builder.ExportOutput(compensator.GetOutputPort("theta_hat"), "theta_hat")
+    builder.ExportOutput(compensator.GetOutputPort("u"), "u")
+    builder.ExportOutput(sliding_variable, "sliding_variable_radps")
