@@ -563,24 +563,33 @@ class LcmControllerLoop:
         return self.counters()
 
 
+def load_lcm_scenario(path, scenario_text):
+    """The scenario of ``path`` for an LCM program, or None after printing why it is invalid."""
+    from afc_drake.scenario import ScenarioError, load_scenario  # noqa: PLC0415
+
+    try:
+        scenario = load_scenario(path, scenario_text)
+        if scenario.lcm is None:
+            raise ScenarioError("lcm: the scenario has no 'lcm' section")
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return None
+    return scenario
+
+
 def controller_main(argv=None) -> int:
     """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML]: the controller next to the robot."""
     import argparse  # noqa: PLC0415
     import json  # noqa: PLC0415
 
-    from afc_drake.scenario import ScenarioError, load_scenario  # noqa: PLC0415
 
     parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.")
     parser.add_argument("scenario", help="scenario YAML with an 'lcm' section (diagrams/*_lcm.yaml)")
     parser.add_argument("--scenario-text", default="", help="YAML merged over the file")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    try:
-        scenario = load_scenario(args.scenario, args.scenario_text)
-        if scenario.lcm is None:
-            raise ScenarioError("lcm: the scenario has no 'lcm' section")
-    except ScenarioError as e:
-        print(f"error: {e}", file=sys.stderr)
+    scenario = load_lcm_scenario(args.scenario, args.scenario_text)
+    if scenario is None:
         return 2
     loop = LcmControllerLoop(scenario, make_lcm(scenario.lcm))
     print(f"afc-lcm-controller: listening on {scenario.lcm.status_channel}, publishing "

@@ -44,6 +44,7 @@ from afc_drake.lcm_bridge import (
     IMU_AXES,
     decode_or_none,
     joint_message_problem,
+    load_lcm_scenario,
     make_lcm,
     make_status,
     tick_index,
@@ -455,7 +456,6 @@ def robot_main(argv=None) -> int:
     """afc-lcm-robot SCENARIO.yaml [--scenario-text YAML] [--out DIR]"""
     import argparse  # noqa: PLC0415
 
-    from afc_drake.scenario import ScenarioError, load_scenario  # noqa: PLC0415
 
     parser = argparse.ArgumentParser(description="Simulated robot speaking the robot's LCM protocol.")
     parser.add_argument("scenario", help="scenario YAML with an 'lcm' section (diagrams/*_lcm.yaml)")
@@ -463,12 +463,8 @@ def robot_main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    try:
-        scenario = load_scenario(args.scenario, args.scenario_text)
-        if scenario.lcm is None:
-            raise ScenarioError("lcm: the scenario has no 'lcm' section")
-    except ScenarioError as e:
-        print(f"error: {e}", file=sys.stderr)
+    scenario = load_lcm_scenario(args.scenario, args.scenario_text)
+    if scenario is None:
         return 2
     out = Path(args.out or Path("runs") / scenario.name)
     print(f"afc-lcm-robot: publishing {scenario.lcm.status_channel}, listening on {scenario.lcm.command_channel} "
