@@ -582,7 +582,6 @@ def controller_main(argv=None) -> int:
     import argparse  # noqa: PLC0415
     import json  # noqa: PLC0415
 
-
     parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.")
     parser.add_argument("scenario", help="scenario YAML with an 'lcm' section (diagrams/*_lcm.yaml)")
     parser.add_argument("--scenario-text", default="", help="YAML merged over the file")
