@@ -207,9 +207,9 @@ def test_small_sweep_rows_reproducibility_and_resume(tmp_path):
 
 @pytest.mark.closed_loop
 def test_failed_runs_are_recorded_and_the_sweep_goes_on(tmp_path):
-    # A 1-s run needs more than 1 s of wall time here (the simulation runs slower than real
+    # A 60 s arm run cannot finish within the 1 s timeout on any machine (it runs at ~1-2x real
     # time); -1 is not a friction scale. Both are recorded, neither stops the sweep.
-    result = sweep(ARM, ["plant.friction_scale=[1.0, -1.0]"], scenario_text=SHORT, modes=["none"],
+    result = sweep(ARM, ["duration=60.0", "plant.friction_scale=[1.0, -1.0]"], scenario_text=SHORT, modes=["none"],
                    out=tmp_path, workers=1, timeout_s=1.0, retries=0, progress=False, plots=False,
                    fmt="csv")
     timeout, invalid = result.rows
