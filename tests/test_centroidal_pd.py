@@ -4,11 +4,11 @@ import dataclasses
 
 import numpy as np
 import pytest
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from afc_drake.controllers import make_model_plant
 from afc_drake.centroidal_pd import (
     SOLE_RECTANGLES_M,
     CentroidalPd,
@@ -22,7 +22,7 @@ from afc_drake.centroidal_pd import (
     wrench_map,
 )
 from afc_drake.com_kinematics import CenterOfMassKinematics, compute_task_kinematics
-from afc_drake.models import BASE_BODY, add_humanoid, standing_positions
+from afc_drake.models import BASE_BODY, standing_positions
 
 G = 9.81
 UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -30,10 +30,7 @@ UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 
 @pytest.fixture(scope="module")
 def plant():
-    p = MultibodyPlant(0.0)
-    add_humanoid(p)
-    p.Finalize()
-    return p
+    return make_model_plant("humanoid")
 
 
 def standing_state(plant, roll_rad=0.0):

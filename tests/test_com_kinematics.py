@@ -6,6 +6,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from afc_drake.controllers import make_model_plant
 from afc_drake import com_kinematics as ck
 from afc_drake.com_kinematics import (
     CenterOfMassKinematics,
@@ -20,10 +21,7 @@ HUMANOID_MASS_KG = 86.0
 
 @pytest.fixture(scope="module")
 def plant():
-    p = MultibodyPlant(0.0)
-    add_humanoid(p)
-    p.Finalize()
-    return p
+    return make_model_plant("humanoid")
 
 
 def random_state(plant, seed):

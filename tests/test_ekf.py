@@ -14,17 +14,16 @@ import time
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
+from afc_drake.controllers import make_model_plant
 from afc_drake import ekf as E
 from afc_drake.models import (
     BASE_BODY,
     HUMANOID_JOINTS,
     SOLE_FRAMES,
-    add_humanoid,
     standing_positions,
 )
 
@@ -37,10 +36,7 @@ DEG = np.pi / 180.0
 
 @pytest.fixture(scope="module")
 def plant():
-    plant = MultibodyPlant(0.0)
-    add_humanoid(plant)
-    plant.Finalize()
-    return plant
+    return make_model_plant("humanoid")
 
 
 class Trajectory:

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from pydrake.multibody.plant import MultibodyPlant
 
+from afc_drake.controllers import make_model_plant
 from afc_drake import models
 from afc_drake.com_kinematics import compute_task_kinematics
 from afc_drake.task_sliding import TaskSlidingVariable, joint_sliding_variable
@@ -11,9 +11,7 @@ from afc_drake.task_sliding import TaskSlidingVariable, joint_sliding_variable
 
 @pytest.fixture(scope="module")
 def kinematics():
-    plant = MultibodyPlant(0.0)
-    models.add_humanoid(plant)
-    plant.Finalize()
+    plant = make_model_plant("humanoid")
     context = plant.CreateDefaultContext()
     q = models.standing_positions(plant, context, hip_pitch_rad=-0.3, knee_rad=0.6)
     x = np.concatenate([q, np.zeros(plant.num_velocities())])

@@ -7,7 +7,6 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
     CoulombFriction,
-    MultibodyPlant,
     MultibodyPlantConfig,
 )
 from pydrake.multibody.math import SpatialForce
@@ -15,6 +14,7 @@ from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from afc_drake.controllers import make_model_plant
 from afc_drake.centroidal_pd import distribute_pseudoinverse, gravity_wrench, wrench_map
 from afc_drake.com_kinematics import compute_task_kinematics, paper_to_drake_order
 from afc_drake.models import SOLE_FRAMES, add_humanoid, standing_positions
@@ -26,10 +26,7 @@ PLANT_STEP_S = 1e-3
 
 @pytest.fixture(scope="module")
 def model():
-    plant = MultibodyPlant(0.0)
-    add_humanoid(plant)
-    plant.Finalize()
-    return plant
+    return make_model_plant("humanoid")
 
 
 def random_kinematics(plant, seed):
