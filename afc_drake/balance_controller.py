@@ -166,13 +166,6 @@ class SoleFrameReference(LeafSystem):
 # --------------------------------------------------------------------------------------------
 
 
-def joint_velocity_selector(plant, joints) -> np.ndarray:
-    """Matrix (n x (nq + nv)) picking the joint velocities out of a state estimate."""
-    S = np.zeros((len(joints), plant.num_positions() + plant.num_velocities()))
-    S[np.arange(len(joints)), plant.num_positions() + models.joint_velocity_indices(plant, joints)] = 1.0
-    return S
-
-
 def compensator_gains(scenario) -> CompensatorConfig:
     """``controller.compensator_gains``, with the identified friction of
     ``controller.friction_fit`` (a ``friction_fit.json`` of afc-identify) where one is named:
@@ -207,7 +200,7 @@ def build_balance_controller(scenario):
     compensator. Raises ValueError for a robot other than the humanoid.
     """
     from afc_drake.controllers import make_model_plant  # noqa: PLC0415
-    from afc_drake.station import initial_positions  # noqa: PLC0415
+    from afc_drake.station import initial_positions, joint_selector  # noqa: PLC0415
 
     if scenario.plant.robot != "humanoid":
         raise ValueError(
@@ -266,7 +259,7 @@ def build_balance_controller(scenario):
     sliding = builder.AddNamedSystem("task_sliding_variable", TaskSlidingVariable(len(joints)))
     builder.Connect(kin, sliding.GetInputPort("kinematics"))
     builder.Connect(centroidal.GetOutputPort("sliding_sigma"), sliding.GetInputPort("sliding_sigma"))
-    qdot = builder.AddNamedSystem("estimated_joint_velocity", MatrixGain(joint_velocity_selector(plant, joints)))
+    qdot = builder.AddNamedSystem("estimated_joint_velocity", MatrixGain(joint_selector(plant, joints, velocities=True)))
     builder.Connect(state, qdot.get_input_port())
     add_compensated_torque(
         builder, joint_names=joints, mode=c.compensator, config=compensator_gains(scenario), period_s=period_s,

@@ -422,9 +422,7 @@ class LcmRobot:
     def metrics(self, log: dict, wall_s: float) -> dict:
         """``metrics.compute`` of the run (controller tick times from an off-line replay of the
         scenario's controller on the logged measurements, as for a simulation run), plus ``lcm``."""
-        from afc_drake.controllers import build_controller  # noqa: PLC0415
-
-        m = metrics_mod.compute(self.scenario, log, wall_s, self.station, build_controller(self.scenario))
+        m = metrics_mod.compute(self.scenario, log, wall_s, self.station)
         rt = np.asarray(self.round_trip_s) * 1e3
         m["lcm"] = {
             "url": self.config.url,

@@ -264,7 +264,7 @@ def arm_metrics(scenario, log, station) -> dict:
     return m
 
 
-def compute(scenario, log, wall_time_s: float, station, controller) -> dict:
+def compute(scenario, log, wall_time_s: float, station) -> dict:
     sim_time = float(log["sim_end_time_s"])
     ticks = np.asarray(time_controller_ticks(scenario, log)) * 1e3
     metrics = {

@@ -133,8 +133,8 @@ def run(scenario: Scenario, out_dir, *, meshcat=None, progress: bool = True, plo
     """Simulates ``scenario`` and writes ``metrics.json``, ``log.npz`` and plots to ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    log, wall, diagram, station, controller = simulate(scenario, meshcat=meshcat, progress=progress)
-    metrics = metrics_mod.compute(scenario, log, wall, station, controller)
+    log, wall, diagram, station, _ = simulate(scenario, meshcat=meshcat, progress=progress)
+    metrics = metrics_mod.compute(scenario, log, wall, station)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     (out / "scenario.json").write_text(json.dumps(asdict(scenario), indent=2) + "\n")
     np.savez_compressed(out / "log.npz", **{k: np.asarray(v) for k, v in log.items() if v is not None})
@@ -147,7 +147,7 @@ def run(scenario: Scenario, out_dir, *, meshcat=None, progress: bool = True, plo
         # The same scenario without (or with another) compensation, for the comparison plots.
         base = replace(scenario, controller=replace(scenario.controller, compensator=mode))
         baseline, base_wall, _, base_station, _ = simulate(base, progress=progress)
-        base_metrics = metrics_mod.compute(base, baseline, base_wall, base_station, None)
+        base_metrics = metrics_mod.compute(base, baseline, base_wall, base_station)
         (out / "baseline_metrics.json").write_text(json.dumps(base_metrics, indent=2) + "\n")
     if plots:
         from afc_drake import plots as plots_mod  # noqa: PLC0415

@@ -290,8 +290,8 @@ def run_metrics(task: dict) -> dict:
     from afc_drake.simulate import simulate  # noqa: PLC0415
 
     scenario = scenario_for(task)
-    log, wall, _, station, controller = simulate(scenario, progress=False)
-    return metrics_mod.compute(scenario, log, wall, station, controller)
+    log, wall, _, station, _ = simulate(scenario, progress=False)
+    return metrics_mod.compute(scenario, log, wall, station)
 
 
 def _run_in_child(task: dict, timeout_s: float) -> dict:

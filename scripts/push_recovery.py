@@ -30,8 +30,8 @@ def push_metrics(impulse_ns: float, distribution: str) -> dict:
         f"impulse_ns: [0.0, {impulse_ns}, 0.0]}}]}}, controller: {{state_source: ground_truth, "
         f"distribution: {distribution}, compensator: none, reference: {{cycles: 0}}}}}}",
     )
-    log, wall, _, station, controller = simulate(scenario, progress=False)
-    return metrics_mod.compute(scenario, log, wall, station, controller)
+    log, wall, _, station, _ = simulate(scenario, progress=False)
+    return metrics_mod.compute(scenario, log, wall, station)
 
 
 def survived(m: dict) -> bool:

@@ -47,8 +47,8 @@ def squat(text: str = "", duration=None):
 
 
 def run_metrics(scenario):
-    log, wall, _, station, controller = simulate(scenario, progress=False)
-    return metrics_mod.compute(scenario, log, wall, station, controller), log, station
+    log, wall, _, station, _ = simulate(scenario, progress=False)
+    return metrics_mod.compute(scenario, log, wall, station), log, station
 
 
 def window_com_z_rmse(log, station, end_s: float) -> float:

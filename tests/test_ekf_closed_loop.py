@@ -19,8 +19,8 @@ ONE_CYCLE_S = 5.0
 
 
 def run_metrics(scenario):
-    log, wall, _, station, controller = simulate(scenario, progress=False)
-    return metrics_mod.compute(scenario, log, wall, station, controller), log, station
+    log, wall, _, station, _ = simulate(scenario, progress=False)
+    return metrics_mod.compute(scenario, log, wall, station), log, station
 
 
 def com_z_rmse_until(log, station, end_s: float) -> float:

@@ -62,8 +62,8 @@ def lcm_and_direct(text):
     """(direct metrics, in-process LCM metrics) of squat_lcm.yaml with ``text`` merged over it."""
     scenario = load_scenario(ROOT / "diagrams/squat_lcm.yaml", "lcm: {url: 'memq://'}\n" + text)
     direct = dataclasses.replace(scenario, lcm=None)  # = squat.yaml (test_lcm_bridge checks it)
-    log, wall, _, station, controller = simulate(direct, progress=False)
-    direct_metrics = metrics_mod.compute(direct, log, wall, station, controller)
+    log, wall, _, station, _ = simulate(direct, progress=False)
+    direct_metrics = metrics_mod.compute(direct, log, wall, station)
     _, _, lcm_metrics = run_in_process(scenario)
     return direct_metrics, lcm_metrics
 
