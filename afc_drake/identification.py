@@ -145,41 +145,39 @@ class ExcitationController(LeafSystem):
         q = self.get_input_port(0).Eval(context)
         v = self.get_input_port(1).Eval(context)
         q_d, v_d, a_d = self.desired(context.get_time())
-        plant, ctx = self._plant, self._scratch
-        q_full = plant.GetPositions(ctx)
-        v_full = np.zeros(plant.num_velocities())
-        q_full[self._q_index] = q
-        v_full[self._v_index] = v
-        plant.SetPositions(ctx, q_full)
-        plant.SetVelocities(ctx, v_full)
-        a_full = np.zeros(plant.num_velocities())
-        a_full[self._v_index] = a_d + self._config.kd_per_s * (v_d - v) + self._config.kp_per_s2 * (q_d - q)
-        tau = plant.CalcMassMatrix(ctx) @ a_full + plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
-        output.SetFromVector(tau[self._v_index])
+        a = a_d + self._config.kd_per_s * (v_d - v) + self._config.kp_per_s2 * (q_d - q)
+        tau = joint_inverse_dynamics(self._plant, self._scratch, self._q_index, self._v_index, q, v, a)
+        output.SetFromVector(tau)
 
 
 # --------------------------------------------------------------------------------------------
 # Read-back and fits.
 
 
+def joint_inverse_dynamics(plant, context, q_index, v_index, q_j, v_j, a_j) -> np.ndarray:
+    """Joint rows of ``M qddot + C v - tau_g`` (N m) of the hung robot at one sample.
+
+    ``context`` is a scratch context of ``plant``; ``q_index``, ``v_index`` place the joints."""
+    q_full = plant.GetPositions(context)
+    q_full[q_index] = q_j
+    v_full = np.zeros(plant.num_velocities())
+    v_full[v_index] = v_j
+    a_full = np.zeros(plant.num_velocities())
+    a_full[v_index] = a_j
+    plant.SetPositions(context, q_full)
+    plant.SetVelocities(context, v_full)
+    tau = plant.CalcMassMatrix(context) @ a_full + plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+    return tau[v_index]
+
+
 def model_torque(plant, q_j, v_j, a_j, joint_names) -> np.ndarray:
-    """Joint rows of ``M qddot + C v - tau_g`` (N m) for samples (T x n) of the hung robot."""
+    """`joint_inverse_dynamics` for samples (T x n) of the hung robot (N m)."""
     context = plant.CreateDefaultContext()
     q_index = models.joint_position_indices(plant, joint_names)
     v_index = models.joint_velocity_indices(plant, joint_names)
-    out = np.zeros_like(q_j)
-    q_full = plant.GetPositions(context)
-    for k in range(len(q_j)):
-        q_full[q_index] = q_j[k]
-        v_full = np.zeros(plant.num_velocities())
-        v_full[v_index] = v_j[k]
-        a_full = np.zeros(plant.num_velocities())
-        a_full[v_index] = a_j[k]
-        plant.SetPositions(context, q_full)
-        plant.SetVelocities(context, v_full)
-        tau = plant.CalcMassMatrix(context) @ a_full + plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
-        out[k] = tau[v_index]
-    return out
+    return np.array([
+        joint_inverse_dynamics(plant, context, q_index, v_index, q, v, a) for q, v, a in zip(q_j, v_j, a_j)
+    ]).reshape(np.shape(q_j))
 
 
 def differentiate(t, x, smooth_samples: int = 5):
