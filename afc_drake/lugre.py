@@ -19,13 +19,7 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import (
-    BasicVector,
-    LeafSystem,
-    NumericParameterIndex,
-    ValueProducer,
-)
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 
 @dataclass
@@ -172,18 +166,27 @@ class LuGreJointFriction(LeafSystem):
     """Friction-affected joints: Eq. (8) per joint, advanced at the plant step.
 
     Input ``joint_velocity`` (n, rad/s). Outputs ``friction_torque`` (n, N m; the torque that
-    *opposes* the motion) and ``bristle_deflection`` (n, rad; the LuGre state ``xi``).
+    *opposes* the motion over the current plant step) and ``bristle_deflection`` (n, rad; the
+    LuGre state ``xi`` at the end of that step).
 
-    The discrete state is ``xi``. The torque output is the one of the coming step, computed
-    from ``xi`` and the velocity now (:func:`lugre_step`); the periodic update advances ``xi``
-    with the same function, so the torque the plant applies over a step is exactly the one that
-    is consistent with the bristle motion over that step (no step of lag). The plant's sampled
-    state output does not depend on its force inputs, so there is no algebraic loop.
+    One :func:`lugre_step` per plant step, in one update event: just after each plant step
+    (offset ``AFTER_PLANT_STEP`` of a step), from the new joint velocity and ``xi``, it stores
+    the coming step's ``xi_next`` and ``tau_f`` in the discrete state, and both outputs are
+    the state itself (no Python runs when the plant reads the torque). So the torque the plant
+    applies over a step is exactly the one consistent with the bristle motion over that step,
+    with no step of lag; an initialization event does the same for the first step. Holding
+    the torque in state costs one Python call per step instead of two (an output calculation
+    and an update): measured on this project's machine, even a no-op Python event at 1 kHz slows
+    the humanoid's 1 ms plant step by 10-30 us, far more than the few thousand instructions it
+    executes (``scripts/benchmark_plant.py`` gives the station's price over the bare plant).
 
     The parameters are a numeric parameter of the context (``[alpha0, alpha1, qdot_s,
     sigma0, sigma1, sigma2]``, each n), so a run can change them (heating, wear) with
-    :meth:`set_params` without touching Python attributes.
+    :meth:`set_params` without touching Python attributes; the next update uses them.
     """
+
+    #: Offset of the update after each plant step, as a fraction of the step.
+    AFTER_PLANT_STEP = 1e-4
 
     def __init__(self, params: list[LuGreParams], time_step_s: float, *,
                  scale_changes: list[tuple[float, float]] = ()):
@@ -198,36 +201,13 @@ class LuGreJointFriction(LeafSystem):
         arrays = LuGreArrays.from_params(params)
         self._param_index = self.DeclareNumericParameter(BasicVector(self._pack(arrays)))
         self._velocity = self.DeclareVectorInputPort("joint_velocity", n)
-        self._state = self.DeclareDiscreteState(n)
-        # An unrestricted update, like the plant's own (sampled output ports): both are then
-        # computed from the same pre-step context, so the bristles advance with the very velocity
-        # that the step's torque was computed from, and the step is computed once.
-        self.DeclarePeriodicUnrestrictedUpdateEvent(time_step_s, 0.0, self._update)
-        # [xi_next (n); tau_f (n)] of the coming step, computed once per (xi, qdot, params).
-        self._step_cache = self.DeclareCacheEntry(
-            "lugre_step",
-            ValueProducer(
-                allocate=AbstractValue.Make(BasicVector(2 * n)).Clone, calc=self._calc_step
-            ),
-            prerequisites_of_calc={
-                self.xd_ticket(),
-                self.numeric_parameter_ticket(NumericParameterIndex(self._param_index)),
-                self._velocity.ticket(),
-                self.time_ticket(),
-            },
-        )
-        self.DeclareVectorOutputPort(
-            "friction_torque",
-            n,
-            lambda context, out: out.SetFromVector(self._step_cache.Eval(context).value()[n:]),
-            prerequisites_of_calc={self._step_cache.ticket()},
-        )
-        self.DeclareVectorOutputPort(
-            "bristle_deflection",
-            n,
-            lambda context, out: out.SetFromVector(context.get_discrete_state(self._state).get_value()),
-            prerequisites_of_calc={self.xd_ticket()},
-        )
+        self._xi = self.DeclareDiscreteState(n)
+        self._tau = self.DeclareDiscreteState(n)
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step_s, self.AFTER_PLANT_STEP * time_step_s, self._step)
+        self.DeclareInitializationDiscreteUpdateEvent(self._step)
+        self.DeclareForcedDiscreteUpdateEvent(self._step)
+        self.DeclareStateOutputPort("friction_torque", self._tau)
+        self.DeclareStateOutputPort("bristle_deflection", self._xi)
 
     @staticmethod
     def _pack(p: LuGreArrays) -> np.ndarray:
@@ -252,7 +232,11 @@ class LuGreJointFriction(LeafSystem):
         """Replaces the parameters held in ``context`` (e.g. friction doubling mid-run)."""
         context.get_mutable_numeric_parameter(self._param_index).set_value(self._pack(params))
 
-    def _calc_step(self, context, cache_value):
+    def set_deflection(self, context, xi) -> None:
+        """Sets the bristle deflection ``xi`` (rad) from which the next update steps."""
+        context.get_mutable_discrete_state(self._xi).SetFromVector(np.asarray(xi, float))
+
+    def _step(self, context, discrete_state):
         # `lugre_step` (as `lugre_step_per_joint`) on the raw parameter rows of the context.
         v = context.get_numeric_parameter(self._param_index).get_value().reshape(6, self._n)
         scale = self.scale_at(context.get_time()) if self._scale_changes else 1.0
@@ -260,13 +244,9 @@ class LuGreJointFriction(LeafSystem):
             v = v * np.array([[scale], [scale], [1.0], [scale], [scale], [scale]])  # `scaled`
         step = lugre_step_per_joint(
             v.T.tolist(),
-            context.get_discrete_state(self._state).get_value().tolist(),
+            context.get_discrete_state(self._xi).get_value().tolist(),
             self._velocity.Eval(context).tolist(),
             self._h,
         )
-        cache_value.get_mutable_value().get_mutable_value()[:] = step
-
-    def _update(self, context, state):
-        state.get_mutable_discrete_state(self._state).set_value(
-            self._step_cache.Eval(context).value()[: self._n]
-        )
+        discrete_state.get_mutable_vector(self._xi).SetFromVector(step[: self._n])
+        discrete_state.get_mutable_vector(self._tau).SetFromVector(step[self._n:])

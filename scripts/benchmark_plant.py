@@ -10,10 +10,12 @@ set-ups and prints the real-time factor (simulated / wall time) of each, best of
                   noise) with the temporary joint PD hold at 200 Hz;
   station_no_fric the same with plant.friction_scale = 0 (LuGre still runs, on zero parameters).
 
-The ratio station / bare_plant is the price of our Python blocks. Not a test: the machine is
-shared, so run it alone; the load average is printed with the figures.
+The ratio station / bare_plant is the price of our Python blocks; it is the figure that carries
+over between machines (and between hours of one shared machine, whose speed drifts: the set-ups
+run interleaved, and the ratio is the median over rounds). Not a test: run it alone; the load
+average is printed with the figures.
 
-    python scripts/benchmark_plant.py [--duration 10] [--repeats 2]
+    python scripts/benchmark_plant.py [--duration 10] [--repeats 3]
 """
 
 import argparse
@@ -79,7 +81,7 @@ def station_loop(scenario):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
-    parser.add_argument("--repeats", type=int, default=2, help="runs per set-up (best is reported)")
+    parser.add_argument("--repeats", type=int, default=3, help="rounds of runs (best is reported, and the median ratio)")
     args = parser.parse_args()
     base = load_scenario("diagrams/humanoid_stand_check.yaml", f"duration: {args.duration}")
     frictionless = load_scenario("diagrams/humanoid_stand_check.yaml", f"duration: {args.duration}\nplant: {{friction_scale: 0.0}}")
@@ -88,19 +90,28 @@ def main() -> None:
         "station": lambda: station_loop(base),
         "station_no_fric": lambda: station_loop(frictionless),
     }
-    results = {}
-    for name, make in setups.items():
-        rtfs, cpu_rtfs = [], []
-        for _ in range(args.repeats):
+    # Interleaved (bare, station, no-fric, bare, ...): a shared machine's speed drifts by tens of
+    # per cent over minutes, so each round's ratio compares runs taken side by side.
+    rtfs = {name: [] for name in setups}
+    cpu_rtfs = {name: [] for name in setups}
+    for round_index in range(args.repeats):
+        for name, make in setups.items():
             diagram, fix = make()
             rtf, cpu_rtf = timed_run(diagram, args.duration, fix)
-            rtfs.append(rtf)
-            cpu_rtfs.append(cpu_rtf)
-        results[name] = max(rtfs)
-        results[f"{name}_cpu_time"] = max(cpu_rtfs)
-        print(f"{name:16s} real-time factor {results[name]:5.2f}x  (runs: {', '.join(f'{r:.2f}' for r in rtfs)}); "
-              f"on CPU time {max(cpu_rtfs):5.2f}x", flush=True)
-    results["station_over_bare_plant"] = results["station"] / results["bare_plant"]
+            rtfs[name].append(rtf)
+            cpu_rtfs[name].append(cpu_rtf)
+            print(f"round {round_index + 1}: {name:16s} real-time factor {rtf:5.2f}x (CPU time {cpu_rtf:5.2f}x)",
+                  flush=True)
+    results = {}
+    for name in setups:
+        results[name] = max(rtfs[name])
+        results[f"{name}_cpu_time"] = max(cpu_rtfs[name])
+        print(f"{name:16s} best real-time factor {results[name]:5.2f}x  "
+              f"(runs: {', '.join(f'{r:.2f}' for r in rtfs[name])})")
+    ratios = [s / b for s, b in zip(cpu_rtfs["station"], cpu_rtfs["bare_plant"])]
+    results["station_over_bare_plant"] = float(np.median(ratios))
+    print(f"station / bare_plant (CPU time, median of {len(ratios)} rounds): "
+          f"{results['station_over_bare_plant']:.2f}  (rounds: {', '.join(f'{r:.2f}' for r in ratios)})")
     results["load_average_1min"] = os.getloadavg()[0]
     print(json.dumps(results, indent=2))
 
