@@ -19,7 +19,8 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterIndex, ValueProducer
 
 
 @dataclass
@@ -203,6 +204,16 @@ class LuGreJointFriction(LeafSystem):
         self._velocity = self.DeclareVectorInputPort("joint_velocity", n)
         self._xi = self.DeclareDiscreteState(n)
         self._tau = self.DeclareDiscreteState(n)
+        # Per joint (alpha0, alpha1, qdot_s, sigma0, sigma1, sigma2) in force, as Python floats:
+        # recomputed only when the parameters (or, with scale changes, the time) change.
+        prerequisites = {self.numeric_parameter_ticket(NumericParameterIndex(self._param_index))}
+        if self._scale_changes:
+            prerequisites.add(self.time_ticket())
+        self._rows = self.DeclareCacheEntry(
+            "parameter_rows",
+            ValueProducer(allocate=AbstractValue.Make([]).Clone, calc=self._calc_rows),
+            prerequisites_of_calc=prerequisites,
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(time_step_s, self.AFTER_PLANT_STEP * time_step_s, self._step)
         self.DeclareInitializationDiscreteUpdateEvent(self._step)
         self.DeclareForcedDiscreteUpdateEvent(self._step)
@@ -211,7 +222,7 @@ class LuGreJointFriction(LeafSystem):
 
     @staticmethod
     def _pack(p: LuGreArrays) -> np.ndarray:
-        return np.concatenate([p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2])
+        return np.concatenate(LuGreJointFriction._pack_rows(p))
 
     def scale_at(self, time_s: float) -> float:
         """The friction scale in force at ``time_s`` (1 before the first change)."""
@@ -236,17 +247,21 @@ class LuGreJointFriction(LeafSystem):
         """Sets the bristle deflection ``xi`` (rad) from which the next update steps."""
         context.get_mutable_discrete_state(self._xi).SetFromVector(np.asarray(xi, float))
 
+    def _calc_rows(self, context, cache_value):
+        cache_value.set_value(np.stack(self._pack_rows(self.params(context))).T.tolist())
+
+    @staticmethod
+    def _pack_rows(p: LuGreArrays):
+        return p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2
+
     def _step(self, context, discrete_state):
-        # `lugre_step` (as `lugre_step_per_joint`) on the raw parameter rows of the context.
-        v = context.get_numeric_parameter(self._param_index).get_value().reshape(6, self._n)
-        scale = self.scale_at(context.get_time()) if self._scale_changes else 1.0
-        if scale != 1.0:
-            v = v * np.array([[scale], [scale], [1.0], [scale], [scale], [scale]])  # `scaled`
+        # `lugre_step` (as `lugre_step_per_joint`); few calls into Drake, as each one is dear here.
+        n = self._n
         step = lugre_step_per_joint(
-            v.T.tolist(),
+            self._rows.Eval(context),
             context.get_discrete_state(self._xi).get_value().tolist(),
             self._velocity.Eval(context).tolist(),
             self._h,
         )
-        discrete_state.get_mutable_vector(self._xi).SetFromVector(step[: self._n])
-        discrete_state.get_mutable_vector(self._tau).SetFromVector(step[self._n:])
+        discrete_state.set_value(self._xi, step[:n])
+        discrete_state.set_value(self._tau, step[n:])
