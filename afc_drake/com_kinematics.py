@@ -27,6 +27,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from afc_drake import small_linalg
 from afc_drake.models import BASE_BODY, SOLE_FRAMES
 
 #: Order of the 6 rows of one sole's wrench (and twist) everywhere in the balance controller.
@@ -71,7 +72,7 @@ def double_support_task_jacobian(J_s: np.ndarray, J_c: np.ndarray, n_base: int =
     J_sb, J_sj = J_s[:, :n_base], J_s[:, n_base:]
     J_cb, J_cj = J_c[:, :n_base], J_c[:, n_base:]
     J_cb_T = J_cb.T
-    return J_sj - J_sb @ np.linalg.solve(J_cb_T @ J_cb, J_cb_T @ J_cj)
+    return J_sj - J_sb @ small_linalg.solve(J_cb_T @ J_cb, J_cb_T @ J_cj)
 
 
 @dataclass(frozen=True)

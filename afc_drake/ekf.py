@@ -18,7 +18,7 @@ Nominal state x (`EkfNominal`, world frame unless noted):
     p_WI, v_WI   position and velocity of the IMU origin (not of the base origin: filtering the
                  IMU point makes the lever arm ``p_BI`` exact without an angular acceleration;
                  the output converts to the base origin),
-    R_WB         base orientation (a unit quaternion [w x y z] in the context),
+    R_WB         base orientation (a rotation matrix, 9 numbers row by row in the context),
     p_WS, R_WS   each sole's position and orientation (stationary while in contact),
     b_a, b_g     accelerometer and gyro biases, in I.
 Error state (27): ``[dp, dv, dtheta, dp_L, dtheta_L, dp_R, dtheta_R, db_a, db_g]``, rotations
@@ -60,6 +60,7 @@ from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
+from afc_drake import small_linalg
 from afc_drake.models import BASE_BODY, HUMANOID_JOINTS, IMU_FRAME, SOLE_FRAMES
 
 _log = logging.getLogger(__name__)
@@ -78,8 +79,10 @@ ERROR_NAMES = tuple(
     for block in ("p", "v", "theta", "p_left", "theta_left", "p_right", "theta_right", "b_a", "b_g")
     for axis in "xyz"
 )
-#: Length of the packed nominal state vector: p(3) v(3) q_WB(4) 2 x [p_WS(3) q_WS(4)] b_a(3) b_g(3).
-NOMINAL_DIM = 30
+#: Length of the packed nominal state vector: p(3) v(3) R_WB(9) 2 x [p_WS(3) R_WS(9)] b_a(3) b_g(3),
+#: rotation matrices row by row (no quaternion conversions per tick; products of rotations stay
+#: orthonormal to rounding, which grows only as the square root of the number of ticks).
+NOMINAL_DIM = 45
 INITIALIZATIONS = ("leg_kinematics", "given")
 _EYE3 = np.eye(3)
 _EYE_ERROR = np.eye(ERROR_DIM)
@@ -307,12 +310,12 @@ class EkfNominal:
 
 
 def pack_nominal(x: EkfNominal) -> np.ndarray:
-    """`EkfNominal` -> the 30-vector kept in the context (rotations as [w x y z] quaternions)."""
+    """`EkfNominal` -> the 45-vector kept in the context (`NOMINAL_DIM`)."""
     vec = np.empty(NOMINAL_DIM)
-    vec[0:3], vec[3:6], vec[6:10] = x.p_WI, x.v_WI, rotation_to_quat(x.R_WB)
-    vec[10:13], vec[13:17] = x.p_WS[0], rotation_to_quat(x.R_WS[0])
-    vec[17:20], vec[20:24] = x.p_WS[1], rotation_to_quat(x.R_WS[1])
-    vec[24:27], vec[27:30] = x.b_a, x.b_g
+    vec[0:3], vec[3:6], vec[6:15] = x.p_WI, x.v_WI, x.R_WB.ravel()
+    vec[15:18], vec[18:27] = x.p_WS[0], x.R_WS[0].ravel()
+    vec[27:30], vec[30:39] = x.p_WS[1], x.R_WS[1].ravel()
+    vec[39:42], vec[42:45] = x.b_a, x.b_g
     return vec
 
 
@@ -322,11 +325,11 @@ def unpack_nominal(vec: np.ndarray) -> EkfNominal:
     return EkfNominal(
         p_WI=vec[0:3],
         v_WI=vec[3:6],
-        R_WB=quat_to_rotation(vec[6:10]),
-        p_WS=(vec[10:13], vec[17:20]),
-        R_WS=(quat_to_rotation(vec[13:17]), quat_to_rotation(vec[20:24])),
-        b_a=vec[24:27],
-        b_g=vec[27:30],
+        R_WB=vec[6:15].reshape(3, 3),
+        p_WS=(vec[15:18], vec[27:30]),
+        R_WS=(vec[18:27].reshape(3, 3), vec[30:39].reshape(3, 3)),
+        b_a=vec[39:42],
+        b_g=vec[42:45],
     )
 
 
@@ -489,8 +492,8 @@ def kalman_update(x: EkfNominal, P: np.ndarray, r: np.ndarray, H: np.ndarray,
     """
     PHt = P @ H.T
     S = H @ PHt + N
-    K = np.linalg.solve(S, PHt.T).T
-    IKH = np.eye(P.shape[0]) - K @ H
+    K = small_linalg.solve(S, PHt.T).T
+    IKH = (_EYE_ERROR if P.shape[0] == ERROR_DIM else np.eye(P.shape[0])) - K @ H
     P_new = IKH @ P @ IKH.T + K @ N @ K.T
     return retract(x, K @ r), 0.5 * (P_new + P_new.T)
 
@@ -761,14 +764,13 @@ class FloatingBaseEkf(LeafSystem):
         n = self._n
         vec = context.get_discrete_state(self._nominal_group).value()
         sample = context.get_discrete_state(self._sample_group).value()
-        # `base_state` from the packed state: the stored quaternion is already the unit, w >= 0
-        # one of `rotation_to_quat`; only R_WB is needed (no sole rotations).
+        # `base_state` from the packed state (only R_WB is needed, no sole rotations).
         R_BI, p_BI = self._X_BI
-        R_WB = quat_to_rotation(vec[6:10])
-        w_W = R_WB @ (R_BI @ (sample[2 * n:2 * n + 3] - vec[27:30]))
+        R_WB = vec[6:15].reshape(3, 3)
+        w_W = R_WB @ (R_BI @ (sample[2 * n:2 * n + 3] - vec[42:45]))
         r_W = R_WB @ p_BI
         out = output.get_mutable_value()
-        out[0:4] = vec[6:10]
+        out[0:4] = rotation_to_quat(R_WB)
         out[4:7] = vec[0:3] - r_W
         out[7:7 + n] = sample[:n]
         out[7 + n:10 + n] = w_W

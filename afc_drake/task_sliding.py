@@ -12,16 +12,17 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from afc_drake import small_linalg
 from afc_drake.com_kinematics import TaskKinematics
 
 
 def joint_sliding_variable(J_s_bar: np.ndarray, sigma: np.ndarray, qdot_d: np.ndarray | None = None) -> np.ndarray:
-    """Eq. (13): the task error ``sigma`` (6) mapped to the joints (n), plus a null-space term."""
-    J_pinv = np.linalg.pinv(J_s_bar)
-    s = J_pinv @ sigma
-    if qdot_d is not None:
-        s = s + (np.eye(J_s_bar.shape[1]) - J_pinv @ J_s_bar) @ qdot_d
-    return s
+    """Eq. (13): the task error ``sigma`` (6) mapped to the joints (n), plus a null-space term.
+
+    ``J_s_bar`` (6 x 12) has full row rank away from kinematic singularities, so ``J_s_bar^#``
+    is ``J^T (J J^T)^-1`` (a 6 x 6 solve; the SVD pseudoinverse only where it is rank deficient).
+    """
+    return small_linalg.min_norm_solution(J_s_bar, sigma, qdot_d)
 
 
 class TaskSlidingVariable(LeafSystem):

@@ -1,0 +1,49 @@
+"""Linear algebra on the controller's small matrices (6 to 27 rows), at a fraction of the cost.
+
+Every tick solves a handful of systems with 6 x 6 to 12 x 12 matrices (the Kalman gain, the base
+block of the mass matrix, the sole Jacobians). For matrices this small the work is a few hundred
+flops and ``numpy.linalg.solve`` spends ~90 % of its ~25 us in its Python wrapper (argument checks,
+an error-state context, the gufunc dispatch); Eigen's LU inverse through ``pydrake.math.inv``
+costs ~6 us, and the product with the right-hand side ~2 us more. The inverse is the LU solve of
+the identity, so for the well-conditioned matrices met here the result agrees with ``solve`` to
+rounding (tests/test_small_linalg.py).
+"""
+
+import numpy as np
+from pydrake.math import inv as _eigen_inverse
+
+
+def solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A^-1 B`` for a small square ``A`` (``B`` a vector or a matrix).
+
+    Raises ``numpy.linalg.LinAlgError`` if ``A`` is singular to working precision (the inverse
+    is not finite), as ``numpy.linalg.solve`` does for an exact zero pivot.
+    """
+    A_inv = _eigen_inverse(np.asarray(A, dtype=float))
+    if not np.isfinite(A_inv).all():
+        raise np.linalg.LinAlgError("small_linalg.solve: singular matrix")
+    return A_inv @ B
+
+
+def min_norm_solution(A: np.ndarray, b: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
+    """``A^# b + (I - A^# A) x0`` (``x0`` None = 0) for a full-rank ``A`` (k x n), by solves.
+
+    Square: ``A^-1 b``, the null space is empty. Wide (k < n): ``A^# = A^T (A A^T)^-1``.
+    Tall, or rank-deficient (a singular ``A`` or ``A A^T``): the SVD pseudoinverse.
+    """
+    k, n = A.shape
+    try:
+        if k == n:
+            return solve(A, b)
+        if k < n:
+            if x0 is None:
+                return A.T @ solve(A @ A.T, b)
+            # A^# b + x0 - A^# A x0 = x0 + A^T (A A^T)^-1 (b - A x0)
+            return x0 + A.T @ solve(A @ A.T, b - A @ x0)
+    except np.linalg.LinAlgError:
+        pass
+    A_pinv = np.linalg.pinv(A)
+    x = A_pinv @ b
+    if x0 is not None:
+        x = x + x0 - A_pinv @ (A @ x0)
+    return x
