@@ -9,7 +9,8 @@ CoM, and the sole wrenches are chosen so that `X F = e^d - F_g`, either
   contact limits, or
 - ``qp``: the wrench closest to `e^d - F_g` in a weighted norm that keeps every sole's normal force
   above a minimum, inside a linearised friction pyramid and its centre of pressure (CoP) inside
-  the sole rectangle with a margin (equations.md, note under (7)).
+  the sole rectangle with a margin (equations.md, note under (7)), or (``cop_region: corners``)
+  every sole corner loaded in the rigid-sole, four-corner contact model (`corner_forces`).
 
 Stacked wrench order: `com_kinematics.WRENCH_ORDER` (``[force; torque]`` per sole, world frame,
 moment about the sole origin; left, right). The block also outputs the scaled sliding variable
@@ -37,6 +38,7 @@ GRAVITY_W = np.array([0.0, 0.0, -9.81])
 
 DISTRIBUTIONS = ("pseudoinverse", "qp")
 QP_SOLVERS = ("osqp", "clarabel")
+COP_REGIONS = ("rectangle", "corners")
 
 
 @dataclass
@@ -59,6 +61,16 @@ class CentroidalPdConfig:
     friction_coefficient: float = 0.5
     #: QP only: the CoP stays this far inside each edge of the sole rectangle, m.
     cop_margin_m: float = 0.01
+    #: QP only: how the centre of pressure (CoP) is limited. ``rectangle``: inside the sole
+    #: rectangle shrunk by ``cop_margin_m``, the classical support-polygon limit. ``corners``:
+    #: every corner of the sole carries at least ``min_corner_force_n`` in the contact model the
+    #: simulation uses, a rigid sole on four equal corner springs (`corner_forces`); with a zero
+    #: minimum that is the CoP inside the rhombus of the rectangle's edge midpoints. Outside it,
+    #: although the CoP is still in the sole, one corner's force is negative: it lifts and the
+    #: sole starts to roll.
+    cop_region: str = "rectangle"
+    #: QP with ``cop_region: corners`` only: the least normal force of every sole corner, N.
+    min_corner_force_n: float = 0.0
     #: QP only: |n_z| <= this x f_n (torsion about the sole normal), m; 0 disables the bound.
     torsion_coefficient_m: float = 0.0
     #: QP only: weights of the residual rows [Pdot (3); Ldot (3)] of ||X F - (e^d - F_g)||^2.
@@ -83,13 +95,17 @@ class CentroidalPdConfig:
         ):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"centroidal_pd.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("min_normal_force_n", "cop_margin_m", "torsion_coefficient_m"):
+        for name in ("min_normal_force_n", "cop_margin_m", "torsion_coefficient_m", "min_corner_force_n"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"centroidal_pd.{name} must be >= 0, got {getattr(self, name)}")
         if self.distribution not in DISTRIBUTIONS:
             raise ValueError(
                 f"centroidal_pd.distribution must be one of {DISTRIBUTIONS}, "
                 f"got '{self.distribution}'"
+            )
+        if self.cop_region not in COP_REGIONS:
+            raise ValueError(
+                f"centroidal_pd.cop_region must be one of {COP_REGIONS}, got '{self.cop_region}'"
             )
         if self.qp_solver not in QP_SOLVERS:
             raise ValueError(
@@ -241,7 +257,8 @@ def contact_constraint_rows(
     Per sole, in the sole frame (``f_S = R_WS^T f``, ``n_S = R_WS^T n`` about the sole origin,
     CoP ``(-n_y / f_z, n_x / f_z)``):
     unilateral ``f_z >= f_min``; friction ``|f_x|, |f_y| <= mu f_z``; CoP inside the rectangle
-    shrunk by the margin; torsion ``|n_z| <= c f_z`` if enabled. Returns ``(A, b, group)``, with
+    shrunk by the margin (or, ``cop_region: corners``, every corner force of `corner_forces` at
+    least ``min_corner_force_n``); torsion ``|n_z| <= c f_z`` if enabled. Returns ``(A, b, group)``, with
     `group` labelling each row 0 = unilateral, 1 = friction, 2 = CoP, 3 = torsion.
     """
     rows, rhs, groups = [], [], []
@@ -271,11 +288,26 @@ def sole_constraint_rows(
         ([-1, 0, -mu, 0, 0, 0], 0.0, 1),
         ([0, 1, -mu, 0, 0, 0], 0.0, 1),
         ([0, -1, -mu, 0, 0, 0], 0.0, 1),
-        ([0, 0, -x_max, 0, -1, 0], 0.0, 2),  # -n_y / f_z <= x_max
-        ([0, 0, x_min, 0, 1, 0], 0.0, 2),  # -n_y / f_z >= x_min
-        ([0, 0, -y_max, 1, 0, 0], 0.0, 2),  # n_x / f_z <= y_max
-        ([0, 0, y_min, -1, 0, 0], 0.0, 2),  # n_x / f_z >= y_min
     ]
+    if config.cop_region == "rectangle":
+        rows += [
+            ([0, 0, -x_max, 0, -1, 0], 0.0, 2),  # -n_y / f_z <= x_max
+            ([0, 0, x_min, 0, 1, 0], 0.0, 2),  # -n_y / f_z >= x_min
+            ([0, 0, -y_max, 1, 0, 0], 0.0, 2),  # n_x / f_z <= y_max
+            ([0, 0, y_min, -1, 0, 0], 0.0, 2),  # n_x / f_z >= y_min
+        ]
+    else:
+        # Corner i of the bare rectangle, (x_c + s_x a, y_c + s_y b), carries (`corner_forces`)
+        # f_i = (f_z + s_x (-n_y - x_c f_z) / a + s_y (n_x - y_c f_z) / b) / 4 >= f_c (0 for
+        # the margins): -f_i <= -f_c.
+        x_lo, x_hi, y_lo, y_hi = SOLE_RECTANGLES_M[k]
+        x_c, a = 0.5 * (x_lo + x_hi), 0.5 * (x_hi - x_lo)
+        y_c, b = 0.5 * (y_lo + y_hi), 0.5 * (y_hi - y_lo)
+        f_c = config.min_corner_force_n if use_margin else 0.0
+        for s_x in (-1.0, 1.0):
+            for s_y in (-1.0, 1.0):
+                f_z = -0.25 * (1.0 - s_x * x_c / a - s_y * y_c / b)
+                rows.append(([0, 0, f_z, -0.25 * s_y / b, 0.25 * s_x / a, 0], -f_c, 2))
     if config.torsion_coefficient_m > 0.0:
         c = config.torsion_coefficient_m
         rows += [([0, 0, -c, 0, 0, 1], 0.0, 3), ([0, 0, -c, 0, 0, -1], 0.0, 3)]
@@ -283,10 +315,35 @@ def sole_constraint_rows(
     return np.array(A, dtype=float), np.array(b), np.array(g)
 
 
+def corner_forces(rectangle_m: np.ndarray, f_z_n: float, n_x_nm: float, n_y_nm: float) -> np.ndarray:
+    """Normal forces (4, N) at the corners of a rigid sole on four equal linear springs.
+
+    The simulated sole touches the ground at its four corners, ``(x_c +- a, y_c +- b)`` for the
+    rectangle ``(x_min, x_max, y_min, y_max)`` (sole frame), each a point contact of the same
+    stiffness. The sole is rigid, so the corner penetrations, and hence the forces, lie on a
+    plane: ``f_i = c_0 + c_x dx_i + c_y dy_i``. Matching the sole's normal force ``f_z`` and its
+    moments about the sole origin (CoP ``x_p = -n_y / f_z``, ``y_p = n_x / f_z``) gives
+    ``f_i = f_z / 4 (1 + (x_p - x_c) dx_i / a^2 + (y_p - y_c) dy_i / b^2)``. All four are >= 0
+    exactly when ``|x_p - x_c| / a + |y_p - y_c| / b <= 1``: the ``diamond`` CoP region.
+    Corner order: as `models.sole_corners` ((x_min, y_min), (x_min, y_max), (x_max, y_min),
+    (x_max, y_max)).
+    """
+    x_min, x_max, y_min, y_max = (float(v) for v in rectangle_m)
+    x_c, a = 0.5 * (x_min + x_max), 0.5 * (x_max - x_min)
+    y_c, b = 0.5 * (y_min + y_max), 0.5 * (y_max - y_min)
+    # f_z (x_p - x_c) = -n_y - x_c f_z; f_z (y_p - y_c) = n_x - y_c f_z.
+    mx = (-n_y_nm - x_c * f_z_n) / a
+    my = (n_x_nm - y_c * f_z_n) / b
+    return np.array(
+        [0.25 * (f_z_n + sx * mx + sy * my) for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)]
+    )
+
+
 def constraint_margins(
     config: CentroidalPdConfig, sole_rotations: np.ndarray, F: np.ndarray
 ) -> np.ndarray:
-    """Worst margins [unilateral (N), friction (N), CoP (N m)] of the wrenches ``F``.
+    """Worst margins [unilateral (N), friction (N), CoP (N m; with ``cop_region: corners`` the
+    weakest corner force of `corner_forces`, N)] of the wrenches ``F``.
 
     Each is ``min(b - A F)`` over its rows of `contact_constraint_rows`: the unilateral margin is
     against the configured minimum force, the friction margin against the pyramid, and the CoP
@@ -411,6 +468,10 @@ class CentroidalPd(LeafSystem):
         orientation_reference (optional): 7, base quaternion [w x y z] and angular velocity
             (world, rad/s). Unconnected: hold the upright, initial-yaw orientation given at
             construction (`hold_orientation_wxyz`, default identity) at zero angular velocity.
+        external_wrench (optional): 6, a known external wrench about the CoM besides the soles
+            and gravity, ``[f; n]`` world (the disturbance observer's estimate). The soles then
+            deliver the rest, ``X F = e^d - F_g - W_ext`` (Eq. (5) with one more term).
+            Unconnected: zero.
     Output ports:
         desired_wrenches: 12, sole wrenches on the robot, `WRENCH_ORDER` per sole, N and N m.
         task_error: 6, `e^d` of Eq. (6), N and N m.
@@ -439,9 +500,15 @@ class CentroidalPd(LeafSystem):
         )
         self._com_ref_port = self.DeclareVectorInputPort("com_reference", 9)
         self._orientation_ref_port = self.DeclareVectorInputPort("orientation_reference", 7)
+        self._external_port = self.DeclareVectorInputPort("external_wrench", 6)
         on_inputs = {
             self.input_port_ticket(p.get_index())
-            for p in (self._kinematics_port, self._com_ref_port, self._orientation_ref_port)
+            for p in (
+                self._kinematics_port,
+                self._com_ref_port,
+                self._orientation_ref_port,
+                self._external_port,
+            )
         }
         model = AbstractValue.Make(
             CentroidalPdResult(np.zeros(12), np.zeros(6), np.zeros(6), np.zeros(3))
@@ -478,6 +545,8 @@ class CentroidalPd(LeafSystem):
         error = centroidal_pd(self._config, kin, self._com_ref_port.Eval(context), orientation_ref)
         X = wrench_map(kin.sole_positions_m, kin.com_position_m)
         target = error.e_d - gravity_wrench(kin.mass_kg)
+        if self._external_port.HasValue(context):
+            target = target - self._external_port.Eval(context)
         if self._qp is None:
             F = distribute_pseudoinverse(X, target)
         else:

@@ -15,6 +15,7 @@ from afc_drake.centroidal_pd import (
     CentroidalPdConfig,
     ContactWrenchQp,
     centers_of_pressure,
+    corner_forces,
     centroidal_pd,
     constraint_margins,
     distribute_pseudoinverse,
@@ -278,6 +279,8 @@ def test_system_in_a_diagram(plant, distribution):
         ("min_normal_force_n", -1.0),
         ("cop_margin_m", 0.5),
         ("wrench_weights", [1.0, 1.0]),
+        ("cop_region", "circle"),
+        ("min_corner_force_n", -1.0),
     ],
 )
 def test_config_validation_names_field(field, value):
@@ -293,3 +296,59 @@ def test_config_loads_from_yaml():
     )
     assert config.distribution == "qp" and config.wrench_weights[3] == 2.0
     config.validate()
+
+
+def test_corner_forces_are_the_sole_wrench_of_four_equal_springs():
+    """The four plane-model corner forces carry f_z and the moments about the sole origin; their
+    plane is that of a rigid sole's penetrations (one least-squares plane, no residual)."""
+    from afc_drake.models import sole_corners  # noqa: PLC0415
+
+    rng = np.random.default_rng(0)
+    for k, side in enumerate(("left", "right")):
+        corners = sole_corners(side)
+        f_z, n_x, n_y = 500.0, *(20.0 * rng.standard_normal(2))
+        f = corner_forces(SOLE_RECTANGLES_M[k], f_z, n_x, n_y)
+        assert f.sum() == pytest.approx(f_z)
+        assert (f * corners[:, 1]).sum() == pytest.approx(n_x)  # n_x = sum y_i f_i
+        assert -(f * corners[:, 0]).sum() == pytest.approx(n_y)  # n_y = -sum x_i f_i
+        plane = np.column_stack([np.ones(4), corners[:, 0], corners[:, 1]])
+        coef, *_ = np.linalg.lstsq(plane, f, rcond=None)
+        np.testing.assert_allclose(plane @ coef, f, atol=1e-9)
+
+
+def test_every_corner_is_loaded_exactly_inside_the_diamond():
+    """All four corner forces >= 0 iff |x_p - x_c| / a + |y_p - y_c| / b <= 1 (CoP x_p, y_p)."""
+    rng = np.random.default_rng(1)
+    x_min, x_max, y_min, y_max = SOLE_RECTANGLES_M[0]
+    x_c, a, y_c, b = (x_min + x_max) / 2, (x_max - x_min) / 2, (y_min + y_max) / 2, (y_max - y_min) / 2
+    inside_rectangle_outside_diamond = 0
+    for x_p, y_p in zip(rng.uniform(x_min, x_max, 400), rng.uniform(y_min, y_max, 400)):
+        f = corner_forces(SOLE_RECTANGLES_M[0], 400.0, y_p * 400.0, -x_p * 400.0)
+        in_diamond = abs(x_p - x_c) / a + abs(y_p - y_c) / b <= 1.0
+        assert (f.min() >= -1e-9) == in_diamond
+        inside_rectangle_outside_diamond += not in_diamond
+    assert inside_rectangle_outside_diamond > 100  # the rectangle alone would let corners lift
+
+
+def test_qp_with_corner_limits_keeps_every_corner_loaded(standing):
+    """A roll moment the rectangle limits deliver by lifting corners: with ``cop_region:
+    corners`` every corner keeps its minimum, at the cost of delivering less of the request."""
+    X, target = roll_moment_request(standing, 110.0)
+    R = standing.sole_rotations
+
+    def weakest_corner(F):
+        weakest = np.inf
+        for k in range(2):
+            f_S, n_S = R[k].T @ F[6 * k : 6 * k + 3], R[k].T @ F[6 * k + 3 : 6 * k + 6]
+            weakest = min(weakest, corner_forces(SOLE_RECTANGLES_M[k], f_S[2], n_S[0], n_S[1]).min())
+        return weakest
+
+    rectangle = CentroidalPdConfig(distribution="qp")
+    F_rect, ok = ContactWrenchQp(rectangle).solve(X, target, R)
+    assert ok and weakest_corner(F_rect) < 0.0
+    corners = CentroidalPdConfig(distribution="qp", cop_region="corners", min_corner_force_n=25.0)
+    F_corn, ok = ContactWrenchQp(corners).solve(X, target, R)
+    assert ok and weakest_corner(F_corn) >= 25.0 - 1e-4
+    assert constraint_margins(corners, R, F_corn)[2] >= 25.0 - 1e-4  # margin = weakest corner, N
+    residual = lambda F: np.linalg.norm(X @ F - target)  # noqa: E731
+    assert residual(F_corn) > residual(F_rect)
