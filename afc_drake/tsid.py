@@ -82,6 +82,7 @@ def solve_tsid(
     D,
     n_base: int = NUM_BASE_VELOCITIES,
     qddot_j0: np.ndarray | None = None,
+    tau_ext: np.ndarray | None = None,
 ) -> TsidSolution:
     """Eq. (2a)/(2b) with the implied base acceleration.
 
@@ -90,13 +91,19 @@ def solve_tsid(
         Jcdot_v: `Jdot_c v` (k); F_d: desired contact wrenches on the robot (k), rows matching Jc;
         qdot_j: joint velocities (n); D: joint damping, scalar or (n,) diagonal, N m s/rad;
         n_base: number of base velocities (leading entries of v); qddot_j0: null-space joint
-        acceleration of Eq. (2b) (n), zero if None.
+        acceleration of Eq. (2b) (n), zero if None; tau_ext: a known generalized force (nv) on
+        the robot besides the contact wrenches (an estimated push, `momentum_observer`), zero if
+        None. It extends (1a) to ``M vdot + h - J_c^T F - tau_ext = S^T tau``, so everywhere in
+        Eq. (2) `h` becomes ``h - tau_ext``: the torque then still makes the contact wrenches
+        `F^d` while the push acts.
 
     Every `M_b^-1` product comes from one solve with the stacked right-hand sides
     ``[M_bj, h_b, J_cb^T F_d]``; `(J_c S_bar)^#` from `_min_norm_solution` (no SVD when `J_c S_bar`
     has full rank).
     """
     M_b, M_bj, M_j = M[:n_base, :n_base], M[:n_base, n_base:], M[n_base:, n_base:]
+    if tau_ext is not None:
+        h = h - tau_ext
     h_b, h_j = h[:n_base], h[n_base:]
     J_cb, J_cj = Jc[:, :n_base], Jc[:, n_base:]
     n = M.shape[0] - n_base
@@ -119,9 +126,10 @@ def solve_tsid(
     return TsidSolution(tau=tau, qddot_j=qddot_j, vdot_base=vdot_base)
 
 
-def tsid_torque(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base=NUM_BASE_VELOCITIES, qddot_j0=None):
+def tsid_torque(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base=NUM_BASE_VELOCITIES, qddot_j0=None,
+                tau_ext=None):
     """Joint torque `tau^d` of Eq. (2a) (with (2b)); see `solve_tsid` for the arguments."""
-    return solve_tsid(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base, qddot_j0).tau
+    return solve_tsid(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base, qddot_j0, tau_ext).tau
 
 
 class TsidTorqueSolver(LeafSystem):
@@ -130,6 +138,9 @@ class TsidTorqueSolver(LeafSystem):
     Input ports:
         kinematics: abstract `TaskKinematics` (from `CenterOfMassKinematics`).
         desired_wrenches: 12, `F^d` in `WRENCH_ORDER` per sole (left, right), world frame.
+        external_generalized_force (optional): 6 + n, a known generalized force on the robot
+            besides the soles (`solve_tsid`'s ``tau_ext``; the disturbance observer's estimate).
+            Unconnected: zero, the paper's Eq. (2).
     Output ports:
         joint_torque: n, `tau^d` in the order of the model's joints, N m.
     """
@@ -147,13 +158,16 @@ class TsidTorqueSolver(LeafSystem):
             "kinematics", AbstractValue.Make(None)
         )
         self._wrench_port = self.DeclareVectorInputPort("desired_wrenches", 6 * NUM_SOLES)
+        self._external_port = self.DeclareVectorInputPort(
+            "external_generalized_force", NUM_BASE_VELOCITIES + num_joints
+        )
         self.DeclareVectorOutputPort(
             "joint_torque",
             num_joints,
             self._calc_torque,
             prerequisites_of_calc={
-                self.input_port_ticket(self._kinematics_port.get_index()),
-                self.input_port_ticket(self._wrench_port.get_index()),
+                self.input_port_ticket(p.get_index())
+                for p in (self._kinematics_port, self._wrench_port, self._external_port)
             },
         )
         self._num_joints = num_joints
@@ -175,5 +189,6 @@ class TsidTorqueSolver(LeafSystem):
             self._config.damping_nms_per_rad,
             NUM_BASE_VELOCITIES,
             self._qddot_j0,
+            self._external_port.Eval(context) if self._external_port.HasValue(context) else None,
         )
         output.SetFromVector(tau)

@@ -254,3 +254,40 @@ def test_structured_solve_equals_the_pseudoinverse_form(model):
                 rng.standard_normal(nv - 6), 0.5)
         for null in (None, rng.standard_normal(nv - 6)):
             assert_same_solution(solve_tsid(*args, qddot_j0=null), pinv_tsid(*args, qddot_j0=null))
+
+
+def test_known_push_on_the_pelvis_keeps_the_wrenches_and_the_soles(model):
+    """With a push on the pelvis given as tau_ext, Drake's inverse dynamics, fed Eq. (2)'s
+    accelerations, F^d and the push, needs exactly tau^d + D qdot_j and no base force; the soles
+    do not accelerate. Without tau_ext the same push is not accounted for: a base force is left."""
+    from afc_drake.models import BASE_BODY  # noqa: PLC0415
+    from afc_drake.momentum_observer import base_wrench_generalized_force  # noqa: PLC0415
+
+    plant = model
+    kin, ctx, rng = random_kinematics(plant, 3)
+    F_d = static_wrenches(kin) + 20.0 * rng.standard_normal(12)
+    push = np.array([10.0, 150.0, -5.0, 3.0, -2.0, 1.0])  # [f; n] at the pelvis origin, world
+    tau_ext = base_wrench_generalized_force(push, plant.num_velocities())
+
+    def base_force_needed(sol):
+        vdot = np.concatenate([sol.vdot_base, sol.qddot_j])
+        forces = MultibodyForces(plant)
+        plant.CalcForceElementsContribution(ctx, forces)  # gravity
+        for k, name in enumerate(SOLE_FRAMES):
+            wrench = paper_to_drake_order(F_d[6 * k : 6 * k + 6])
+            plant.GetFrameByName(name).body().AddInForceInWorld(
+                ctx, SpatialForce(wrench[0:3], wrench[3:6]), forces
+            )
+        plant.GetBodyByName(BASE_BODY).AddInForceInWorld(
+            ctx, SpatialForce(push[3:6], push[0:3]), forces
+        )
+        tau_id = plant.CalcInverseDynamics(ctx, vdot, forces)
+        return tau_id, vdot
+
+    sol = solve_tsid(kin.M, kin.h, kin.J_c, kin.Jcdot_v, F_d, kin.qdot_j, DAMPING, tau_ext=tau_ext)
+    tau_id, vdot = base_force_needed(sol)
+    np.testing.assert_allclose(tau_id[:6], 0.0, atol=1e-8)
+    np.testing.assert_allclose(tau_id[6:], sol.tau + DAMPING * kin.qdot_j, atol=1e-8)
+    np.testing.assert_allclose(kin.J_c @ vdot + kin.Jcdot_v, 0.0, atol=1e-8)
+    unaware = solve_tsid(kin.M, kin.h, kin.J_c, kin.Jcdot_v, F_d, kin.qdot_j, DAMPING)
+    assert np.abs(base_force_needed(unaware)[0][:6]).max() > 10.0
