@@ -14,7 +14,8 @@
 
 The one discrete block of the chain is the state source (the EKF at ``controller.rate_hz``, or the
 ground-truth sample-and-hold at the same rate); everything downstream is stateless and computes
-once per tick (``ComReference`` is sampled at the same period and holds). The plant therefore sees
+once per tick (``ComReference`` is sampled at the same period and holds; the optional
+disturbance observer keeps the last tick's sample and command, updated at the same ticks). The plant therefore sees
 a new torque one plant step after each tick.
 
 The squat reference is defined relative to the feet: ``com_reference`` is the desired CoM minus
@@ -38,6 +39,9 @@ Exported outputs (logged by ``afc_drake.simulate`` as ``controller_<name>``):
     task_error (6): e^d of Eq. (6), ``[Pdot (N); Ldot (N m)]``.
     sliding_sigma (6): sigma of Eq. (13), m/s and rad/s (the compensator's input in issue 6).
     constraint_status (3): worst contact margins [unilateral N, friction N, CoP N m].
+    estimated_pelvis_wrench (6), estimated_contact_wrenches_n (12): only with
+        ``controller.disturbance_observer.enabled`` (afc_drake.momentum_observer): the estimated
+        push ``[f; n]`` at the pelvis origin and the sole wrenches the joint torques imply.
     ekf_covariance_diagonal (27), ekf_rejected_sample_count (1): only with the EKF.
 """
 
@@ -55,6 +59,7 @@ from afc_drake.com_reference import ComReference
 from afc_drake.compensator import CompensatorConfig, add_compensated_torque
 from afc_drake.ekf import EkfConfig, FloatingBaseEkf
 from afc_drake.identification import load_fit
+from afc_drake.momentum_observer import PelvisWrenchObserver
 from afc_drake.sample_hold import SampleHold
 from afc_drake.task_sliding import TaskSlidingVariable
 from afc_drake.tsid import TsidTorqueSolver
@@ -266,6 +271,23 @@ def build_balance_controller(scenario):
         sliding_variable=sliding.GetOutputPort("sliding_variable"), joint_velocity=qdot.get_output_port(),
         torque=tsid.GetOutputPort("joint_torque"),
     )
+
+    if c.disturbance_observer.enabled:
+        # The pelvis-wrench estimate (afc_drake.momentum_observer) from the state and the command
+        # of the last tick, into the distribution (X F = e^d - F_g - W_ext) and the TSID (h - tau_ext).
+        observer = builder.AddNamedSystem("disturbance_observer", PelvisWrenchObserver(
+            plant.num_positions(), plant.num_velocities(), len(joints), period_s, c.disturbance_observer))
+        builder.Connect(kin, observer.GetInputPort("kinematics"))
+        builder.Connect(state, observer.GetInputPort("state_estimate"))
+        builder.Connect(builder.GetSubsystemByName("torque_sum").get_output_port(),
+                        observer.GetInputPort("joint_torque"))
+        if c.disturbance_observer.to_distribution:
+            builder.Connect(observer.GetOutputPort("com_wrench"), centroidal.GetInputPort("external_wrench"))
+        if c.disturbance_observer.to_tsid:
+            builder.Connect(observer.GetOutputPort("generalized_force"),
+                            tsid.GetInputPort("external_generalized_force"))
+        builder.ExportOutput(observer.GetOutputPort("base_wrench"), "estimated_pelvis_wrench")
+        builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches_n")
 
     builder.ExportOutput(tsid.GetOutputPort("joint_torque"), "tsid_torque_nm")
     builder.ExportOutput(reference.GetOutputPort("com_reference"), "com_reference")

@@ -26,6 +26,7 @@ from afc_drake.compensator import CompensatorConfig
 from afc_drake.lcm_bridge import LcmConfig
 from afc_drake.lugre import LuGreParams
 from afc_drake.models import MODELS_DIR
+from afc_drake.momentum_observer import DisturbanceObserverConfig
 from afc_drake.sensor_noise import NoiseConfig
 from afc_drake.tsid import TsidConfig
 
@@ -169,6 +170,9 @@ class ControllerConfig:
     centroidal: CentroidalPdConfig = field(default_factory=CentroidalPdConfig)
     #: balance: TSID damping and null-space acceleration, Eq. (2).
     tsid: TsidConfig = field(default_factory=TsidConfig)
+    #: balance: estimate of the external wrench on the pelvis (generalized-momentum residual),
+    #: fed to the distribution and the TSID (afc_drake.momentum_observer). Off by default.
+    disturbance_observer: DisturbanceObserverConfig = field(default_factory=DisturbanceObserverConfig)
     #: balance: the CoM squat reference (Fig. 5a), relative to the sole midpoint.
     reference: ComReferenceConfig = field(default_factory=ComReferenceConfig)
     #: balance with ``state_source: ekf``: the floating-base EKF. It runs at ``controller.rate_hz``;
@@ -414,6 +418,7 @@ def _validate_balance(c: ControllerConfig, joints) -> None:
     for validate, block_prefix, key in (
         (c.centroidal.validate, "centroidal_pd.", "controller.centroidal."),
         (lambda: c.tsid.validate(len(joints)), "tsid.", "controller.tsid."),
+        (c.disturbance_observer.validate, "disturbance_observer.", "controller.disturbance_observer."),
         (c.reference.validate, "com_reference.", "controller.reference."),
         (lambda: c.ekf.validate(where="controller.ekf"), "controller.ekf.", "controller.ekf."),
     ):

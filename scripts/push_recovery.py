@@ -8,8 +8,11 @@ impulse is bisected for two thresholds:
 - feet flat: additionally every sole corner stays in contact the whole run and no sole moves
   more than 1 mm (``min_active_contacts == 8``, ``foot_slip_max_m <= 0.001``).
 
-Usage: ``python scripts/push_recovery.py [--max-impulse 40] [--resolution 0.5]``; prints a table
-and writes ``runs/push_recovery.json``.
+Usage: ``python scripts/push_recovery.py [--max-impulse 40] [--resolution 0.5] [--set YAML]``;
+prints a table and writes ``runs/push_recovery.json``. ``--set`` merges YAML over the scenario,
+e.g. ``--set "{controller: {centroidal: {cop_region: corners, min_corner_force_n: 25}}}"`` (the
+QP keeps every sole corner loaded) or ``--set "{controller: {disturbance_observer: {enabled:
+true, time_constant_s: 0.002}}}"`` (the pelvis-wrench estimate in the distribution and the TSID).
 """
 
 import argparse
@@ -23,12 +26,12 @@ from afc_drake.simulate import simulate
 SQUAT = Path(__file__).resolve().parents[1] / "diagrams" / "squat.yaml"
 
 
-def push_metrics(impulse_ns: float, distribution: str) -> dict:
+def push_metrics(impulse_ns: float, distribution: str, extra: str = "") -> dict:
     scenario = load_scenario(
         SQUAT,
-        "{duration: 2.5, plant: {friction_scale: 0.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
-        f"impulse_ns: [0.0, {impulse_ns}, 0.0]}}]}}, controller: {{state_source: ground_truth, "
-        f"distribution: {distribution}, compensator: none, reference: {{cycles: 0}}}}}}",
+        ["{duration: 2.5, plant: {friction_scale: 0.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
+         f"impulse_ns: [0.0, {impulse_ns}, 0.0]}}]}}, controller: {{state_source: ground_truth, "
+         f"distribution: {distribution}, compensator: none, reference: {{cycles: 0}}}}}}", extra],
     )
     log, wall, _, station, _ = simulate(scenario, progress=False)
     return metrics_mod.compute(scenario, log, wall, station)
@@ -42,13 +45,13 @@ def feet_flat(m: dict) -> bool:
     return survived(m) and m["min_active_contacts"] == 8 and m["foot_slip_max_m"] <= 0.001
 
 
-def largest(distribution: str, ok, hi: float, resolution: float, cache: dict) -> float:
+def largest(distribution: str, ok, hi: float, resolution: float, cache: dict, extra: str = "") -> float:
     """Bisection for the largest impulse (N s) in [0, hi] with ``ok``; assumes monotonicity."""
 
     def check(impulse):
         key = (distribution, round(impulse, 6))
         if key not in cache:
-            cache[key] = push_metrics(impulse, distribution)
+            cache[key] = push_metrics(impulse, distribution, extra)
             m = cache[key]
             print(f"  {distribution:13s} {impulse:6.2f} N s: fell={m['fell']} "
                   f"contacts_min={m['min_active_contacts']} slip_max={m['foot_slip_max_m']:.4f} m",
@@ -69,19 +72,21 @@ def main() -> None:
     parser.add_argument("--max-impulse", type=float, default=40.0, help="upper bound, N s")
     parser.add_argument("--resolution", type=float, default=0.5, help="bisection resolution, N s")
     parser.add_argument("--out", default="runs/push_recovery.json")
+    parser.add_argument("--set", default="", help="YAML merged over the push scenario")
     args = parser.parse_args()
     cache = {}
     result = {}
     for distribution in ("pseudoinverse", "qp"):
         result[distribution] = {
             "largest_survived_impulse_ns": largest(
-                distribution, survived, args.max_impulse, args.resolution, cache
+                distribution, survived, args.max_impulse, args.resolution, cache, args.set
             ),
             "largest_feet_flat_impulse_ns": largest(
-                distribution, feet_flat, args.max_impulse, args.resolution, cache
+                distribution, feet_flat, args.max_impulse, args.resolution, cache, args.set
             ),
         }
     result["resolution_ns"] = args.resolution
+    result["set"] = args.set
     print(json.dumps(result, indent=2))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
