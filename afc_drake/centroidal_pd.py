@@ -30,6 +30,7 @@ from pydrake.solvers import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
+from afc_drake import small_linalg
 from afc_drake.com_kinematics import NUM_SOLES, TaskKinematics
 from afc_drake.models import sole_corners
 
@@ -246,7 +247,7 @@ def distribute_pseudoinverse(X: np.ndarray, wrench_about_com: np.ndarray) -> np.
 
     X has full row rank whenever a sole is in contact, so ``X^# = X^T (X X^T)^{-1}``.
     """
-    return X.T @ np.linalg.solve(X @ X.T, wrench_about_com)
+    return X.T @ small_linalg.solve(X @ X.T, wrench_about_com)
 
 
 def contact_constraint_rows(

@@ -46,6 +46,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
+from afc_drake import small_linalg
 from afc_drake.centroidal_pd import skew
 from afc_drake.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
 
@@ -109,7 +110,7 @@ def split_base_wrench(
     J_cb, J_cj = J_c[:, :n_base], J_c[:, n_base:]
     r_b, r_j = residual[:n_base], residual[n_base:]
     try:
-        F_hat = np.linalg.solve(J_cj.T, r_j)
+        F_hat = small_linalg.solve(J_cj.T, r_j)
     except np.linalg.LinAlgError:
         F_hat = np.linalg.lstsq(J_cj.T, r_j, rcond=None)[0]
     rest = r_b - J_cb.T @ F_hat  # [n_B; f_B] (Drake order of the base velocity)

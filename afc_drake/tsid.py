@@ -13,6 +13,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from afc_drake import small_linalg
 from afc_drake.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
 
 
@@ -47,31 +48,6 @@ class TsidSolution:
     vdot_base: np.ndarray  # (6,) base acceleration [wdot; vdot] implied, world
 
 
-def _min_norm_solution(A: np.ndarray, b: np.ndarray, x0: np.ndarray | None) -> np.ndarray:
-    """``A^# b + (I - A^# A) x0`` (``x0`` None = 0) for a full-rank ``A`` (k x n), by solves.
-
-    Square (the biped in double support, `J_c S_bar` 12 x 12): ``A^-1 b``, the null space is
-    empty. Wide (fewer contact rows than joints, e.g. one sole): ``A^# = A^T (A A^T)^-1``. Tall
-    or rank-deficient (a singular `A` or `A A^T`): the SVD pseudoinverse.
-    """
-    k, n = A.shape
-    try:
-        if k == n:
-            return np.linalg.solve(A, b)
-        if k < n:
-            if x0 is None:
-                return A.T @ np.linalg.solve(A @ A.T, b)
-            # A^# b + x0 - A^# A x0 = x0 + A^T (A A^T)^-1 (b - A x0)
-            return x0 + A.T @ np.linalg.solve(A @ A.T, b - A @ x0)
-    except np.linalg.LinAlgError:
-        pass
-    A_pinv = np.linalg.pinv(A)
-    x = A_pinv @ b
-    if x0 is not None:
-        x = x + x0 - A_pinv @ (A @ x0)
-    return x
-
-
 def solve_tsid(
     M: np.ndarray,
     h: np.ndarray,
@@ -98,7 +74,7 @@ def solve_tsid(
         `F^d` while the push acts.
 
     Every `M_b^-1` product comes from one solve with the stacked right-hand sides
-    ``[M_bj, h_b, J_cb^T F_d]``; `(J_c S_bar)^#` from `_min_norm_solution` (no SVD when `J_c S_bar`
+    ``[M_bj, h_b, J_cb^T F_d]``; `(J_c S_bar)^#` from `small_linalg.min_norm_solution` (no SVD when `J_c S_bar`
     has full rank).
     """
     M_b, M_bj, M_j = M[:n_base, :n_base], M[:n_base, n_base:], M[n_base:, n_base:]
@@ -112,13 +88,13 @@ def solve_tsid(
     rhs[:, :n] = M_bj
     rhs[:, n] = h_b
     rhs[:, n + 1] = Jcb_T_F
-    sol = np.linalg.solve(M_b, rhs)
+    sol = small_linalg.solve(M_b, rhs)
     Mb_inv_Mbj, Mb_inv_hb, Mb_inv_JF = sol[:, :n], sol[:, n], sol[:, n + 1]
     JcS = J_cj - J_cb @ Mb_inv_Mbj  # J_c S_bar
     N_inv = M_j - M_bj.T @ Mb_inv_Mbj  # N_j^{-1}, Schur complement
     Sbar_h = h_j - M_bj.T @ Mb_inv_hb  # S_bar^T h
     # Eq. (2b): qddot_j = (J_c S_bar)^# (J_cb M_b^-1 (h_b - J_cb^T F) - Jdot_c v) + null space.
-    qddot_j = _min_norm_solution(JcS, J_cb @ (Mb_inv_hb - Mb_inv_JF) - Jcdot_v, qddot_j0)
+    qddot_j = small_linalg.min_norm_solution(JcS, J_cb @ (Mb_inv_hb - Mb_inv_JF) - Jcdot_v, qddot_j0)
     # Eq. (2a)
     tau = -JcS.T @ F_d + N_inv @ qddot_j + Sbar_h - np.asarray(D) * qdot_j
     # Base rows of (1a): vdot_b = M_b^{-1} (J_cb^T F - h_b - M_bj qddot_j).
