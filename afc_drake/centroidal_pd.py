@@ -19,6 +19,7 @@ moment about the sole origin; left, right). The block also outputs the scaled sl
 
 import math
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -50,6 +51,14 @@ class CentroidalPdConfig:
     kp_com_n_per_m: float = 19350.0
     #: CoM damping K_DC, N s/m (2 zeta m w, zeta = 0.9).
     kd_com_ns_per_m: float = 2322.0
+    #: K_PC along the world x and y axes, N/m (K_PC = diag(kp_h, kp_h, kp) of Eq. (6), whose gains
+    #: are 3 x 3 matrices); empty (None): ``kp_com_n_per_m``. A softer horizontal CoM is an
+    #: admittance of the centroidal task: under a lateral push the CoM gives way and comes back,
+    #: so the soles need less lateral force, and hence less roll moment about the CoM (Eq. (5)),
+    #: than a stiff CoM demands (`com_gains`). The vertical gain, the squat's, is unchanged.
+    kp_com_horizontal_n_per_m: Optional[float] = None
+    #: K_DC along the world x and y axes, N s/m; empty (None): ``kd_com_ns_per_m``.
+    kd_com_horizontal_ns_per_m: Optional[float] = None
     #: Base-orientation stiffness K_PO, N m/rad.
     kp_orientation_nm_per_rad: float = 1000.0
     #: Base-orientation damping K_DO, N m s/rad.
@@ -96,6 +105,10 @@ class CentroidalPdConfig:
         ):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"centroidal_pd.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("kp_com_horizontal_n_per_m", "kd_com_horizontal_ns_per_m"):
+            value = getattr(self, name)
+            if value is not None and not value > 0.0:
+                raise ValueError(f"centroidal_pd.{name} must be > 0 (or empty), got {value}")
         for name in ("min_normal_force_n", "cop_margin_m", "torsion_coefficient_m", "min_corner_force_n"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"centroidal_pd.{name} must be >= 0, got {getattr(self, name)}")
@@ -199,6 +212,21 @@ def orientation_error(q_wxyz: np.ndarray, q_d_wxyz: np.ndarray) -> tuple[float, 
     return float(q_e[0]), q_e[1:]
 
 
+def com_gains(config: CentroidalPdConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonals of K_PC (N/m) and K_DC (N s/m) of Eq. (6), world (x, y, z).
+
+    ``kp_com_n_per_m``/``kd_com_ns_per_m`` on every axis, the horizontal ones replaced by
+    ``kp_com_horizontal_n_per_m``/``kd_com_horizontal_ns_per_m`` where given.
+    """
+    kp = np.full(3, config.kp_com_n_per_m)
+    kd = np.full(3, config.kd_com_ns_per_m)
+    if config.kp_com_horizontal_n_per_m is not None:
+        kp[0:2] = config.kp_com_horizontal_n_per_m
+    if config.kd_com_horizontal_ns_per_m is not None:
+        kd[0:2] = config.kd_com_horizontal_ns_per_m
+    return kp, kd
+
+
 @dataclass(frozen=True)
 class TaskError:
     """The task-space error at one tick: `e^d` of Eq. (6) and `sigma` of Eq. (13)."""
@@ -218,6 +246,8 @@ def centroidal_pd(
     ``e^d = [m rddot_d - K_PC (r - r_d) - K_DC (rdot - rdot_d);
              -2 (eta I + skew(eps)) K_PO eps - K_DO (w - w_d)]`` with `Q_e = Q Q_d^{-1}`;
     ``sigma = [(rdot - rdot_d) + K_PC/K_DC (r - r_d); (w - w_d) + K_PO/K_DO 2 eta eps]``.
+    K_PC and K_DC are diagonal (`com_gains`: optionally softer horizontally), so ``K_DC^{-1}
+    K_PC`` of Eq. (13) is their ratio per axis.
 
     Args:
         com_reference: 9, CoM position, velocity, acceleration (world), m, m/s, m/s^2.
@@ -228,14 +258,15 @@ def centroidal_pd(
     v_err = kin.com_velocity_mps - com_reference[3:6]
     eta, eps = orientation_error(kin.base_quaternion_wxyz, orientation_reference[0:4])
     w_err = kin.base_angular_velocity_rps - orientation_reference[4:7]
-    linear = kin.mass_kg * com_reference[6:9] - c.kp_com_n_per_m * r_err - c.kd_com_ns_per_m * v_err
+    kp_com, kd_com = com_gains(c)
+    linear = kin.mass_kg * com_reference[6:9] - kp_com * r_err - kd_com * v_err
     # -2 (eta I + skew(eps)) K_PO eps = -2 K_PO eta eps: skew(eps) eps = eps x eps = 0.
     angular = (-2.0 * c.kp_orientation_nm_per_rad * eta) * eps - c.kd_orientation_nms_per_rad * w_err
     e_d = np.empty(6)
     e_d[0:3] = linear
     e_d[3:6] = angular
     sigma = np.empty(6)
-    sigma[0:3] = v_err + (c.kp_com_n_per_m / c.kd_com_ns_per_m) * r_err
+    sigma[0:3] = v_err + (kp_com / kd_com) * r_err
     sigma[3:6] = (
         w_err + (c.kp_orientation_nm_per_rad / c.kd_orientation_nms_per_rad) * 2.0 * eta * eps
     )

@@ -8,10 +8,18 @@ impulse is bisected for two thresholds:
 - feet flat: additionally every sole corner stays in contact the whole run and no sole moves
   more than 1 mm (``min_active_contacts == 8``, ``foot_slip_max_m <= 0.001``).
 
-Usage: ``python scripts/push_recovery.py [--max-impulse 40] [--resolution 0.5] [--set YAML]``;
+The bisection assumes the outcome is monotone in the impulse. Survival need not be: with a
+soft horizontal CoM a large push can be survived on a rolled sole that a smaller one is not (with
+4 rad/s, 30 N s survived and 22.5 N s fell), so "largest survived" is the bisection's answer, not
+a guarantee for every smaller impulse.
+
+Usage: ``python scripts/push_recovery.py [--max-impulse 40] [--resolution 0.5] [--set YAML]
+[--distributions qp]``;
 prints a table and writes ``runs/push_recovery.json``. ``--set`` merges YAML over the scenario,
 e.g. ``--set "{controller: {centroidal: {cop_region: corners, min_corner_force_n: 25}}}"`` (the
-QP keeps every sole corner loaded) or ``--set "{controller: {disturbance_observer: {enabled:
+QP keeps every sole corner loaded), with ``kp_com_horizontal_n_per_m: 774, kd_com_horizontal_ns_per_m:
+464.4`` added (a soft horizontal CoM, 3 rad/s, that gives way under the push: the settings of
+tests/test_balance_closed_loop.py's push test), or ``--set "{controller: {disturbance_observer: {enabled:
 true, time_constant_s: 0.002}}}"`` (the pelvis-wrench estimate in the distribution and the TSID).
 """
 
@@ -73,10 +81,12 @@ def main() -> None:
     parser.add_argument("--resolution", type=float, default=0.5, help="bisection resolution, N s")
     parser.add_argument("--out", default="runs/push_recovery.json")
     parser.add_argument("--set", default="", help="YAML merged over the push scenario")
+    parser.add_argument("--distributions", nargs="+", default=["pseudoinverse", "qp"],
+                        choices=["pseudoinverse", "qp"], help="which distributions to bisect")
     args = parser.parse_args()
     cache = {}
     result = {}
-    for distribution in ("pseudoinverse", "qp"):
+    for distribution in args.distributions:
         result[distribution] = {
             "largest_survived_impulse_ns": largest(
                 distribution, survived, args.max_impulse, args.resolution, cache, args.set

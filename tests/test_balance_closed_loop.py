@@ -225,28 +225,45 @@ def test_nominal_friction_without_compensation_balances_but_tracks_worse(frictio
     assert with_friction >= 3.0 * frictionless
 
 
-@pytest.mark.closed_loop
-def push_scenario(impulse_ns: float, distribution: str):
-    """Standing (no squat), frictionless plant, ground truth: a 0.1 s lateral (+y) push at 1 s."""
-    return squat(
+#: The push settings of the QP: a soft horizontal CoM (3 rad/s, zeta 0.9: K_PC = m w^2,
+#: K_DC = 2 zeta m w for m = 86 kg; the vertical, the squat's, stays at 15 rad/s) and every sole
+#: corner loaded with at least 25 N (cop_region corners). See scripts/push_recovery.py.
+PUSH_QP_SETTINGS = (
+    "{controller: {centroidal: {kp_com_horizontal_n_per_m: 774.0, kd_com_horizontal_ns_per_m: 464.4, "
+    "cop_region: corners, min_corner_force_n: 25.0}}}"
+)
+
+
+def push_scenario(impulse_ns: float, distribution: str, settings: str = ""):
+    """Standing (no squat), frictionless plant, ground truth: a 0.1 s lateral (+y) push at 1 s;
+    ``settings`` is YAML merged last."""
+    return load_scenario(SQUAT, [
+        NO_COMPENSATION,
         "{duration: 2.5, plant: {friction_scale: 0.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
         f"impulse_ns: [0.0, {impulse_ns}, 0.0]}}]}}, controller: {{state_source: ground_truth, "
-        f"distribution: {distribution}, reference: {{cycles: 0}}}}}}"
-    )
+        f"distribution: {distribution}, reference: {{cycles: 0}}}}}}",
+        settings,
+    ])
 
 
 @pytest.mark.closed_loop
 def test_lateral_push_of_15_ns_is_survived_with_the_qp():
-    """Survived: no fall, and after the push both soles stand flat again, carrying the weight.
+    """Survived with the feet flat: no fall, every sole corner on the ground the whole run and
+    no sole moving (``min_active_contacts == 8``, ``foot_slip_max_m <= 0.001``), with the QP's
+    push settings (`PUSH_QP_SETTINGS`).
 
-    Not claimed: that the soles never move. 150 N for 0.1 s at the pelvis is 96 % of the force
-    that would tip a rigid body of this stance about the outer edge of the loaded sole
-    (m g 0.155 m / 0.834 m = 157 N); the controller does not estimate the push and adds its own
-    lateral ground force against the CoM motion, and the unloaded sole lifts for about 0.2 s and
-    lands a few millimetres away (see scripts/push_recovery.py for the thresholds).
+    150 N for 0.1 s at the pelvis is 96 % of the force that would tip a rigid body of this
+    stance about the outer edge of the loaded sole (m g 0.155 m / 0.834 m = 157 N), and keeping
+    all 8 corners loaded allows less (~110-117 N m of roll moment against 126 N m). The
+    controller does not estimate the push; with the stiff CoM (15 rad/s) it answers with its own
+    large lateral ground force against the CoM motion and a sole rolls onto its edge. With the
+    soft horizontal CoM the CoM gives way (~2 cm) and comes back, the lateral ground force stays
+    inside what the loaded corners carry, and the soles stay flat.
     """
-    m, log, station = run_metrics(push_scenario(15.0, "qp"))
+    m, log, station = run_metrics(push_scenario(15.0, "qp", PUSH_QP_SETTINGS))
     assert not m["fell"]
+    assert m["min_active_contacts"] == 8  # every sole corner in contact throughout
+    assert m["foot_slip_max_m"] <= 0.001
     t = np.asarray(log["time_s"])
     forces = np.asarray(log["sole_contact_forces_n"])
     after = t >= 2.0

@@ -15,6 +15,7 @@ from afc_drake.centroidal_pd import (
     CentroidalPdConfig,
     ContactWrenchQp,
     centers_of_pressure,
+    com_gains,
     corner_forces,
     centroidal_pd,
     constraint_margins,
@@ -164,6 +165,62 @@ def test_com_pd_and_sigma_are_consistent(standing):
     )
 
 
+def test_horizontal_com_gains_soften_x_and_y_only(standing):
+    """K_PC = diag(kp_h, kp_h, kp), K_DC likewise (Eq. (6) with diagonal gain matrices): the
+    horizontal restoring force is the soft gain's, the vertical the default's, and the feedback
+    is still -K_DC sigma per axis with K_DC^{-1} K_PC of Eq. (13)."""
+    stiff = CentroidalPdConfig()
+    soft = dataclasses.replace(stiff, kp_com_horizontal_n_per_m=774.0, kd_com_horizontal_ns_per_m=464.4)
+    kp, kd = com_gains(soft)
+    np.testing.assert_array_equal(kp, [774.0, 774.0, stiff.kp_com_n_per_m])
+    np.testing.assert_array_equal(kd, [464.4, 464.4, stiff.kd_com_ns_per_m])
+    for config in (stiff, dataclasses.replace(stiff, kp_com_horizontal_n_per_m=None)):
+        np.testing.assert_array_equal(com_gains(config)[0], np.full(3, stiff.kp_com_n_per_m))
+    ref = holding_reference(standing)
+    offset = np.array([0.01, -0.02, 0.005])
+    ref[0:3] -= offset
+    ref[3:6] = [0.1, 0.2, -0.05]  # desired velocity: actual minus desired is -ref[3:6]
+    error = centroidal_pd(soft, standing, ref, UPRIGHT)
+    v_err = standing.com_velocity_mps - ref[3:6]
+    np.testing.assert_allclose(error.e_d[0:3], -kp * offset - kd * v_err, rtol=1e-12)
+    np.testing.assert_allclose(error.e_d[2], centroidal_pd(stiff, standing, ref, UPRIGHT).e_d[2])
+    np.testing.assert_allclose(error.e_d[0:3], -kd * error.sigma[0:3], rtol=1e-12)
+
+
+def test_soft_horizontal_com_delivers_the_push_recovery_wrench_with_every_corner_loaded(standing):
+    """The admittance of the centroidal task (kp_com_horizontal_n_per_m): at the end of a 15 N s
+    lateral push the CoM moves at v = 15 N s / m sideways and has drifted a = 150 N / m over
+    the 0.1 s, ~9 mm. The stiff CoM (15 rad/s) asks for K_DC v + K_PC d ~ 570 N sideways, a roll
+    moment about the CoM (Eq. (5)) no stance with every sole corner loaded can carry: the QP
+    delivers only part of it. The soft one (3 rad/s) asks for ~90 N, which the QP delivers
+    with every corner above 25 N and the weight carried."""
+    m = standing.mass_kg
+    v_mps = 15.0 / m
+    drift_m = 0.5 * (150.0 / m) * 0.1**2
+    moving = dataclasses.replace(standing, com_velocity_mps=np.array([0.0, v_mps, 0.0]))
+    ref = holding_reference(standing)
+    ref[1] -= drift_m
+    X = wrench_map(standing.sole_positions_m, standing.com_position_m)
+    R = standing.sole_rotations
+    corners = CentroidalPdConfig(distribution="qp", cop_region="corners", min_corner_force_n=25.0)
+    soft = dataclasses.replace(corners, kp_com_horizontal_n_per_m=774.0, kd_com_horizontal_ns_per_m=464.4)
+    delivered = {}
+    for name, config in (("stiff", corners), ("soft", soft)):
+        target = centroidal_pd(config, moving, ref, UPRIGHT).e_d - gravity_wrench(m)
+        F, ok = ContactWrenchQp(config).solve(X, target, R)
+        assert ok
+        assert constraint_margins(config, R, F)[2] >= 25.0 - 1e-4  # weakest corner, N
+        delivered[name] = (X @ F, target)
+    wrench, target = delivered["stiff"]
+    assert target[1] < -500.0 and np.linalg.norm(wrench - target) > 100.0  # ~250 short
+    wrench, target = delivered["soft"]
+    assert -100.0 < target[1] < -80.0
+    # Delivered up to the trade against the internal-wrench regularisation (the corner limits
+    # touch: the split that keeps them costs internal wrench), ~0.03 N of 850.
+    assert np.linalg.norm(wrench - target) < 0.1
+    assert wrench[2] == pytest.approx(m * G, rel=1e-4)  # vertical balance: m g
+
+
 def roll_moment_request(standing, roll_moment_nm):
     """A large roll-moment request about the CoM, as a lateral push would cause."""
     X = wrench_map(standing.sole_positions_m, standing.com_position_m)
@@ -281,6 +338,8 @@ def test_system_in_a_diagram(plant, distribution):
         ("wrench_weights", [1.0, 1.0]),
         ("cop_region", "circle"),
         ("min_corner_force_n", -1.0),
+        ("kp_com_horizontal_n_per_m", 0.0),
+        ("kd_com_horizontal_ns_per_m", -1.0),
     ],
 )
 def test_config_validation_names_field(field, value):
@@ -295,7 +354,11 @@ def test_config_loads_from_yaml():
         schema=CentroidalPdConfig, data="{distribution: qp, wrench_weights: [1, 1, 1, 2, 2, 2]}"
     )
     assert config.distribution == "qp" and config.wrench_weights[3] == 2.0
+    assert config.kp_com_horizontal_n_per_m is None and config.kd_com_horizontal_ns_per_m is None
     config.validate()
+    soft = yaml_load_typed(schema=CentroidalPdConfig, data="{kp_com_horizontal_n_per_m: 774.0}")
+    assert soft.kp_com_horizontal_n_per_m == 774.0 and soft.kd_com_horizontal_ns_per_m is None
+    soft.validate()
 
 
 def test_corner_forces_are_the_sole_wrench_of_four_equal_springs():
