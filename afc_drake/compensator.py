@@ -428,6 +428,26 @@ class AdaptiveLuGreCompensator(LeafSystem):
         )
 
 
+class TorqueSum(LeafSystem):
+    """``joint_torque = torque + compensation_torque`` (inputs of those names, n each, N m), Eq. (15).
+
+    Drake's ``Adder`` would do the sum, but its output depends on time (like every Drake
+    primitive whose output is declared with the default prerequisites), so it is recomputed at
+    every plant step and with it everything downstream that reads it: the drives' Python model.
+    This sum depends on its inputs only, so the command changes at the controller's ticks.
+    """
+
+    def __init__(self, size: int):
+        super().__init__()
+        a = self.DeclareVectorInputPort("torque", size)
+        b = self.DeclareVectorInputPort("compensation_torque", size)
+        self.DeclareVectorOutputPort(
+            "joint_torque", size,
+            lambda context, out: out.SetFromVector(a.Eval(context) + b.Eval(context)),
+            prerequisites_of_calc={a.ticket(), b.ticket()},
+        )
+
+
 def add_compensated_torque(builder, *, joint_names, mode: str, config: CompensatorConfig, period_s: float,
                            sliding_variable, joint_velocity, torque) -> None:
     """Adds the compensator to a controller diagram and exports its command, Eq. (15).
@@ -439,8 +459,6 @@ def add_compensated_torque(builder, *, joint_names, mode: str, config: Compensat
     other signal the controller reads. Exports ``joint_torque`` and, for logging,
     ``compensation_torque_nm``, ``theta_hat``, ``u`` and ``sliding_variable_radps``.
     """
-    from pydrake.systems.primitives import Adder  # noqa: PLC0415
-
     from afc_drake.sample_hold import add_sampled_inputs  # noqa: PLC0415
 
     n = len(joint_names)
@@ -452,9 +470,9 @@ def add_compensated_torque(builder, *, joint_names, mode: str, config: Compensat
     if mode == "oracle":
         truth = add_sampled_inputs(builder, ["ground_truth_friction_torque"], [n], period_s)
         builder.Connect(truth["ground_truth_friction_torque"], compensator.GetInputPort("true_friction_torque"))
-    total = builder.AddNamedSystem("torque_sum", Adder(2, n))
-    builder.Connect(torque, total.get_input_port(0))
-    builder.Connect(compensator.GetOutputPort("compensation_torque"), total.get_input_port(1))
+    total = builder.AddNamedSystem("torque_sum", TorqueSum(n))
+    builder.Connect(torque, total.GetInputPort("torque"))
+    builder.Connect(compensator.GetOutputPort("compensation_torque"), total.GetInputPort("compensation_torque"))
     builder.ExportOutput(total.get_output_port(), "joint_torque")
     builder.ExportOutput(compensator.GetOutputPort("compensation_torque"), "compensation_torque_nm")
     builder.ExportOutput(compensator.GetOutputPort("theta_hat"), "theta_hat")

@@ -167,27 +167,26 @@ class LuGreJointFriction(LeafSystem):
     """Friction-affected joints: Eq. (8) per joint, advanced at the plant step.
 
     Input ``joint_velocity`` (n, rad/s). Outputs ``friction_torque`` (n, N m; the torque that
-    *opposes* the motion over the current plant step) and ``bristle_deflection`` (n, rad; the
-    LuGre state ``xi`` at the end of that step).
+    *opposes* the motion) and ``bristle_deflection`` (n, rad; the LuGre state ``xi``).
 
-    One :func:`lugre_step` per plant step, in one update event: just after each plant step
-    (offset ``AFTER_PLANT_STEP`` of a step), from the new joint velocity and ``xi``, it stores
-    the coming step's ``xi_next`` and ``tau_f`` in the discrete state, and both outputs are
-    the state itself (no Python runs when the plant reads the torque). So the torque the plant
-    applies over a step is exactly the one consistent with the bristle motion over that step,
-    with no step of lag; an initialization event does the same for the first step. Holding
-    the torque in state costs one Python call per step instead of two (an output calculation
-    and an update): measured on this project's machine, even a no-op Python event at 1 kHz slows
-    the humanoid's 1 ms plant step by 10-30 us, far more than the few thousand instructions it
-    executes (``scripts/benchmark_plant.py`` gives the station's price over the bare plant).
+    The discrete state is ``xi``. The torque output is the one of the coming step, computed
+    from ``xi`` and the velocity now (:func:`lugre_step`, in a cache entry: once per step); the
+    periodic update advances ``xi`` with the same step, so the torque the plant applies over a
+    step is exactly the one that is consistent with the bristle motion over that step (no step
+    of lag). The update is an *unrestricted* one, like the plant's own (sampled output ports):
+    Drake handles unrestricted updates before discrete ones at the same time, so both are
+    computed from the same pre-step context, and every discrete update at that time (the
+    controller's sample holds, the ``oracle`` compensator's) already sees the new ``xi`` with the
+    new velocity, i.e. the torque of the step to come. (Holding the torque in state and
+    updating it just after each plant step saves one Python call per step, ~5 % of the station's
+    time, but then a controller sampling at a plant step reads the torque of the step just
+    taken: the ``oracle`` lags by a step.) The plant's sampled state output does not depend on
+    its force inputs, so there is no algebraic loop.
 
     The parameters are a numeric parameter of the context (``[alpha0, alpha1, qdot_s,
     sigma0, sigma1, sigma2]``, each n), so a run can change them (heating, wear) with
-    :meth:`set_params` without touching Python attributes; the next update uses them.
+    :meth:`set_params` without touching Python attributes.
     """
-
-    #: Offset of the update after each plant step, as a fraction of the step.
-    AFTER_PLANT_STEP = 1e-4
 
     def __init__(self, params: list[LuGreParams], time_step_s: float, *,
                  scale_changes: list[tuple[float, float]] = ()):
@@ -203,22 +202,32 @@ class LuGreJointFriction(LeafSystem):
         self._param_index = self.DeclareNumericParameter(BasicVector(self._pack(arrays)))
         self._velocity = self.DeclareVectorInputPort("joint_velocity", n)
         self._xi = self.DeclareDiscreteState(n)
-        self._tau = self.DeclareDiscreteState(n)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(time_step_s, 0.0, self._update)
         # Per joint (alpha0, alpha1, qdot_s, sigma0, sigma1, sigma2) in force, as Python floats:
         # recomputed only when the parameters (or, with scale changes, the time) change.
-        prerequisites = {self.numeric_parameter_ticket(NumericParameterIndex(self._param_index))}
-        if self._scale_changes:
-            prerequisites.add(self.time_ticket())
+        parameters = {self.numeric_parameter_ticket(NumericParameterIndex(self._param_index))}
         self._rows = self.DeclareCacheEntry(
             "parameter_rows",
             ValueProducer(allocate=AbstractValue.Make([]).Clone, calc=self._calc_rows),
-            prerequisites_of_calc=prerequisites,
+            prerequisites_of_calc=parameters | ({self.time_ticket()} if self._scale_changes else set()),
         )
-        self.DeclarePeriodicDiscreteUpdateEvent(time_step_s, self.AFTER_PLANT_STEP * time_step_s, self._step)
-        self.DeclareInitializationDiscreteUpdateEvent(self._step)
-        self.DeclareForcedDiscreteUpdateEvent(self._step)
-        self.DeclareStateOutputPort("friction_torque", self._tau)
+        # [xi_next (n); tau_f (n)] of the coming step, computed once per (xi, qdot, params).
+        self._step_cache = self.DeclareCacheEntry(
+            "lugre_step",
+            ValueProducer(allocate=AbstractValue.Make([]).Clone, calc=self._calc_step),
+            prerequisites_of_calc={self.xd_ticket(), self._velocity.ticket(), self._rows.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "friction_torque",
+            n,
+            lambda context, out: out.SetFromVector(self._step_cache.Eval(context)[n:]),
+            prerequisites_of_calc={self._step_cache.ticket()},
+        )
         self.DeclareStateOutputPort("bristle_deflection", self._xi)
+
+    @staticmethod
+    def _pack_rows(p: LuGreArrays):
+        return p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2
 
     @staticmethod
     def _pack(p: LuGreArrays) -> np.ndarray:
@@ -244,24 +253,21 @@ class LuGreJointFriction(LeafSystem):
         context.get_mutable_numeric_parameter(self._param_index).set_value(self._pack(params))
 
     def set_deflection(self, context, xi) -> None:
-        """Sets the bristle deflection ``xi`` (rad) from which the next update steps."""
+        """Sets the bristle deflection ``xi`` (rad) in ``context``."""
         context.get_mutable_discrete_state(self._xi).SetFromVector(np.asarray(xi, float))
 
     def _calc_rows(self, context, cache_value):
         cache_value.set_value(np.stack(self._pack_rows(self.params(context))).T.tolist())
 
-    @staticmethod
-    def _pack_rows(p: LuGreArrays):
-        return p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2
-
-    def _step(self, context, discrete_state):
-        # `lugre_step` (as `lugre_step_per_joint`); few calls into Drake, as each one is dear here.
-        n = self._n
-        step = lugre_step_per_joint(
+    def _calc_step(self, context, cache_value):
+        # `lugre_step` as `lugre_step_per_joint`, with few calls into Drake (each one is dear in
+        # the plant's loop).
+        cache_value.set_value(lugre_step_per_joint(
             self._rows.Eval(context),
             context.get_discrete_state(self._xi).get_value().tolist(),
             self._velocity.Eval(context).tolist(),
             self._h,
-        )
-        discrete_state.set_value(self._xi, step[:n])
-        discrete_state.set_value(self._tau, step[n:])
+        ))
+
+    def _update(self, context, state):
+        state.get_mutable_discrete_state().set_value(self._xi, self._step_cache.Eval(context)[: self._n])

@@ -7,8 +7,12 @@ set-ups and prints the real-time factor (simulated / wall time) of each, best of
   bare_plant      MultibodyPlant + SceneGraph only, the joints held by Drake's own joint PD
                   (PdControllerGains on the actuators): what Drake costs by itself;
   station         the full friction-affected station (LuGre at 1 kHz, drives, encoders, IMU,
-                  noise) with the temporary joint PD hold at 200 Hz;
-  station_no_fric the same with plant.friction_scale = 0 (LuGre still runs, on zero parameters).
+                  noise), its encoders read at 200 Hz (a ZeroOrderHold) by the same joint PD
+                  plus the static holding torque, in Drake's C++ primitives: the plant alone,
+                  without a Python controller;
+  station_no_fric the same with plant.friction_scale = 0 (LuGre still runs, on zero parameters);
+  station_pd_hold the station under our (Python) joint PD hold at 200 Hz, as afc-simulate runs
+                  diagrams/humanoid_stand_check.yaml.
 
 The ratio station / bare_plant is the price of our Python blocks; it is the figure that carries
 over between machines (and between hours of one shared machine, whose speed drifts: the set-ups
@@ -28,9 +32,11 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, Multiplexer, ZeroOrderHold
 
 from afc_drake import models
-from afc_drake.controllers import build_controller, connect_by_name
+from afc_drake.controllers import build_controller, connect_by_name, make_model_plant
+from afc_drake.joint_hold import static_holding_torque
 from afc_drake.scenario import load_scenario
 from afc_drake.station import add_ground, initial_positions, make_simulated_station
 
@@ -71,11 +77,50 @@ def bare_plant(scenario):
 
 
 def station_loop(scenario):
+    """The station under the scenario's controller (the Python joint PD hold)."""
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", make_simulated_station(scenario).diagram)
     controller = builder.AddNamedSystem("controller", build_controller(scenario))
     connect_by_name(builder, station, controller)
     return builder.Build(), None
+
+
+def station_cpp_hold(scenario):
+    """The station under a C++ joint PD (kp 600, kd 30 as the bare plant's) at 200 Hz + feed-forward."""
+    builder = DiagramBuilder()
+    station = make_simulated_station(scenario)
+    station_sys = builder.AddNamedSystem("station", station.diagram)
+    n = len(station.joint_names)
+    model = make_model_plant("humanoid")
+    model_context = model.CreateDefaultContext()
+    q0 = initial_positions(model, scenario, models.HUMANOID_JOINTS)
+    model.SetPositions(model_context, q0)
+    q0_joints = q0[models.joint_position_indices(model, models.HUMANOID_JOINTS)]
+    tau_ff = static_holding_torque(model, model_context, models.HUMANOID_JOINTS)
+    period = 1.0 / scenario.controller.rate_hz
+    measured = builder.AddSystem(Multiplexer([n, n]))
+    builder.Connect(station_sys.GetOutputPort("joint_position"), measured.get_input_port(0))
+    builder.Connect(station_sys.GetOutputPort("joint_velocity"), measured.get_input_port(1))
+    # tau = kp (q0 - q) - kd v + tau_ff = [-kp I, -kd I] [q; v] + (kp q0 + tau_ff): a gain and a
+    # constant, held at the controller rate. (The hold comes last: Drake's primitives' outputs
+    # depend on time, so anything after them is recomputed every plant step, the Python drives
+    # too; and Drake's PidController would add a continuous integrator state.)
+    kp, kd = 600.0, 30.0
+    pd = builder.AddSystem(MatrixGain(np.hstack([-kp * np.eye(n), -kd * np.eye(n)])))
+    builder.Connect(measured.get_output_port(), pd.get_input_port())
+    offset = builder.AddSystem(ConstantVectorSource(kp * q0_joints + tau_ff))
+    torque = builder.AddSystem(Adder(2, n))
+    builder.Connect(pd.get_output_port(), torque.get_input_port(0))
+    builder.Connect(offset.get_output_port(), torque.get_input_port(1))
+    hold = builder.AddSystem(ZeroOrderHold(period, n))
+    builder.Connect(torque.get_output_port(), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), station_sys.GetInputPort("joint_torque"))
+    diagram = builder.Build()
+
+    def fix(context):  # the hold starts from the holding torque, not from zero
+        hold.SetVectorState(hold.GetMyMutableContextFromRoot(context), tau_ff)
+
+    return diagram, fix
 
 
 def main() -> None:
@@ -87,8 +132,9 @@ def main() -> None:
     frictionless = load_scenario("diagrams/humanoid_stand_check.yaml", f"duration: {args.duration}\nplant: {{friction_scale: 0.0}}")
     setups = {
         "bare_plant": lambda: bare_plant(base),
-        "station": lambda: station_loop(base),
-        "station_no_fric": lambda: station_loop(frictionless),
+        "station": lambda: station_cpp_hold(base),
+        "station_no_fric": lambda: station_cpp_hold(frictionless),
+        "station_pd_hold": lambda: station_loop(base),
     }
     # Interleaved (bare, station, no-fric, bare, ...): a shared machine's speed drifts by tens of
     # per cent over minutes, so each round's ratio compares runs taken side by side.
