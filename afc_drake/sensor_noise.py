@@ -1,12 +1,10 @@
 """Seeded, stateless sensor noise: white noise, constant bias, quantisation.
 
 Every sensor of the simulated robot (encoders, gyroscope, accelerometer) is the true signal passed
-through a :class:`SensorNoise` block. The noise of sample ``k`` (``k = round(t / period)``) is row
-``k mod B`` of block ``k // B`` of ``B = NOISE_BLOCK`` samples, drawn at once from a generator
-seeded by ``(seed, stream, block)`` (the bias from its own ``(seed, stream, -1)``): it is a pure
-function of time, so the block has no state, two contexts never share a random stream, and the
-same scenario always gives the same measurements. Drawing a block at a time costs one generator
-seeding (~30 us) per ``B`` samples instead of one per sample.
+through a :class:`SensorNoise` block. The noise of sample ``k`` (``k = round(t / period)``; ``k = -1`` draws the bias) is
+drawn from a generator seeded by ``(seed, stream, k)``: it is a pure function of time, so the
+block has no state, two contexts never share a random stream, and the same scenario always gives
+the same measurements.
 """
 
 
@@ -37,25 +35,10 @@ class NoiseConfig:
             raise ValueError(f"{where}.bias must be finite, got {self.bias}")
 
 
-#: Samples per generator seeding (see the module docstring).
-NOISE_BLOCK = 1000
-
-
-def noise_block(seed: int, stream: int, block: int, n: int) -> np.ndarray:
-    """Standard normal samples ``NOISE_BLOCK x n``: block ``block`` of noise stream ``stream``."""
-    # Generator key block + 1, so that the bias draw (block -1) has its own key 0.
-    return np.random.default_rng((seed, stream, block + 1)).standard_normal((NOISE_BLOCK, n))
-
-
 def noise_sample(seed: int, stream: int, k: int, n: int) -> np.ndarray:
-    """Standard normal vector (n) of sample ``k >= 0`` of noise stream ``stream``."""
-    block, row = divmod(k, NOISE_BLOCK)
-    return noise_block(seed, stream, block, n)[row]
-
-
-def bias_sample(seed: int, stream: int, n: int) -> np.ndarray:
-    """Standard normal vector (n) that draws the per-run bias of noise stream ``stream``."""
-    return noise_block(seed, stream, -1, n)[0]
+    """Standard normal vector (n) of sample ``k`` of noise stream ``stream``."""
+    # Sample index k + 1 so that the bias draw can use k = -1 -> 0.
+    return np.random.default_rng((seed, stream, k + 1)).standard_normal(n)
 
 
 def corrupt(signal, config: NoiseConfig, bias: np.ndarray, white: np.ndarray) -> np.ndarray:
@@ -80,10 +63,12 @@ class SensorNoise(LeafSystem):
         self._config = config
         self._seed, self._stream, self._period = int(seed), int(stream), float(period_s)
         self._n = size
-        self._bias = config.bias + config.bias_sigma * bias_sample(seed, stream, size)
-        # Memo of `noise_block` for the latest block: a pure function of (seed, stream, block),
-        # so this holds no simulation state (any context, any order, gives the same noise).
-        self._memo_block, self._memo_white = None, None
+        self._bias = config.bias + config.bias_sigma * noise_sample(seed, stream, -1, size)
+        # Memo of `noise_sample` for the latest sample index: a pure function of (seed, stream,
+        # k), so this holds no simulation state (any context, any order, gives the same noise);
+        # it saves re-seeding a generator (~50 us) when a sample is read twice at one time, e.g.
+        # by the controller's update and by a logger after the plant step.
+        self._memo_k, self._memo_white = None, None
         port = self.DeclareVectorInputPort("true", size)
         self.DeclareVectorOutputPort(
             "measured", size, self._calc, prerequisites_of_calc={port.ticket(), self.time_ticket()}
@@ -97,11 +82,11 @@ class SensorNoise(LeafSystem):
     def _calc(self, context, output):
         signal = self.get_input_port(0).Eval(context)
         if self._config.sigma > 0:
-            block, row = divmod(int(round(context.get_time() / self._period)), NOISE_BLOCK)
-            if block != self._memo_block:
-                self._memo_white = noise_block(self._seed, self._stream, block, self._n)
-                self._memo_block = block
-            white = self._memo_white[row]
+            k = int(round(context.get_time() / self._period))
+            if k != self._memo_k:
+                self._memo_white = noise_sample(self._seed, self._stream, k, self._n)
+                self._memo_k = k
+            white = self._memo_white
         else:
             white = 0.0
         output.SetFromVector(corrupt(signal, self._config, self._bias, white))

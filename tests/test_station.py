@@ -52,13 +52,13 @@ def test_sensor_noise_is_seeded_biased_and_independent_of_context():
             out.append(system.get_output_port().Eval(context).copy())
         samples[name] = np.array(out)
     np.testing.assert_array_equal(samples["a"], samples["b"])  # same seed: same data
-    # A pure function of time: read backwards (across the generator's blocks), the same data.
+    # A pure function of time: read backwards, the same data.
     context = a.CreateDefaultContext()
     a.get_input_port().FixValue(context, np.zeros(3))
     for k in (1999, 1000, 999, 0):
         context.SetTime(k * 1e-3)
         np.testing.assert_array_equal(a.get_output_port().Eval(context), samples["a"][k])
-    # Consecutive samples, within a block and across its boundary, are uncorrelated.
+    # Consecutive samples are uncorrelated.
     white = samples["a"] - samples["a"].mean(axis=0)
     lag1 = np.mean(white[1:] * white[:-1]) / np.mean(white * white)
     assert abs(lag1) < 0.05
