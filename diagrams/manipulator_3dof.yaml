@@ -26,10 +26,14 @@ controller:
     k_d_per_s: 40.0
   compensator_gains:
     # Adaptive modes (first_order, hosm), Eq. (14b), (16); theta_hat(0) = 0.
-    gamma_c: 6000.0        # with the true end-effector z as the metric: 8 periods, 1.8x oracle
+    gamma_c: 6000.0
     gamma_s: 100.0
     gamma_1: 3.0
-    gamma_2: 100.0        # u must swing through zero within ~10 ms at each velocity reversal
+    # u must swing through zero within a few ms at each velocity reversal. gamma_2 checked on the
+    # noise seeds 0-3, not on one: hosm's z RMSE 1.65-1.89x the oracle's, last period 0.18-0.22x
+    # the first, theta_c of the pitch joints 4.3-6.5 N m (100 gave 1.80-1.97x and 0.24-0.32x;
+    # 200 and more pump theta_c of a pitch joint to its 15 N m bound).
+    gamma_2: 150.0
     lambda_: 100.0
     s_0: 1.0
     # ~4 sigma of the encoder velocity noise (2e-3 rad/s): noise alone hardly pumps theta_hat.

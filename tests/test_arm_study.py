@@ -267,3 +267,25 @@ def test_hosm_recovers_after_the_friction_doubles(tmp_path):
     theta_at_change = theta[np.searchsorted(t, change_s)]
     for i in (1, 2):  # the pitch joints carry the motion
         assert theta[-1, i] > 1.5 * theta_at_change[i]
+
+
+@pytest.mark.closed_loop
+@pytest.mark.parametrize("seed", [1, 3])
+def test_hosm_claims_hold_on_other_noise_seeds(seed):
+    """Items 2 and 3 on other noise realisations than the scenario's seed 0 (seeds 1 and 3 were
+    the hardest of 1-3 with the earlier gamma_2 = 100: last/first 0.32 there): the claims are
+    properties of the compensator, not of one draw of the sensor noise."""
+    from afc_drake import metrics
+    from afc_drake.simulate import simulate
+
+    results = {}
+    for mode in ("hosm", "oracle"):
+        scenario = load_scenario(SCENARIO, f"{{random_seed: {seed}, controller: {{compensator: {mode}}}}}")
+        log, wall, _, station, _ = simulate(scenario, progress=False)
+        results[mode] = metrics.compute(scenario, log, wall, station)
+        assert results[mode]["error"] is None
+    hosm = results["hosm"]
+    assert hosm["z_rmse_m"] <= 2.0 * results["oracle"]["z_rmse_m"]
+    assert hosm["z_rmse_per_period_m"][-1] <= 0.3 * hosm["z_rmse_per_period_m"][0]
+    for joint in ("arm_joint_2", "arm_joint_3"):
+        assert 1.0 < hosm["theta_final"][joint][0] < 15.0
