@@ -178,9 +178,9 @@ class LuGreJointFriction(LeafSystem):
     computed from the same pre-step context, and every discrete update at that time (the
     controller's sample holds, the ``oracle`` compensator's) already sees the new ``xi`` with the
     new velocity, i.e. the torque of the step to come. (Holding the torque in state and
-    updating it just after each plant step saves one Python call per step, ~5 % of the station's
-    time, but then a controller sampling at a plant step reads the torque of the step just
-    taken: the ``oracle`` lags by a step.) The plant's sampled state output does not depend on
+    updating it just after each plant step saves one Python call per step, a few per cent of
+    the station's time, but then a controller sampling at a plant step reads the torque of the
+    step just taken: the ``oracle`` lags by a step.) The plant's sampled state output does not depend on
     its force inputs, so there is no algebraic loop.
 
     The parameters are a numeric parameter of the context (``[alpha0, alpha1, qdot_s,
