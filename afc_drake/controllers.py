@@ -11,6 +11,7 @@ The controller's model of the robot is its own ``MultibodyPlant`` (:func:`make_m
 never the simulator's.
 """
 
+import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
@@ -41,15 +42,21 @@ def make_model_plant(robot: str, *, mass_scale: float = 1.0, hung: bool = False)
     return plant
 
 
+def joint_hold_setpoint(scenario: Scenario, plant, joints) -> tuple[np.ndarray, np.ndarray]:
+    """The joint PD hold's set point on the controller's own ``plant``: the scenario's initial
+    joint positions (rad) and the static torque that holds them there (N m)."""
+    q0 = initial_positions(plant, scenario, joints)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q0)
+    return q0[models.joint_position_indices(plant, joints)], static_holding_torque(plant, context, joints)
+
+
 def build_joint_hold(scenario: Scenario):
     """``joint_pd_hold`` / ``gravity_hold``: the temporary plant-check controllers."""
     robot = scenario.plant.robot
     plant = make_model_plant(robot)
     joints = {"humanoid": models.HUMANOID_JOINTS, "arm3dof": models.ARM_JOINTS}[robot]
-    q0 = initial_positions(plant, scenario, joints)
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, q0)
-    q0_joints = q0[models.joint_position_indices(plant, joints)]
+    q0_joints, tau_hold = joint_hold_setpoint(scenario, plant, joints)
     c = scenario.controller
     gravity = c.kind == "gravity_hold"
     if gravity and robot != "arm3dof":
@@ -61,7 +68,7 @@ def build_joint_hold(scenario: Scenario):
         q0_joints=q0_joints,
         kp=0.0 if gravity else c.joint_pd.kp_nm_per_rad,
         kd=0.0 if gravity else c.joint_pd.kd_nms_per_rad,
-        tau_ff=None if gravity else static_holding_torque(plant, context, joints),
+        tau_ff=None if gravity else tau_hold,
         gravity=gravity,
         tau_extra=extra,
     )

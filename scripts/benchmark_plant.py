@@ -5,7 +5,8 @@ Simulates the humanoid standing for ``--duration`` seconds (default 10 s, 1 ms S
 set-ups and prints the real-time factor (simulated / wall time) of each, best of ``--repeats``:
 
   bare_plant      MultibodyPlant + SceneGraph only, the joints held by Drake's own joint PD
-                  (PdControllerGains on the actuators): what Drake costs by itself;
+                  (PdControllerGains on the actuators, the scenario's controller.joint_pd):
+                  what Drake costs by itself;
   station         the full friction-affected station (LuGre at 1 kHz, drives, encoders, IMU,
                   noise), its encoders read at 200 Hz (a ZeroOrderHold) by the same joint PD
                   plus the static holding torque, in Drake's C++ primitives: the plant alone,
@@ -35,8 +36,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, Multiplexer, ZeroOrderHold
 
 from afc_drake import models
-from afc_drake.controllers import build_controller, connect_by_name, make_model_plant
-from afc_drake.joint_hold import static_holding_torque
+from afc_drake.controllers import build_controller, connect_by_name, joint_hold_setpoint, make_model_plant
 from afc_drake.scenario import load_scenario
 from afc_drake.station import add_ground, initial_positions, make_simulated_station
 
@@ -59,8 +59,10 @@ def bare_plant(scenario):
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="sap"), builder)
     models.add_humanoid(plant)
     add_ground(plant)
+    pd = scenario.controller.joint_pd
+    gains = PdControllerGains(p=pd.kp_nm_per_rad, d=pd.kd_nms_per_rad)
     for index in plant.GetJointActuatorIndices():
-        plant.get_joint_actuator(index).set_controller_gains(PdControllerGains(p=600.0, d=30.0))
+        plant.get_joint_actuator(index).set_controller_gains(gains)
     plant.Finalize()
     q0 = initial_positions(plant, scenario, models.HUMANOID_JOINTS)
     plant.SetDefaultPositions(q0)
@@ -86,26 +88,22 @@ def station_loop(scenario):
 
 
 def station_cpp_hold(scenario):
-    """The station under a C++ joint PD (kp 600, kd 30 as the bare plant's) at 200 Hz + feed-forward."""
+    """The station under the scenario's joint PD (``controller.joint_pd``, the bare plant's gains)
+    plus the static holding torque, at ``controller.rate_hz``, in Drake's C++ primitives."""
     builder = DiagramBuilder()
     station = make_simulated_station(scenario)
     station_sys = builder.AddNamedSystem("station", station.diagram)
     n = len(station.joint_names)
-    model = make_model_plant("humanoid")
-    model_context = model.CreateDefaultContext()
-    q0 = initial_positions(model, scenario, models.HUMANOID_JOINTS)
-    model.SetPositions(model_context, q0)
-    q0_joints = q0[models.joint_position_indices(model, models.HUMANOID_JOINTS)]
-    tau_ff = static_holding_torque(model, model_context, models.HUMANOID_JOINTS)
+    q0_joints, tau_ff = joint_hold_setpoint(scenario, make_model_plant("humanoid"), models.HUMANOID_JOINTS)
     period = 1.0 / scenario.controller.rate_hz
     measured = builder.AddSystem(Multiplexer([n, n]))
     builder.Connect(station_sys.GetOutputPort("joint_position"), measured.get_input_port(0))
     builder.Connect(station_sys.GetOutputPort("joint_velocity"), measured.get_input_port(1))
     # tau = kp (q0 - q) - kd v + tau_ff = [-kp I, -kd I] [q; v] + (kp q0 + tau_ff): a gain and a
-    # constant, held at the controller rate. (The hold comes last: Drake's primitives' outputs
-    # depend on time, so anything after them is recomputed every plant step, the Python drives
-    # too; and Drake's PidController would add a continuous integrator state.)
-    kp, kd = 600.0, 30.0
+    # constant, held at the controller rate. (The hold comes last: the Adder's output depends on
+    # time, so anything after it would be recomputed every plant step, the Python drives too;
+    # and Drake's PidController would add a continuous integrator state.)
+    kp, kd = scenario.controller.joint_pd.kp_nm_per_rad, scenario.controller.joint_pd.kd_nms_per_rad
     pd = builder.AddSystem(MatrixGain(np.hstack([-kp * np.eye(n), -kd * np.eye(n)])))
     builder.Connect(measured.get_output_port(), pd.get_input_port())
     offset = builder.AddSystem(ConstantVectorSource(kp * q0_joints + tau_ff))
