@@ -493,7 +493,7 @@ def kalman_update(x: EkfNominal, P: np.ndarray, r: np.ndarray, H: np.ndarray,
     PHt = P @ H.T
     S = H @ PHt + N
     K = small_linalg.solve(S, PHt.T).T
-    IKH = (_EYE_ERROR if P.shape[0] == ERROR_DIM else np.eye(P.shape[0])) - K @ H
+    IKH = np.eye(P.shape[0]) - K @ H
     P_new = IKH @ P @ IKH.T + K @ N @ K.T
     return retract(x, K @ r), 0.5 * (P_new + P_new.T)
 

@@ -180,8 +180,8 @@ class LuGreJointFriction(LeafSystem):
     new velocity, i.e. the torque of the step to come. (Holding the torque in state and
     updating it just after each plant step saves one Python call per step, a few per cent of
     the station's time, but then a controller sampling at a plant step reads the torque of the
-    step just taken: the ``oracle`` lags by a step.) The plant's sampled state output does not depend on
-    its force inputs, so there is no algebraic loop.
+    step just taken: the ``oracle`` lags by a step.) The plant's sampled state output does not
+    depend on its force inputs, so there is no algebraic loop.
 
     The parameters are a numeric parameter of the context (``[alpha0, alpha1, qdot_s,
     sigma0, sigma1, sigma2]``, each n), so a run can change them (heating, wear) with
@@ -270,4 +270,5 @@ class LuGreJointFriction(LeafSystem):
         ))
 
     def _update(self, context, state):
-        state.get_mutable_discrete_state().set_value(self._xi, self._step_cache.Eval(context)[: self._n])
+        xi_next = self._step_cache.Eval(context)[: self._n]
+        state.get_mutable_discrete_state().set_value(self._xi, xi_next)
