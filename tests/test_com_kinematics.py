@@ -14,7 +14,8 @@ from afc_drake.com_kinematics import (
     double_support_task_jacobian,
     scale_body_masses,
 )
-from afc_drake.models import SOLE_FRAMES, add_humanoid, standing_positions
+from afc_drake.models import SOLE_FRAMES, add_humanoid
+from stances import bent_knee_stance
 
 HUMANOID_MASS_KG = 86.0
 
@@ -26,14 +27,8 @@ def plant():
 
 def random_state(plant, seed):
     """A bent-knee stance with a random base pose, joint offsets and velocities."""
-    rng = np.random.default_rng(seed)
-    ctx = plant.CreateDefaultContext()
-    q = standing_positions(plant, ctx, hip_pitch_rad=-0.3, knee_rad=0.6)
-    q[0:4] = q[0:4] + 0.1 * rng.standard_normal(4)
-    q[0:4] /= np.linalg.norm(q[0:4])
-    q[4:7] += 0.05 * rng.standard_normal(3)
-    q[7:] += 0.1 * rng.standard_normal(len(q) - 7)
-    v = rng.standard_normal(plant.num_velocities())
+    q, v, _ = bent_knee_stance(plant, np.random.default_rng(seed), joint_sigma_rad=0.1, velocity_sigma=1.0,
+                               base_sigma=(0.1, 0.05))
     return q, v
 
 

@@ -6,7 +6,6 @@ import pytest
 
 from afc_drake.com_kinematics import compute_task_kinematics
 from afc_drake.controllers import make_model_plant
-from afc_drake.models import standing_positions
 from afc_drake.momentum_observer import (
     DisturbanceObserverConfig,
     ObserverSample,
@@ -17,6 +16,7 @@ from afc_drake.momentum_observer import (
     split_base_wrench,
     wrench_about_com,
 )
+from stances import bent_knee_stance
 
 DT_S = 0.005
 
@@ -28,10 +28,7 @@ def plant():
 
 def stance(plant, seed):
     rng = np.random.default_rng(seed)
-    ctx = plant.CreateDefaultContext()
-    q = standing_positions(plant, ctx, hip_pitch_rad=-0.3, knee_rad=0.6)
-    q[7:] += 0.05 * rng.standard_normal(len(q) - 7)
-    v = 0.3 * rng.standard_normal(plant.num_velocities())
+    q, v, ctx = bent_knee_stance(plant, rng, joint_sigma_rad=0.05, velocity_sigma=0.3)
     return compute_task_kinematics(plant, ctx, np.concatenate([q, v])), q, v, rng
 
 

@@ -19,6 +19,7 @@ from afc_drake.centroidal_pd import distribute_pseudoinverse, gravity_wrench, wr
 from afc_drake.com_kinematics import compute_task_kinematics, paper_to_drake_order
 from afc_drake.models import SOLE_FRAMES, add_humanoid, standing_positions
 from afc_drake.tsid import TsidConfig, TsidTorqueSolver, solve_tsid, tsid_torque
+from stances import bent_knee_stance
 
 DAMPING = 1.0
 PLANT_STEP_S = 1e-3
@@ -31,10 +32,7 @@ def model():
 
 def random_kinematics(plant, seed):
     rng = np.random.default_rng(seed)
-    ctx = plant.CreateDefaultContext()
-    q = standing_positions(plant, ctx, hip_pitch_rad=-0.3, knee_rad=0.6)
-    q[7:] += 0.05 * rng.standard_normal(len(q) - 7)
-    v = rng.standard_normal(plant.num_velocities())
+    q, v, ctx = bent_knee_stance(plant, rng, joint_sigma_rad=0.05, velocity_sigma=1.0)
     return compute_task_kinematics(plant, ctx, np.concatenate([q, v])), ctx, rng
 
 
