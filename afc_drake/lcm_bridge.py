@@ -154,6 +154,15 @@ def joint_message_problem(msg, joint_names, arrays) -> Optional[str]:
     return None
 
 
+def decode_joint_message(lcm_type, data: bytes, joint_names, arrays):
+    """``(msg, problem)``: the decoded ``lcm_type`` message and why it cannot be used (not such a
+    message, or `joint_message_problem`), or None if it can."""
+    msg = decode_or_none(lcm_type, data)
+    if msg is None:
+        return None, f"not an {lcm_type.__name__}"
+    return msg, joint_message_problem(msg, joint_names, arrays)
+
+
 STATUS_ARRAYS = (
     ("joint_position_rad", None),
     ("joint_velocity_rad_per_s", None),
@@ -229,8 +238,7 @@ def link_step(book, data: bytes, is_new: bool, joint_names, stale_limit_ticks: i
     measurements, event = None, None
     fresh = False
     if is_new and data:
-        msg = decode_or_none(afc_robot_status_t, data)
-        problem = "not an afc_robot_status_t" if msg is None else joint_message_problem(msg, joint_names, STATUS_ARRAYS)
+        msg, problem = decode_joint_message(afc_robot_status_t, data, joint_names, STATUS_ARRAYS)
         if problem is not None:
             book[_L["malformed_count"]] += 1
             event = f"rejected status: {problem}"

@@ -42,8 +42,8 @@ from afc_drake import metrics as metrics_mod
 from afc_drake.lcm_bridge import (
     COMMAND_ARRAYS,
     IMU_AXES,
+    decode_joint_message,
     decode_or_none,
-    joint_message_problem,
     load_lcm_scenario,
     make_lcm,
     make_status,
@@ -100,8 +100,7 @@ def receive_commands(book, held_current, messages, *, status_sequence: int, time
     events = []
     accepted = False
     for data in messages:
-        msg = decode_or_none(afc_robot_command_t, data)
-        problem = "not an afc_robot_command_t" if msg is None else joint_message_problem(msg, joint_names, COMMAND_ARRAYS)
+        msg, problem = decode_joint_message(afc_robot_command_t, data, joint_names, COMMAND_ARRAYS)
         if problem is not None:
             book[_R["malformed_count"]] += 1
             events.append(f"rejected command: {problem}")
