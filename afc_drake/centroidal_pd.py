@@ -151,11 +151,6 @@ SOLE_RECTANGLE_M = _sole_rectangle("left")
 SOLE_RECTANGLES_M = np.array([_sole_rectangle("left"), _sole_rectangle("right")])
 
 
-def skew(a: np.ndarray) -> np.ndarray:
-    """The cross-product matrix: ``skew(a) @ b == np.cross(a, b)``."""
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
 def wrench_map(sole_positions_m: np.ndarray, com_position_m: np.ndarray) -> np.ndarray:
     """Contact wrench map X (6 x 6k) of Eq. (4)/(5): stacked sole wrenches -> wrench about the CoM.
 

@@ -61,6 +61,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
 from afc_drake import small_linalg
+from afc_drake.small_linalg import skew
 from afc_drake.models import BASE_BODY, HUMANOID_JOINTS, IMU_FRAME, SOLE_FRAMES
 
 _log = logging.getLogger(__name__)
@@ -93,12 +94,6 @@ for _constant in (_EYE3, _EYE_ERROR):
 # --------------------------------------------------------------------------------------------
 # Rotation helpers (pure).
 # --------------------------------------------------------------------------------------------
-
-
-def skew(w: np.ndarray) -> np.ndarray:
-    """The cross-product matrix ``[w]x`` (``skew(w) @ u == cross(w, u)``)."""
-    x, y, z = np.asarray(w, dtype=float).tolist()
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 def cross3(a, b) -> np.ndarray:

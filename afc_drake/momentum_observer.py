@@ -47,7 +47,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from afc_drake import small_linalg
-from afc_drake.centroidal_pd import skew
+from afc_drake.small_linalg import skew
 from afc_drake.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
 
 

@@ -13,6 +13,12 @@ import numpy as np
 from pydrake.math import inv as _eigen_inverse
 
 
+def skew(w) -> np.ndarray:
+    """The cross-product matrix ``[w]x`` of a 3-vector (``skew(w) @ u == cross(w, u)``)."""
+    x, y, z = np.asarray(w, dtype=float).tolist()
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
 def solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``A^-1 B`` for a small square ``A`` (``B`` a vector or a matrix).
 
