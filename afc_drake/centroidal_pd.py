@@ -29,11 +29,12 @@ from pydrake.solvers import (
     OsqpSolver,
     SolverOptions,
 )
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from afc_drake import small_linalg
 from afc_drake.com_kinematics import NUM_SOLES, TaskKinematics
 from afc_drake.models import sole_corners
+from afc_drake.system_ports import declare_field_outputs
 
 #: Gravity, world frame, m/s^2 (Eq. (5)).
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
@@ -545,22 +546,12 @@ class CentroidalPd(LeafSystem):
             ValueProducer(allocate=model.Clone, calc=self._calc_result),
             prerequisites_of_calc=on_inputs,
         )
-        on_result = {self._result_cache.ticket()}
-        for name, size, attr in (
+        declare_field_outputs(self, self._result_cache, (
             ("desired_wrenches", 6 * NUM_SOLES, "wrenches"),
             ("task_error", 6, "e_d"),
             ("sliding_sigma", 6, "sigma"),
             ("constraint_status", 3, "margins"),
-        ):
-            self.DeclareVectorOutputPort(
-                name, size, self._make_output(attr), prerequisites_of_calc=on_result
-            )
-
-    def _make_output(self, attr: str):
-        def calc(context, output: BasicVector) -> None:
-            output.SetFromVector(getattr(self._result_cache.Eval(context), attr))
-
-        return calc
+        ))
 
     def _calc_result(self, context, value: AbstractValue) -> None:
         kin: TaskKinematics = self._kinematics_port.Eval(context)

@@ -44,10 +44,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from afc_drake import small_linalg
 from afc_drake.small_linalg import skew
+from afc_drake.system_ports import declare_field_outputs
 from afc_drake.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
 
 
@@ -238,21 +239,12 @@ class PelvisWrenchObserver(LeafSystem):
                 self.abstract_state_ticket(self._sample),
             },
         )
-        for name, size, attr in (
+        declare_field_outputs(self, self._cache, (
             ("com_wrench", 6, "com_wrench"),
             ("generalized_force", num_velocities, "generalized_force"),
             ("base_wrench", 6, "base_wrench"),
             ("contact_wrenches", 12, "contact_wrenches"),
-        ):
-            self.DeclareVectorOutputPort(
-                name, size, self._make_output(attr), prerequisites_of_calc={self._cache.ticket()}
-            )
-
-    def _make_output(self, attr: str):
-        def calc(context, output: BasicVector) -> None:
-            output.SetFromVector(getattr(self._cache.Eval(context), attr))
-
-        return calc
+        ))
 
     def _calc_estimate(self, context, value: AbstractValue) -> None:
         kin: TaskKinematics = self._kinematics.Eval(context)
