@@ -66,8 +66,13 @@ def bare_plant(scenario):
     plant.Finalize()
     q0 = initial_positions(plant, scenario, models.HUMANOID_JOINTS)
     plant.SetDefaultPositions(q0)
+    # The PD alone sags under gravity and the robot tips over within ~1 s (then most corners
+    # leave the ground and the contact solve gets cheap): feed the static holding torque
+    # forward, as the station's hold does, so that both set-ups simulate a standing robot.
+    qj, tau_ff = joint_hold_setpoint(scenario, make_model_plant("humanoid"), models.HUMANOID_JOINTS)
+    feedforward = builder.AddSystem(ConstantVectorSource(tau_ff))
+    builder.Connect(feedforward.get_output_port(), plant.get_actuation_input_port())
     diagram = builder.Build()
-    qj = q0[models.joint_position_indices(plant, models.HUMANOID_JOINTS)]
 
     def fix(context):
         pc = plant.GetMyContextFromRoot(context)
