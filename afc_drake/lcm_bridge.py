@@ -41,6 +41,7 @@ from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 from afc_drake import models
 from afc_drake.actuator import torque_to_current
 from afc_drake.lcmtypes import afc_robot_command_t, afc_robot_status_t
+from afc_drake.realtime import frozen_heap
 
 _log = logging.getLogger(__name__)
 
@@ -602,7 +603,8 @@ def controller_main(argv=None) -> int:
     print(f"afc-lcm-controller: listening on {scenario.lcm.status_channel}, publishing "
           f"{scenario.lcm.command_channel} ({scenario.lcm.url})", file=sys.stderr, flush=True)
     try:
-        counters = loop.run()
+        with frozen_heap():
+            counters = loop.run()
     except TimeoutError as e:
         print(f"afc-lcm-controller: {e}", file=sys.stderr)
         return 1

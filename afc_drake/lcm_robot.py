@@ -50,6 +50,7 @@ from afc_drake.lcm_bridge import (
     tick_index,
 )
 from afc_drake.lcmtypes import afc_robot_command_t, afc_robot_status_t
+from afc_drake.realtime import frozen_heap
 from afc_drake.simulate import add_logger, add_station_loggers
 from afc_drake.station import make_simulated_station
 
@@ -440,7 +441,8 @@ def run_robot(scenario, out_dir, lcm=None) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     robot = LcmRobot(scenario, lcm if lcm is not None else make_lcm(scenario.lcm))
-    wall = robot.run()
+    with frozen_heap():
+        wall = robot.run()
     log = robot.log()
     metrics = robot.metrics(log, wall)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")

@@ -17,6 +17,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 
 from afc_drake import models
+from afc_drake.realtime import frozen_heap
 
 #: Samples in the first instants after start (touch-down of the contact points) are not used
 #: for the minimum foot force.
@@ -117,7 +118,8 @@ def time_controller_ticks(scenario, log, max_ticks: int = 200) -> list[float]:
     simulator.set_monitor(monitor)
     simulator.Initialize()
     period = 1.0 / scenario.controller.rate_hz
-    simulator.AdvanceTo(min(times[-1], (max_ticks + 1) * period))
+    with frozen_heap():  # as in the loop it replays (simulate, the LCM bridge)
+        simulator.AdvanceTo(min(times[-1], (max_ticks + 1) * period))
     return list(np.diff(stamps)[1:])
 
 

@@ -18,6 +18,7 @@ from pydrake.systems.primitives import VectorLogSink
 from afc_drake import metrics as metrics_mod
 from afc_drake.contact_summary import ContactSummary
 from afc_drake.controllers import build_controller, connect_by_name
+from afc_drake.realtime import frozen_heap
 from afc_drake.scenario import Scenario
 from afc_drake.station import make_simulated_station
 
@@ -102,11 +103,12 @@ def simulate(scenario: Scenario, *, meshcat=None, progress: bool = True):
 
         bar = tqdm(total=scenario.duration, unit="sim s", desc=scenario.name, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
     try:
-        for k in range(1, chunks + 1):
-            t = min(scenario.duration, k * scenario.duration / chunks)
-            simulator.AdvanceTo(t)
-            if bar is not None:
-                bar.update(t - bar.n)
+        with frozen_heap():
+            for k in range(1, chunks + 1):
+                t = min(scenario.duration, k * scenario.duration / chunks)
+                simulator.AdvanceTo(t)
+                if bar is not None:
+                    bar.update(t - bar.n)
     except RuntimeError as e:
         error = str(e)
         _log.error("simulation stopped at t=%.3f s: %s", context.get_time(), e)

@@ -27,6 +27,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from afc_drake.controllers import build_controller
+from afc_drake.realtime import frozen_heap
 from afc_drake.scenario import load_scenario
 from afc_drake.simulate import STATION_LOG_UNITS, log_key, simulate
 
@@ -43,6 +44,20 @@ def percentiles_ms(seconds) -> dict:
     }
 
 
+def _replay(simulator, context, torque, fix, period: float, n: int) -> list:
+    """Ticks 1..n: (start, start CPU, after the update, end, end CPU) of each, in seconds."""
+    stamps = []
+    for k in range(1, n + 1):
+        t_k = k * period
+        fix(t_k)
+        start, start_cpu = time.perf_counter(), time.thread_time()
+        simulator.AdvanceTo(t_k + 0.5 * period)  # handles the events at t_k
+        mid = time.perf_counter()
+        torque.Eval(context)
+        stamps.append((start, start_cpu, mid, time.perf_counter(), time.thread_time()))
+    return stamps
+
+
 def time_ticks(scenario, log, max_ticks: int) -> dict:
     """Replays ``log``'s measurements into a fresh controller, one tick at a time (see above)."""
     controller = build_controller(scenario)
@@ -56,24 +71,20 @@ def time_ticks(scenario, log, max_ticks: int) -> dict:
     simulator = Simulator(controller)
     context = simulator.get_mutable_context()
 
-    def fix(k):
+    def fix(t_s):  # the latest logged sample at t_s
+        k = int(np.searchsorted(times, t_s - 1e-9))
         for port, data in inputs:
             port.FixValue(context, data[k])
 
-    fix(0)
+    fix(0.0)
     simulator.Initialize()
     torque = controller.GetOutputPort("joint_torque")
     torque.Eval(context)
     update, chain, whole, whole_cpu = [], [], [], []
     n = min(max_ticks, int(times[-1] / period) - 1)
-    for k in range(1, n + 1):
-        t_k = k * period
-        fix(int(np.searchsorted(times, t_k - 1e-9)))
-        start, start_cpu = time.perf_counter(), time.thread_time()
-        simulator.AdvanceTo(t_k + 0.5 * period)  # handles the events at t_k
-        mid = time.perf_counter()
-        torque.Eval(context)
-        end, end_cpu = time.perf_counter(), time.thread_time()
+    with frozen_heap():  # as the loops the controller runs in do (simulate, the LCM bridge)
+        ticks = _replay(simulator, context, torque, fix, period, n)
+    for start, start_cpu, mid, end, end_cpu in ticks:
         whole_cpu.append(end_cpu - start_cpu)
         update.append(mid - start)
         chain.append(end - mid)

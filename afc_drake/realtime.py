@@ -1,0 +1,30 @@
+"""Keeping Python's garbage collector out of the control loop's timing.
+
+CPython's cyclic collector runs when enough container objects (tuples, lists, dataclasses) have
+been allocated, and a collection of the oldest generation walks every tracked object in the
+process: after importing pydrake, NumPy and matplotlib and building a diagram, that is some
+10^5 objects, all of them alive until the run ends. A collection that lands inside a controller
+tick makes that tick the slowest of the run (the squat's p99 tick: 1.05-1.35 ms without the
+freeze below, 0.84-0.88 ms with it, p50 unchanged at ~0.78 ms; ``scripts/benchmark_controller.py``).
+
+:func:`frozen_heap` moves everything alive when the loop starts (the imports, the diagram, its
+contexts) into the collector's permanent generation for the length of the loop, Python's own
+tool for this (:func:`gc.freeze`). The collector keeps running on what the loop allocates, so
+garbage cycles made during the run are still collected; on leaving, the frozen objects are handed
+back, so a process that runs many scenarios (the tests, ``afc-compare``) frees old diagrams as
+before.
+"""
+
+import gc
+from contextlib import contextmanager
+
+
+@contextmanager
+def frozen_heap():
+    """Context manager: ``gc.collect(); gc.freeze()`` on entry, ``gc.unfreeze()`` on exit."""
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
