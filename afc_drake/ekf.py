@@ -60,7 +60,7 @@ from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake import small_linalg
+from afc_drake.jit import kernel
 from afc_drake.small_linalg import skew
 from afc_drake.models import BASE_BODY, HUMANOID_JOINTS, IMU_FRAME, SOLE_FRAMES
 
@@ -85,27 +85,23 @@ ERROR_NAMES = tuple(
 #: orthonormal to rounding, which grows only as the square root of the number of ticks).
 NOMINAL_DIM = 45
 INITIALIZATIONS = ("leg_kinematics", "given")
-_EYE3 = np.eye(3)
-_EYE_ERROR = np.eye(ERROR_DIM)
-for _constant in (_EYE3, _EYE_ERROR):
-    _constant.flags.writeable = False
 
 
 # --------------------------------------------------------------------------------------------
-# Rotation helpers (pure).
+# Rotation helpers (pure). Kernels (`afc_drake.jit`) for the filter's compiled tick, each with a
+# plain-Python entry point that takes any array-like.
 # --------------------------------------------------------------------------------------------
 
 
-def cross3(a, b) -> np.ndarray:
-    """``a x b`` of two 3-vectors, written out (``np.cross`` costs ~10x more on 3-vectors)."""
-    ax, ay, az = np.asarray(a, dtype=float).tolist()
-    bx, by, bz = np.asarray(b, dtype=float).tolist()
-    return np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
+@kernel
+def _cross3(a, b):
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _rotation_series(phi, c0: float, c1: float, c2: float) -> np.ndarray:
+@kernel
+def _rotation_series(phi, c0, c1, c2):
     """``c0 I + c1 [phi]x + c2 [phi]x^2`` in scalar math (``[phi]x^2 = phi phi^T - |phi|^2 I``)."""
-    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
+    x, y, z = phi[0], phi[1], phi[2]
     return np.array(
         [
             [c0 - c2 * (y * y + z * z), -c1 * z + c2 * x * y, c1 * y + c2 * x * z],
@@ -115,32 +111,27 @@ def _rotation_series(phi, c0: float, c1: float, c2: float) -> np.ndarray:
     )
 
 
-def so3_exp(phi: np.ndarray) -> np.ndarray:
-    """Rotation matrix of the rotation vector ``phi`` (Rodrigues)."""
-    a2 = float(phi[0]) ** 2 + float(phi[1]) ** 2 + float(phi[2]) ** 2
+@kernel
+def _so3_exp(phi):
+    a2 = phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2
     if a2 < 1e-8:  # series; the first neglected terms are O(a^4) ~ 1e-16
         return _rotation_series(phi, 1.0, 1.0 - a2 / 6.0, 0.5 - a2 / 24.0)
     a = math.sqrt(a2)
     return _rotation_series(phi, 1.0, math.sin(a) / a, (1.0 - math.cos(a)) / a2)
 
 
-def so3_log(R: np.ndarray) -> np.ndarray:
-    """Rotation vector of the rotation matrix ``R`` (inverse of `so3_exp`, angle in [0, pi])."""
-    return quat_to_rotvec(rotation_to_quat(R))
-
-
-def so3_right_jacobian(phi: np.ndarray) -> np.ndarray:
-    """Right Jacobian ``J_r``: ``Exp(phi + d) ~= Exp(phi) Exp(J_r(phi) d)``."""
-    a2 = float(phi[0]) ** 2 + float(phi[1]) ** 2 + float(phi[2]) ** 2
+@kernel
+def _so3_right_jacobian(phi):
+    a2 = phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2
     if a2 < 1e-8:
         return _rotation_series(phi, 1.0, -(0.5 - a2 / 24.0), 1.0 / 6.0 - a2 / 120.0)
     a = math.sqrt(a2)
     return _rotation_series(phi, 1.0, -(1.0 - math.cos(a)) / a2, (a - math.sin(a)) / (a2 * a))
 
 
-def quat_to_rotation(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of the quaternion ``q = [w, x, y, z]`` (normalised first)."""
-    w, x, y, z = np.asarray(q, dtype=float).tolist()
+@kernel
+def _quat_to_rotation(q):
+    w, x, y, z = q[0], q[1], q[2], q[3]
     s = 2.0 / (w * w + x * x + y * y + z * z)
     return np.array(
         [
@@ -151,35 +142,80 @@ def quat_to_rotation(q: np.ndarray) -> np.ndarray:
     )
 
 
-def rotation_to_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``[w, x, y, z]`` (w >= 0) of the rotation matrix ``R`` (Shepperd)."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+@kernel
+def _rotation_to_quat(R):
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
     trace = r00 + r11 + r22
     if trace > max(r00, r11, r22):
         s = 2.0 * math.sqrt(1.0 + trace)
-        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
+        qw, qx, qy, qz = 0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s
     elif r00 >= r11 and r00 >= r22:
         s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
-        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
+        qw, qx, qy, qz = (r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s
     elif r11 >= r22:
         s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
-        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
+        qw, qx, qy, qz = (r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s
     else:
         s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
-        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
-    qw, qx, qy, qz = q
+        qw, qx, qy, qz = (r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s
     scale = (1.0 if qw >= 0.0 else -1.0) / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     return np.array([qw * scale, qx * scale, qy * scale, qz * scale])
 
 
-def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
-    """Rotation vector of the unit quaternion ``[w, x, y, z]`` (angle in [0, pi])."""
-    w, x, y, z = np.asarray(q, dtype=float).tolist()
+@kernel
+def _quat_to_rotvec(q):
+    w, x, y, z = q[0], q[1], q[2], q[3]
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
     sin_half = math.sqrt(x * x + y * y + z * z)
     scale = 2.0 if sin_half < 1e-12 else 2.0 * math.atan2(sin_half, w) / sin_half
     return np.array([scale * x, scale * y, scale * z])
+
+
+@kernel
+def _so3_log(R):
+    return _quat_to_rotvec(_rotation_to_quat(R))
+
+
+def _floats(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def cross3(a, b) -> np.ndarray:
+    """``a x b`` of two 3-vectors, written out (``np.cross`` costs ~10x more on 3-vectors)."""
+    return _cross3(_floats(a), _floats(b))
+
+
+def so3_exp(phi) -> np.ndarray:
+    """Rotation matrix of the rotation vector ``phi`` (Rodrigues)."""
+    return _so3_exp(_floats(phi))
+
+
+def so3_log(R) -> np.ndarray:
+    """Rotation vector of the rotation matrix ``R`` (inverse of `so3_exp`, angle in [0, pi])."""
+    return _so3_log(_floats(R))
+
+
+def so3_right_jacobian(phi) -> np.ndarray:
+    """Right Jacobian ``J_r``: ``Exp(phi + d) ~= Exp(phi) Exp(J_r(phi) d)``."""
+    return _so3_right_jacobian(_floats(phi))
+
+
+def quat_to_rotation(q) -> np.ndarray:
+    """Rotation matrix of the quaternion ``q = [w, x, y, z]`` (normalised first)."""
+    return _quat_to_rotation(_floats(q))
+
+
+def rotation_to_quat(R) -> np.ndarray:
+    """Unit quaternion ``[w, x, y, z]`` (w >= 0) of the rotation matrix ``R`` (Shepperd)."""
+    return _rotation_to_quat(_floats(R))
+
+
+def quat_to_rotvec(q) -> np.ndarray:
+    """Rotation vector of the unit quaternion ``[w, x, y, z]`` (angle in [0, pi])."""
+    return _quat_to_rotvec(_floats(q))
 
 
 def tilt_angle_rad(R_WB_a: np.ndarray, R_WB_b: np.ndarray) -> float:
@@ -330,16 +366,7 @@ def unpack_nominal(vec: np.ndarray) -> EkfNominal:
 
 def retract(x: EkfNominal, dx: np.ndarray) -> EkfNominal:
     """``x [+] dx``: vectors add, rotations compose on the right, ``R Exp(dtheta)``."""
-    return EkfNominal(
-        p_WI=x.p_WI + dx[ERR_P],
-        v_WI=x.v_WI + dx[ERR_V],
-        R_WB=x.R_WB @ so3_exp(dx[ERR_THETA]),
-        p_WS=(x.p_WS[0] + dx[ERR_SOLE_P[0]], x.p_WS[1] + dx[ERR_SOLE_P[1]]),
-        R_WS=(x.R_WS[0] @ so3_exp(dx[ERR_SOLE_THETA[0]]),
-              x.R_WS[1] @ so3_exp(dx[ERR_SOLE_THETA[1]])),
-        b_a=x.b_a + dx[ERR_BA],
-        b_g=x.b_g + dx[ERR_BG],
-    )
+    return unpack_nominal(_retract(pack_nominal(x), _floats(dx)))
 
 
 def local_difference(a: EkfNominal, b: EkfNominal) -> np.ndarray:
@@ -365,31 +392,9 @@ def predict_with_jacobian(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarr
                           gravity_W: np.ndarray) -> tuple[EkfNominal, np.ndarray]:
     """`predict` and `predict_jacobian` at ``x`` in one pass (the bias-corrected IMU sample and
     ``Exp(omega_B dt)`` are shared), Eq. (E1)-(E3)."""
-    omega_B, f_B = imu_in_base(x, omega_I, f_I, R_BI)
-    phi = omega_B * dt
-    dR = so3_exp(phi)
-    R_WB = x.R_WB
-    a_W = R_WB @ f_B + gravity_W
-    x_next = EkfNominal(
-        p_WI=x.p_WI + x.v_WI * dt + 0.5 * a_W * dt * dt,
-        v_WI=x.v_WI + a_W * dt,
-        R_WB=R_WB @ dR,
-        p_WS=x.p_WS,
-        R_WS=x.R_WS,
-        b_a=x.b_a,
-        b_g=x.b_g,
-    )
-    F = _EYE_ERROR.copy()
-    dv_dtheta = R_WB @ skew(f_B) * -dt
-    dv_dba = R_WB @ R_BI * -dt
-    F[ERR_P, ERR_V] = _EYE3 * dt
-    F[ERR_P, ERR_THETA] = 0.5 * dt * dv_dtheta
-    F[ERR_P, ERR_BA] = 0.5 * dt * dv_dba
-    F[ERR_V, ERR_THETA] = dv_dtheta
-    F[ERR_V, ERR_BA] = dv_dba
-    F[ERR_THETA, ERR_THETA] = dR.T
-    F[ERR_THETA, ERR_BG] = so3_right_jacobian(phi) @ R_BI * -dt
-    return x_next, F
+    x_next, F = _predict(pack_nominal(x), _floats(omega_I), _floats(f_I), float(dt), _floats(R_BI),
+                         _floats(gravity_W))
+    return unpack_nominal(x_next), F
 
 
 def predict(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarray,
@@ -437,9 +442,11 @@ def process_noise(config: EkfConfig, dt: float, in_contact=(True, True)) -> np.n
 
 def kinematics_measurement(x: EkfNominal, p_BI: np.ndarray, k: int):
     """Predicted pose of sole ``k`` in the base frame ``(p_BS, R_BS)``, Eq. (E4)."""
-    p_BS = x.R_WB.T @ (x.p_WS[k] - x.p_WI) + p_BI
-    R_BS = x.R_WB.T @ x.R_WS[k]
-    return p_BS, R_BS
+    return _measurement(pack_nominal(x), _floats(p_BI), int(k))
+
+
+def _contact_flags(in_contact) -> np.ndarray:
+    return np.array(in_contact, dtype=np.bool_).reshape(NUM_SOLES)
 
 
 def kinematics_residual(x: EkfNominal, sole_poses_B, p_BI: np.ndarray,
@@ -448,14 +455,9 @@ def kinematics_residual(x: EkfNominal, sole_poses_B, p_BI: np.ndarray,
 
     ``sole_poses_B[k] = (p_BS, R_BS)`` from the forward kinematics of the encoder readings.
     """
-    rows = []
-    for k in range(NUM_SOLES):
-        if not in_contact[k]:
-            continue
-        p_pred, R_pred = kinematics_measurement(x, p_BI, k)
-        p_meas, R_meas = sole_poses_B[k]
-        rows += [p_meas - p_pred, so3_log(R_pred.T @ R_meas)]
-    return np.concatenate(rows)
+    p_meas = _floats([p for p, _ in sole_poses_B])
+    R_meas = _floats([R for _, R in sole_poses_B])
+    return _residual(pack_nominal(x), p_meas, R_meas, _floats(p_BI), _contact_flags(in_contact))
 
 
 def kinematics_jacobian(x: EkfNominal, p_BI: np.ndarray, in_contact=(True, True)) -> np.ndarray:
@@ -464,18 +466,7 @@ def kinematics_jacobian(x: EkfNominal, p_BI: np.ndarray, in_contact=(True, True)
     Position rows: ``-R_WB^T`` (dp), ``[R_WB^T (p_WS - p_WI)]x`` (dtheta), ``R_WB^T`` (dp_S).
     Rotation rows: ``-R_WS^T R_WB`` (dtheta), ``I`` (dtheta_S).
     """
-    rows = [k for k in range(NUM_SOLES) if in_contact[k]]
-    H = np.zeros((6 * len(rows), ERROR_DIM))
-    R_T = x.R_WB.T
-    minus_R_T = -R_T
-    for i, k in enumerate(rows):
-        r = 6 * i
-        H[r:r + 3, ERR_P] = minus_R_T
-        H[r:r + 3, ERR_THETA] = skew(R_T @ (x.p_WS[k] - x.p_WI))
-        H[r:r + 3, ERR_SOLE_P[k]] = R_T
-        H[r + 3:r + 6, ERR_THETA] = x.R_WS[k].T @ minus_R_T.T
-        H[r + 3:r + 6, ERR_SOLE_THETA[k]] = _EYE3
-    return H
+    return _jacobian(pack_nominal(x), _floats(p_BI), _contact_flags(in_contact))
 
 
 def kalman_update(x: EkfNominal, P: np.ndarray, r: np.ndarray, H: np.ndarray,
@@ -485,12 +476,133 @@ def kalman_update(x: EkfNominal, P: np.ndarray, r: np.ndarray, H: np.ndarray,
     ``K = P H^T S^-1`` comes from one solve with the symmetric innovation covariance S
     (``K^T = S^-1 H P``), not an explicit inverse.
     """
+    x_new, P_new = _kalman_update(pack_nominal(x), _floats(P), _floats(r), _floats(H), _floats(N))
+    return unpack_nominal(x_new), P_new
+
+
+# --------------------------------------------------------------------------------------------
+# The filter's math on the packed nominal state (`pack_nominal`), compiled: what a tick runs.
+# Offsets into the 45-vector and the 27 error states as in the module docstring.
+# --------------------------------------------------------------------------------------------
+
+_X_P, _X_V, _X_R, _X_BA, _X_BG = 0, 3, 6, 39, 42
+_X_SOLE = (15, 27)  # p_WS (3), then R_WS (9), per sole
+_E_SOLE = (9, 15)  # dp_S (3), then dtheta_S (3), per sole
+
+
+@kernel
+def _rotation(xv, start):
+    return xv[start:start + 9].copy().reshape(3, 3)
+
+
+@kernel
+def _retract(xv, dx):
+    out = xv.copy()
+    out[0:6] += dx[0:6]
+    out[6:15] = (_rotation(xv, _X_R) @ _so3_exp(dx[6:9])).ravel()
+    for k in range(2):
+        x0, e0 = _X_SOLE[k], _E_SOLE[k]
+        out[x0:x0 + 3] += dx[e0:e0 + 3]
+        out[x0 + 3:x0 + 12] = (_rotation(xv, x0 + 3) @ _so3_exp(dx[e0 + 3:e0 + 6])).ravel()
+    out[39:45] += dx[21:27]
+    return out
+
+
+@kernel
+def _predict(xv, omega_I, f_I, dt, R_BI, gravity_W):
+    """(E1)-(E3): the nominal state after ``dt`` and the error transition F."""
+    omega_B = R_BI @ (omega_I - xv[_X_BG:_X_BG + 3])
+    f_B = R_BI @ (f_I - xv[_X_BA:_X_BA + 3])
+    phi = omega_B * dt
+    dR = _so3_exp(phi)
+    R_WB = _rotation(xv, _X_R)
+    a_W = R_WB @ f_B + gravity_W
+    out = xv.copy()
+    out[0:3] = xv[0:3] + xv[3:6] * dt + 0.5 * a_W * dt * dt
+    out[3:6] = xv[3:6] + a_W * dt
+    out[6:15] = (R_WB @ dR).ravel()
+    # dtheta' = Exp(omega_B dt)^T dtheta - J_r(omega_B dt) R_BI dt db_g;
+    # dv' = dv - R_WB [f_B]x dt dtheta - R_WB R_BI dt db_a, and dp' likewise with dt^2 / 2.
+    F = np.eye(27)
+    dv_dtheta = (R_WB @ skew(f_B)) * -dt
+    dv_dba = (R_WB @ R_BI) * -dt
+    for i in range(3):
+        F[i, 3 + i] = dt
+    F[0:3, 6:9] = 0.5 * dt * dv_dtheta
+    F[0:3, 21:24] = 0.5 * dt * dv_dba
+    F[3:6, 6:9] = dv_dtheta
+    F[3:6, 21:24] = dv_dba
+    F[6:9, 6:9] = dR.T
+    F[6:9, 24:27] = (_so3_right_jacobian(phi) @ R_BI) * -dt
+    return out, F
+
+
+@kernel
+def _measurement(xv, p_BI, k):
+    """(E4) for sole ``k``: ``p_BS = R_WB^T (p_WS - p_WI) + p_BI``, ``R_BS = R_WB^T R_WS``."""
+    R_WB_T = _rotation(xv, _X_R).T.copy()
+    x0 = _X_SOLE[k]
+    return R_WB_T @ (xv[x0:x0 + 3] - xv[0:3]) + p_BI, R_WB_T @ _rotation(xv, x0 + 3)
+
+
+@kernel
+def _residual(xv, p_meas, R_meas, p_BI, in_contact):
+    """(E5): 6 rows per sole in contact, ``p_meas - p_BS`` and ``Log(R_BS^T R_meas)``."""
+    r = np.empty(6 * np.sum(in_contact))
+    i = 0
+    for k in range(2):
+        if in_contact[k]:
+            p_pred, R_pred = _measurement(xv, p_BI, k)
+            r[i:i + 3] = p_meas[k] - p_pred
+            r[i + 3:i + 6] = _so3_log(R_pred.T @ R_meas[k])
+            i += 6
+    return r
+
+
+@kernel
+def _jacobian(xv, p_BI, in_contact):
+    """(E5): H of `_residual`'s prediction with respect to the error state."""
+    H = np.zeros((6 * np.sum(in_contact), 27))
+    R_WB = _rotation(xv, _X_R)
+    R_T = R_WB.T.copy()
+    r = 0
+    for k in range(2):
+        if in_contact[k]:
+            x0, e0 = _X_SOLE[k], _E_SOLE[k]
+            H[r:r + 3, 0:3] = -R_T
+            H[r:r + 3, 6:9] = skew(R_T @ (xv[x0:x0 + 3] - xv[0:3]))
+            H[r:r + 3, e0:e0 + 3] = R_T
+            H[r + 3:r + 6, 6:9] = -(_rotation(xv, x0 + 3).T @ R_WB)
+            for i in range(3):
+                H[r + 3 + i, e0 + 3 + i] = 1.0
+            r += 6
+    return H
+
+
+@kernel
+def _kalman_update(xv, P, r, H, N):
+    """(E6): gain by one solve with S, Joseph-form covariance, then the retraction."""
     PHt = P @ H.T
     S = H @ PHt + N
-    K = small_linalg.solve(S, PHt.T).T
+    K = np.linalg.solve(S, PHt.T).T.copy()
     IKH = np.eye(P.shape[0]) - K @ H
     P_new = IKH @ P @ IKH.T + K @ N @ K.T
-    return retract(x, K @ r), 0.5 * (P_new + P_new.T)
+    return _retract(xv, K @ r), 0.5 * (P_new + P_new.T)
+
+
+@kernel
+def filter_step(xv, P, omega_I, f_I, dt, R_BI, gravity_W, Q, p_meas, R_meas, p_BI, in_contact, N,
+                update):
+    """One tick on the packed state: predict (E1)-(E3), then, if ``update``, the kinematic
+    update (E4)-(E6) with the measured sole poses ``p_meas`` (2 x 3), ``R_meas`` (2 x 3 x 3).
+    Returns the new packed state and covariance."""
+    xv, F = _predict(xv, omega_I, f_I, dt, R_BI, gravity_W)
+    P = F @ P @ F.T + Q
+    if update:
+        r = _residual(xv, p_meas, R_meas, p_BI, in_contact)
+        H = _jacobian(xv, p_BI, in_contact)
+        xv, P = _kalman_update(xv, P, r, H, N)
+    return xv, P
 
 
 def initial_state_from_legs(sole_poses_B, X_BI, config: EkfConfig) -> EkfNominal:
@@ -619,6 +731,8 @@ class FloatingBaseEkf(LeafSystem):
         self._n = len(HUMANOID_JOINTS)
         self._dt = 1.0 / config.rate_hz
         self._in_contact = (True,) * NUM_SOLES
+        self._contact = _contact_flags(self._in_contact)
+        self._no_poses = (np.zeros((NUM_SOLES, 3)), np.tile(np.eye(3), (NUM_SOLES, 1, 1)))
         self._Q = process_noise(config, self._dt, self._in_contact)
         self._N = config.measurement_covariance(self._in_contact)
         n = self._n
@@ -649,6 +763,12 @@ class FloatingBaseEkf(LeafSystem):
         # early). The tick at t = 0 does nothing: initialization already estimated t = 0.
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._on_periodic_tick)
 
+        # Compile the tick's kernels (or load them from the cache) now, not in the first tick.
+        filter_step(pack_nominal(x0), config.initial_covariance(), np.zeros(3), rest_f_I, self._dt,
+                    self._X_BI[0], self._gravity_W, self._Q, *self._no_poses, self._X_BI[1],
+                    self._contact, self._N, True)
+        rotation_to_quat(np.eye(3)), cross3(np.zeros(3), np.zeros(3))
+
         xd = {self.xd_ticket()}
         self.DeclareVectorOutputPort("state_estimate", plant.num_positions()
                                      + plant.num_velocities(), self._calc_state,
@@ -669,14 +789,19 @@ class FloatingBaseEkf(LeafSystem):
 
     def sole_poses_in_base(self, q_j: np.ndarray):
         """Forward kinematics of the controller plant: ``[(p_BS, R_BS)]`` per sole, Eq. (E4)."""
+        p, R = self._sole_pose_arrays(q_j)
+        return [(p[k], R[k]) for k in range(NUM_SOLES)]
+
+    def _sole_pose_arrays(self, q_j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`sole_poses_in_base` as arrays: positions (2 x 3) and rotations (2 x 3 x 3)."""
         q = self._default_q.copy()
         q[self._q_index] = q_j
         self._plant.SetPositions(self._plant_context, q)
-        poses = []
-        for frame in self._sole_frames:
+        p, R = np.empty((NUM_SOLES, 3)), np.empty((NUM_SOLES, 3, 3))
+        for k, frame in enumerate(self._sole_frames):
             X_BS = self._plant.CalcRelativeTransform(self._plant_context, self._base_frame, frame)
-            poses.append((X_BS.translation().copy(), X_BS.rotation().matrix().copy()))
-        return poses
+            p[k], R[k] = X_BS.translation(), X_BS.rotation().matrix()
+        return p, R
 
     def nominal(self, context) -> EkfNominal:
         """The nominal state in ``context`` (for tests and logging)."""
@@ -710,7 +835,7 @@ class FloatingBaseEkf(LeafSystem):
         f_I = self._accel_port.Eval(context)
         status = context.get_discrete_state(self._status_group).value().copy()
         sample = context.get_discrete_state(self._sample_group).value().copy()
-        x = unpack_nominal(context.get_discrete_state(self._nominal_group).value())
+        xv = context.get_discrete_state(self._nominal_group).value()  # packed (`pack_nominal`)
         P = context.get_discrete_state(self._cov_group).value().reshape(ERROR_DIM, ERROR_DIM)
 
         encoders_ok = bool(np.all(np.isfinite(q_j)) and np.all(np.isfinite(v_j)))
@@ -730,20 +855,16 @@ class FloatingBaseEkf(LeafSystem):
                     x = initial_state_from_legs(poses, self._X_BI, cfg)
                 else:
                     x = initial_state_from_base_pose(poses, self._X_BI, cfg)
+                xv = pack_nominal(x)
                 P = cfg.initial_covariance()
                 status[0] = 1.0
         else:
-            gyro, accel = sample[2 * n:2 * n + 3], sample[2 * n + 3:]
-            x, F = predict_with_jacobian(x, gyro, accel, self._dt, self._X_BI[0],
-                                         self._gravity_W)
-            P = F @ P @ F.T + self._Q
-            if encoders_ok:
-                poses = self.sole_poses_in_base(q_j)
-                r = kinematics_residual(x, poses, self._X_BI[1], self._in_contact)
-                H = kinematics_jacobian(x, self._X_BI[1], self._in_contact)
-                x, P = kalman_update(x, P, r, H, self._N)
+            p_meas, R_meas = self._sole_pose_arrays(q_j) if encoders_ok else self._no_poses
+            xv, P = filter_step(xv, P, sample[2 * n:2 * n + 3], sample[2 * n + 3:], self._dt,
+                                self._X_BI[0], self._gravity_W, self._Q, p_meas, R_meas,
+                                self._X_BI[1], self._contact, self._N, encoders_ok)
 
-        discrete_state.get_mutable_vector(self._nominal_group).SetFromVector(pack_nominal(x))
+        discrete_state.get_mutable_vector(self._nominal_group).SetFromVector(xv)
         discrete_state.get_mutable_vector(self._cov_group).SetFromVector(P.ravel())
         discrete_state.get_mutable_vector(self._sample_group).SetFromVector(sample)
         discrete_state.get_mutable_vector(self._status_group).SetFromVector(status)

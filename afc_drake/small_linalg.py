@@ -12,11 +12,13 @@ rounding (tests/test_small_linalg.py).
 import numpy as np
 from pydrake.math import inv as _eigen_inverse
 
+from afc_drake.jit import kernel
 
-def skew(w) -> np.ndarray:
-    """The cross-product matrix ``[w]x`` of a 3-vector (``skew(w) @ u == cross(w, u)``)."""
-    x, y, z = np.asarray(w, dtype=float).tolist()
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+@kernel
+def skew(w):
+    """The cross-product matrix ``[w]x`` of a 3-vector array (``skew(w) @ u == cross(w, u)``)."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
 def solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:

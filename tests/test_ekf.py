@@ -184,7 +184,7 @@ def test_rotation_helpers_are_consistent():
         d = 1e-6 * rng.normal(size=3)
         lhs = E.so3_log(E.so3_exp(phi).T @ E.so3_exp(phi + d))
         assert np.allclose(lhs, E.so3_right_jacobian(phi) @ d, atol=1e-11)
-    assert np.allclose(E.skew([1.0, 2.0, 3.0]) @ [4.0, 5.0, 6.0], np.cross([1, 2, 3], [4, 5, 6]))
+    assert np.allclose(E.skew(np.array([1.0, 2.0, 3.0])) @ [4.0, 5.0, 6.0], np.cross([1, 2, 3], [4, 5, 6]))
 
 
 def random_nominal(rng) -> E.EkfNominal:

@@ -1,0 +1,26 @@
+"""Compiled kernels for the controller's per-tick math (numba).
+
+The controller's blocks are Python `LeafSystem`s, and their math works on 3-vectors and matrices
+of 6 to 27 rows. For arrays this small NumPy spends most of each call in its wrapper (argument
+checks, dispatch, a new array): a tick of the EKF alone was ~130 NumPy calls. A function
+decorated with :func:`kernel` is compiled by numba on first use to machine code that does the
+same arithmetic without the per-call overhead (BLAS and LAPACK still do the matrix products and
+solves, through SciPy's bindings).
+
+A kernel is ordinary NumPy code: it reads like the rest of the project and runs as plain Python
+with ``NUMBA_DISABLE_JIT=1`` (for a debugger, or to check a kernel against the interpreter).
+Compiled code is cached on disk next to the module (``__pycache__``), so only the first run on a
+machine pays the compilation (tens of seconds for all kernels); blocks call their kernels once
+while they are built, so that a first run compiles before its control loop starts, never inside
+a tick.
+
+Kernels take float64 arrays: the plain-Python functions that wrap them convert their arguments
+(``np.asarray(x, dtype=float)``), so callers may still pass lists.
+"""
+
+import numba
+
+
+def kernel(function):
+    """``numba.njit`` with the on-disk cache: ``function`` compiled on its first call."""
+    return numba.njit(cache=True)(function)
