@@ -31,8 +31,8 @@ from pydrake.solvers import (
 )
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from afc_drake import small_linalg
 from afc_drake.com_kinematics import NUM_SOLES, TaskKinematics
+from afc_drake.jit import floats, kernel
 from afc_drake.models import sole_corners
 from afc_drake.system_ports import declare_field_outputs
 
@@ -152,20 +152,22 @@ SOLE_RECTANGLE_M = _sole_rectangle("left")
 SOLE_RECTANGLES_M = np.array([_sole_rectangle("left"), _sole_rectangle("right")])
 
 
-def wrench_map(sole_positions_m: np.ndarray, com_position_m: np.ndarray) -> np.ndarray:
+@kernel
+def wrench_map(sole_positions_m, com_position_m):
     """Contact wrench map X (6 x 6k) of Eq. (4)/(5): stacked sole wrenches -> wrench about the CoM.
 
     Block k is ``[[I, 0], [skew(r_Sk), I]]``, ``r_Sk = p_Sk - r_C``, for ``[f_k; n_k]`` with
-    `n_k` the moment about the sole origin `p_Sk`.
+    `n_k` the moment about the sole origin `p_Sk` (float arrays: k x 3 and 3).
     """
-    k = len(sole_positions_m)
+    k = sole_positions_m.shape[0]
     X = np.zeros((6, 6 * k))
-    cx, cy, cz = np.asarray(com_position_m, dtype=float).tolist()
-    for i, (px, py, pz) in enumerate(np.asarray(sole_positions_m, dtype=float).tolist()):
+    for i in range(k):
         c = 6 * i
-        rx, ry, rz = px - cx, py - cy, pz - cz
-        X[0, c] = X[1, c + 1] = X[2, c + 2] = 1.0
-        X[3, c + 3] = X[4, c + 4] = X[5, c + 5] = 1.0
+        rx = sole_positions_m[i, 0] - com_position_m[0]
+        ry = sole_positions_m[i, 1] - com_position_m[1]
+        rz = sole_positions_m[i, 2] - com_position_m[2]
+        for j in range(6):
+            X[j, c + j] = 1.0
         # skew(r) in rows 3:6, columns c:c+3.
         X[3, c + 1], X[3, c + 2] = -rz, ry
         X[4, c], X[4, c + 2] = rz, -rx
@@ -173,15 +175,19 @@ def wrench_map(sole_positions_m: np.ndarray, com_position_m: np.ndarray) -> np.n
     return X
 
 
-def gravity_wrench(mass_kg: float) -> np.ndarray:
+@kernel
+def gravity_wrench(mass_kg):
     """F_g = [m g; 0] of Eq. (5), gravity about the CoM."""
-    return np.concatenate([mass_kg * GRAVITY_W, np.zeros(3)])
+    F_g = np.zeros(6)
+    F_g[0:3] = mass_kg * GRAVITY_W
+    return F_g
 
 
-def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of quaternions [w, x, y, z]."""
-    aw, ax, ay, az = (float(v) for v in a)
-    bw, bx, by, bz = (float(v) for v in b)
+@kernel
+def quaternion_multiply(a, b):
+    """Hamilton product of quaternions [w, x, y, z] (float arrays)."""
+    aw, ax, ay, az = a[0], a[1], a[2], a[3]
+    bw, bx, by, bz = b[0], b[1], b[2], b[3]
     # [aw bw - av . bv; aw bv + bw av + av x bv], written out.
     return np.array(
         [
@@ -193,19 +199,24 @@ def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def orientation_error(q_wxyz: np.ndarray, q_d_wxyz: np.ndarray) -> tuple[float, np.ndarray]:
+@kernel
+def _orientation_error(q_wxyz, q_d_wxyz):
+    n = math.sqrt(np.sum(q_wxyz * q_wxyz))
+    nd = math.sqrt(np.sum(q_d_wxyz * q_d_wxyz))
+    q_d_inverse = np.array([q_d_wxyz[0], -q_d_wxyz[1], -q_d_wxyz[2], -q_d_wxyz[3]]) / nd
+    q_e = quaternion_multiply(q_wxyz / n, q_d_inverse)
+    if q_e[0] < 0.0:
+        q_e = -q_e
+    return q_e[0], q_e[1:].copy()
+
+
+def orientation_error(q_wxyz, q_d_wxyz) -> tuple[float, np.ndarray]:
     """(eta, eps) of `Q_e = Q * Q_d^{-1}` (actual relative to desired, world frame), Eq. (6).
 
     The sign of the quaternion is chosen with eta >= 0 (the short way round).
     """
-    w, x, y, z = (float(v) for v in q_wxyz)
-    dw, dx, dy, dz = (float(v) for v in q_d_wxyz)
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    nd = math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz)
-    q_e = quaternion_multiply((w / n, x / n, y / n, z / n), (dw / nd, -dx / nd, -dy / nd, -dz / nd))
-    if q_e[0] < 0.0:
-        q_e = -q_e
-    return float(q_e[0]), q_e[1:]
+    eta, eps = _orientation_error(floats(q_wxyz), floats(q_d_wxyz))
+    return float(eta), eps
 
 
 def com_gains(config: CentroidalPdConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -249,32 +260,42 @@ def centroidal_pd(
         com_reference: 9, CoM position, velocity, acceleration (world), m, m/s, m/s^2.
         orientation_reference: 7, base quaternion [w x y z] and angular velocity (world), rad/s.
     """
-    c = config
-    r_err = kin.com_position_m - com_reference[0:3]
-    v_err = kin.com_velocity_mps - com_reference[3:6]
-    eta, eps = orientation_error(kin.base_quaternion_wxyz, orientation_reference[0:4])
-    w_err = kin.base_angular_velocity_rps - orientation_reference[4:7]
-    kp_com, kd_com = com_gains(c)
-    linear = kin.mass_kg * com_reference[6:9] - kp_com * r_err - kd_com * v_err
-    # -2 (eta I + skew(eps)) K_PO eps = -2 K_PO eta eps: skew(eps) eps = eps x eps = 0.
-    angular = (-2.0 * c.kp_orientation_nm_per_rad * eta) * eps - c.kd_orientation_nms_per_rad * w_err
-    e_d = np.empty(6)
-    e_d[0:3] = linear
-    e_d[3:6] = angular
-    sigma = np.empty(6)
-    sigma[0:3] = v_err + (kp_com / kd_com) * r_err
-    sigma[3:6] = (
-        w_err + (c.kp_orientation_nm_per_rad / c.kd_orientation_nms_per_rad) * 2.0 * eta * eps
+    kp_com, kd_com = com_gains(config)
+    e_d, sigma = task_error(
+        kin.com_position_m, kin.com_velocity_mps, kin.base_quaternion_wxyz,
+        kin.base_angular_velocity_rps, float(kin.mass_kg), floats(com_reference),
+        floats(orientation_reference), kp_com, kd_com, config.kp_orientation_nm_per_rad,
+        config.kd_orientation_nms_per_rad,
     )
     return TaskError(e_d=e_d, sigma=sigma)
 
 
-def distribute_pseudoinverse(X: np.ndarray, wrench_about_com: np.ndarray) -> np.ndarray:
+@kernel
+def task_error(com_position_m, com_velocity_mps, base_quaternion_wxyz, base_angular_velocity_rps,
+               mass_kg, com_reference, orientation_reference, kp_com, kd_com, kp_orientation,
+               kd_orientation):
+    """`centroidal_pd` on plain arrays (the gains as `com_gains` gives them): ``(e_d, sigma)``."""
+    r_err = com_position_m - com_reference[0:3]
+    v_err = com_velocity_mps - com_reference[3:6]
+    eta, eps = _orientation_error(base_quaternion_wxyz, orientation_reference[0:4].copy())
+    w_err = base_angular_velocity_rps - orientation_reference[4:7]
+    e_d = np.empty(6)
+    e_d[0:3] = mass_kg * com_reference[6:9] - kp_com * r_err - kd_com * v_err
+    # -2 (eta I + skew(eps)) K_PO eps = -2 K_PO eta eps: skew(eps) eps = eps x eps = 0.
+    e_d[3:6] = (-2.0 * kp_orientation * eta) * eps - kd_orientation * w_err
+    sigma = np.empty(6)
+    sigma[0:3] = v_err + (kp_com / kd_com) * r_err
+    sigma[3:6] = w_err + (kp_orientation / kd_orientation) * 2.0 * eta * eps
+    return e_d, sigma
+
+
+@kernel
+def distribute_pseudoinverse(X, wrench_about_com):
     """Minimum-norm sole wrenches `F = X^# (e^d - F_g)`, Eq. (7).
 
     X has full row rank whenever a sole is in contact, so ``X^# = X^T (X X^T)^{-1}``.
     """
-    return X.T @ small_linalg.solve(X @ X.T, wrench_about_com)
+    return X.T @ np.linalg.solve(X @ X.T, wrench_about_com)
 
 
 def contact_constraint_rows(
@@ -378,28 +399,36 @@ def constraint_margins(
     margin against the bare sole rectangle (no margin; it is `f_z` times the CoP's distance to
     the nearest edge). Positive means the limit holds.
     """
-    return margins_from_local_rows(margin_rows(config), sole_rotations, F)
+    return margins_from_local_rows(*margin_rows(config), floats(sole_rotations), floats(F))
 
 
-def margin_rows(config: CentroidalPdConfig) -> list:
-    """Per sole, the bare-rectangle limits of `sole_constraint_rows` split for
-    `margins_from_local_rows`: ``(A_force, A_moment, b, rows of each margin group)``."""
-    out = []
-    for k in range(NUM_SOLES):
-        A, b, group = sole_constraint_rows(config, k, use_margin=False)
-        out.append((A[:, 0:3].copy(), A[:, 3:6].copy(), b, [group == g for g in (0, 1, 2)]))
-    return out
+def margin_rows(config: CentroidalPdConfig) -> tuple[np.ndarray, ...]:
+    """The bare-rectangle limits of `sole_constraint_rows` of both soles, stacked for
+    `margins_from_local_rows`: ``(A_force, A_moment, b, group)``, shapes (2, m, 3), (2, m, 3),
+    (2, m), (2, m)."""
+    rows = [sole_constraint_rows(config, k, use_margin=False) for k in range(NUM_SOLES)]
+    return (
+        np.array([A[:, 0:3] for A, _, _ in rows]),
+        np.array([A[:, 3:6] for A, _, _ in rows]),
+        np.array([b for _, b, _ in rows]),
+        np.array([group for _, _, group in rows]),
+    )
 
 
-def margins_from_local_rows(rows: list, sole_rotations: np.ndarray, F: np.ndarray) -> np.ndarray:
+@kernel
+def margins_from_local_rows(A_force, A_moment, b, group, sole_rotations, F):
     """`constraint_margins` with the sole-frame rows precomputed by `margin_rows` (a block
-    builds them once): per sole, ``b - A_f R_WS^T f - A_n R_WS^T n``, worst of each group."""
+    builds them once): per sole, ``b - A_f R_WS^T f - A_n R_WS^T n``, worst of groups 0-2."""
     worst = np.full(3, np.inf)
-    for k, (A_f, A_n, b, groups) in enumerate(rows):
+    for k in range(b.shape[0]):
         R = sole_rotations[k]
-        slack = b - A_f @ (F[6 * k : 6 * k + 3] @ R) - A_n @ (F[6 * k + 3 : 6 * k + 6] @ R)
-        for g, in_group in enumerate(groups):
-            worst[g] = min(worst[g], slack[in_group].min())
+        f_S = F[6 * k:6 * k + 3] @ R
+        n_S = F[6 * k + 3:6 * k + 6] @ R
+        slack = b[k] - A_force[k] @ f_S - A_moment[k] @ n_S
+        for i in range(slack.size):
+            g = group[k, i]
+            if g < 3 and slack[i] < worst[g]:
+                worst[g] = slack[i]
     return worst
 
 
@@ -477,6 +506,16 @@ class ContactWrenchQp:
         return T @ np.concatenate([result.GetSolution(self._w), result.GetSolution(self._z)]), True
 
 
+def _warm_up_kernels(rows) -> None:
+    """Compiles (or loads from the cache) the per-tick kernels, with the types of a tick."""
+    rotations, zeros = np.tile(np.eye(3), (NUM_SOLES, 1, 1)), np.zeros(3)
+    X = wrench_map(np.array([[0.0, 0.1, 0.0], [0.0, -0.1, 0.0]]), zeros)
+    F = distribute_pseudoinverse(X, gravity_wrench(1.0))
+    margins_from_local_rows(*rows, rotations, F)
+    task_error(zeros, zeros, np.array([1.0, 0, 0, 0]), zeros, 1.0, np.zeros(9),
+               np.array([1.0, 0, 0, 0, 0, 0, 0]), np.ones(3), np.ones(3), 1.0, 1.0)
+
+
 @dataclass(frozen=True)
 class CentroidalPdResult:
     """Everything `CentroidalPd` outputs at one tick."""
@@ -522,6 +561,8 @@ class CentroidalPd(LeafSystem):
             raise ValueError("hold_orientation_wxyz must be a non-zero quaternion [w, x, y, z]")
         self._qp = ContactWrenchQp(self._config) if self._config.distribution == "qp" else None
         self._margin_rows = margin_rows(self._config)
+        self._kp_com, self._kd_com = com_gains(self._config)
+        _warm_up_kernels(self._margin_rows)
 
         self._kinematics_port = self.DeclareAbstractInputPort(
             "kinematics", AbstractValue.Make(None)
@@ -560,15 +601,21 @@ class CentroidalPd(LeafSystem):
             if self._orientation_ref_port.HasValue(context)
             else self._hold
         )
-        error = centroidal_pd(self._config, kin, self._com_ref_port.Eval(context), orientation_ref)
+        c = self._config
+        e_d, sigma = task_error(
+            kin.com_position_m, kin.com_velocity_mps, kin.base_quaternion_wxyz,
+            kin.base_angular_velocity_rps, kin.mass_kg, self._com_ref_port.Eval(context),
+            orientation_ref, self._kp_com, self._kd_com, c.kp_orientation_nm_per_rad,
+            c.kd_orientation_nms_per_rad,
+        )
         X = wrench_map(kin.sole_positions_m, kin.com_position_m)
-        target = error.e_d - gravity_wrench(kin.mass_kg)
+        target = e_d - gravity_wrench(kin.mass_kg)
         if self._external_port.HasValue(context):
             target = target - self._external_port.Eval(context)
         if self._qp is None:
             F = distribute_pseudoinverse(X, target)
         else:
             F, _ = self._qp.solve(X, target, kin.sole_rotations)
-        margins = margins_from_local_rows(self._margin_rows, kin.sole_rotations, F)
-        value.set_value(CentroidalPdResult(F, error.e_d, error.sigma, margins))
+        margins = margins_from_local_rows(*self._margin_rows, kin.sole_rotations, F)
+        value.set_value(CentroidalPdResult(F, e_d, sigma, margins))
 

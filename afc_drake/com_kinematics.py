@@ -207,7 +207,7 @@ def compute_task_kinematics(
         Jcdot_v=Jcdot_v,
         sole_positions_m=sole_p,
         sole_rotations=sole_R,
-        M=plant.CalcMassMatrix(plant_context),
+        M=np.ascontiguousarray(plant.CalcMassMatrix(plant_context)),  # C order, as the kernels
         h=plant.CalcBiasTerm(plant_context) - plant.CalcGravityGeneralizedForces(plant_context),
         J_s_bar=double_support_task_jacobian(J_s, J_c, n_base),
         q_j=q[7:],

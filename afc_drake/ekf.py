@@ -60,7 +60,7 @@ from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake.jit import kernel
+from afc_drake.jit import floats, kernel
 from afc_drake.small_linalg import skew
 from afc_drake.models import BASE_BODY, HUMANOID_JOINTS, IMU_FRAME, SOLE_FRAMES
 
@@ -179,43 +179,39 @@ def _so3_log(R):
     return _quat_to_rotvec(_rotation_to_quat(R))
 
 
-def _floats(a) -> np.ndarray:
-    return np.ascontiguousarray(a, dtype=float)
-
-
 def cross3(a, b) -> np.ndarray:
     """``a x b`` of two 3-vectors, written out (``np.cross`` costs ~10x more on 3-vectors)."""
-    return _cross3(_floats(a), _floats(b))
+    return _cross3(floats(a), floats(b))
 
 
 def so3_exp(phi) -> np.ndarray:
     """Rotation matrix of the rotation vector ``phi`` (Rodrigues)."""
-    return _so3_exp(_floats(phi))
+    return _so3_exp(floats(phi))
 
 
 def so3_log(R) -> np.ndarray:
     """Rotation vector of the rotation matrix ``R`` (inverse of `so3_exp`, angle in [0, pi])."""
-    return _so3_log(_floats(R))
+    return _so3_log(floats(R))
 
 
 def so3_right_jacobian(phi) -> np.ndarray:
     """Right Jacobian ``J_r``: ``Exp(phi + d) ~= Exp(phi) Exp(J_r(phi) d)``."""
-    return _so3_right_jacobian(_floats(phi))
+    return _so3_right_jacobian(floats(phi))
 
 
 def quat_to_rotation(q) -> np.ndarray:
     """Rotation matrix of the quaternion ``q = [w, x, y, z]`` (normalised first)."""
-    return _quat_to_rotation(_floats(q))
+    return _quat_to_rotation(floats(q))
 
 
 def rotation_to_quat(R) -> np.ndarray:
     """Unit quaternion ``[w, x, y, z]`` (w >= 0) of the rotation matrix ``R`` (Shepperd)."""
-    return _rotation_to_quat(_floats(R))
+    return _rotation_to_quat(floats(R))
 
 
 def quat_to_rotvec(q) -> np.ndarray:
     """Rotation vector of the unit quaternion ``[w, x, y, z]`` (angle in [0, pi])."""
-    return _quat_to_rotvec(_floats(q))
+    return _quat_to_rotvec(floats(q))
 
 
 def tilt_angle_rad(R_WB_a: np.ndarray, R_WB_b: np.ndarray) -> float:
@@ -366,7 +362,7 @@ def unpack_nominal(vec: np.ndarray) -> EkfNominal:
 
 def retract(x: EkfNominal, dx: np.ndarray) -> EkfNominal:
     """``x [+] dx``: vectors add, rotations compose on the right, ``R Exp(dtheta)``."""
-    return unpack_nominal(_retract(pack_nominal(x), _floats(dx)))
+    return unpack_nominal(_retract(pack_nominal(x), floats(dx)))
 
 
 def local_difference(a: EkfNominal, b: EkfNominal) -> np.ndarray:
@@ -392,8 +388,8 @@ def predict_with_jacobian(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarr
                           gravity_W: np.ndarray) -> tuple[EkfNominal, np.ndarray]:
     """`predict` and `predict_jacobian` at ``x`` in one pass (the bias-corrected IMU sample and
     ``Exp(omega_B dt)`` are shared), Eq. (E1)-(E3)."""
-    x_next, F = _predict(pack_nominal(x), _floats(omega_I), _floats(f_I), float(dt), _floats(R_BI),
-                         _floats(gravity_W))
+    x_next, F = _predict(pack_nominal(x), floats(omega_I), floats(f_I), float(dt), floats(R_BI),
+                         floats(gravity_W))
     return unpack_nominal(x_next), F
 
 
@@ -442,7 +438,7 @@ def process_noise(config: EkfConfig, dt: float, in_contact=(True, True)) -> np.n
 
 def kinematics_measurement(x: EkfNominal, p_BI: np.ndarray, k: int):
     """Predicted pose of sole ``k`` in the base frame ``(p_BS, R_BS)``, Eq. (E4)."""
-    return _measurement(pack_nominal(x), _floats(p_BI), int(k))
+    return _measurement(pack_nominal(x), floats(p_BI), int(k))
 
 
 def _contact_flags(in_contact) -> np.ndarray:
@@ -455,9 +451,9 @@ def kinematics_residual(x: EkfNominal, sole_poses_B, p_BI: np.ndarray,
 
     ``sole_poses_B[k] = (p_BS, R_BS)`` from the forward kinematics of the encoder readings.
     """
-    p_meas = _floats([p for p, _ in sole_poses_B])
-    R_meas = _floats([R for _, R in sole_poses_B])
-    return _residual(pack_nominal(x), p_meas, R_meas, _floats(p_BI), _contact_flags(in_contact))
+    p_meas = floats([p for p, _ in sole_poses_B])
+    R_meas = floats([R for _, R in sole_poses_B])
+    return _residual(pack_nominal(x), p_meas, R_meas, floats(p_BI), _contact_flags(in_contact))
 
 
 def kinematics_jacobian(x: EkfNominal, p_BI: np.ndarray, in_contact=(True, True)) -> np.ndarray:
@@ -466,7 +462,7 @@ def kinematics_jacobian(x: EkfNominal, p_BI: np.ndarray, in_contact=(True, True)
     Position rows: ``-R_WB^T`` (dp), ``[R_WB^T (p_WS - p_WI)]x`` (dtheta), ``R_WB^T`` (dp_S).
     Rotation rows: ``-R_WS^T R_WB`` (dtheta), ``I`` (dtheta_S).
     """
-    return _jacobian(pack_nominal(x), _floats(p_BI), _contact_flags(in_contact))
+    return _jacobian(pack_nominal(x), floats(p_BI), _contact_flags(in_contact))
 
 
 def kalman_update(x: EkfNominal, P: np.ndarray, r: np.ndarray, H: np.ndarray,
@@ -476,7 +472,7 @@ def kalman_update(x: EkfNominal, P: np.ndarray, r: np.ndarray, H: np.ndarray,
     ``K = P H^T S^-1`` comes from one solve with the symmetric innovation covariance S
     (``K^T = S^-1 H P``), not an explicit inverse.
     """
-    x_new, P_new = _kalman_update(pack_nominal(x), _floats(P), _floats(r), _floats(H), _floats(N))
+    x_new, P_new = _kalman_update(pack_nominal(x), floats(P), floats(r), floats(H), floats(N))
     return unpack_nominal(x_new), P_new
 
 

@@ -19,8 +19,14 @@ Kernels take float64 arrays: the plain-Python functions that wrap them convert t
 """
 
 import numba
+import numpy as np
 
 
 def kernel(function):
     """``numba.njit`` with the on-disk cache: ``function`` compiled on its first call."""
     return numba.njit(cache=True)(function)
+
+
+def floats(a) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (what the kernels are compiled for)."""
+    return np.ascontiguousarray(a, dtype=float)

@@ -12,7 +12,7 @@ rounding (tests/test_small_linalg.py).
 import numpy as np
 from pydrake.math import inv as _eigen_inverse
 
-from afc_drake.jit import kernel
+from afc_drake.jit import floats, kernel
 
 
 @kernel
@@ -39,19 +39,21 @@ def min_norm_solution(A: np.ndarray, b: np.ndarray, x0: np.ndarray | None = None
     Square: ``A^-1 b``, the null space is empty. Wide (k < n): ``A^# = A^T (A A^T)^-1``.
     Tall, or rank-deficient (a singular ``A`` or ``A A^T``): the SVD pseudoinverse.
     """
+    A, b = floats(A), floats(b)
+    return min_norm_solution_kernel(A, b, np.zeros(A.shape[1]) if x0 is None else floats(x0))
+
+
+@kernel
+def min_norm_solution_kernel(A, b, x0):
+    """`min_norm_solution` with ``x0`` given (zeros for none), for other kernels."""
     k, n = A.shape
     try:
         if k == n:
-            return solve(A, b)
+            return np.linalg.solve(A, b)
         if k < n:
-            if x0 is None:
-                return A.T @ solve(A @ A.T, b)
             # A^# b + x0 - A^# A x0 = x0 + A^T (A A^T)^-1 (b - A x0)
-            return x0 + A.T @ solve(A @ A.T, b - A @ x0)
-    except np.linalg.LinAlgError:
+            return x0 + A.T @ np.linalg.solve(A @ A.T, b - A @ x0)
+    except Exception:  # singular: numba raises numpy.linalg.LinAlgError
         pass
     A_pinv = np.linalg.pinv(A)
-    x = A_pinv @ b
-    if x0 is not None:
-        x = x + x0 - A_pinv @ (A @ x0)
-    return x
+    return A_pinv @ b + x0 - A_pinv @ (A @ x0)

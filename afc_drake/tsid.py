@@ -13,7 +13,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from afc_drake import small_linalg
+from afc_drake.jit import floats, kernel
+from afc_drake.small_linalg import min_norm_solution_kernel
 from afc_drake.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
 
 
@@ -77,29 +78,42 @@ def solve_tsid(
     ``[M_bj, h_b, J_cb^T F_d]``; `(J_c S_bar)^#` from `small_linalg.min_norm_solution` (no SVD when `J_c S_bar`
     has full rank).
     """
-    M_b, M_bj, M_j = M[:n_base, :n_base], M[:n_base, n_base:], M[n_base:, n_base:]
-    if tau_ext is not None:
-        h = h - tau_ext
-    h_b, h_j = h[:n_base], h[n_base:]
-    J_cb, J_cj = Jc[:, :n_base], Jc[:, n_base:]
     n = M.shape[0] - n_base
-    Jcb_T_F = J_cb.T @ F_d
+    tau, qddot_j, vdot_base = solve_tsid_kernel(
+        floats(M), floats(h), floats(Jc), floats(Jcdot_v), floats(F_d), floats(qdot_j),
+        np.broadcast_to(floats(D), (n,)).copy(), n_base,
+        np.zeros(n) if qddot_j0 is None else floats(qddot_j0),
+        np.zeros(M.shape[0]) if tau_ext is None else floats(tau_ext),
+    )
+    return TsidSolution(tau=tau, qddot_j=qddot_j, vdot_base=vdot_base)
+
+
+@kernel
+def solve_tsid_kernel(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base, qddot_j0, tau_ext):
+    """`solve_tsid` on arrays (``D`` per joint, ``qddot_j0`` and ``tau_ext`` zeros for none):
+    ``(tau, qddot_j, vdot_base)``."""
+    M_b, M_bj, M_j = M[:n_base, :n_base], M[:n_base, n_base:], M[n_base:, n_base:]
+    h = h - tau_ext
+    h_b, h_j = h[:n_base], h[n_base:]
+    J_cb, J_cj = Jc[:, :n_base].copy(), Jc[:, n_base:].copy()
+    n = M.shape[0] - n_base
     rhs = np.empty((n_base, n + 2))
     rhs[:, :n] = M_bj
     rhs[:, n] = h_b
-    rhs[:, n + 1] = Jcb_T_F
-    sol = small_linalg.solve(M_b, rhs)
-    Mb_inv_Mbj, Mb_inv_hb, Mb_inv_JF = sol[:, :n], sol[:, n], sol[:, n + 1]
+    rhs[:, n + 1] = J_cb.T @ F_d
+    sol = np.linalg.solve(M_b, rhs)
+    Mb_inv_Mbj, Mb_inv_hb, Mb_inv_JF = sol[:, :n].copy(), sol[:, n].copy(), sol[:, n + 1].copy()
+    M_bj_T = M_bj.T.copy()
     JcS = J_cj - J_cb @ Mb_inv_Mbj  # J_c S_bar
-    N_inv = M_j - M_bj.T @ Mb_inv_Mbj  # N_j^{-1}, Schur complement
-    Sbar_h = h_j - M_bj.T @ Mb_inv_hb  # S_bar^T h
+    N_inv = M_j - M_bj_T @ Mb_inv_Mbj  # N_j^{-1}, Schur complement
+    Sbar_h = h_j - M_bj_T @ Mb_inv_hb  # S_bar^T h
     # Eq. (2b): qddot_j = (J_c S_bar)^# (J_cb M_b^-1 (h_b - J_cb^T F) - Jdot_c v) + null space.
-    qddot_j = small_linalg.min_norm_solution(JcS, J_cb @ (Mb_inv_hb - Mb_inv_JF) - Jcdot_v, qddot_j0)
+    qddot_j = min_norm_solution_kernel(JcS, J_cb @ (Mb_inv_hb - Mb_inv_JF) - Jcdot_v, qddot_j0)
     # Eq. (2a)
-    tau = -JcS.T @ F_d + N_inv @ qddot_j + Sbar_h - np.asarray(D) * qdot_j
+    tau = -JcS.T @ F_d + N_inv @ qddot_j + Sbar_h - D * qdot_j
     # Base rows of (1a): vdot_b = M_b^{-1} (J_cb^T F - h_b - M_bj qddot_j).
     vdot_base = Mb_inv_JF - Mb_inv_hb - Mb_inv_Mbj @ qddot_j
-    return TsidSolution(tau=tau, qddot_j=qddot_j, vdot_base=vdot_base)
+    return tau, qddot_j, vdot_base
 
 
 def tsid_torque(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base=NUM_BASE_VELOCITIES, qddot_j0=None,
@@ -147,6 +161,16 @@ class TsidTorqueSolver(LeafSystem):
             },
         )
         self._num_joints = num_joints
+        # The kernel's arguments that do not change (`solve_tsid` converts them per call).
+        nv = NUM_BASE_VELOCITIES + num_joints
+        self._damping = np.full(num_joints, float(self._config.damping_nms_per_rad))
+        self._null_space_qddot = np.zeros(num_joints) if self._qddot_j0 is None else self._qddot_j0
+        self._no_external = np.zeros(nv)
+        # Compile (or load from the cache) the kernel now, not in the first tick.
+        Jc = np.hstack([np.eye(6 * NUM_SOLES, NUM_BASE_VELOCITIES), np.eye(6 * NUM_SOLES, num_joints)])
+        solve_tsid_kernel(np.eye(nv), np.zeros(nv), Jc, np.zeros(6 * NUM_SOLES),
+                          np.zeros(6 * NUM_SOLES), np.zeros(num_joints), self._damping,
+                          NUM_BASE_VELOCITIES, self._null_space_qddot, self._no_external)
 
     def _calc_torque(self, context, output: BasicVector) -> None:
         kin: TaskKinematics = self._kinematics_port.Eval(context)
@@ -155,16 +179,13 @@ class TsidTorqueSolver(LeafSystem):
                 f"TsidTorqueSolver: kinematics has {kin.num_joints} joints, expected "
                 f"{self._num_joints}"
             )
-        tau = tsid_torque(
-            kin.M,
-            kin.h,
-            kin.J_c,
-            kin.Jcdot_v,
-            self._wrench_port.Eval(context),
-            kin.qdot_j,
-            self._config.damping_nms_per_rad,
-            NUM_BASE_VELOCITIES,
-            self._qddot_j0,
-            self._external_port.Eval(context) if self._external_port.HasValue(context) else None,
+        tau_ext = (
+            self._external_port.Eval(context)
+            if self._external_port.HasValue(context)
+            else self._no_external
+        )
+        tau, _, _ = solve_tsid_kernel(
+            kin.M, kin.h, kin.J_c, kin.Jcdot_v, self._wrench_port.Eval(context), kin.qdot_j,
+            self._damping, NUM_BASE_VELOCITIES, self._null_space_qddot, tau_ext,
         )
         output.SetFromVector(tau)
