@@ -27,7 +27,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from afc_drake import small_linalg
+from afc_drake.jit import kernel
 from afc_drake.models import BASE_BODY, SOLE_FRAMES
 
 #: Order of the 6 rows of one sole's wrench (and twist) everywhere in the balance controller.
@@ -53,7 +53,8 @@ def paper_to_drake_order(spatial6: np.ndarray) -> np.ndarray:
     return np.concatenate([spatial6[3:6], spatial6[0:3]], axis=0)
 
 
-def double_support_task_jacobian(J_s: np.ndarray, J_c: np.ndarray, n_base: int = 6) -> np.ndarray:
+@kernel
+def double_support_task_jacobian(J_s, J_c, n_base=6):
     """Joint-space task Jacobian with both soles fixed, Eq. (13).
 
     With the soles fixed (`J_c v = 0`) the base velocity is `v_b = -J_cb^# J_cj qdot_j`, so the
@@ -69,10 +70,10 @@ def double_support_task_jacobian(J_s: np.ndarray, J_c: np.ndarray, n_base: int =
     pseudoinverse is the least-squares solution ``J_cb^# = (J_cb^T J_cb)^{-1} J_cb^T``: one small
     SPD solve instead of an SVD.
     """
-    J_sb, J_sj = J_s[:, :n_base], J_s[:, n_base:]
-    J_cb, J_cj = J_c[:, :n_base], J_c[:, n_base:]
-    J_cb_T = J_cb.T
-    return J_sj - J_sb @ small_linalg.solve(J_cb_T @ J_cb, J_cb_T @ J_cj)
+    J_sb, J_sj = J_s[:, :n_base].copy(), J_s[:, n_base:].copy()
+    J_cb, J_cj = J_c[:, :n_base].copy(), J_c[:, n_base:].copy()
+    J_cb_T = J_cb.T.copy()
+    return J_sj - J_sb @ np.linalg.solve(J_cb_T @ J_cb, J_cb_T @ J_cj)
 
 
 @dataclass(frozen=True)
@@ -193,7 +194,8 @@ def compute_task_kinematics(
         sole_R[k] = X_WS.rotation().matrix()
 
     J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(plant_context, kV, world, world)
-    J_s = np.vstack([J_com, J_base_angular])
+    J_s = np.empty((6, nv))
+    J_s[0:3], J_s[3:6] = J_com, J_base_angular
     n_base = NUM_BASE_VELOCITIES
     return TaskKinematics(
         mass_kg=float(plant.CalcTotalMass(plant_context)),

@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from afc_drake.jit import floats, kernel, warm_up
+
 #: Compensator modes (the scenario's ``controller.compensator``).
 #: ``none``: no compensation; ``coulomb_viscous``: fixed, identified feed-forward
 #: ``theta_c sign(qdot) + theta_s qdot``; ``first_order``: adaptive, ``u = -sign(s)``;
@@ -148,7 +150,7 @@ def per_joint_values(
 
 def smooth_sign(x: np.ndarray, steepness: float) -> np.ndarray:
     """The smooth sign ``tanh(steepness x)`` of Eq. (16) (steepness = lambda)."""
-    return np.tanh(steepness * np.asarray(x, dtype=float))
+    return np.tanh(steepness * floats(x))
 
 
 def first_order_direction(s: np.ndarray) -> np.ndarray:
@@ -160,9 +162,12 @@ def super_twisting_direction(
     s: np.ndarray, u_2: np.ndarray, *, gamma_1: float, s_0: float, lambda_: float
 ) -> np.ndarray:
     """Eq. (16): ``u = u_1 + u_2``, ``u_1 = -gamma_1 sqrt(min(|s|, s_0)) tanh(lambda s)``."""
-    s = np.asarray(s, dtype=float)
-    u_1 = -gamma_1 * np.sqrt(np.minimum(np.abs(s), s_0)) * smooth_sign(s, lambda_)
-    return u_1 + np.asarray(u_2, dtype=float)
+    return _super_twisting_direction(floats(s), floats(u_2), gamma_1, s_0, lambda_)
+
+
+@kernel
+def _super_twisting_direction(s, u_2, gamma_1, s_0, lambda_):
+    return -gamma_1 * np.sqrt(np.minimum(np.abs(s), s_0)) * np.tanh(lambda_ * s) + u_2
 
 
 def super_twisting_step(
@@ -180,9 +185,14 @@ def super_twisting_step(
     ``u`` is the direction at the current sample; ``u_2`` is integrated with forward Euler:
     ``du_2/dt = -u`` where ``|u| > 1``, ``-gamma_2 tanh(lambda s)`` otherwise.
     """
-    u = super_twisting_direction(s, u_2, gamma_1=gamma_1, s_0=s_0, lambda_=lambda_)
-    u_2_dot = np.where(np.abs(u) > 1.0, -u, -gamma_2 * smooth_sign(s, lambda_))
-    return u, np.asarray(u_2, dtype=float) + period_s * u_2_dot
+    return _super_twisting_step(floats(s), floats(u_2), period_s, gamma_1, gamma_2, s_0, lambda_)
+
+
+@kernel
+def _super_twisting_step(s, u_2, period_s, gamma_1, gamma_2, s_0, lambda_):
+    u = _super_twisting_direction(s, u_2, gamma_1, s_0, lambda_)
+    u_2_dot = np.where(np.abs(u) > 1.0, -u, -gamma_2 * np.tanh(lambda_ * s))
+    return u, u_2 + period_s * u_2_dot
 
 
 def friction_regressor(u: np.ndarray, qdot: np.ndarray) -> np.ndarray:
@@ -196,7 +206,11 @@ def friction_bound_torque(u: np.ndarray, qdot: np.ndarray, theta: np.ndarray) ->
 
     ``theta = [theta_c (n); theta_s (n)]``. Element-wise, without forming ``Y_f``.
     """
-    u = np.asarray(u, dtype=float)
+    return _friction_bound_torque(floats(u), floats(qdot), floats(theta))
+
+
+@kernel
+def _friction_bound_torque(u, qdot, theta):
     n = u.size
     return u * (theta[:n] + theta[n:] * np.abs(qdot))
 
@@ -220,12 +234,18 @@ def projected_adaptation_step(
     ``|s_i| < dead_zone`` do not adapt. Forward Euler, then clipping onto the box (the
     projection of a box constraint).
     """
-    u = np.asarray(u, dtype=float)
-    s = np.where(np.abs(s) < dead_zone, 0.0, np.asarray(s, dtype=float))
-    u_s = u * s
-    y_f_transpose_s = np.concatenate([u_s, np.abs(qdot) * u_s])
-    theta_next = np.asarray(theta, dtype=float) - period_s * gain * y_f_transpose_s
-    return np.clip(theta_next, theta_min, theta_max)
+    return _projected_adaptation_step(floats(theta), floats(u), floats(qdot), floats(s),
+                                      period_s, floats(gain), floats(theta_min),
+                                      floats(theta_max), dead_zone)
+
+
+@kernel
+def _projected_adaptation_step(theta, u, qdot, s, period_s, gain, theta_min, theta_max,
+                               dead_zone):
+    u_s = u * np.where(np.abs(s) < dead_zone, 0.0, s)
+    y_f_transpose_s = np.concatenate((u_s, np.abs(qdot) * u_s))
+    theta_next = theta - period_s * gain * y_f_transpose_s
+    return np.minimum(np.maximum(theta_next, theta_min), theta_max)
 
 
 def coulomb_viscous_torque(
@@ -342,6 +362,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
         self.DeclareVectorOutputPort("u", n, self._calc_u, prerequisites_of_calc=u_prerequisites)
         if mode in ADAPTIVE_MODES:
             self.DeclarePeriodicDiscreteUpdateEvent(self._period_s, 0.0, self._update)
+        warm_up(self, self._period_s)  # the kernels of a tick, compiled now, not in the first tick
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -359,9 +380,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
         """``u`` at the current sample: Eq. (16) for ``hosm``, ``-sign(s)`` for ``first_order``."""
         if self._mode == "hosm":
             c = self._config
-            return super_twisting_direction(
-                s, u_2, gamma_1=c.gamma_1, s_0=c.s_0, lambda_=c.lambda_
-            )
+            return _super_twisting_direction(s, u_2, c.gamma_1, c.s_0, c.lambda_)
         return first_order_direction(s)
 
     def _calc_torque(self, context: Context, output: BasicVector) -> None:
@@ -385,7 +404,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
             s = self._s_port.Eval(context)
             qdot = self._qdot_port.Eval(context)
             theta, u_2 = self._state(context)
-            tau_c = friction_bound_torque(self._direction(s, u_2), qdot, theta)
+            tau_c = _friction_bound_torque(self._direction(s, u_2), qdot, theta)
             tau_s = -self._config.k_p * s  # Eq. (15)
             output.SetFromVector(tau_c + tau_s)
 
@@ -407,22 +426,11 @@ class AdaptiveLuGreCompensator(LeafSystem):
         qdot = self._qdot_port.Eval(context)
         theta, u_2 = self._state(context)
         if self._mode == "hosm":
-            u, u_2 = super_twisting_step(
-                s, u_2, h, gamma_1=c.gamma_1, gamma_2=c.gamma_2, s_0=c.s_0, lambda_=c.lambda_
-            )
+            u, u_2 = _super_twisting_step(s, u_2, h, c.gamma_1, c.gamma_2, c.s_0, c.lambda_)
         else:
             u = first_order_direction(s)
-        theta = projected_adaptation_step(
-            theta,
-            u,
-            qdot,
-            s,
-            h,
-            gain=self._gain,
-            theta_min=self._theta_min,
-            theta_max=self._theta_max,
-            dead_zone=c.adaptation_dead_zone_rad_per_s,
-        )
+        theta = _projected_adaptation_step(theta, u, qdot, s, h, self._gain, self._theta_min,
+                                           self._theta_max, c.adaptation_dead_zone_rad_per_s)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             np.concatenate([theta, u_2])
         )

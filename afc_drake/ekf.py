@@ -60,7 +60,7 @@ from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake.jit import floats, kernel
+from afc_drake.jit import floats, kernel, warm_up
 from afc_drake.small_linalg import skew
 from afc_drake.models import BASE_BODY, HUMANOID_JOINTS, IMU_FRAME, SOLE_FRAMES
 
@@ -657,11 +657,18 @@ def base_state(x: EkfNominal, omega_I, X_BI) -> tuple[np.ndarray, np.ndarray, np
 
 def imu_sample_is_valid(omega_I, f_I, config: EkfConfig) -> bool:
     """True if both IMU vectors are finite and within the configured ranges."""
-    # A NaN makes the maximum NaN and the comparison False; an inf exceeds any range.
-    return bool(
-        np.max(np.abs(omega_I)) <= config.gyro_range_rad_per_s
-        and np.max(np.abs(f_I)) <= config.accel_range_m_per_s2
-    )
+    return bool(_within(floats(omega_I), config.gyro_range_rad_per_s)
+                and _within(floats(f_I), config.accel_range_m_per_s2))
+
+
+@kernel
+def _within(a, bound):
+    """Every element finite with ``|a_i| <= bound`` (a NaN fails the comparison, an inf exceeds
+    any bound)."""
+    for value in a:
+        if not abs(value) <= bound:
+            return False
+    return True
 
 
 # --------------------------------------------------------------------------------------------
@@ -759,12 +766,6 @@ class FloatingBaseEkf(LeafSystem):
         # early). The tick at t = 0 does nothing: initialization already estimated t = 0.
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._on_periodic_tick)
 
-        # Compile the tick's kernels (or load them from the cache) now, not in the first tick.
-        filter_step(pack_nominal(x0), config.initial_covariance(), np.zeros(3), rest_f_I, self._dt,
-                    self._X_BI[0], self._gravity_W, self._Q, *self._no_poses, self._X_BI[1],
-                    self._contact, self._N, True)
-        rotation_to_quat(np.eye(3)), cross3(np.zeros(3), np.zeros(3))
-
         xd = {self.xd_ticket()}
         self.DeclareVectorOutputPort("state_estimate", plant.num_positions()
                                      + plant.num_velocities(), self._calc_state,
@@ -773,6 +774,7 @@ class FloatingBaseEkf(LeafSystem):
                                      prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("rejected_sample_count", 1, self._calc_rejected,
                                      prerequisites_of_calc=xd)
+        warm_up(self, 2 * self._dt)  # the kernels of a tick, compiled now, not in the first tick
 
     @property
     def config(self) -> EkfConfig:
@@ -834,7 +836,7 @@ class FloatingBaseEkf(LeafSystem):
         xv = context.get_discrete_state(self._nominal_group).value()  # packed (`pack_nominal`)
         P = context.get_discrete_state(self._cov_group).value().reshape(ERROR_DIM, ERROR_DIM)
 
-        encoders_ok = bool(np.all(np.isfinite(q_j)) and np.all(np.isfinite(v_j)))
+        encoders_ok = bool(_within(q_j, np.inf) and _within(v_j, np.inf))  # finite
         imu_ok = imu_sample_is_valid(omega_I, f_I, cfg)
         if imu_ok:
             sample[2 * n:2 * n + 3], sample[2 * n + 3:] = omega_I, f_I

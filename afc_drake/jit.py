@@ -15,11 +15,15 @@ while they are built, so that a first run compiles before its control loop start
 a tick.
 
 Kernels take float64 arrays: the plain-Python functions that wrap them convert their arguments
-(``np.asarray(x, dtype=float)``), so callers may still pass lists.
+(``np.asarray(x, dtype=float)``), so callers may still pass lists. numba compiles one version per
+combination of argument types, and a read-only array (what Drake's ``get_value()`` of a state
+gives) is a type of its own: :func:`warm_up` runs a block's real tick once, so that the versions
+compiled are exactly those its ticks use.
 """
 
 import numba
 import numpy as np
+from pydrake.systems.analysis import Simulator
 
 
 def kernel(function):
@@ -30,3 +34,18 @@ def kernel(function):
 def floats(a) -> np.ndarray:
     """``a`` as a C-contiguous float64 array (what the kernels are compiled for)."""
     return np.ascontiguousarray(a, dtype=float)
+
+
+def warm_up(system, duration_s: float) -> None:
+    """Runs ``system`` alone for ``duration_s`` on a scratch context (every vector input fixed at
+    zero) and evaluates its outputs: the kernels that its events and outputs call are compiled,
+    or loaded from the cache, with a tick's argument types, before any simulation starts."""
+    context = system.CreateDefaultContext()
+    for i in range(system.num_input_ports()):
+        port = system.get_input_port(i)
+        port.FixValue(context, np.zeros(port.size()))
+    simulator = Simulator(system, context)
+    simulator.Initialize()
+    simulator.AdvanceTo(duration_s)
+    for i in range(system.num_output_ports()):
+        system.get_output_port(i).Eval(context)

@@ -13,6 +13,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from afc_drake import small_linalg
+from afc_drake.small_linalg import min_norm_solution_kernel
 from afc_drake.com_kinematics import TaskKinematics
 
 
@@ -35,7 +36,10 @@ class TaskSlidingVariable(LeafSystem):
         self.DeclareVectorOutputPort(
             "sliding_variable", num_joints, self._calc, prerequisites_of_calc={kin.ticket(), sigma.ticket()}
         )
+        self._zeros = np.zeros(num_joints)  # no null-space term
+        min_norm_solution_kernel(np.eye(6, num_joints), np.zeros(6), self._zeros)  # compile now
 
     def _calc(self, context, output):
         kin: TaskKinematics = self.get_input_port(0).Eval(context)
-        output.SetFromVector(joint_sliding_variable(kin.J_s_bar, self.get_input_port(1).Eval(context)))
+        sigma = self.get_input_port(1).Eval(context)
+        output.SetFromVector(min_norm_solution_kernel(kin.J_s_bar, sigma, self._zeros))
