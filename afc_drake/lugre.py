@@ -22,6 +22,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterIndex, ValueProducer
 
+from afc_drake.jit import floats, kernel, warm_up
+
 
 @dataclass
 class LuGreParams:
@@ -127,40 +129,31 @@ def lugre_step(p: LuGreArrays, xi: np.ndarray, qdot: np.ndarray, h: float):
     For ``a h -> 0`` (``qdot -> 0``) the update tends to ``xi + qdot h`` (pure pre-sliding spring);
     the ``expm1`` form below is exact and smooth through that limit.
     """
-    xi = np.asarray(xi, float)
-    qdot = np.asarray(qdot, float)
-    g = stribeck_curve(p, qdot)
-    # g = 0 only for a frictionless joint (all parameters 0), where sigma_0 = 0 makes a = 0.
-    a = p.sigma0 * np.abs(qdot) / np.where(g > 0.0, g, 1.0)  # 1/s, >= 0
-    ah = a * h
-    # xi(h) = xi e^{-ah} + qdot (1 - e^{-ah}) / a ;  (1 - e^{-ah}) / a = h * phi(ah)
-    decay = np.exp(-ah)
-    nonzero = ah > 1e-12
-    phi = np.where(nonzero, -np.expm1(-ah) / np.where(nonzero, ah, 1.0), 1.0 - 0.5 * ah)
-    xi_next = xi * decay + qdot * h * phi
-    xidot_mean = (xi_next - xi) / h
-    tau = p.sigma0 * xi_next + p.sigma1 * xidot_mean + p.sigma2 * qdot
-    return xi_next, tau
+    rows = np.stack([p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2])
+    step = lugre_step_rows(rows, floats(xi).reshape(-1), floats(qdot).reshape(-1), float(h))
+    n = rows.shape[1]
+    return step[:n], step[n:]
 
 
-def lugre_step_per_joint(params_by_joint, xi, qdot, h: float) -> list[float]:
-    """`lugre_step` joint by joint on Python floats: ``[xi_next (n); tau_f (n)]`` as one list.
-
-    The same arithmetic as `lugre_step` (equal to floating-point rounding); for the dozen joints
-    of one plant step a scalar loop costs half of the ~30 NumPy calls on 12-vectors.
-    ``params_by_joint``: per joint ``(alpha0, alpha1, qdot_s, sigma0, sigma1, sigma2)``.
-    """
-    exp, expm1 = math.exp, math.expm1
-    xi_next, tau = [], []
-    for (a0, a1, qs, s0, s1, s2), x, q in zip(params_by_joint, xi, qdot):
+@kernel
+def lugre_step_rows(rows, xi, qdot, h):
+    """`lugre_step` on the parameter rows ``[alpha0, alpha1, qdot_s, sigma0, sigma1, sigma2]``
+    (6 x n): ``[xi_next (n); tau_f (n)]`` as one array (what the system computes per step)."""
+    n = xi.size
+    out = np.empty(2 * n)
+    for i in range(n):
+        a0, a1, qs, s0, s1, s2 = rows[0, i], rows[1, i], rows[2, i], rows[3, i], rows[4, i], rows[5, i]
+        q, x = qdot[i], xi[i]
         r = q / qs
-        g = a0 + a1 * exp(-(r * r))  # stribeck_curve
-        ah = s0 * abs(q) / (g if g > 0.0 else 1.0) * h
-        phi = expm1(-ah) / -ah if ah > 1e-12 else 1.0 - 0.5 * ah
-        x_next = x * exp(-ah) + q * h * phi
-        xi_next.append(x_next)
-        tau.append(s0 * x_next + s1 * ((x_next - x) / h) + s2 * q)
-    return xi_next + tau
+        g = a0 + a1 * math.exp(-(r * r))  # stribeck_curve
+        # g = 0 only for a frictionless joint (all parameters 0), where sigma_0 = 0 makes a = 0.
+        ah = s0 * abs(q) / (g if g > 0.0 else 1.0) * h  # a h, a = sigma_0 k >= 0
+        # xi(h) = xi e^{-ah} + qdot (1 - e^{-ah}) / a ;  (1 - e^{-ah}) / a = h * phi(ah)
+        phi = math.expm1(-ah) / -ah if ah > 1e-12 else 1.0 - 0.5 * ah
+        x_next = x * math.exp(-ah) + q * h * phi
+        out[i] = x_next
+        out[n + i] = s0 * x_next + s1 * ((x_next - x) / h) + s2 * q  # mean xidot over the step
+    return out
 
 
 class LuGreJointFriction(LeafSystem):
@@ -203,18 +196,18 @@ class LuGreJointFriction(LeafSystem):
         self._velocity = self.DeclareVectorInputPort("joint_velocity", n)
         self._xi = self.DeclareDiscreteState(n)
         self.DeclarePeriodicUnrestrictedUpdateEvent(time_step_s, 0.0, self._update)
-        # Per joint (alpha0, alpha1, qdot_s, sigma0, sigma1, sigma2) in force, as Python floats:
-        # recomputed only when the parameters (or, with scale changes, the time) change.
+        # The rows (alpha0, alpha1, qdot_s, sigma0, sigma1, sigma2) in force (6 x n), recomputed
+        # only when the parameters (or, with scale changes, the time) change.
         parameters = {self.numeric_parameter_ticket(NumericParameterIndex(self._param_index))}
         self._rows = self.DeclareCacheEntry(
             "parameter_rows",
-            ValueProducer(allocate=AbstractValue.Make([]).Clone, calc=self._calc_rows),
+            ValueProducer(allocate=AbstractValue.Make(np.zeros((6, n))).Clone, calc=self._calc_rows),
             prerequisites_of_calc=parameters | ({self.time_ticket()} if self._scale_changes else set()),
         )
         # [xi_next (n); tau_f (n)] of the coming step, computed once per (xi, qdot, params).
         self._step_cache = self.DeclareCacheEntry(
             "lugre_step",
-            ValueProducer(allocate=AbstractValue.Make([]).Clone, calc=self._calc_step),
+            ValueProducer(allocate=AbstractValue.Make(np.zeros(2 * n)).Clone, calc=self._calc_step),
             prerequisites_of_calc={self.xd_ticket(), self._velocity.ticket(), self._rows.ticket()},
         )
         self.DeclareVectorOutputPort(
@@ -224,6 +217,7 @@ class LuGreJointFriction(LeafSystem):
             prerequisites_of_calc={self._step_cache.ticket()},
         )
         self.DeclareStateOutputPort("bristle_deflection", self._xi)
+        warm_up(self, time_step_s)  # the kernel of a step, compiled now, not in the first step
 
     @staticmethod
     def _pack_rows(p: LuGreArrays):
@@ -257,15 +251,14 @@ class LuGreJointFriction(LeafSystem):
         context.get_mutable_discrete_state(self._xi).SetFromVector(np.asarray(xi, float))
 
     def _calc_rows(self, context, cache_value):
-        cache_value.set_value(np.stack(self._pack_rows(self.params(context))).T.tolist())
+        cache_value.set_value(np.stack(self._pack_rows(self.params(context))))
 
     def _calc_step(self, context, cache_value):
-        # `lugre_step` as `lugre_step_per_joint`, with few calls into Drake (each one is dear in
-        # the plant's loop).
-        cache_value.set_value(lugre_step_per_joint(
+        # Few calls into Drake: each one is dear in the plant's loop.
+        cache_value.set_value(lugre_step_rows(
             self._rows.Eval(context),
-            context.get_discrete_state(self._xi).get_value().tolist(),
-            self._velocity.Eval(context).tolist(),
+            context.get_discrete_state(self._xi).get_value(),
+            self._velocity.Eval(context),
             self._h,
         ))
 

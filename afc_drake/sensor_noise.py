@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from afc_drake.jit import floats, kernel, warm_up
+
 
 @dataclass
 class NoiseConfig:
@@ -41,11 +43,18 @@ def noise_sample(seed: int, stream: int, k: int, n: int) -> np.ndarray:
     return np.random.default_rng((seed, stream, k + 1)).standard_normal(n)
 
 
-def corrupt(signal, config: NoiseConfig, bias: np.ndarray, white: np.ndarray) -> np.ndarray:
+def corrupt(signal, config: NoiseConfig, bias, white) -> np.ndarray:
     """signal + bias + sigma * white, then quantised to ``config.quantum``."""
-    y = np.asarray(signal) + bias + config.sigma * white
-    if config.quantum > 0:
-        y = config.quantum * np.round(y / config.quantum)
+    signal = floats(signal)
+    return _corrupt(signal, np.broadcast_to(floats(bias), signal.shape).copy(), config.sigma,
+                    np.broadcast_to(floats(white), signal.shape).copy(), config.quantum)
+
+
+@kernel
+def _corrupt(signal, bias, sigma, white, quantum):
+    y = signal + bias + sigma * white
+    if quantum > 0:
+        y = quantum * np.round(y / quantum)  # half to even, as NumPy's
     return y
 
 
@@ -69,10 +78,12 @@ class SensorNoise(LeafSystem):
         # it saves re-seeding a generator (~50 us) when a sample is read twice at one time, e.g.
         # by the controller's update and by a logger after the plant step.
         self._memo_k, self._memo_white = None, None
+        self._no_white = np.zeros(size)
         port = self.DeclareVectorInputPort("true", size)
         self.DeclareVectorOutputPort(
             "measured", size, self._calc, prerequisites_of_calc={port.ticket(), self.time_ticket()}
         )
+        warm_up(self, 0.0)  # the kernel of a sample, compiled now, not in the first sample
 
     @property
     def bias(self) -> np.ndarray:
@@ -88,5 +99,6 @@ class SensorNoise(LeafSystem):
                 self._memo_k = k
             white = self._memo_white
         else:
-            white = 0.0
-        output.SetFromVector(corrupt(signal, self._config, self._bias, white))
+            white = self._no_white
+        c = self._config
+        output.SetFromVector(_corrupt(signal, self._bias, c.sigma, white, c.quantum))

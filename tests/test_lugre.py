@@ -170,23 +170,23 @@ def test_invalid_parameters_name_the_field():
         LuGreParams(coulomb_nm=5.0, stiction_nm=4.0).validate("joint")
 
 
-def test_per_joint_step_equals_the_vectorised_step():
-    """`lugre_step_per_joint` (the system's scalar loop) is `lugre_step` to rounding: sliding,
-    pre-sliding, qdot = 0 exactly, and a frictionless (all-zero) joint; the system's cache holds
-    the same numbers, with and without a friction scale change."""
-    from afc_drake.lugre import lugre_step_per_joint
-
+def test_step_limits_and_the_systems_cache():
+    """A frictionless joint gives no torque and a pure spring ``xi + qdot h``; ``qdot = 0`` keeps
+    the deflection; the system's cache holds `lugre_step`'s numbers, with and without a friction
+    scale change."""
     rng = np.random.default_rng(5)
     params = [KNEE, LuGreParams(), KNEE.scaled(0.0), KNEE.scaled(2.0)] * 3
     p = arrays(*params)
-    rows = np.stack([p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2]).T.tolist()
+    frictionless = np.arange(len(params)) % 4 == 2
     for scale_velocity in (1e-4, 1e-2, 1.0):
         qdot = scale_velocity * rng.standard_normal(len(params))
         qdot[::5] = 0.0
         xi = 1e-4 * rng.standard_normal(len(params))
         xi_next, tau = lugre_step(p, xi, qdot, H)
-        got = np.array(lugre_step_per_joint(rows, xi.tolist(), qdot.tolist(), H))
-        np.testing.assert_allclose(got, np.concatenate([xi_next, tau]), rtol=1e-13, atol=1e-18)
+        assert np.all(np.isfinite(xi_next)) and np.all(np.isfinite(tau))
+        assert np.all(tau[frictionless] == 0.0)
+        np.testing.assert_allclose(xi_next[frictionless], (xi + qdot * H)[frictionless], rtol=1e-12)
+        np.testing.assert_array_equal(xi_next[qdot == 0.0], xi[qdot == 0.0])
 
     qdot = 0.05 * rng.standard_normal(len(params))
     for scale_changes, t in (((), 0.0), (((0.5, 3.0),), 0.7)):
