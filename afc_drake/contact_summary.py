@@ -11,9 +11,17 @@ from pydrake.systems.framework import LeafSystem
 from afc_drake import models
 
 
-def sole_forces(plant, contact_results) -> tuple[np.ndarray, int]:
-    """Total contact force on each sole (2 x 3, N, world) and the number of active contacts."""
-    sole_bodies = [plant.GetFrameByName(f).body().index() for f in models.SOLE_FRAMES]
+def sole_body_indices(plant) -> list:
+    """The body index of each sole frame (`models.SOLE_FRAMES`)."""
+    return [plant.GetFrameByName(f).body().index() for f in models.SOLE_FRAMES]
+
+
+def sole_forces(plant, contact_results, sole_bodies=None) -> tuple[np.ndarray, int]:
+    """Total contact force on each sole (2 x 3, N, world) and the number of active contacts.
+
+    ``sole_bodies``: `sole_body_indices` of ``plant`` (looked up if None)."""
+    if sole_bodies is None:
+        sole_bodies = sole_body_indices(plant)
     forces = np.zeros((2, 3))
     active = 0
     for i in range(contact_results.num_point_pair_contacts()):
@@ -34,9 +42,10 @@ class ContactSummary(LeafSystem):
     def __init__(self, plant):
         super().__init__()
         self._plant = plant
+        self._sole_bodies = sole_body_indices(plant)
         port = self.DeclareAbstractInputPort("contact_results", plant.get_contact_results_output_port().Allocate())
         self.DeclareVectorOutputPort("sole_contact_forces", 7, self._calc, prerequisites_of_calc={port.ticket()})
 
     def _calc(self, context, output):
-        forces, active = sole_forces(self._plant, self.get_input_port(0).Eval(context))
+        forces, active = sole_forces(self._plant, self.get_input_port(0).Eval(context), self._sole_bodies)
         output.SetFromVector(np.concatenate([forces.ravel(), [active]]))

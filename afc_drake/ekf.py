@@ -642,17 +642,26 @@ def _state_from_base_pose(R_WB, p_WB, sole_poses_B, p_BI, config: EkfConfig) -> 
     )
 
 
-def base_state(x: EkfNominal, omega_I, X_BI) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                       np.ndarray]:
-    """Base pose and twist from the filter state: ``(quat_wxyz, p_WB, w_WB_W, v_WB_W)``.
+@kernel
+def _state_estimate(xv, sample, R_BI, p_BI):
+    """The ``state_estimate`` output from the packed state and the last valid samples.
 
     The filter tracks the IMU origin; ``p_WB = p_WI - R_WB p_BI`` and ``v_WB = v_WI - w x (R_WB
-    p_BI)``, with the bias-corrected gyro ``w = R_WB R_BI (omega_I - b_g)`` (Eq. (E1)).
+    p_BI)``, with the bias-corrected gyro ``w = R_WB R_BI (omega_I - b_g)`` (Eq. (E1)); the
+    joints are the last valid encoder readings.
     """
-    R_BI, p_BI = X_BI
-    w_W = x.R_WB @ (R_BI @ (np.asarray(omega_I) - x.b_g))
-    r_W = x.R_WB @ p_BI
-    return rotation_to_quat(x.R_WB), x.p_WI - r_W, w_W, x.v_WI - cross3(w_W, r_W)
+    n = (sample.size - 6) // 2
+    R_WB = _rotation(xv, _X_R)
+    w_W = R_WB @ (R_BI @ (sample[2 * n:2 * n + 3] - xv[_X_BG:_X_BG + 3]))
+    r_W = R_WB @ p_BI
+    out = np.empty(13 + 2 * n)
+    out[0:4] = _rotation_to_quat(R_WB)
+    out[4:7] = xv[0:3] - r_W
+    out[7:7 + n] = sample[:n]
+    out[7 + n:10 + n] = w_W
+    out[10 + n:13 + n] = xv[3:6] - _cross3(w_W, r_W)
+    out[13 + n:] = sample[n:2 * n]
+    return out
 
 
 def imu_sample_is_valid(omega_I, f_I, config: EkfConfig) -> bool:
@@ -875,21 +884,10 @@ class FloatingBaseEkf(LeafSystem):
                          " and ".join(bad), t, count)
 
     def _calc_state(self, context, output):
-        n = self._n
-        vec = context.get_discrete_state(self._nominal_group).value()
-        sample = context.get_discrete_state(self._sample_group).value()
-        # `base_state` from the packed state (only R_WB is needed, no sole rotations).
-        R_BI, p_BI = self._X_BI
-        R_WB = vec[6:15].reshape(3, 3)
-        w_W = R_WB @ (R_BI @ (sample[2 * n:2 * n + 3] - vec[42:45]))
-        r_W = R_WB @ p_BI
-        out = output.get_mutable_value()
-        out[0:4] = rotation_to_quat(R_WB)
-        out[4:7] = vec[0:3] - r_W
-        out[7:7 + n] = sample[:n]
-        out[7 + n:10 + n] = w_W
-        out[10 + n:13 + n] = vec[3:6] - cross3(w_W, r_W)
-        out[13 + n:] = sample[n:2 * n]
+        output.SetFromVector(_state_estimate(
+            context.get_discrete_state(self._nominal_group).value(),
+            context.get_discrete_state(self._sample_group).value(), self._X_BI[0], self._X_BI[1],
+        ))
 
     def _calc_covariance(self, context, output):
         output.SetFromVector(np.diag(self.covariance(context)).copy())
