@@ -11,6 +11,13 @@ from pathlib import Path
 from afc_drake.scenario import ScenarioError, load_scenario
 
 
+def configure_logging() -> None:
+    """The console programs' logging: warnings and errors, plus the one-time note of how long
+    the compiled kernels took (`afc_drake.jit`, first run on a machine)."""
+    configure_logging()
+    logging.getLogger("afc_drake.jit").setLevel(logging.INFO)
+
+
 def _common_parser(description: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("scenario", help="scenario YAML file (diagrams/*.yaml)")
@@ -36,7 +43,7 @@ def simulate_main(argv=None) -> int:
                         "(always on for the humanoid)")
     parser.add_argument("--no-meshcat", action="store_true", help="no Meshcat and no replay.html, even for the humanoid")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    configure_logging()
     scenario = _load(args)
     out = Path(args.out or Path("runs") / scenario.name)
     meshcat = None
@@ -64,7 +71,7 @@ def identify_main(argv=None) -> int:
     """
     parser = _common_parser("Identify joint friction from motor currents (Sec. IV-B, Eq. (18)).")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    configure_logging()
     scenario = _load(args)
     if scenario.controller.kind != "identification":
         print("error: controller.kind: afc-identify needs 'identification'", file=sys.stderr)

@@ -12,7 +12,6 @@ metrics) and overlay plots of the modes (``DIR/comparison_*.png``).
 import argparse
 import copy
 import json
-import logging
 import sys
 from pathlib import Path
 
@@ -170,7 +169,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--no-plots", action="store_true", help="metrics and tables only")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    from afc_drake.cli import configure_logging  # noqa: PLC0415
+
+    configure_logging()
     try:
         modes = parse_modes(args.modes)
         scenario = load_scenario(args.scenario, args.scenario_text)

@@ -21,9 +21,14 @@ gives) is a type of its own: :func:`warm_up` runs a block's real tick once, so t
 compiled are exactly those its ticks use.
 """
 
+import logging
+import time
+
 import numba
 import numpy as np
 from pydrake.systems.analysis import Simulator
+
+_log = logging.getLogger(__name__)
 
 
 def kernel(function):
@@ -40,6 +45,7 @@ def warm_up(system, duration_s: float) -> None:
     """Runs ``system`` alone for ``duration_s`` on a scratch context (every vector input fixed at
     zero) and evaluates its outputs: the kernels that its events and outputs call are compiled,
     or loaded from the cache, with a tick's argument types, before any simulation starts."""
+    start = time.perf_counter()
     context = system.CreateDefaultContext()
     for i in range(system.num_input_ports()):
         port = system.get_input_port(i)
@@ -49,3 +55,7 @@ def warm_up(system, duration_s: float) -> None:
     simulator.AdvanceTo(duration_s)
     for i in range(system.num_output_ports()):
         system.get_output_port(i).Eval(context)
+    seconds = time.perf_counter() - start
+    if seconds > 1.0:  # compiled, not loaded from the cache: say where the time went
+        _log.info("%s: compiled its kernels in %.0f s (cached for later runs)",
+                  system.get_name() or type(system).__name__, seconds)

@@ -595,7 +595,9 @@ def controller_main(argv=None) -> int:
     parser.add_argument("scenario", help="scenario YAML with an 'lcm' section (diagrams/*_lcm.yaml)")
     parser.add_argument("--scenario-text", default="", help="YAML merged over the file")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    from afc_drake.cli import configure_logging  # noqa: PLC0415
+
+    configure_logging()
     scenario = load_lcm_scenario(args.scenario, args.scenario_text)
     if scenario is None:
         return 2

@@ -461,7 +461,9 @@ def robot_main(argv=None) -> int:
     parser.add_argument("--scenario-text", default="", help="YAML merged over the file")
     parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>)")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    from afc_drake.cli import configure_logging  # noqa: PLC0415
+
+    configure_logging()
     scenario = load_lcm_scenario(args.scenario, args.scenario_text)
     if scenario is None:
         return 2

@@ -764,7 +764,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-plots", action="store_true", help="table and summary only")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    from afc_drake.cli import configure_logging  # noqa: PLC0415
+
+    configure_logging()
     try:
         result = sweep(args.scenario, args.param, scenario_text=args.scenario_text,
                      modes=parse_modes(args.modes) if args.modes else None, runs=args.runs, seed=args.seed,
