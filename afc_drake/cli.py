@@ -14,7 +14,7 @@ from afc_drake.scenario import ScenarioError, load_scenario
 def configure_logging() -> None:
     """The console programs' logging: warnings and errors, plus the one-time note of how long
     the compiled kernels took (`afc_drake.jit`, first run on a machine)."""
-    configure_logging()
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("afc_drake.jit").setLevel(logging.INFO)
 
 
