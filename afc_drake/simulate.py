@@ -64,19 +64,24 @@ def add_station_loggers(builder, station_sys, station, period_s: float) -> dict:
     return loggers
 
 
-def build_diagram(scenario: Scenario, *, meshcat=None):
-    """The closed loop of ``scenario``: returns (diagram, station, controller, loggers)."""
+def build_diagram(scenario: Scenario, *, meshcat=None, with_loggers: bool = True):
+    """The closed loop of ``scenario``: returns (diagram, station, controller, loggers).
+
+    ``with_loggers=False`` leaves the loggers out (``loggers`` is then empty): the control loop
+    alone, for timing it (`scripts/benchmark_controller.py`)."""
     builder = DiagramBuilder()
     station = make_simulated_station(scenario, meshcat=meshcat)
     station_sys = builder.AddNamedSystem("station", station.diagram)
     controller = builder.AddNamedSystem("controller", build_controller(scenario))
     connect_by_name(builder, station_sys, controller)
 
-    loggers = add_station_loggers(builder, station_sys, station, scenario.logging.period_s)
-    for i in range(controller.num_output_ports()):
-        port = controller.get_output_port(i)
-        key = "commanded_torque_nm" if port.get_name() == "joint_torque" else f"controller_{port.get_name()}"
-        add_logger(builder, loggers, port, key, scenario.logging.period_s)
+    loggers = {}
+    if with_loggers:
+        loggers = add_station_loggers(builder, station_sys, station, scenario.logging.period_s)
+        for i in range(controller.num_output_ports()):
+            port = controller.get_output_port(i)
+            key = "commanded_torque_nm" if port.get_name() == "joint_torque" else f"controller_{port.get_name()}"
+            add_logger(builder, loggers, port, key, scenario.logging.period_s)
     diagram = builder.Build()
     diagram.set_name(f"scenario_{scenario.name}")
     return diagram, station, controller, loggers

@@ -1,9 +1,11 @@
 """Benchmark of the balance controller: per-tick wall time and the closed-loop real-time factor.
 
 1. Closed loop: simulates the scenario (default ``diagrams/squat.yaml``: the three-cycle squat on
-   the EKF) without Meshcat and reports ``sim time / wall time``. With ``--baseline`` it also
-   runs the same station under the plant-check joint PD hold for a short time (the cost of the
-   plant, LuGre, sensors and loggers alone).
+   the EKF) without Meshcat and reports ``sim time / wall time``, as ``afc-simulate`` runs it
+   (with its loggers: every station signal and every controller output at 200 Hz) and as the
+   control loop alone (station and controller, no loggers; CPU time). With ``--baseline`` it
+   also runs the same station under the plant-check joint PD hold for a short time (the cost of
+   the plant, LuGre, sensors and loggers alone).
 2. Controller tick (wall clock, and the thread's CPU time): the logged station measurements of that run are replayed, tick by tick, into
    a fresh copy of the controller Diagram advanced by its own ``Simulator`` (the same events as in
    the loop: the EKF update, the reference sample), and then ``joint_torque`` is evaluated (CoM
@@ -14,7 +16,7 @@ The machine's load average is printed before and after: on a shared machine, the
 only as good as the share of a core the benchmark got.
 
 Usage: ``python scripts/benchmark_controller.py [SCENARIO.yaml] [--scenario-text YAML]
-[--ticks 600] [--baseline]``; writes ``runs/benchmark_controller.json`` (``--out``).
+[--ticks 600] [--rounds 3] [--baseline]``; writes ``runs/benchmark_controller.json`` (``--out``).
 """
 
 import argparse
@@ -29,7 +31,7 @@ from pydrake.systems.analysis import Simulator
 from afc_drake.controllers import build_controller
 from afc_drake.realtime import frozen_heap
 from afc_drake.scenario import load_scenario
-from afc_drake.simulate import STATION_LOG_UNITS, log_key, simulate
+from afc_drake.simulate import STATION_LOG_UNITS, build_diagram, log_key, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -99,11 +101,25 @@ def time_ticks(scenario, log, max_ticks: int) -> dict:
     }
 
 
+def loop_without_loggers_rtf(scenario, sim_time: float) -> float:
+    """CPU-time real-time factor of the control loop alone (station and controller, no loggers)."""
+    diagram, *_ = build_diagram(scenario, with_loggers=False)
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    start_cpu = time.process_time()
+    with frozen_heap():
+        simulator.AdvanceTo(sim_time)
+    return sim_time / (time.process_time() - start_cpu)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", nargs="?", default=str(ROOT / "diagrams" / "squat.yaml"))
     parser.add_argument("--scenario-text", default="")
     parser.add_argument("--ticks", type=int, default=600, help="controller ticks to replay")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="rounds of (closed loop, loop without loggers, tick replay); the "
+                             "figures are reported per round and as the median over rounds")
     parser.add_argument("--baseline", action="store_true",
                         help="also time the station under the joint PD hold (2 s)")
     parser.add_argument("--out", default="runs/benchmark_controller.json")
@@ -117,29 +133,45 @@ def main() -> None:
         "rate_hz": c.rate_hz,
         "cpu_count": os.cpu_count(),
         "load_average_before": os.getloadavg(),
+        "rounds": [],
     }
-    log, wall, *_ = simulate(scenario, progress=False)
-    sim_time = float(log["sim_end_time_s"])
-    result["closed_loop"] = {
-        "sim_time_s": sim_time,
-        "wall_time_s": wall,
-        "realtime_factor": sim_time / wall,
-        "error": log.get("error"),
-    }
-    print(f"closed loop: {sim_time:.1f} s simulated in {wall:.1f} s, "
-          f"{sim_time / wall:.2f}x real time", flush=True)
+    for k in range(1, args.rounds + 1):
+        log, wall, *_ = simulate(scenario, progress=False)
+        sim_time = float(log["sim_end_time_s"])
+        round_result = {
+            "closed_loop": {"sim_time_s": sim_time, "wall_time_s": wall,
+                            "realtime_factor": sim_time / wall, "error": log.get("error")},
+            "closed_loop_without_loggers_realtime_factor_cpu": loop_without_loggers_rtf(scenario, sim_time),
+            "tick": time_ticks(scenario, log, args.ticks),
+        }
+        result["rounds"].append(round_result)
+        tick = round_result["tick"]["whole_tick_cpu"]
+        print(f"round {k}: closed loop {sim_time:.1f} s simulated, {sim_time / wall:.2f}x real time "
+              f"(without loggers, CPU time: "
+              f"{round_result['closed_loop_without_loggers_realtime_factor_cpu']:.2f}x); "
+              f"tick CPU p50 {tick['p50_ms']:.3f} ms, p99 {tick['p99_ms']:.3f} ms", flush=True)
     if args.baseline:
         base = load_scenario(ROOT / "diagrams" / "humanoid_stand_check.yaml", "{duration: 2.0}")
         base_log, base_wall, *_ = simulate(base, progress=False)
         base_rtf = float(base_log["sim_end_time_s"]) / base_wall
         result["station_with_joint_pd_realtime_factor"] = base_rtf
-        print(f"station + joint PD hold: {result['station_with_joint_pd_realtime_factor']:.2f}x "
-              "real time", flush=True)
-    result["tick"] = time_ticks(scenario, log, args.ticks)
+        print(f"station + joint PD hold: {base_rtf:.2f}x real time", flush=True)
+    rounds = result["rounds"]
+    result["median"] = {
+        "closed_loop_realtime_factor": float(np.median([r["closed_loop"]["realtime_factor"] for r in rounds])),
+        "closed_loop_without_loggers_realtime_factor_cpu": float(
+            np.median([r["closed_loop_without_loggers_realtime_factor_cpu"] for r in rounds])),
+        "tick": {name: {key: float(np.median([r["tick"][name][key] for r in rounds]))
+                        for key in ("p50_ms", "p99_ms", "max_ms")}
+                 for name in rounds[0]["tick"]},
+    }
     result["load_average_after"] = os.getloadavg()
-    for name, stats in result["tick"].items():
+    median = result["median"]
+    print(f"median of {len(rounds)} rounds: closed loop {median['closed_loop_realtime_factor']:.2f}x "
+          f"real time, without loggers {median['closed_loop_without_loggers_realtime_factor_cpu']:.2f}x")
+    for name, stats in median["tick"].items():
         print(f"{name:16s} p50 {stats['p50_ms']:.3f} ms  p99 {stats['p99_ms']:.3f} ms  "
-              f"max {stats['max_ms']:.3f} ms  (n = {stats['n']})")
+              f"max {stats['max_ms']:.3f} ms  (n = {args.ticks} per round)")
     print(f"load average before {result['load_average_before']}, "
           f"after {result['load_average_after']} ({result['cpu_count']} cores)")
     out = Path(args.out)
