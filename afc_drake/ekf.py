@@ -481,7 +481,9 @@ def kalman_update(x: EkfNominal, P: np.ndarray, r: np.ndarray, H: np.ndarray,
 # Offsets into the 45-vector and the 27 error states as in the module docstring.
 # --------------------------------------------------------------------------------------------
 
-_X_P, _X_V, _X_R, _X_BA, _X_BG = 0, 3, 6, 39, 42
+# Packed state: p_WI 0:3, v_WI 3:6, R_WB 6:15, the soles (below), b_a 39:42, b_g 42:45. Error
+# state: dp 0:3, dv 3:6, dtheta 6:9, the soles (below), db_a 21:24, db_g 24:27 (`ERR_*`).
+_X_R, _X_BA, _X_BG = 6, 39, 42
 _X_SOLE = (15, 27)  # p_WS (3), then R_WS (9), per sole
 _E_SOLE = (9, 15)  # dp_S (3), then dtheta_S (3), per sole
 
