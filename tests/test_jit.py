@@ -1,0 +1,56 @@
+"""The compiled kernels (afc_drake/jit.py) are compiled while a diagram is built, never in a tick.
+
+numba compiles a kernel again for every new combination of argument types (a read-only array, a
+Fortran-ordered matrix, an int where a float was). Inside the control loop that is a stall of
+seconds on the first run of a machine; on a robot, missed ticks. Each block therefore runs its
+kernels once at construction with a tick's argument types (`jit.warm_up`). This checks it for the
+squat's closed loop, in a fresh interpreter (in this one, earlier tests have already compiled
+whatever the loop needs): no kernel gains a compiled version once the simulation runs.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CHILD = r"""
+import json, sys
+import numba
+from pydrake.systems.analysis import Simulator
+from afc_drake import centroidal_pd, com_kinematics, compensator, ekf, lugre, sensor_noise, small_linalg, tsid
+from afc_drake.scenario import load_scenario
+from afc_drake.simulate import build_diagram
+
+modules = (centroidal_pd, com_kinematics, compensator, ekf, lugre, sensor_noise, small_linalg, tsid)
+
+def versions():
+    return {f"{m.__name__}.{name}": len(obj.signatures) for m in modules
+            for name, obj in vars(m).items() if isinstance(obj, numba.core.dispatcher.Dispatcher)}
+
+scenario = load_scenario(sys.argv[1], "{duration: 0.1}")
+diagram, *_ = build_diagram(scenario)
+built = versions()
+simulator = Simulator(diagram)
+simulator.Initialize()
+simulator.AdvanceTo(scenario.duration)
+print(json.dumps({"built": built, "ran": versions()}))
+"""
+
+
+def test_no_kernel_is_compiled_inside_the_control_loop():
+    result = subprocess.run(
+        [sys.executable, "-c", CHILD, str(ROOT / "diagrams" / "squat.yaml")],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    counts = json.loads(result.stdout.strip().splitlines()[-1])
+    used = {name for name, n in counts["built"].items() if n > 0}
+    # The blocks of the squat's loop: the EKF's tick, the PD, the TSID, the LuGre step, the noise.
+    assert {"afc_drake.ekf.filter_step", "afc_drake.tsid.solve_tsid_kernel",
+            "afc_drake.centroidal_pd.task_error", "afc_drake.lugre.lugre_step_rows",
+            "afc_drake.sensor_noise._corrupt"} <= used
+    grown = {name: (counts["built"][name], n) for name, n in counts["ran"].items()
+             if n != counts["built"][name]}
+    assert grown == {}, f"compiled inside the loop (versions at build, after the run): {grown}"
