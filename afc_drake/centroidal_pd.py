@@ -200,7 +200,11 @@ def quaternion_multiply(a, b):
 
 
 @kernel
-def _orientation_error(q_wxyz, q_d_wxyz):
+def orientation_error(q_wxyz, q_d_wxyz):
+    """(eta, eps) of `Q_e = Q * Q_d^{-1}` (actual relative to desired, world frame), Eq. (6).
+
+    The sign of the quaternion is chosen with eta >= 0 (the short way round). Float arrays.
+    """
     n = math.sqrt(np.sum(q_wxyz * q_wxyz))
     nd = math.sqrt(np.sum(q_d_wxyz * q_d_wxyz))
     q_d_inverse = np.array([q_d_wxyz[0], -q_d_wxyz[1], -q_d_wxyz[2], -q_d_wxyz[3]]) / nd
@@ -208,15 +212,6 @@ def _orientation_error(q_wxyz, q_d_wxyz):
     if q_e[0] < 0.0:
         q_e = -q_e
     return q_e[0], q_e[1:].copy()
-
-
-def orientation_error(q_wxyz, q_d_wxyz) -> tuple[float, np.ndarray]:
-    """(eta, eps) of `Q_e = Q * Q_d^{-1}` (actual relative to desired, world frame), Eq. (6).
-
-    The sign of the quaternion is chosen with eta >= 0 (the short way round).
-    """
-    eta, eps = _orientation_error(floats(q_wxyz), floats(q_d_wxyz))
-    return float(eta), eps
 
 
 def com_gains(config: CentroidalPdConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -277,7 +272,7 @@ def task_error(com_position_m, com_velocity_mps, base_quaternion_wxyz, base_angu
     """`centroidal_pd` on plain arrays (the gains as `com_gains` gives them): ``(e_d, sigma)``."""
     r_err = com_position_m - com_reference[0:3]
     v_err = com_velocity_mps - com_reference[3:6]
-    eta, eps = _orientation_error(base_quaternion_wxyz, orientation_reference[0:4].copy())
+    eta, eps = orientation_error(base_quaternion_wxyz, orientation_reference[0:4].copy())
     w_err = base_angular_velocity_rps - orientation_reference[4:7]
     e_d = np.empty(6)
     e_d[0:3] = mass_kg * com_reference[6:9] - kp_com * r_err - kd_com * v_err

@@ -158,15 +158,10 @@ def first_order_direction(s: np.ndarray) -> np.ndarray:
     return -np.sign(np.asarray(s, dtype=float))
 
 
-def super_twisting_direction(
-    s: np.ndarray, u_2: np.ndarray, *, gamma_1: float, s_0: float, lambda_: float
-) -> np.ndarray:
-    """Eq. (16): ``u = u_1 + u_2``, ``u_1 = -gamma_1 sqrt(min(|s|, s_0)) tanh(lambda s)``."""
-    return _super_twisting_direction(floats(s), floats(u_2), gamma_1, s_0, lambda_)
-
-
 @kernel
-def _super_twisting_direction(s, u_2, gamma_1, s_0, lambda_):
+def super_twisting_direction(s, u_2, gamma_1, s_0, lambda_):
+    """Eq. (16): ``u = u_1 + u_2``, ``u_1 = -gamma_1 sqrt(min(|s|, s_0)) tanh(lambda s)``
+    (``s``, ``u_2`` float arrays)."""
     return -gamma_1 * np.sqrt(np.minimum(np.abs(s), s_0)) * np.tanh(lambda_ * s) + u_2
 
 
@@ -190,7 +185,7 @@ def super_twisting_step(
 
 @kernel
 def _super_twisting_step(s, u_2, period_s, gamma_1, gamma_2, s_0, lambda_):
-    u = _super_twisting_direction(s, u_2, gamma_1, s_0, lambda_)
+    u = super_twisting_direction(s, u_2, gamma_1, s_0, lambda_)
     u_2_dot = np.where(np.abs(u) > 1.0, -u, -gamma_2 * np.tanh(lambda_ * s))
     return u, u_2 + period_s * u_2_dot
 
@@ -380,7 +375,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
         """``u`` at the current sample: Eq. (16) for ``hosm``, ``-sign(s)`` for ``first_order``."""
         if self._mode == "hosm":
             c = self._config
-            return _super_twisting_direction(s, u_2, c.gamma_1, c.s_0, c.lambda_)
+            return super_twisting_direction(s, u_2, c.gamma_1, c.s_0, c.lambda_)
         return first_order_direction(s)
 
     def _calc_torque(self, context: Context, output: BasicVector) -> None:

@@ -95,6 +95,7 @@ INITIALIZATIONS = ("leg_kinematics", "given")
 
 @kernel
 def _cross3(a, b):
+    """``a x b`` of two 3-vectors."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
@@ -166,6 +167,7 @@ def _rotation_to_quat(R):
 
 @kernel
 def _quat_to_rotvec(q):
+    """Rotation vector of the unit quaternion ``[w, x, y, z]`` (angle in [0, pi])."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
@@ -177,11 +179,6 @@ def _quat_to_rotvec(q):
 @kernel
 def _so3_log(R):
     return _quat_to_rotvec(_rotation_to_quat(R))
-
-
-def cross3(a, b) -> np.ndarray:
-    """``a x b`` of two 3-vectors, written out (``np.cross`` costs ~10x more on 3-vectors)."""
-    return _cross3(floats(a), floats(b))
 
 
 def so3_exp(phi) -> np.ndarray:
@@ -207,11 +204,6 @@ def quat_to_rotation(q) -> np.ndarray:
 def rotation_to_quat(R) -> np.ndarray:
     """Unit quaternion ``[w, x, y, z]`` (w >= 0) of the rotation matrix ``R`` (Shepperd)."""
     return _rotation_to_quat(floats(R))
-
-
-def quat_to_rotvec(q) -> np.ndarray:
-    """Rotation vector of the unit quaternion ``[w, x, y, z]`` (angle in [0, pi])."""
-    return _quat_to_rotvec(floats(q))
 
 
 def tilt_angle_rad(R_WB_a: np.ndarray, R_WB_b: np.ndarray) -> float:
@@ -377,11 +369,6 @@ def local_difference(a: EkfNominal, b: EkfNominal) -> np.ndarray:
     dx[ERR_BA] = a.b_a - b.b_a
     dx[ERR_BG] = a.b_g - b.b_g
     return dx
-
-
-def imu_in_base(x: EkfNominal, omega_I, f_I, R_BI) -> tuple[np.ndarray, np.ndarray]:
-    """Bias-corrected angular velocity and specific force in the base frame, Eq. (E1)."""
-    return R_BI @ (np.asarray(omega_I) - x.b_g), R_BI @ (np.asarray(f_I) - x.b_a)
 
 
 def predict_with_jacobian(x: EkfNominal, omega_I, f_I, dt: float, R_BI: np.ndarray,

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake.jit import floats, kernel, warm_up
+from afc_drake.jit import kernel, warm_up
 
 
 @dataclass
@@ -43,15 +43,9 @@ def noise_sample(seed: int, stream: int, k: int, n: int) -> np.ndarray:
     return np.random.default_rng((seed, stream, k + 1)).standard_normal(n)
 
 
-def corrupt(signal, config: NoiseConfig, bias, white) -> np.ndarray:
-    """signal + bias + sigma * white, then quantised to ``config.quantum``."""
-    signal = floats(signal)
-    return _corrupt(signal, np.broadcast_to(floats(bias), signal.shape).copy(), config.sigma,
-                    np.broadcast_to(floats(white), signal.shape).copy(), config.quantum)
-
-
 @kernel
-def _corrupt(signal, bias, sigma, white, quantum):
+def corrupt(signal, bias, sigma, white, quantum):
+    """signal + bias + sigma * white, then quantised to ``quantum`` (0 = none); float arrays."""
     y = signal + bias + sigma * white
     if quantum > 0:
         y = quantum * np.round(y / quantum)  # half to even, as NumPy's
@@ -101,4 +95,4 @@ class SensorNoise(LeafSystem):
         else:
             white = self._no_white
         c = self._config
-        output.SetFromVector(_corrupt(signal, self._bias, c.sigma, white, c.quantum))
+        output.SetFromVector(corrupt(signal, self._bias, c.sigma, white, c.quantum))

@@ -50,7 +50,7 @@ def test_no_kernel_is_compiled_inside_the_control_loop():
     # The blocks of the squat's loop: the EKF's tick, the PD, the TSID, the LuGre step, the noise.
     assert {"afc_drake.ekf.filter_step", "afc_drake.tsid.solve_tsid_kernel",
             "afc_drake.centroidal_pd.task_error", "afc_drake.lugre.lugre_step_rows",
-            "afc_drake.sensor_noise._corrupt"} <= used
+            "afc_drake.sensor_noise.corrupt"} <= used
     grown = {name: (counts["built"][name], n) for name, n in counts["ran"].items()
              if n != counts["built"][name]}
     assert grown == {}, f"compiled inside the loop (versions at build, after the run): {grown}"
