@@ -129,10 +129,16 @@ def lugre_step(p: LuGreArrays, xi: np.ndarray, qdot: np.ndarray, h: float):
     For ``a h -> 0`` (``qdot -> 0``) the update tends to ``xi + qdot h`` (pure pre-sliding spring);
     the ``expm1`` form below is exact and smooth through that limit.
     """
-    rows = np.stack([p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2])
+    rows = parameter_rows(p)
     step = lugre_step_rows(rows, floats(xi).reshape(-1), floats(qdot).reshape(-1), float(h))
     n = rows.shape[1]
     return step[:n], step[n:]
+
+
+def parameter_rows(p: LuGreArrays) -> np.ndarray:
+    """``[alpha0, alpha1, qdot_s, sigma0, sigma1, sigma2]`` stacked (6 x n), as `lugre_step_rows`
+    takes them and the system keeps them (its numeric parameter, row by row)."""
+    return np.stack([p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2])
 
 
 @kernel
@@ -192,7 +198,7 @@ class LuGreJointFriction(LeafSystem):
         self._h = time_step_s
         self._scale_changes = sorted((float(t), float(s)) for t, s in scale_changes)
         arrays = LuGreArrays.from_params(params)
-        self._param_index = self.DeclareNumericParameter(BasicVector(self._pack(arrays)))
+        self._param_index = self.DeclareNumericParameter(BasicVector(parameter_rows(arrays).ravel()))
         self._velocity = self.DeclareVectorInputPort("joint_velocity", n)
         self._xi = self.DeclareDiscreteState(n)
         self.DeclarePeriodicUnrestrictedUpdateEvent(time_step_s, 0.0, self._update)
@@ -219,14 +225,6 @@ class LuGreJointFriction(LeafSystem):
         self.DeclareStateOutputPort("bristle_deflection", self._xi)
         warm_up(self, time_step_s)  # the kernel of a step, compiled now, not in the first step
 
-    @staticmethod
-    def _pack_rows(p: LuGreArrays):
-        return p.alpha0, p.alpha1, p.qdot_s, p.sigma0, p.sigma1, p.sigma2
-
-    @staticmethod
-    def _pack(p: LuGreArrays) -> np.ndarray:
-        return np.concatenate(LuGreJointFriction._pack_rows(p))
-
     def scale_at(self, time_s: float) -> float:
         """The friction scale in force at ``time_s`` (1 before the first change)."""
         scale = 1.0
@@ -244,14 +242,14 @@ class LuGreJointFriction(LeafSystem):
 
     def set_params(self, context, params: LuGreArrays) -> None:
         """Replaces the parameters held in ``context`` (e.g. friction doubling mid-run)."""
-        context.get_mutable_numeric_parameter(self._param_index).set_value(self._pack(params))
+        context.get_mutable_numeric_parameter(self._param_index).set_value(parameter_rows(params).ravel())
 
     def set_deflection(self, context, xi) -> None:
         """Sets the bristle deflection ``xi`` (rad) in ``context``."""
         context.get_mutable_discrete_state(self._xi).SetFromVector(np.asarray(xi, float))
 
     def _calc_rows(self, context, cache_value):
-        cache_value.set_value(np.stack(self._pack_rows(self.params(context))))
+        cache_value.set_value(parameter_rows(self.params(context)))
 
     def _calc_step(self, context, cache_value):
         # Few calls into Drake: each one is dear in the plant's loop.
