@@ -1,12 +1,13 @@
 """Linear algebra on the controller's small matrices (6 to 27 rows), at a fraction of the cost.
 
-Every tick solves a handful of systems with 6 x 6 to 12 x 12 matrices (the Kalman gain, the base
-block of the mass matrix, the sole Jacobians). For matrices this small the work is a few hundred
-flops and ``numpy.linalg.solve`` spends ~90 % of its ~25 us in its Python wrapper (argument checks,
-an error-state context, the gufunc dispatch); Eigen's LU inverse through ``pydrake.math.inv``
-costs ~6 us, and the product with the right-hand side ~2 us more. The inverse is the LU solve of
-the identity, so for the well-conditioned matrices met here the result agrees with ``solve`` to
-rounding (tests/test_small_linalg.py).
+The per-tick math runs in compiled kernels (`afc_drake.jit`), which call LAPACK directly:
+`min_norm_solution_kernel` and `skew` serve them. `solve` is for the math that stays in Python
+(the disturbance observer): for matrices this small ``numpy.linalg.solve`` spends ~90 % of its
+~25 us in its Python wrapper (argument checks, an error-state context, the gufunc dispatch);
+Eigen's LU inverse through ``pydrake.math.inv`` costs ~6 us, and the product with the
+right-hand side ~2 us more. The inverse is the LU solve of the identity, so for the
+well-conditioned matrices met here the result agrees with ``solve`` to rounding
+(tests/test_small_linalg.py).
 """
 
 import numpy as np
