@@ -32,6 +32,7 @@ from afc_drake.controllers import build_controller
 from afc_drake.realtime import frozen_heap
 from afc_drake.scenario import load_scenario
 from afc_drake.simulate import STATION_LOG_UNITS, build_diagram, log_key, simulate
+from benchmark_plant import timed_run  # scripts/, beside this file
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -102,14 +103,11 @@ def time_ticks(scenario, log, max_ticks: int) -> dict:
 
 
 def loop_without_loggers_rtf(scenario, sim_time: float) -> float:
-    """CPU-time real-time factor of the control loop alone (station and controller, no loggers)."""
+    """CPU-time real-time factor of the control loop alone (station and controller, no loggers),
+    with the heap frozen as `simulate` runs it."""
     diagram, *_ = build_diagram(scenario, with_loggers=False)
-    simulator = Simulator(diagram)
-    simulator.Initialize()
-    start_cpu = time.process_time()
     with frozen_heap():
-        simulator.AdvanceTo(sim_time)
-    return sim_time / (time.process_time() - start_cpu)
+        return timed_run(diagram, sim_time)[1]
 
 
 def main() -> None:
