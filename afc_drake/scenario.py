@@ -16,19 +16,19 @@ from typing import Optional
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from afc_drake.actuator import ActuatorConfig
-from afc_drake.centroidal_pd import CentroidalPdConfig
-from afc_drake.com_reference import ComReferenceConfig
-from afc_drake.ekf import EkfConfig
-from afc_drake.identification import ExcitationConfig
-from afc_drake.arm_controller import ArmTaskConfig
-from afc_drake.compensator import CompensatorConfig
-from afc_drake.lcm_bridge import LcmConfig
-from afc_drake.lugre import LuGreParams
+from afc_drake.control.arm_task import ArmTaskConfig
+from afc_drake.control.centroidal_pd import CentroidalPdConfig
+from afc_drake.control.com_reference import ComReferenceConfig
+from afc_drake.control.compensator import CompensatorConfig
+from afc_drake.control.ekf import EkfConfig
+from afc_drake.control.identification import ExcitationConfig
+from afc_drake.control.momentum_observer import DisturbanceObserverConfig
+from afc_drake.control.tsid import TsidConfig
+from afc_drake.lcm.config import LcmConfig
 from afc_drake.models import MODELS_DIR
-from afc_drake.momentum_observer import DisturbanceObserverConfig
-from afc_drake.sensor_noise import NoiseConfig
-from afc_drake.tsid import TsidConfig
+from afc_drake.plant.drives import ActuatorConfig
+from afc_drake.plant.lugre import LuGreParams
+from afc_drake.plant.sensors import NoiseConfig
 
 
 class ScenarioError(ValueError):
@@ -150,7 +150,7 @@ DISTRIBUTIONS = ("pseudoinverse", "qp")
 
 @dataclass
 class ControllerConfig:
-    #: Which controller diagram faces the robot (see afc_drake.simulate).
+    #: Which controller diagram faces the robot (see afc_drake.simulation).
     kind: str = "joint_pd_hold"
     #: The robot's interface rate; the controller's discrete blocks run at it.
     rate_hz: float = 200.0
@@ -171,7 +171,7 @@ class ControllerConfig:
     #: balance: TSID damping and null-space acceleration, Eq. (2).
     tsid: TsidConfig = field(default_factory=TsidConfig)
     #: balance: estimate of the external wrench on the pelvis (generalized-momentum residual),
-    #: fed to the distribution and the TSID (afc_drake.momentum_observer). Off by default.
+    #: fed to the distribution and the TSID (afc_drake.control.momentum_observer). Off by default.
     disturbance_observer: DisturbanceObserverConfig = field(default_factory=DisturbanceObserverConfig)
     #: balance: the CoM squat reference (Fig. 5a), relative to the sole midpoint.
     reference: ComReferenceConfig = field(default_factory=ComReferenceConfig)

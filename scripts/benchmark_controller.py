@@ -26,13 +26,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from benchmark_plant import timed_run  # scripts/, beside this file
 from pydrake.systems.analysis import Simulator
 
-from afc_drake.controllers import build_controller
+from afc_drake.analysis.logs import STATION_LOG_UNITS, log_key
+from afc_drake.controllers.build import build_controller
 from afc_drake.realtime import frozen_heap
 from afc_drake.scenario import load_scenario
-from afc_drake.simulate import STATION_LOG_UNITS, build_diagram, log_key, simulate
-from benchmark_plant import timed_run  # scripts/, beside this file
+from afc_drake.simulation import build_diagram, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 

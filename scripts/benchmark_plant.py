@@ -33,12 +33,19 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, Multiplexer, ZeroOrderHold
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    MatrixGain,
+    Multiplexer,
+    ZeroOrderHold,
+)
 
 from afc_drake import models
-from afc_drake.controllers import build_controller, connect_by_name, joint_hold_setpoint, make_model_plant
+from afc_drake.controllers.build import build_controller, connect_by_name, joint_hold_setpoint
+from afc_drake.controllers.model import make_model_plant
+from afc_drake.plant.station import add_ground, initial_positions, make_simulated_station
 from afc_drake.scenario import load_scenario
-from afc_drake.station import add_ground, initial_positions, make_simulated_station
 
 
 def timed_run(diagram, duration: float, fix=None) -> tuple[float, float]:

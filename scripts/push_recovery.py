@@ -27,9 +27,9 @@ import argparse
 import json
 from pathlib import Path
 
-from afc_drake import metrics as metrics_mod
+from afc_drake.analysis import metrics as metrics_mod
 from afc_drake.scenario import load_scenario
-from afc_drake.simulate import simulate
+from afc_drake.simulation import simulate
 
 SQUAT = Path(__file__).resolve().parents[1] / "diagrams" / "squat.yaml"
 

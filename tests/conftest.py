@@ -17,7 +17,7 @@ IDENTIFICATION_TEXT = "duration: 72.0\ncontroller: {excitation: {seconds_per_joi
 @pytest.fixture(scope="session")
 def identified_friction(tmp_path_factory):
     """(output folder, identification_report joints) of one afc-identify run."""
-    from afc_drake.cli import identify_main  # noqa: PLC0415
+    from afc_drake.apps.identify import identify_main  # noqa: PLC0415
 
     out = tmp_path_factory.mktemp("identification")
     code = identify_main(["diagrams/identification.yaml", "--out", str(out), "--no-progress",

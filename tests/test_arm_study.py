@@ -13,19 +13,19 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from afc_drake import models
-from afc_drake.arm_controller import (
+from afc_drake.apps.compare import comparison_table, parse_modes
+from afc_drake.control.arm_task import (
     ArmTaskConfig,
     ArmTaskSpaceController,
     SineTaskReference,
-    build_arm_controller,
     end_effector_kinematics,
     sine_z_reference,
     task_sliding_variable,
     task_space_torque,
 )
-from afc_drake.compare import comparison_table, parse_modes
-from afc_drake.controllers import make_model_plant
-from afc_drake.sample_hold import SampleHold
+from afc_drake.control.sample_hold import SampleHold
+from afc_drake.controllers.arm import build_arm_controller
+from afc_drake.controllers.model import make_model_plant
 from afc_drake.scenario import ScenarioError, load_scenario
 
 SCENARIO = models.MODELS_DIR.parent / "diagrams" / "manipulator_3dof.yaml"
@@ -187,7 +187,7 @@ def test_compare_modes_parsing_and_table():
 @pytest.fixture(scope="module")
 def comparison(tmp_path_factory):
     """``afc-compare diagrams/manipulator_3dof.yaml --modes none,...,oracle`` (5 x 16 s simulated)."""
-    from afc_drake.compare import compare
+    from afc_drake.apps.compare import compare
 
     out = tmp_path_factory.mktemp("arm_compare")
     modes = ["none", "coulomb_viscous", "first_order", "hosm", "oracle"]
@@ -237,8 +237,8 @@ def test_hosm_against_the_other_modes(comparison):
 def test_hosm_recovers_after_the_friction_doubles(tmp_path):
     """Item 4: friction x2 at a period boundary; within three periods the error is back to
     within 1.5x its level in the period before the change."""
-    from afc_drake.simulate import simulate
-    from afc_drake import metrics
+    from afc_drake.analysis import metrics
+    from afc_drake.simulation import simulate
 
     change_s = 6.0  # after three periods, settled; three periods after it (12 s, not the file's 16 s)
     scenario = load_scenario(
@@ -275,8 +275,8 @@ def test_hosm_claims_hold_on_other_noise_seeds(seed):
     """Items 2 and 3 on other noise realisations than the scenario's seed 0 (seeds 1 and 3 were
     the hardest of 1-3 with the earlier gamma_2 = 100: last/first 0.32 there): the claims are
     properties of the compensator, not of one draw of the sensor noise."""
-    from afc_drake import metrics
-    from afc_drake.simulate import simulate
+    from afc_drake.analysis import metrics
+    from afc_drake.simulation import simulate
 
     results = {}
     for mode in ("hosm", "oracle"):

@@ -11,20 +11,20 @@ import re
 import numpy as np
 import pytest
 
-from afc_drake import metrics as metrics_mod
-from afc_drake.balance_controller import (
+from afc_drake import models
+from afc_drake.analysis import metrics as metrics_mod
+from afc_drake.control.ekf import EkfConfig, process_noise
+from afc_drake.controllers.balance import (
     EKF_DEFAULT_RATE_HZ,
     build_balance_controller,
     ekf_config_at_rate,
     initial_com_relative_to_soles,
     reference_in_world,
 )
-from afc_drake.controllers import make_model_plant
-from afc_drake.ekf import EkfConfig, process_noise
+from afc_drake.controllers.model import make_model_plant
+from afc_drake.plant.station import initial_positions
 from afc_drake.scenario import ScenarioError, load_scenario
-from afc_drake.simulate import run, simulate
-from afc_drake.station import initial_positions
-from afc_drake import models
+from afc_drake.simulation import run, simulate
 
 SQUAT = "diagrams/squat.yaml"
 #: One squat cycle after the 1 s start delay.
@@ -102,7 +102,7 @@ def test_invalid_balance_config_names_the_key(text, key):
 
 
 def test_controller_distribution_drives_the_centroidal_pd():
-    from afc_drake.balance_controller import centroidal_config  # noqa: PLC0415
+    from afc_drake.controllers.balance import centroidal_config  # noqa: PLC0415
 
     controller = squat("{controller: {distribution: qp}}").controller
     assert centroidal_config(controller).distribution == "qp"

@@ -8,22 +8,22 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from afc_drake.controllers import make_model_plant
-from afc_drake.centroidal_pd import (
+from afc_drake.control.centroidal_pd import (
     SOLE_RECTANGLES_M,
     CentroidalPd,
     CentroidalPdConfig,
     ContactWrenchQp,
     centers_of_pressure,
-    com_gains,
-    corner_forces,
     centroidal_pd,
+    com_gains,
     constraint_margins,
+    corner_forces,
     distribute_pseudoinverse,
     gravity_wrench,
     wrench_map,
 )
-from afc_drake.com_kinematics import CenterOfMassKinematics, compute_task_kinematics
+from afc_drake.control.com_kinematics import CenterOfMassKinematics, compute_task_kinematics
+from afc_drake.controllers.model import make_model_plant
 from afc_drake.models import BASE_BODY, standing_positions
 
 G = 9.81

@@ -5,17 +5,17 @@ import pytest
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
+from stances import bent_knee_stance
 
-from afc_drake.controllers import make_model_plant
-from afc_drake import com_kinematics as ck
-from afc_drake.com_kinematics import (
+from afc_drake.control import com_kinematics as ck
+from afc_drake.control.com_kinematics import (
     CenterOfMassKinematics,
     compute_task_kinematics,
     double_support_task_jacobian,
     scale_body_masses,
 )
+from afc_drake.controllers.model import make_model_plant
 from afc_drake.models import SOLE_FRAMES, add_humanoid
-from stances import bent_knee_stance
 
 HUMANOID_MASS_KG = 86.0
 

@@ -9,9 +9,9 @@ the CoM tracking with the same run on the ground-truth state.
 import numpy as np
 import pytest
 
-from afc_drake import metrics as metrics_mod
+from afc_drake.analysis import metrics as metrics_mod
 from afc_drake.scenario import load_scenario
-from afc_drake.simulate import simulate
+from afc_drake.simulation import simulate
 
 SQUAT = "diagrams/squat.yaml"
 #: The first squat cycle (1 s start delay + one 4 s cycle).

@@ -10,9 +10,9 @@ import json
 import numpy as np
 import pytest
 
-from afc_drake.balance_controller import build_balance_controller, compensator_gains
+from afc_drake.controllers.balance import build_balance_controller, compensator_gains
 from afc_drake.scenario import ScenarioError, load_scenario
-from afc_drake.simulate import run
+from afc_drake.simulation import run
 
 SQUAT = "diagrams/squat.yaml"
 NO_BASELINE = "{logging: {baseline_compensator: ''}}"

@@ -5,14 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from afc_drake.identification import (
+from afc_drake.control.identification import (
     excitation,
     fit_coulomb_viscous,
     fit_static_lugre,
     time_since_reversal,
 )
-from afc_drake.lugre import LuGreArrays, LuGreParams, steady_state_torque
 from afc_drake.models import HUMANOID_JOINTS
+from afc_drake.plant.lugre import LuGreArrays, LuGreParams, steady_state_torque
 from afc_drake.scenario import ScenarioError, load_scenario
 
 

@@ -8,7 +8,7 @@ import pytest
 from pydrake.lcm import DrakeLcm
 
 from afc_drake import models
-from afc_drake.lcm_bridge import (
+from afc_drake.lcm.bridge import (
     LINK_FIELDS,
     LcmControllerLoop,
     command_currents,
@@ -18,16 +18,16 @@ from afc_drake.lcm_bridge import (
     make_lcm_station,
     make_status,
 )
-from afc_drake.lcm_robot import (
+from afc_drake.lcm.lcmtypes import afc_robot_command_t
+from afc_drake.lcm.robot import (
     RECEIVER_FIELDS,
     LcmRobot,
     damping_current,
     initial_receiver,
     receive_commands,
 )
-from afc_drake.lcmtypes import afc_robot_command_t
+from afc_drake.plant.station import make_simulated_station
 from afc_drake.scenario import ScenarioError, load_scenario
-from afc_drake.station import make_simulated_station
 
 JOINTS = ("j1", "j2")
 L = {name: i for i, name in enumerate(LINK_FIELDS)}

@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 from pydrake.lcm import DrakeLcm
 
-from afc_drake import metrics as metrics_mod
-from afc_drake.lcm_bridge import DEFAULT_LCM_URL, LcmControllerLoop, multicast_loopback_ok
-from afc_drake.lcm_robot import LcmRobot
-from afc_drake.lcmtypes import afc_robot_status_t
+from afc_drake.analysis import metrics as metrics_mod
+from afc_drake.lcm.bridge import DEFAULT_LCM_URL, LcmControllerLoop, multicast_loopback_ok
+from afc_drake.lcm.lcmtypes import afc_robot_status_t
+from afc_drake.lcm.robot import LcmRobot
 from afc_drake.scenario import load_scenario
-from afc_drake.simulate import simulate
+from afc_drake.simulation import simulate
 
 pytestmark = pytest.mark.closed_loop
 

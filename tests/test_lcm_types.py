@@ -7,12 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from afc_drake.lcm_bridge import make_command, make_status
-from afc_drake.lcmtypes import afc_robot_command_t, afc_robot_status_t
+from afc_drake.lcm.bridge import make_command, make_status
+from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
 
 ROOT = Path(__file__).resolve().parent.parent
 SOURCES = sorted((ROOT / "lcmtypes").glob("*.lcm"))
-GENERATED = ROOT / "afc_drake" / "lcmtypes"
+GENERATED = ROOT / "afc_drake" / "lcm" / "lcmtypes"
 
 
 def lcm_gen() -> str:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from afc_drake.lugre import (
+from afc_drake.plant.lugre import (
     LuGreArrays,
     LuGreJointFriction,
     LuGreParams,

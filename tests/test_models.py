@@ -64,8 +64,8 @@ def test_standing_com_height_with_straight_legs(humanoid):
 
 
 def test_eight_sole_contact_points_in_sole_plane():
-    from pydrake.systems.framework import DiagramBuilder  # noqa: PLC0415
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig  # noqa: PLC0415
+    from pydrake.systems.framework import DiagramBuilder  # noqa: PLC0415
 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)

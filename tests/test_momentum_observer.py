@@ -3,10 +3,10 @@ and the push of issue 4 estimated in closed loop from the controller's own signa
 
 import numpy as np
 import pytest
+from stances import bent_knee_stance
 
-from afc_drake.com_kinematics import compute_task_kinematics
-from afc_drake.controllers import make_model_plant
-from afc_drake.momentum_observer import (
+from afc_drake.control.com_kinematics import compute_task_kinematics
+from afc_drake.control.momentum_observer import (
     DisturbanceObserverConfig,
     ObserverSample,
     base_wrench_generalized_force,
@@ -16,7 +16,7 @@ from afc_drake.momentum_observer import (
     split_base_wrench,
     wrench_about_com,
 )
-from stances import bent_knee_stance
+from afc_drake.controllers.model import make_model_plant
 
 DT_S = 0.005
 
@@ -108,7 +108,7 @@ def test_closed_loop_estimate_of_a_lateral_push():
     within 1 % from the third tick of the push to its end, below 2 N while the robot stands
     unpushed. The soles stay flat throughout (the split assumes both are fixed)."""
     from afc_drake.scenario import load_scenario  # noqa: PLC0415
-    from afc_drake.simulate import simulate  # noqa: PLC0415
+    from afc_drake.simulation import simulate  # noqa: PLC0415
 
     scenario = load_scenario(
         "diagrams/squat.yaml",

@@ -52,7 +52,7 @@ def test_scenario_text_merges_over_the_file():
 
 
 def test_every_controller_kind_has_a_builder():
-    from afc_drake.controllers import CONTROLLER_BUILDERS  # noqa: PLC0415
+    from afc_drake.controllers.build import CONTROLLER_BUILDERS  # noqa: PLC0415
 
     assert set(CONTROLLER_KINDS) == set(CONTROLLER_BUILDERS)
 
@@ -61,7 +61,7 @@ def test_cli_reports_a_bad_key_without_a_traceback(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("duration: 1.0\nplant: {friction: {leg_left_1_joint: {coulomb_nm: -3.0}}}\n")
     result = subprocess.run(
-        [sys.executable, "-c", "from afc_drake.cli import simulate_main; simulate_main()", str(bad), "--out", str(tmp_path)],
+        [sys.executable, "-c", "from afc_drake.apps.simulate import simulate_main; simulate_main()", str(bad), "--out", str(tmp_path)],
         capture_output=True, text=True,
     )
     assert result.returncode == 2

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from afc_drake.actuator import ActuatorConfig, ActuatorModel
+from afc_drake.plant.drives import ActuatorConfig, ActuatorModel
+from afc_drake.plant.sensors import NoiseConfig, SensorNoise
+from afc_drake.plant.station import make_simulated_station
 from afc_drake.scenario import load_scenario
-from afc_drake.sensor_noise import NoiseConfig, SensorNoise
-from afc_drake.simulate import simulate
-from afc_drake.station import make_simulated_station
+from afc_drake.simulation import simulate
 
 WEIGHT_N = 86.0 * 9.81
 

@@ -20,8 +20,7 @@ import numpy as np
 import pytest
 
 from afc_drake import models
-from afc_drake.scenario import ScenarioError
-from afc_drake.sweep import (
+from afc_drake.apps.sweep import (
     JOURNAL,
     TIMING_METRICS,
     parse_param,
@@ -32,6 +31,7 @@ from afc_drake.sweep import (
     sweep,
     write_table,
 )
+from afc_drake.scenario import ScenarioError
 
 ARM = models.MODELS_DIR.parent / "diagrams" / "manipulator_3dof.yaml"
 #: One 1-s period of the sine: a run takes a few seconds of wall time.
@@ -289,7 +289,7 @@ def test_sweep_on_separate_scheduler_survives_a_killed_worker(tmp_path, processe
 
     first = worker("w1")
     out = tmp_path / "sweep"
-    client = processes([sys.executable, "-m", "afc_drake.sweep", str(ARM), "--scenario-text", SHORT,
+    client = processes([sys.executable, "-m", "afc_drake.apps.sweep", str(ARM), "--scenario-text", SHORT,
                         "--param", "plant.friction_scale=0.5:2.0:4", "--modes", "none", "--scheduler", address,
                         "--out", str(out), "--no-progress", "--no-plots"], "afc-sweep")
     # Kill the worker (nanny and all) as soon as one run is done: it is running the next one.

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from afc_drake.controllers import make_model_plant
 from afc_drake import models
-from afc_drake.com_kinematics import compute_task_kinematics
-from afc_drake.task_sliding import TaskSlidingVariable, joint_sliding_variable
+from afc_drake.control.com_kinematics import compute_task_kinematics
+from afc_drake.control.task_sliding import TaskSlidingVariable, joint_sliding_variable
+from afc_drake.controllers.model import make_model_plant
 
 
 @pytest.fixture(scope="module")

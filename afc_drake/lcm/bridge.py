@@ -1,7 +1,7 @@
 """The LCM hardware station: the controller's side of the robot's LCM protocol.
 
 :func:`make_lcm_station` builds a ``Diagram`` with the same port names as the simulated station
-(:mod:`afc_drake.station`), so the *unchanged* controller diagram of ``controllers.build_controller``
+(:mod:`afc_drake.plant.station`), so the *unchanged* controller diagram of ``controllers.build_controller``
 runs against a robot reached over LCM (Drake's ``examples/hardware_sim`` / the manipulation
 course's ``MakeHardwareStation`` pattern)::
 
@@ -23,7 +23,6 @@ robot needs) or on its own clock (real time), and publishes one command per tick
 """
 
 import logging
-import math
 import subprocess
 import sys
 import time
@@ -39,67 +38,17 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem, TriggerType
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 
 from afc_drake import models
-from afc_drake.actuator import torque_to_current
-from afc_drake.lcmtypes import afc_robot_command_t, afc_robot_status_t
-from afc_drake.realtime import frozen_heap
+from afc_drake.controllers.build import build_controller, connect_by_name
+from afc_drake.lcm.config import DEFAULT_LCM_URL, LcmConfig  # noqa: F401  (re-exported)
+from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
+from afc_drake.plant.drives import torque_to_current
+from afc_drake.scenario import ScenarioError, load_drive_table, load_scenario
 
 _log = logging.getLogger(__name__)
 
-DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 #: The controller loop advances this far past each tick (s): far below any event spacing.
 TICK_EPSILON_S = 1e-7
 IMU_AXES = 3
-
-
-@dataclass
-class LcmConfig:
-    """The robot's LCM interface (scenario key ``lcm``); both processes read the same values."""
-
-    #: LCM URL; ``memq://`` for one process with one shared DrakeLcm (tests).
-    url: str = DEFAULT_LCM_URL
-    #: Robot -> controller, ``afc_robot_status_t``, one per robot tick.
-    status_channel: str = "AFC_ROBOT_STATUS"
-    #: Controller -> robot, ``afc_robot_command_t``, one per status answered.
-    command_channel: str = "AFC_ROBOT_COMMAND"
-    #: True: the simulated robot advances one tick per command (deterministic); the controller
-    #: ticks once per status in both modes. False: the robot runs on its wall clock.
-    lockstep: bool = False
-    #: Controller side: no new valid status for more than this many ticks -> zero current.
-    stale_status_ticks: int = 3
-    #: Robot side: no valid command for this many ticks -> damping-only mode. A command that
-    #: answers a status older than this many ticks is rejected as stale.
-    command_timeout_ticks: int = 3
-    #: Robot side, damping-only mode: joint torque -damping * qdot, N m s/rad. 400 lets the
-    #: humanoid sink and tip slowly (~3 cm, 0.26 rad in 2 s from the bent-knee stance); 30 lets
-    #: it collapse in 1 s. Too high for light links (the law is explicit at the plant step).
-    damping_nms_per_rad: float = 400.0
-    #: Lock-step robot: wall time it waits for the command of a tick before going on without.
-    lockstep_timeout_s: float = 0.5
-    #: Lock-step robot: while waiting, the current status is re-sent at this wall period (s).
-    resend_period_s: float = 0.05
-    #: Both sides: wall time to wait for the other side's first message, and the controller's
-    #: wait for a status before it gives up.
-    startup_timeout_s: float = 60.0
-
-    def validate(self, where: str = "lcm") -> None:
-        if not self.url.startswith(("udpm://", "memq://")):
-            raise ValueError(f"{where}.url must be a udpm:// or memq:// LCM URL, got {self.url!r}")
-        for name in ("status_channel", "command_channel"):
-            if not getattr(self, name):
-                raise ValueError(f"{where}.{name} must be a non-empty channel name")
-        if self.status_channel == self.command_channel:
-            raise ValueError(f"{where}.command_channel must differ from {where}.status_channel")
-        for name in ("stale_status_ticks", "command_timeout_ticks"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{where}.{name} must be >= 1 tick, got {getattr(self, name)}")
-        for name in ("damping_nms_per_rad",):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{where}.{name} must be finite and >= 0, got {value}")
-        for name in ("lockstep_timeout_s", "resend_period_s", "startup_timeout_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{where}.{name} must be finite and > 0 s, got {value}")
 
 
 # ------------------------------------------------------------------------------------------
@@ -376,7 +325,6 @@ class CommandEncoder(LeafSystem):
 def nominal_drive_factors(robot: str, joint_names):
     """(torque_per_amp_nm, current_limit_a) of the robot's drive table and model effort limits:
     the conversion factors the simulated station uses too."""
-    from afc_drake.scenario import load_drive_table  # noqa: PLC0415  (scenario imports this module)
 
     table = load_drive_table(robot)
     k_nom = np.array([table.joints[j].torque_per_amp_nm for j in joint_names])
@@ -485,7 +433,6 @@ class LcmControllerLoop:
     """
 
     def __init__(self, scenario, lcm):
-        from afc_drake.controllers import build_controller, connect_by_name  # noqa: PLC0415
 
         if scenario.lcm is None:
             raise ValueError("scenario has no 'lcm' section: the LCM controller needs one")
@@ -574,7 +521,6 @@ class LcmControllerLoop:
 
 def load_lcm_scenario(path, scenario_text):
     """The scenario of ``path`` for an LCM program, or None after printing why it is invalid."""
-    from afc_drake.scenario import ScenarioError, load_scenario  # noqa: PLC0415
 
     try:
         scenario = load_scenario(path, scenario_text)
@@ -584,33 +530,3 @@ def load_lcm_scenario(path, scenario_text):
         print(f"error: {e}", file=sys.stderr)
         return None
     return scenario
-
-
-def controller_main(argv=None) -> int:
-    """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML]: the controller next to the robot."""
-    import argparse  # noqa: PLC0415
-    import json  # noqa: PLC0415
-
-    parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.")
-    parser.add_argument("scenario", help="scenario YAML with an 'lcm' section (diagrams/*_lcm.yaml)")
-    parser.add_argument("--scenario-text", default="", help="YAML merged over the file")
-    args = parser.parse_args(argv)
-    from afc_drake.cli import configure_logging  # noqa: PLC0415
-
-    configure_logging()
-    scenario = load_lcm_scenario(args.scenario, args.scenario_text)
-    if scenario is None:
-        return 2
-    loop = LcmControllerLoop(scenario, make_lcm(scenario.lcm))
-    print(f"afc-lcm-controller: listening on {scenario.lcm.status_channel}, publishing "
-          f"{scenario.lcm.command_channel} ({scenario.lcm.url})", file=sys.stderr, flush=True)
-    try:
-        with frozen_heap():
-            counters = loop.run()
-    except TimeoutError as e:
-        print(f"afc-lcm-controller: {e}", file=sys.stderr)
-        return 1
-    ticks_ms = np.asarray(loop.tick_wall_s) * 1e3
-    print(json.dumps({"ticks": loop.ticks, "tick_p50_ms": float(np.percentile(ticks_ms, 50)),
-                      "tick_p99_ms": float(np.percentile(ticks_ms, 99)), **counters}))
-    return 0

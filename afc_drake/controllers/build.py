@@ -12,34 +12,17 @@ never the simulator's.
 """
 
 import numpy as np
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
 from afc_drake import models
-from afc_drake.arm_controller import build_arm_controller
-from afc_drake.balance_controller import build_balance_controller
-from afc_drake.joint_hold import JointHoldController, static_holding_torque
-from afc_drake.sample_hold import add_sampled_inputs
+from afc_drake.control.identification import ExcitationController
+from afc_drake.control.joint_hold import JointHoldController, static_holding_torque
+from afc_drake.control.sample_hold import add_sampled_inputs
+from afc_drake.controllers.arm import build_arm_controller
+from afc_drake.controllers.balance import build_balance_controller
+from afc_drake.controllers.model import make_model_plant
+from afc_drake.plant.station import initial_positions
 from afc_drake.scenario import Scenario
-from afc_drake.station import initial_positions
-
-
-def make_model_plant(robot: str, *, mass_scale: float = 1.0, hung: bool = False) -> MultibodyPlant:
-    """A continuous-time plant of ``robot`` for a controller's own model.
-
-    ``mass_scale`` multiplies every body's mass (and so its inertia) in the plant's default
-    parameters: the controller believes the robot is that much heavier (model error).
-    ``hung``: the humanoid with its pelvis welded (see ``models.add_robot``).
-    """
-    plant = MultibodyPlant(0.0)
-    models.add_robot(plant, robot, hung=hung)
-    plant.Finalize()
-    if mass_scale != 1.0:
-        for index in range(plant.num_bodies()):
-            body = plant.get_body(index)
-            if body.default_mass() > 0:
-                body.SetDefaultMass(body.default_mass() * mass_scale)
-    return plant
 
 
 def joint_hold_setpoint(scenario: Scenario, plant, joints) -> tuple[np.ndarray, np.ndarray]:
@@ -86,8 +69,6 @@ def build_joint_hold(scenario: Scenario):
 
 def build_identification_controller(scenario: Scenario):
     """``identification``: Eq. (18) excitation of the hung humanoid, one joint at a time."""
-    from afc_drake.identification import ExcitationController  # noqa: PLC0415
-
     plant = make_model_plant(scenario.plant.robot, hung=True)
     joints = models.HUMANOID_JOINTS
     c = scenario.controller

@@ -9,15 +9,12 @@ Keys (architecture.md): all runs ``scenario``, ``sim_time_s``, ``wall_time_s``, 
 position are not observable to a proprioceptive estimator; the task is defined relative to the feet).
 """
 
-import time
-
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 
 from afc_drake import models
-from afc_drake.realtime import frozen_heap
+from afc_drake.analysis.tick_timing import time_controller_ticks
+from afc_drake.control.ekf import quat_to_rotation, tilt_angle_rad
 
 #: Samples in the first instants after start (touch-down of the contact points) are not used
 #: for the minimum foot force.
@@ -57,70 +54,6 @@ def tilt_angle(quat_wxyz) -> float:
     """Angle (rad) between the body z axis and the world z axis."""
     R = Quaternion(np.asarray(quat_wxyz) / np.linalg.norm(quat_wxyz)).rotation()
     return float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
-
-
-class LogPlayback(LeafSystem):
-    """Plays logged signals back: one vector output per signal, the last sample at or before t."""
-
-    def __init__(self, times, signals: dict):
-        super().__init__()
-        self._times = np.asarray(times)
-        for name, data in signals.items():
-            data = np.asarray(data)
-            self.DeclareVectorOutputPort(
-                name, data.shape[1],
-                lambda context, output, data=data: output.SetFromVector(data[self._index(context.get_time())]),
-                prerequisites_of_calc={self.time_ticket()},
-            )
-
-    def _index(self, t: float) -> int:
-        return int(np.clip(np.searchsorted(self._times, t + 1e-9, side="right") - 1, 0, len(self._times) - 1))
-
-
-def time_controller_ticks(scenario, log, max_ticks: int = 200) -> list[float]:
-    """Wall time (s) of each controller tick, replayed on the run's logged measurements.
-
-    A fresh controller diagram (``build_controller(scenario)``) is driven by :class:`LogPlayback`
-    in its own Simulator for up to ``max_ticks`` controller periods; one tick is everything the
-    simulator does from one controller event to the next (the discrete updates of the EKF, the
-    holds, the compensator) plus the evaluation of ``joint_torque``. Replaying outside the closed
-    loop times the controller alone, not the plant. The first tick (initialization) is dropped.
-    """
-    from afc_drake.controllers import build_controller  # noqa: PLC0415
-    from afc_drake.simulate import STATION_LOG_UNITS, log_key  # noqa: PLC0415
-
-    controller = build_controller(scenario)
-    signals = {}
-    for i in range(controller.num_input_ports()):
-        name = controller.get_input_port(i).get_name()
-        key = log_key(name, STATION_LOG_UNITS.get(name, ""))
-        if key not in log:
-            return []
-        signals[name] = log[key]
-    times = np.asarray(log["time_s"])
-    builder = DiagramBuilder()
-    playback = builder.AddSystem(LogPlayback(times, signals))
-    controller = builder.AddSystem(controller)
-    for name in signals:
-        builder.Connect(playback.GetOutputPort(name), controller.GetInputPort(name))
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    controller_context = controller.GetMyContextFromRoot(context)
-    output = controller.GetOutputPort("joint_torque")
-    stamps = []
-
-    def monitor(root_context):
-        output.Eval(controller_context)
-        stamps.append(time.perf_counter())
-        return EventStatus.Succeeded()
-
-    simulator.set_monitor(monitor)
-    simulator.Initialize()
-    period = 1.0 / scenario.controller.rate_hz
-    with frozen_heap():  # as in the loop it replays (simulate, the LCM bridge)
-        simulator.AdvanceTo(min(times[-1], (max_ticks + 1) * period))
-    return list(np.diff(stamps)[1:])
 
 
 def theta_final(log, joint_names):
@@ -163,7 +96,6 @@ def ekf_metrics(plant, X_true, X_est) -> dict:
     ``ekf_velocity_rmse_mps``: base linear velocity (world), 3-D norm; ``ekf_tilt_rmse_rad``:
     angle between the world vertical seen from the estimated and the true base orientation.
     """
-    from afc_drake.ekf import quat_to_rotation, tilt_angle_rad  # noqa: PLC0415
 
     X_true, X_est = np.asarray(X_true), np.asarray(X_est)
     nq = plant.num_positions()

@@ -25,7 +25,7 @@ the scenario's initial stance, relative to the sole midpoint. `SoleFrameReferenc
 estimated sole midpoint to it before the centroidal PD, so the controller tracks the CoM relative
 to its feet, the quantity a proprioceptive estimator observes (absolute x, y and yaw are not).
 
-Exported outputs (logged by ``afc_drake.simulate`` as ``controller_<name>``):
+Exported outputs (logged by ``afc_drake.simulation`` as ``controller_<name>``):
     joint_torque (12, N m): the command, tau^d + tau^c + tau^s of Eq. (15).
     compensation_torque_nm (12): tau^c + tau^s of the friction compensator.
     theta_hat (24): [theta_c (12, N m); theta_s (12, N m s/rad)]; u (12): Eq. (16) direction.
@@ -40,7 +40,7 @@ Exported outputs (logged by ``afc_drake.simulate`` as ``controller_<name>``):
     sliding_sigma (6): sigma of Eq. (13), m/s and rad/s (the compensator's input in issue 6).
     constraint_status (3): worst contact margins [unilateral N, friction N, CoP N m].
     estimated_pelvis_wrench (6), estimated_contact_wrenches_n (12): only with
-        ``controller.disturbance_observer.enabled`` (afc_drake.momentum_observer): the estimated
+        ``controller.disturbance_observer.enabled`` (afc_drake.control.momentum_observer): the estimated
         push ``[f; n]`` at the pelvis origin and the sole wrenches the joint torques imply.
     ekf_covariance_diagonal (27), ekf_rejected_sample_count (1): only with the EKF.
 """
@@ -53,16 +53,18 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
 from afc_drake import models
-from afc_drake.centroidal_pd import CentroidalPd, CentroidalPdConfig
-from afc_drake.com_kinematics import CenterOfMassKinematics, TaskKinematics
-from afc_drake.com_reference import ComReference
-from afc_drake.compensator import CompensatorConfig, add_compensated_torque
-from afc_drake.ekf import EkfConfig, FloatingBaseEkf
-from afc_drake.identification import load_fit
-from afc_drake.momentum_observer import PelvisWrenchObserver
-from afc_drake.sample_hold import SampleHold
-from afc_drake.task_sliding import TaskSlidingVariable
-from afc_drake.tsid import TsidTorqueSolver
+from afc_drake.control.centroidal_pd import CentroidalPd, CentroidalPdConfig
+from afc_drake.control.com_kinematics import CenterOfMassKinematics, TaskKinematics
+from afc_drake.control.com_reference import ComReference
+from afc_drake.control.compensator import CompensatorConfig, add_compensated_torque
+from afc_drake.control.ekf import EkfConfig, FloatingBaseEkf
+from afc_drake.control.identification import load_fit
+from afc_drake.control.momentum_observer import PelvisWrenchObserver
+from afc_drake.control.sample_hold import SampleHold
+from afc_drake.control.task_sliding import TaskSlidingVariable
+from afc_drake.control.tsid import TsidTorqueSolver
+from afc_drake.controllers.model import make_model_plant
+from afc_drake.plant.station import initial_positions, joint_selector
 
 #: Size of a CoM reference: position, velocity, acceleration.
 REFERENCE_SIZE = 9
@@ -204,8 +206,6 @@ def build_balance_controller(scenario):
     (``state_source: ground_truth``); ``ground_truth_friction_torque`` only for the ``oracle``
     compensator. Raises ValueError for a robot other than the humanoid.
     """
-    from afc_drake.controllers import make_model_plant  # noqa: PLC0415
-    from afc_drake.station import initial_positions, joint_selector  # noqa: PLC0415
 
     if scenario.plant.robot != "humanoid":
         raise ValueError(
@@ -273,7 +273,7 @@ def build_balance_controller(scenario):
     )
 
     if c.disturbance_observer.enabled:
-        # The pelvis-wrench estimate (afc_drake.momentum_observer) from the state and the command
+        # The pelvis-wrench estimate (afc_drake.control.momentum_observer) from the state and the command
         # of the last tick, into the distribution (X F = e^d - F_g - W_ext) and the TSID (h - tau_ext).
         observer = builder.AddNamedSystem("disturbance_observer", PelvisWrenchObserver(
             plant.num_positions(), plant.num_velocities(), len(joints), period_s, c.disturbance_observer))

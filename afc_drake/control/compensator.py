@@ -462,7 +462,7 @@ def add_compensated_torque(builder, *, joint_names, mode: str, config: Compensat
     other signal the controller reads. Exports ``joint_torque`` and, for logging,
     ``compensation_torque_nm``, ``theta_hat``, ``u`` and ``sliding_variable_radps``.
     """
-    from afc_drake.sample_hold import add_sampled_inputs  # noqa: PLC0415
+    from afc_drake.control.sample_hold import add_sampled_inputs  # noqa: PLC0415
 
     n = len(joint_names)
     compensator = builder.AddNamedSystem(

@@ -1,6 +1,6 @@
 """The simulated robot speaking the robot's LCM protocol (``afc-lcm-robot``).
 
-The friction-affected station of :mod:`afc_drake.station` with ``command="current"``, wrapped
+The friction-affected station of :mod:`afc_drake.plant.station` with ``command="current"``, wrapped
 the way a robot's firmware would be::
 
     received command bytes --> CommandReceiver --> motor_current --> station --> measurements
@@ -27,7 +27,6 @@ plus an ``lcm`` section with the counters.
 
 import json
 import logging
-import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -38,21 +37,24 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, TriggerType
 from pydrake.systems.lcm import LcmPublisherSystem
 
-from afc_drake import metrics as metrics_mod
-from afc_drake.lcm_bridge import (
+from afc_drake.analysis import metrics as metrics_mod
+from afc_drake.control.com_reference import ComReference
+from afc_drake.controllers.balance import initial_com_relative_to_soles
+from afc_drake.controllers.model import make_model_plant
+from afc_drake.lcm.bridge import (
     COMMAND_ARRAYS,
     IMU_AXES,
     decode_joint_message,
     decode_or_none,
-    load_lcm_scenario,
     make_lcm,
     make_status,
+    robot_joint_names,
     tick_index,
 )
-from afc_drake.lcmtypes import afc_robot_command_t, afc_robot_status_t
+from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
+from afc_drake.plant.station import initial_positions, make_simulated_station
 from afc_drake.realtime import frozen_heap
-from afc_drake.simulate import add_logger, add_station_loggers
-from afc_drake.station import make_simulated_station
+from afc_drake.simulation import add_logger, add_station_loggers
 
 _log = logging.getLogger(__name__)
 
@@ -248,11 +250,6 @@ def scenario_com_reference(scenario, period_s: float):
     robot's metrics; None for other controllers."""
     if scenario.controller.kind != "balance":
         return None
-    from afc_drake.balance_controller import initial_com_relative_to_soles  # noqa: PLC0415
-    from afc_drake.com_reference import ComReference  # noqa: PLC0415
-    from afc_drake.controllers import make_model_plant  # noqa: PLC0415
-    from afc_drake.lcm_bridge import robot_joint_names  # noqa: PLC0415
-    from afc_drake.station import initial_positions  # noqa: PLC0415
 
     plant = make_model_plant(scenario.plant.robot)
     q0 = initial_positions(plant, scenario, robot_joint_names(scenario.plant.robot))
@@ -449,28 +446,3 @@ def run_robot(scenario, out_dir, lcm=None) -> dict:
     (out / "scenario.json").write_text(json.dumps(asdict(scenario), indent=2) + "\n")
     np.savez_compressed(out / "log.npz", **{k: np.asarray(v) for k, v in log.items() if v is not None})
     return metrics
-
-
-def robot_main(argv=None) -> int:
-    """afc-lcm-robot SCENARIO.yaml [--scenario-text YAML] [--out DIR]"""
-    import argparse  # noqa: PLC0415
-
-
-    parser = argparse.ArgumentParser(description="Simulated robot speaking the robot's LCM protocol.")
-    parser.add_argument("scenario", help="scenario YAML with an 'lcm' section (diagrams/*_lcm.yaml)")
-    parser.add_argument("--scenario-text", default="", help="YAML merged over the file")
-    parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>)")
-    args = parser.parse_args(argv)
-    from afc_drake.cli import configure_logging  # noqa: PLC0415
-
-    configure_logging()
-    scenario = load_lcm_scenario(args.scenario, args.scenario_text)
-    if scenario is None:
-        return 2
-    out = Path(args.out or Path("runs") / scenario.name)
-    print(f"afc-lcm-robot: publishing {scenario.lcm.status_channel}, listening on {scenario.lcm.command_channel} "
-          f"({scenario.lcm.url}, {'lock-step' if scenario.lcm.lockstep else 'real time'})", file=sys.stderr, flush=True)
-    metrics = run_robot(scenario, out)
-    print(json.dumps(metrics, indent=2))
-    print(f"wrote {out}/metrics.json and log.npz", file=sys.stderr)
-    return 0

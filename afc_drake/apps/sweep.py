@@ -67,7 +67,7 @@ from typing import Optional
 import numpy as np
 import yaml
 
-from afc_drake.compare import parse_modes, with_mode
+from afc_drake.apps.compare import parse_modes, with_mode
 from afc_drake.scenario import (
     Scenario,
     ScenarioError,
@@ -286,8 +286,8 @@ def flatten_metrics(metrics: dict) -> dict:
 
 def run_metrics(task: dict) -> dict:
     """Builds and simulates the run's diagram in this process; returns its metrics."""
-    from afc_drake import metrics as metrics_mod  # noqa: PLC0415
-    from afc_drake.simulate import simulate  # noqa: PLC0415
+    from afc_drake.analysis import metrics as metrics_mod  # noqa: PLC0415
+    from afc_drake.simulation import simulate  # noqa: PLC0415
 
     scenario = scenario_for(task)
     log, wall, _, station, _ = simulate(scenario, progress=False)
@@ -298,7 +298,7 @@ def _run_in_child(task: dict, timeout_s: float) -> dict:
     """``run_metrics`` in a child process, killed after ``timeout_s``."""
     try:
         done = subprocess.run(
-            [sys.executable, "-m", "afc_drake.sweep", "--child"],
+            [sys.executable, "-m", "afc_drake.apps.sweep", "--child"],
             input=json.dumps(task), capture_output=True, text=True, timeout=timeout_s, check=False,
         )
     except subprocess.TimeoutExpired:
@@ -764,7 +764,7 @@ def main(argv=None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-plots", action="store_true", help="table and summary only")
     args = parser.parse_args(argv)
-    from afc_drake.cli import configure_logging  # noqa: PLC0415
+    from afc_drake.apps.common import configure_logging  # noqa: PLC0415
 
     configure_logging()
     try:

@@ -17,26 +17,25 @@ The LCM hardware station exports the same measurement port names.
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import HalfSpace, ProximityProperties
-from pydrake.geometry import AddContactMaterial
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import AddContactMaterial, HalfSpace, ProximityProperties
 from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
     CoulombFriction,
     ExternallyAppliedSpatialForce,
     MultibodyPlantConfig,
 )
-from pydrake.common.value import AbstractValue
-from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from afc_drake import models
-from afc_drake.actuator import ActuatorModel
-from afc_drake.lugre import LuGreJointFriction
+from afc_drake.plant.drives import ActuatorModel
+from afc_drake.plant.lugre import LuGreJointFriction
+from afc_drake.plant.sensors import SensorNoise
 from afc_drake.scenario import PushConfig, Scenario, joint_friction, load_drive_table
-from afc_drake.sensor_noise import SensorNoise
 
 GRAVITY_MPS2 = 9.81
 

@@ -16,7 +16,8 @@ import numpy as np  # noqa: E402
 from pydrake.common.eigen_geometry import Quaternion  # noqa: E402
 from pydrake.math import RollPitchYaw  # noqa: E402
 
-from afc_drake.metrics import relative_to_soles  # noqa: E402
+from afc_drake.analysis.figures import _save, plot_plant_check  # noqa: E402
+from afc_drake.analysis.metrics import relative_to_soles  # noqa: E402
 
 
 def base_roll_rad(X) -> np.ndarray:
@@ -29,7 +30,6 @@ def base_roll_rad(X) -> np.ndarray:
 
 def plot_balance(scenario, log, station, out: Path) -> None:
     """Fig. 5a/b/c of the run in ``log``; writes ``out/balance.png`` and the plant-check plot."""
-    from afc_drake.plots import _save, plot_plant_check  # noqa: PLC0415
 
     out = Path(out)
     t = np.asarray(log["time_s"])
@@ -72,7 +72,6 @@ def plot_fig5(scenario, log, station, out: Path, baseline) -> Path:
     (simulation truth) and the compensator's torque; (e), (f) theta_c and theta_s of that joint,
     with the true bounds of equations.md (10-11) for reference (simulation truth).
     """
-    from afc_drake.plots import _save  # noqa: PLC0415
     from afc_drake.scenario import joint_friction  # noqa: PLC0415
 
     out = Path(out)

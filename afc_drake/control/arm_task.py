@@ -14,7 +14,7 @@ Three blocks, composed by :func:`build_arm_controller` into the arm's controller
   + K_D (xdot^d - J qdot))``, and the joint-space sliding variable of Eq. (13)/(17),
   ``s = J^{-1}((xdot - xdot^d) + K_D^{-1} K_P (x - x^d))`` (actual minus desired, rad/s)
   (:func:`task_space_torque`, :func:`task_sliding_variable`).
-- the compensator of ``afc_drake.compensator`` adds Eq. (17)'s friction term ``tau^c``.
+- the compensator of ``afc_drake.control.compensator`` adds Eq. (17)'s friction term ``tau^c``.
 
 The controller reads encoders only (``joint_position``, ``joint_velocity``): a fixed-base arm
 needs no state estimator. Its model is its own ``MultibodyPlant`` (rotor inertias included, as in
@@ -30,8 +30,6 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from afc_drake import models
-from afc_drake.compensator import add_compensated_torque
-from afc_drake.sample_hold import add_sampled_inputs
 
 #: Layout of the 9-vector ``ee_reference``: position, velocity, acceleration (world, m, m/s, m/s^2).
 REFERENCE_SIZE = 9
@@ -241,50 +239,3 @@ class ArmTaskSpaceController(LeafSystem):
         tau = task_space_torque(M, h, J, Jdot_v, x, qdot, ref, k_p=self._k_p, k_d=self._k_d)
         s = task_sliding_variable(J, x, qdot, ref, k_p=self._k_p, k_d=self._k_d)
         cache_value.get_mutable_value().SetFromVector(np.concatenate([tau, s, x]))
-
-
-# ---------------------------------------------------------------------------------------------
-# The controller diagram.
-# ---------------------------------------------------------------------------------------------
-
-
-def build_arm_controller(scenario):
-    """``arm_task_space``: the arm controller of Sec. IV-A as one Diagram (see module docstring).
-
-    Inputs ``joint_position``, ``joint_velocity`` (and ``ground_truth_friction_torque`` in the
-    ``oracle`` mode), all sampled by `SampleHold` blocks at ``controller.rate_hz``. Outputs
-    ``joint_torque`` (3, N m) and, for logging, ``ee_position_m``, ``ee_position_desired_m``,
-    ``sliding_variable_radps``, ``theta_hat``, ``u``, ``compensation_torque_nm``.
-    """
-    from pydrake.systems.framework import DiagramBuilder  # noqa: PLC0415
-
-    from afc_drake.controllers import make_model_plant  # noqa: PLC0415
-    from afc_drake.station import initial_positions  # noqa: PLC0415
-
-    if scenario.plant.robot != "arm3dof":
-        raise ValueError(f"controller.kind: arm_task_space needs plant.robot arm3dof, got {scenario.plant.robot!r}")
-    c = scenario.controller
-    period_s = 1.0 / c.rate_hz
-    joints = models.ARM_JOINTS
-    n = len(joints)
-    plant = make_model_plant("arm3dof")
-    q0 = initial_positions(plant, scenario, joints)
-    x0, *_ = end_effector_kinematics(plant, plant.CreateDefaultContext(), q0, np.zeros(plant.num_velocities()))
-
-    builder = DiagramBuilder()
-    held = add_sampled_inputs(builder, ["joint_position", "joint_velocity"], [n, n], period_s)
-    reference = builder.AddNamedSystem("sine_reference", SineTaskReference(x0, c.arm))
-    task = builder.AddNamedSystem("task_space_controller", ArmTaskSpaceController(plant, joints, c.arm))
-    builder.Connect(held["joint_position"], task.GetInputPort("joint_position"))
-    builder.Connect(held["joint_velocity"], task.GetInputPort("joint_velocity"))
-    builder.Connect(reference.GetOutputPort("ee_reference"), task.GetInputPort("ee_reference"))
-    add_compensated_torque(
-        builder, joint_names=joints, mode=c.compensator, config=c.compensator_gains, period_s=period_s,
-        sliding_variable=task.GetOutputPort("sliding_variable"), joint_velocity=held["joint_velocity"],
-        torque=task.GetOutputPort("task_torque"),
-    )
-    builder.ExportOutput(task.GetOutputPort("ee_position"), "ee_position_m")
-    builder.ExportOutput(reference.GetOutputPort("ee_position_desired"), "ee_position_desired_m")
-    diagram = builder.Build()
-    diagram.set_name(f"controller_{c.kind}")
-    return diagram

@@ -60,8 +60,8 @@ from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
+from afc_drake.control.small_linalg import skew
 from afc_drake.jit import floats, kernel, warm_up
-from afc_drake.small_linalg import skew
 from afc_drake.models import BASE_BODY, HUMANOID_JOINTS, IMU_FRAME, SOLE_FRAMES
 
 _log = logging.getLogger(__name__)

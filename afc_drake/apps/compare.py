@@ -4,7 +4,7 @@
                 [--scenario-text YAML] [--out DIR]
 
 Each mode is the same scenario with only ``controller.compensator`` changed, run with
-:func:`afc_drake.simulate.run` into ``DIR/<mode>/`` (its own metrics.json, log.npz, plots).
+:func:`afc_drake.simulation.run` into ``DIR/<mode>/`` (its own metrics.json, log.npz, plots).
 Then ``DIR/comparison.json`` (mode -> metrics), ``DIR/comparison.md`` (a table of the headline
 metrics) and overlay plots of the modes (``DIR/comparison_*.png``).
 """
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from afc_drake.compensator import COMPENSATOR_MODES
+from afc_drake.control.compensator import COMPENSATOR_MODES
 from afc_drake.scenario import Scenario, ScenarioError, load_scenario, validate
 
 #: Columns of comparison.md: (metrics key, header, scale of the shown number). Only columns with
@@ -139,7 +139,7 @@ def compare(scenario: Scenario, modes, out_dir, *, progress: bool = True, plots:
 
     Returns mode -> metrics (the content of comparison.json).
     """
-    from afc_drake.simulate import run  # noqa: PLC0415
+    from afc_drake.simulation import run  # noqa: PLC0415
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -169,7 +169,7 @@ def main(argv=None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--no-plots", action="store_true", help="metrics and tables only")
     args = parser.parse_args(argv)
-    from afc_drake.cli import configure_logging  # noqa: PLC0415
+    from afc_drake.apps.common import configure_logging  # noqa: PLC0415
 
     configure_logging()
     try:

@@ -31,10 +31,10 @@ from pydrake.solvers import (
 )
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from afc_drake.com_kinematics import NUM_SOLES, TaskKinematics
+from afc_drake.control.com_kinematics import NUM_SOLES, TaskKinematics
+from afc_drake.control.system_ports import declare_field_outputs
 from afc_drake.jit import floats, kernel
 from afc_drake.models import sole_corners
-from afc_drake.system_ports import declare_field_outputs
 
 #: Gravity, world frame, m/s^2 (Eq. (5)).
 GRAVITY_W = np.array([0.0, 0.0, -9.81])

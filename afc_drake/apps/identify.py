@@ -1,64 +1,10 @@
-"""Console entry points (see pyproject.toml): ``afc-simulate``."""
+"""``afc-identify``: friction identification on the hung robot (Sec. IV-B, Eq. (18))."""
 
-import argparse
 import json
-import logging
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
-from afc_drake.scenario import ScenarioError, load_scenario
-
-
-def configure_logging() -> None:
-    """The console programs' logging: warnings and errors, plus the one-time note of how long
-    the compiled kernels took (`afc_drake.jit`, first run on a machine)."""
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    logging.getLogger("afc_drake.jit").setLevel(logging.INFO)
-
-
-def _common_parser(description: str) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(description=description)
-    parser.add_argument("scenario", help="scenario YAML file (diagrams/*.yaml)")
-    parser.add_argument("--scenario-text", action="append", default=[],
-                        help="YAML merged over the file, e.g. 'duration: 2.0' (repeatable; later ones win)")
-    parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return parser
-
-
-def _load(args):
-    try:
-        return load_scenario(args.scenario, args.scenario_text)
-    except ScenarioError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
-
-
-def simulate_main(argv=None) -> int:
-    """afc-simulate SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--meshcat]"""
-    parser = _common_parser("Simulate one scenario; writes metrics.json, log.npz and plots.")
-    parser.add_argument("--meshcat", action="store_true", help="show the robot live in Meshcat and save replay.html "
-                        "(always on for the humanoid)")
-    parser.add_argument("--no-meshcat", action="store_true", help="no Meshcat and no replay.html, even for the humanoid")
-    args = parser.parse_args(argv)
-    configure_logging()
-    scenario = _load(args)
-    out = Path(args.out or Path("runs") / scenario.name)
-    meshcat = None
-    if (args.meshcat or scenario.plant.robot == "humanoid") and not args.no_meshcat:
-        from pydrake.geometry import StartMeshcat  # noqa: PLC0415
-
-        meshcat = StartMeshcat()
-    from afc_drake.simulate import run  # noqa: PLC0415
-
-    metrics = run(scenario, out, meshcat=meshcat, progress=not args.no_progress)
-    if shutil.which("dot"):
-        subprocess.run(["dot", "-Tsvg", str(out / "diagram.dot"), "-o", str(out / "diagram.svg")], check=False)
-    print(json.dumps(metrics, indent=2))
-    print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)
-    return 0
+from afc_drake.apps.common import _common_parser, _load, configure_logging
 
 
 def identify_main(argv=None) -> int:
@@ -78,12 +24,12 @@ def identify_main(argv=None) -> int:
         return 2
     out = Path(args.out or Path("runs") / scenario.name)
     out.mkdir(parents=True, exist_ok=True)
-    from afc_drake import identification  # noqa: PLC0415
-    from afc_drake.controllers import make_model_plant  # noqa: PLC0415
-    from afc_drake.identification_plots import plot_torque_velocity_maps  # noqa: PLC0415
-    from afc_drake.lugre import LuGreArrays, steady_state_torque  # noqa: PLC0415
+    from afc_drake.analysis.identification_plots import plot_torque_velocity_maps  # noqa: PLC0415
+    from afc_drake.control import identification  # noqa: PLC0415
+    from afc_drake.controllers.model import make_model_plant  # noqa: PLC0415
+    from afc_drake.plant.lugre import LuGreArrays, steady_state_torque  # noqa: PLC0415
     from afc_drake.scenario import joint_friction  # noqa: PLC0415
-    from afc_drake.simulate import simulate  # noqa: PLC0415
+    from afc_drake.simulation import simulate  # noqa: PLC0415
 
     log, wall, _, station, _ = simulate(scenario, progress=not args.no_progress)
     if "error" in log:

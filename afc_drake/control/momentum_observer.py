@@ -46,10 +46,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from afc_drake import small_linalg
-from afc_drake.small_linalg import skew
-from afc_drake.system_ports import declare_field_outputs
-from afc_drake.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
+from afc_drake.control import small_linalg
+from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
+from afc_drake.control.small_linalg import skew
+from afc_drake.control.system_ports import declare_field_outputs
 
 
 @dataclass

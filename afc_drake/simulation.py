@@ -15,33 +15,16 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
-from afc_drake import metrics as metrics_mod
-from afc_drake.contact_summary import ContactSummary
-from afc_drake.controllers import build_controller, connect_by_name
+from afc_drake.analysis import metrics as metrics_mod
+from afc_drake.analysis import plots as plots_mod
+from afc_drake.analysis.logs import STATION_LOG_UNITS, log_key
+from afc_drake.controllers.build import build_controller, connect_by_name
+from afc_drake.plant.contact_summary import ContactSummary
+from afc_drake.plant.station import make_simulated_station
 from afc_drake.realtime import frozen_heap
 from afc_drake.scenario import Scenario
-from afc_drake.station import make_simulated_station
 
 _log = logging.getLogger(__name__)
-
-#: Units appended to station port names in log.npz.
-STATION_LOG_UNITS = {
-    "joint_position": "rad",
-    "joint_velocity": "radps",
-    "imu_angular_velocity": "radps",
-    "imu_linear_acceleration": "mps2",
-    "motor_current": "a",
-    "ground_truth_state": "",  # [q; v], SI, Drake ordering
-    "ground_truth_friction_torque": "nm",
-    "ground_truth_bristle_deflection": "rad",
-    "ground_truth_applied_torque": "nm",
-    "sole_contact_forces": "n",
-}
-
-
-def log_key(port_name: str, unit: str = "") -> str:
-    return f"{port_name}_{unit}" if unit and not port_name.endswith(f"_{unit}") else port_name
-
 
 def add_logger(builder, loggers: dict, port, key: str, period_s: float) -> None:
     """Logs vector ``port`` every ``period_s`` under ``key`` (a VectorLogSink in ``loggers``)."""
@@ -157,7 +140,5 @@ def run(scenario: Scenario, out_dir, *, meshcat=None, progress: bool = True, plo
         base_metrics = metrics_mod.compute(base, baseline, base_wall, base_station)
         (out / "baseline_metrics.json").write_text(json.dumps(base_metrics, indent=2) + "\n")
     if plots:
-        from afc_drake import plots as plots_mod  # noqa: PLC0415
-
         plots_mod.plot_run(scenario, log, station, out, baseline=baseline)
     return metrics

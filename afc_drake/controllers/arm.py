@@ -1,0 +1,53 @@
+"""The 3-DoF arm's controller diagram (Sec. IV-A, Fig. 4): task-space law of Eq. (17) plus the
+adaptive compensator. The blocks are in ``afc_drake.control.arm_task``."""
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from afc_drake import models
+from afc_drake.control.arm_task import (
+    ArmTaskSpaceController,
+    SineTaskReference,
+    end_effector_kinematics,
+)
+from afc_drake.control.compensator import add_compensated_torque
+from afc_drake.control.sample_hold import add_sampled_inputs
+from afc_drake.controllers.model import make_model_plant
+from afc_drake.plant.station import initial_positions
+
+
+def build_arm_controller(scenario):
+    """``arm_task_space``: the arm controller of Sec. IV-A as one Diagram (see module docstring).
+
+    Inputs ``joint_position``, ``joint_velocity`` (and ``ground_truth_friction_torque`` in the
+    ``oracle`` mode), all sampled by `SampleHold` blocks at ``controller.rate_hz``. Outputs
+    ``joint_torque`` (3, N m) and, for logging, ``ee_position_m``, ``ee_position_desired_m``,
+    ``sliding_variable_radps``, ``theta_hat``, ``u``, ``compensation_torque_nm``.
+    """
+    if scenario.plant.robot != "arm3dof":
+        raise ValueError(f"controller.kind: arm_task_space needs plant.robot arm3dof, got {scenario.plant.robot!r}")
+    c = scenario.controller
+    period_s = 1.0 / c.rate_hz
+    joints = models.ARM_JOINTS
+    n = len(joints)
+    plant = make_model_plant("arm3dof")
+    q0 = initial_positions(plant, scenario, joints)
+    x0, *_ = end_effector_kinematics(plant, plant.CreateDefaultContext(), q0, np.zeros(plant.num_velocities()))
+
+    builder = DiagramBuilder()
+    held = add_sampled_inputs(builder, ["joint_position", "joint_velocity"], [n, n], period_s)
+    reference = builder.AddNamedSystem("sine_reference", SineTaskReference(x0, c.arm))
+    task = builder.AddNamedSystem("task_space_controller", ArmTaskSpaceController(plant, joints, c.arm))
+    builder.Connect(held["joint_position"], task.GetInputPort("joint_position"))
+    builder.Connect(held["joint_velocity"], task.GetInputPort("joint_velocity"))
+    builder.Connect(reference.GetOutputPort("ee_reference"), task.GetInputPort("ee_reference"))
+    add_compensated_torque(
+        builder, joint_names=joints, mode=c.compensator, config=c.compensator_gains, period_s=period_s,
+        sliding_variable=task.GetOutputPort("sliding_variable"), joint_velocity=held["joint_velocity"],
+        torque=task.GetOutputPort("task_torque"),
+    )
+    builder.ExportOutput(task.GetOutputPort("ee_position"), "ee_position_m")
+    builder.ExportOutput(reference.GetOutputPort("ee_position_desired"), "ee_position_desired_m")
+    diagram = builder.Build()
+    diagram.set_name(f"controller_{c.kind}")
+    return diagram
