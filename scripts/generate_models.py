@@ -15,6 +15,7 @@ Edit this script, not the URDF files; `tests/test_models.py` checks that they ag
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -166,12 +167,38 @@ def _inertial_xml(link: Link) -> str:
     )
 
 
-def _visual(shape: str, xyz=(0, 0, 0), rpy=(0, 0, 0), rgba="0.75 0.75 0.78 1") -> str:
+#: The colours of the visuals: one named URDF material each, defined once at the top of the
+#: robot and referenced by name in the links (urdfdom, i.e. ROS and Pinocchio, rejects a
+#: ``<material>`` without a name and drops the visual).
+MATERIALS = {
+    "light_grey": "0.75 0.75 0.78 1",  # limbs (default)
+    "torso_blue_grey": "0.55 0.6 0.7 1",
+    "head_white": "0.85 0.85 0.88 1",
+    "joint_grey": "0.4 0.4 0.45 1",
+    "sole_dark_grey": "0.3 0.3 0.33 1",
+}
+
+
+def _materials_xml(names) -> str:
+    """The robot-level definitions of the materials ``names`` (in `MATERIALS` order)."""
+    return "".join(
+        f'  <material name="{name}"><color rgba="{rgba}"/></material>\n'
+        for name, rgba in MATERIALS.items() if name in names
+    )
+
+
+def _visual(shape: str, xyz=(0, 0, 0), rpy=(0, 0, 0), material="light_grey") -> str:
+    if material not in MATERIALS:
+        raise KeyError(f"material {material!r} is not in MATERIALS")
     return (
         f'    <visual>\n      <origin xyz="{_fmt(xyz)}" rpy="{_fmt(rpy)}"/>\n'
         f"      <geometry>{shape}</geometry>\n"
-        f'      <material><color rgba="{rgba}"/></material>\n    </visual>\n'
+        f'      <material name="{material}"/>\n    </visual>\n'
     )
+
+
+def _used_materials(parts) -> set[str]:
+    return set(re.findall(r'<material name="([^"]+)"/>', "".join(parts)))
 
 
 def _link_xml(link: Link) -> str:
@@ -231,8 +258,8 @@ def humanoid_urdf() -> str:
     m, c, inertia = pelvis_inertial()
     pelvis = Link("base_link", m, c, inertia)
     pelvis.visual = _visual('<box size="0.20 0.30 0.18"/>', (0, 0, 0.0)) + _visual(
-        '<box size="0.24 0.36 0.42"/>', (-0.01, 0, 0.33), rgba="0.55 0.6 0.7 1"
-    ) + _visual('<sphere radius="0.11"/>', (0.02, 0, 0.68), rgba="0.85 0.85 0.88 1")
+        '<box size="0.24 0.36 0.42"/>', (-0.01, 0, 0.33), material="torso_blue_grey"
+    ) + _visual('<sphere radius="0.11"/>', (0.02, 0, 0.68), material="head_white")
     parts = [_link_xml(pelvis)]
     joints = []
     transmissions = []
@@ -250,10 +277,10 @@ def humanoid_urdf() -> str:
                 centre = (sum(_SOLE_X) / 2, sum(ys) / 2, -_ANKLE_TO_SOLE + 0.017)
                 link.visual = _visual(
                     f'<box size="{_SOLE_X[1] - _SOLE_X[0]:g} {ys[1] - ys[0]:g} 0.03"/>', centre,
-                    rgba="0.3 0.3 0.33 1",
+                    material="sole_dark_grey",
                 )
             else:
-                link.visual = _visual('<sphere radius="0.04"/>', rgba="0.4 0.4 0.45 1")
+                link.visual = _visual('<sphere radius="0.04"/>', material="joint_grey")
             parts.append(_link_xml(link))
             joint = f"leg_{side}_{k}_joint"
             joints.append(_joint_xml(joint, "revolute", parent, link.name, xyz, axis, (lo, hi, vel, eff)))
@@ -279,7 +306,8 @@ def humanoid_urdf() -> str:
         "     joints with REEM-C's names, axes, limits and inertias, 86 kg in total. -->\n"
         '<robot name="reemc_c" xmlns:drake="http://drake.mit.edu">\n'
     )
-    return header + "".join(parts) + "".join(joints) + "".join(transmissions) + "</robot>\n"
+    materials = _materials_xml(_used_materials(parts))
+    return header + materials + "".join(parts) + "".join(joints) + "".join(transmissions) + "</robot>\n"
 
 
 # --------------------------------------------------------------------------------------------
@@ -321,7 +349,8 @@ def arm_urdf() -> str:
         "<!-- The 3-DoF test arm of Sec. IV-A: yaw, pitch, pitch; welded to the world by the loader. -->\n"
         '<robot name="arm3dof" xmlns:drake="http://drake.mit.edu">\n'
     )
-    return header + "".join(parts) + "".join(joints) + "".join(transmissions) + "</robot>\n"
+    materials = _materials_xml(_used_materials(parts))
+    return header + materials + "".join(parts) + "".join(joints) + "".join(transmissions) + "</robot>\n"
 
 
 OUTPUTS = {

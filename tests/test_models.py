@@ -140,3 +140,75 @@ def test_arm_has_three_revolute_joints_and_reaches():
     ee = plant.GetFrameByName(models.ARM_END_EFFECTOR)
     assert ee.CalcPoseInWorld(context).translation() == pytest.approx([0.65, 0.0, 0.2])
     assert plant.CalcTotalMass(context) == pytest.approx(4.7)
+
+
+URDFS = {
+    "reemc_c": models.MODELS_DIR / "reemc_c" / "reemc_c.urdf",
+    "arm3dof": models.MODELS_DIR / "arm3dof" / "arm3dof.urdf",
+}
+
+
+def _visuals_by_link(urdf_path):
+    """link name -> list of the rgba of its visuals, resolving named materials as URDF does."""
+    import xml.etree.ElementTree as ET  # noqa: PLC0415
+
+    robot = ET.parse(urdf_path).getroot()
+    named = {m.get("name"): m.find("color").get("rgba") for m in robot.findall("material")}
+    out = {}
+    for link in robot.findall("link"):
+        colours = []
+        for visual in link.findall("visual"):
+            material = visual.find("material")
+            assert material is not None and material.get("name"), f"{link.get('name')}: unnamed material"
+            colour = material.find("color")
+            colours.append(colour.get("rgba") if colour is not None else named[material.get("name")])
+        if colours:
+            out[link.get("name")] = colours
+    return out
+
+
+@pytest.mark.parametrize("robot", sorted(URDFS))
+def test_urdf_materials_are_named_and_urdfdom_keeps_every_visual(robot, capfd):
+    """urdfdom (Pinocchio, ROS) rejects a <material> without a name and drops that link's
+    visual. Every material is named (defined once at the robot's top), Pinocchio builds one
+    visual geometry per <visual> of every link with the material's colour, and says nothing."""
+    pin = pytest.importorskip("pinocchio")
+    path = URDFS[robot]
+    expected = _visuals_by_link(path)
+    capfd.readouterr()
+    model, _, visual = pin.buildModelsFromUrdf(str(path), str(models.MODELS_DIR))
+    err = capfd.readouterr().err
+    assert "material" not in err.lower() and "error" not in err.lower(), err
+    got = {}
+    for g in visual.geometryObjects:
+        got.setdefault(model.frames[g.parentFrame].name, []).append(g.meshColor)
+    assert sorted(got) == sorted(expected)
+    for link, colours in expected.items():
+        assert len(got[link]) == len(colours), link
+        for rgba, colour in zip(colours, got[link]):
+            np.testing.assert_allclose(colour, [float(x) for x in rgba.split()], atol=1e-6)
+
+
+def test_drake_parses_the_models_silently_with_the_material_colours(capfd):
+    """Drake reads the named materials (colours as defined at the robot's top), no warning."""
+    from pydrake.geometry import Role  # noqa: PLC0415
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig  # noqa: PLC0415
+    from pydrake.systems.framework import DiagramBuilder  # noqa: PLC0415
+
+    capfd.readouterr()
+    for robot, add in (("reemc_c", models.add_humanoid), ("arm3dof", models.add_arm)):
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
+        add(plant)
+        plant.Finalize()
+        inspector = scene_graph.model_inspector()
+        expected = _visuals_by_link(URDFS[robot])
+        for link, colours in expected.items():
+            ids = plant.GetVisualGeometriesForBody(plant.GetBodyByName(link))
+            illustrated = [g for g in ids if inspector.GetIllustrationProperties(g) is not None]
+            assert len(illustrated) == len(colours), link
+            for gid, rgba in zip(illustrated, colours):
+                diffuse = inspector.GetIllustrationProperties(gid).GetProperty("phong", "diffuse")
+                np.testing.assert_allclose(diffuse.rgba, [float(x) for x in rgba.split()], atol=1e-6)
+    captured = capfd.readouterr()
+    assert "warn" not in (captured.err + captured.out).lower(), captured.err

@@ -3,6 +3,11 @@
 <!-- A REEM-C-class humanoid: floating pelvis with the upper body lumped into it, 12 leg
      joints with REEM-C's names, axes, limits and inertias, 86 kg in total. -->
 <robot name="reemc_c" xmlns:drake="http://drake.mit.edu">
+  <material name="light_grey"><color rgba="0.75 0.75 0.78 1"/></material>
+  <material name="torso_blue_grey"><color rgba="0.55 0.6 0.7 1"/></material>
+  <material name="head_white"><color rgba="0.85 0.85 0.88 1"/></material>
+  <material name="joint_grey"><color rgba="0.4 0.4 0.45 1"/></material>
+  <material name="sole_dark_grey"><color rgba="0.3 0.3 0.33 1"/></material>
   <link name="base_link">
     <inertial>
       <origin xyz="-0.00845183122 -0.0009441899 0.167400633" rpy="0 0 0"/>
@@ -12,17 +17,17 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><box size="0.20 0.30 0.18"/></geometry>
-      <material><color rgba="0.75 0.75 0.78 1"/></material>
+      <material name="light_grey"/>
     </visual>
     <visual>
       <origin xyz="-0.01 0 0.33" rpy="0 0 0"/>
       <geometry><box size="0.24 0.36 0.42"/></geometry>
-      <material><color rgba="0.55 0.6 0.7 1"/></material>
+      <material name="torso_blue_grey"/>
     </visual>
     <visual>
       <origin xyz="0.02 0 0.68" rpy="0 0 0"/>
       <geometry><sphere radius="0.11"/></geometry>
-      <material><color rgba="0.85 0.85 0.88 1"/></material>
+      <material name="head_white"/>
     </visual>
   </link>
   <link name="leg_left_1_link">
@@ -34,7 +39,7 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.04"/></geometry>
-      <material><color rgba="0.4 0.4 0.45 1"/></material>
+      <material name="joint_grey"/>
     </visual>
   </link>
   <link name="leg_left_2_link">
@@ -46,7 +51,7 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.04"/></geometry>
-      <material><color rgba="0.4 0.4 0.45 1"/></material>
+      <material name="joint_grey"/>
     </visual>
   </link>
   <link name="leg_left_3_link">
@@ -58,7 +63,7 @@
     <visual>
       <origin xyz="0 0 -0.15" rpy="0 0 0"/>
       <geometry><cylinder radius="0.045" length="0.30"/></geometry>
-      <material><color rgba="0.75 0.75 0.78 1"/></material>
+      <material name="light_grey"/>
     </visual>
   </link>
   <link name="leg_left_4_link">
@@ -70,7 +75,7 @@
     <visual>
       <origin xyz="0 0 -0.15" rpy="0 0 0"/>
       <geometry><cylinder radius="0.045" length="0.30"/></geometry>
-      <material><color rgba="0.75 0.75 0.78 1"/></material>
+      <material name="light_grey"/>
     </visual>
   </link>
   <link name="leg_left_5_link">
@@ -82,7 +87,7 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.04"/></geometry>
-      <material><color rgba="0.4 0.4 0.45 1"/></material>
+      <material name="joint_grey"/>
     </visual>
   </link>
   <link name="leg_left_6_link">
@@ -94,7 +99,7 @@
     <visual>
       <origin xyz="0.025 0.01 -0.1" rpy="0 0 0"/>
       <geometry><box size="0.21 0.14 0.03"/></geometry>
-      <material><color rgba="0.3 0.3 0.33 1"/></material>
+      <material name="sole_dark_grey"/>
     </visual>
   </link>
   <link name="left_sole_link">
@@ -152,7 +157,7 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.04"/></geometry>
-      <material><color rgba="0.4 0.4 0.45 1"/></material>
+      <material name="joint_grey"/>
     </visual>
   </link>
   <link name="leg_right_2_link">
@@ -164,7 +169,7 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.04"/></geometry>
-      <material><color rgba="0.4 0.4 0.45 1"/></material>
+      <material name="joint_grey"/>
     </visual>
   </link>
   <link name="leg_right_3_link">
@@ -176,7 +181,7 @@
     <visual>
       <origin xyz="0 0 -0.15" rpy="0 0 0"/>
       <geometry><cylinder radius="0.045" length="0.30"/></geometry>
-      <material><color rgba="0.75 0.75 0.78 1"/></material>
+      <material name="light_grey"/>
     </visual>
   </link>
   <link name="leg_right_4_link">
@@ -188,7 +193,7 @@
     <visual>
       <origin xyz="0 0 -0.15" rpy="0 0 0"/>
       <geometry><cylinder radius="0.045" length="0.30"/></geometry>
-      <material><color rgba="0.75 0.75 0.78 1"/></material>
+      <material name="light_grey"/>
     </visual>
   </link>
   <link name="leg_right_5_link">
@@ -200,7 +205,7 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.04"/></geometry>
-      <material><color rgba="0.4 0.4 0.45 1"/></material>
+      <material name="joint_grey"/>
     </visual>
   </link>
   <link name="leg_right_6_link">
@@ -212,7 +217,7 @@
     <visual>
       <origin xyz="0.025 -0.01 -0.1" rpy="0 0 0"/>
       <geometry><box size="0.21 0.14 0.03"/></geometry>
-      <material><color rgba="0.3 0.3 0.33 1"/></material>
+      <material name="sole_dark_grey"/>
     </visual>
   </link>
   <link name="right_sole_link">
