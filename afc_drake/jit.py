@@ -23,6 +23,7 @@ compiled are exactly those its ticks use.
 
 import logging
 import time
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -31,9 +32,39 @@ from pydrake.systems.analysis import Simulator
 _log = logging.getLogger(__name__)
 
 
+#: Every kernel defined so far (modules register theirs when imported).
+_KERNELS = []
+
+
 def kernel(function):
     """``numba.njit`` with the on-disk cache: ``function`` compiled on its first call."""
-    return numba.njit(cache=True)(function)
+    dispatcher = numba.njit(cache=True)(function)
+    _KERNELS.append(dispatcher)
+    return dispatcher
+
+
+def uncached_kernels() -> list[str]:
+    """Names of the imported kernels that have no compiled version on disk yet (or an older one
+    than their source): what the next diagram build will compile. Empty with NUMBA_DISABLE_JIT."""
+    missing = []
+    for dispatcher in _KERNELS:
+        try:  # numba's cache bookkeeping; a numba without it just gets no announcement
+            index = Path(dispatcher._cache._cache_file._index_path)
+            source = Path(dispatcher.py_func.__code__.co_filename)
+        except AttributeError:
+            continue
+        if not index.exists() or index.stat().st_mtime < source.stat().st_mtime:
+            missing.append(dispatcher.py_func.__qualname__)
+    return missing
+
+
+def announce_compilation() -> None:
+    """Logs, before a build compiles anything, that it is about to and about how long it takes
+    (the first run on a machine; later runs load the cache in about a second)."""
+    missing = uncached_kernels()
+    if missing:
+        _log.info("first run on this machine: compiling %d of %d kernels of the per-tick math "
+                  "(about 45-90 s on 2 cores; cached for later runs)", len(missing), len(_KERNELS))
 
 
 def floats(a) -> np.ndarray:

@@ -9,14 +9,16 @@ so there is exactly one place that knows file names, frame names and the joint o
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+from afc_drake import resources
+
+#: The installed robot models (the repository's ``models/``; see `afc_drake.resources`).
+MODELS_DIR = resources.models_dir()
 PACKAGE_NAME = "afc_drake_models"
 
 HUMANOID_URL = f"package://{PACKAGE_NAME}/reemc_c/reemc_c.urdf"

@@ -2,22 +2,31 @@
 
 :func:`run` reads top to bottom as the diagram it builds (Drake's hardware_sim style):
 station, controller, wiring by port name, loggers, simulator, outputs.
+
+Ctrl-C (SIGINT) during :func:`simulate` stops the simulation at the next plant step: the log
+then ends there and says ``complete: False``, and :func:`run` writes everything from what was
+simulated (``metrics.json`` with ``"complete": false``). A second Ctrl-C interrupts at once.
 """
 
 import json
 import logging
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import VectorLogSink
 
+from afc_drake import jit
 from afc_drake.analysis import metrics as metrics_mod
 from afc_drake.analysis import plots as plots_mod
-from afc_drake.analysis.logs import STATION_LOG_UNITS, log_key
+from afc_drake.analysis.logs import STATION_LOG_UNITS, controller_log_key, log_key, save_log
+from afc_drake.control.ekf import ERROR_NAMES
 from afc_drake.controllers.build import build_controller, connect_by_name
 from afc_drake.plant.contact_summary import ContactSummary
 from afc_drake.plant.station import make_simulated_station
@@ -25,6 +34,7 @@ from afc_drake.realtime import frozen_heap
 from afc_drake.scenario import Scenario
 
 _log = logging.getLogger(__name__)
+
 
 def add_logger(builder, loggers: dict, port, key: str, period_s: float) -> None:
     """Logs vector ``port`` every ``period_s`` under ``key`` (a VectorLogSink in ``loggers``)."""
@@ -47,11 +57,44 @@ def add_station_loggers(builder, station_sys, station, period_s: float) -> dict:
     return loggers
 
 
+def write_log(path, log: dict, station, **extra) -> Path:
+    """``log.npz`` of a run on ``station``, with every signal's column names and units
+    (`afc_drake.analysis.logs`)."""
+    return save_log(path, log, joint_names=station.joint_names,
+                    state_names=station.plant.GetStateNames(False), error_state_names=ERROR_NAMES, **extra)
+
+
+class Interruption:
+    """Ctrl-C as a request: while active, SIGINT sets :attr:`requested` (and the simulator's
+    monitor stops at the next step) instead of raising inside Drake's C++ loop. A second SIGINT
+    raises KeyboardInterrupt as usual. Outside the main thread it does nothing."""
+
+    def __init__(self):
+        self.requested = False
+
+    def _handler(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    @contextmanager
+    def active(self):
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+        previous = signal.signal(signal.SIGINT, self._handler)
+        try:
+            yield self
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+
 def build_diagram(scenario: Scenario, *, meshcat=None, with_loggers: bool = True):
     """The closed loop of ``scenario``: returns (diagram, station, controller, loggers).
 
     ``with_loggers=False`` leaves the loggers out (``loggers`` is then empty): the control loop
     alone, for timing it (`scripts/benchmark_controller.py`)."""
+    jit.announce_compilation()
     builder = DiagramBuilder()
     station = make_simulated_station(scenario, meshcat=meshcat)
     station_sys = builder.AddNamedSystem("station", station.diagram)
@@ -63,8 +106,7 @@ def build_diagram(scenario: Scenario, *, meshcat=None, with_loggers: bool = True
         loggers = add_station_loggers(builder, station_sys, station, scenario.logging.period_s)
         for i in range(controller.num_output_ports()):
             port = controller.get_output_port(i)
-            key = "commanded_torque_nm" if port.get_name() == "joint_torque" else f"controller_{port.get_name()}"
-            add_logger(builder, loggers, port, key, scenario.logging.period_s)
+            add_logger(builder, loggers, port, controller_log_key(port.get_name()), scenario.logging.period_s)
     diagram = builder.Build()
     diagram.set_name(f"scenario_{scenario.name}")
     return diagram, station, controller, loggers
@@ -74,15 +116,23 @@ def simulate(scenario: Scenario, *, meshcat=None, progress: bool = True):
     """Builds and simulates ``scenario``. Returns (log dict, wall time s, diagram, station, controller).
 
     Stops early if the simulation throws (e.g. a fall that makes the contact solver fail); the
-    log then ends there and the error is recorded under ``"error"``.
+    log then ends there and the error is recorded under ``"error"``. Ctrl-C stops it at the next
+    plant step (see the module docstring); the log then has ``"complete": False``.
     """
     diagram, station, controller, loggers = build_diagram(scenario, meshcat=meshcat)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
+    interruption = Interruption()
+    # The monitor runs after every step: on Ctrl-C it ends AdvanceTo at once (within a plant
+    # step, 1 ms of simulated time), with the context and the loggers as they are.
+    simulator.set_monitor(lambda _: EventStatus.ReachedTermination(None, "Ctrl-C")
+                          if interruption.requested else EventStatus.DidNothing())
     error = None
     if meshcat is not None:
         meshcat.StartRecording()
     simulator.Initialize()
+    _log.info("simulating %s: %.1f s, compensator %s (Ctrl-C stops and keeps what was simulated)",
+              scenario.name, scenario.duration, getattr(scenario.controller, "compensator", "-"))
     wall_start = time.perf_counter()
     chunks = max(1, int(np.ceil(scenario.duration / 0.1)))
     bar = None
@@ -91,10 +141,12 @@ def simulate(scenario: Scenario, *, meshcat=None, progress: bool = True):
 
         bar = tqdm(total=scenario.duration, unit="sim s", desc=scenario.name, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
     try:
-        with frozen_heap():
+        with frozen_heap(), interruption.active():
             for k in range(1, chunks + 1):
                 t = min(scenario.duration, k * scenario.duration / chunks)
                 simulator.AdvanceTo(t)
+                if interruption.requested:
+                    break
                 if bar is not None:
                     bar.update(t - bar.n)
     except RuntimeError as e:
@@ -116,29 +168,54 @@ def simulate(scenario: Scenario, *, meshcat=None, progress: bool = True):
     if error is not None:
         log["error"] = error
     log["sim_end_time_s"] = context.get_time()
+    log["complete"] = not interruption.requested
     return log, wall, diagram, station, controller
 
 
-def run(scenario: Scenario, out_dir, *, meshcat=None, progress: bool = True, plots: bool = True) -> dict:
-    """Simulates ``scenario`` and writes ``metrics.json``, ``log.npz`` and plots to ``out_dir``."""
+def run(scenario: Scenario, out_dir, *, meshcat=None, progress: bool = True, plots: bool = True,
+        written: list | None = None) -> dict:
+    """Simulates ``scenario`` and writes ``metrics.json``, ``scenario.json``, ``log.npz``,
+    ``diagram.dot``, plots and (with ``meshcat``) ``replay.html`` to ``out_dir``.
+
+    With ``logging.baseline_compensator`` the scenario is run a second time with that mode and
+    ``baseline_metrics.json`` and ``fig5.png`` are written too. Returns the metrics; after
+    Ctrl-C they say ``"complete": False`` and hold what was simulated (the baseline run is then
+    skipped, or left out of the outputs if it was the one interrupted). ``written``, if given,
+    gets the path of every file written.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    files = written if written is not None else []
+
+    def write_text(name, text):
+        (out / name).write_text(text)
+        files.append(out / name)
+
     log, wall, diagram, station, _ = simulate(scenario, meshcat=meshcat, progress=progress)
     metrics = metrics_mod.compute(scenario, log, wall, station)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    (out / "scenario.json").write_text(json.dumps(asdict(scenario), indent=2) + "\n")
-    np.savez_compressed(out / "log.npz", **{k: np.asarray(v) for k, v in log.items() if v is not None})
-    (out / "diagram.dot").write_text(diagram.GetGraphvizString(max_depth=2))
+    write_text("metrics.json", json.dumps(metrics, indent=2) + "\n")
+    write_text("scenario.json", json.dumps(asdict(scenario), indent=2) + "\n")
+    files.append(write_log(out / "log.npz", log, station))
+    write_text("diagram.dot", diagram.GetGraphvizString(max_depth=2))
     if meshcat is not None:
-        (out / "replay.html").write_text(meshcat.StaticHtml())
+        write_text("replay.html", meshcat.StaticHtml())
     baseline = None
     mode = scenario.logging.baseline_compensator
-    if mode and mode != scenario.controller.compensator:
+    if metrics["complete"] and mode and mode != scenario.controller.compensator:
         # The same scenario without (or with another) compensation, for the comparison plots.
         base = replace(scenario, controller=replace(scenario.controller, compensator=mode))
         baseline, base_wall, _, base_station, _ = simulate(base, progress=progress)
-        base_metrics = metrics_mod.compute(base, baseline, base_wall, base_station)
-        (out / "baseline_metrics.json").write_text(json.dumps(base_metrics, indent=2) + "\n")
+        if baseline["complete"]:
+            base_metrics = metrics_mod.compute(base, baseline, base_wall, base_station)
+            write_text("baseline_metrics.json", json.dumps(base_metrics, indent=2) + "\n")
+        else:
+            _log.warning("the baseline run (compensator %s) was interrupted at t = %.2f s: no "
+                         "baseline_metrics.json or fig5.png", mode, baseline["sim_end_time_s"])
+            metrics["complete"] = False
+            metrics["baseline_interrupted_at_s"] = float(baseline["sim_end_time_s"])
+            write_text("metrics.json", json.dumps(metrics, indent=2) + "\n")
+            files.pop()  # listed once
+            baseline = None
     if plots:
-        plots_mod.plot_run(scenario, log, station, out, baseline=baseline)
+        files.extend(plots_mod.plot_run(scenario, log, station, out, baseline=baseline) or [])
     return metrics

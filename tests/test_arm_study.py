@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from afc_drake import models
+from afc_drake import models, resources
 from afc_drake.apps.compare import comparison_table, parse_modes
 from afc_drake.control.arm_task import (
     ArmTaskConfig,
@@ -28,7 +28,7 @@ from afc_drake.controllers.arm import build_arm_controller
 from afc_drake.controllers.model import make_model_plant
 from afc_drake.scenario import ScenarioError, load_scenario
 
-SCENARIO = models.MODELS_DIR.parent / "diagrams" / "manipulator_3dof.yaml"
+SCENARIO = resources.scenarios_dir() / "manipulator_3dof.yaml"
 Q0 = np.array([0.0, -0.6, 1.2])  # the scenario's initial pose
 GAINS = dict(k_p=400.0, k_d=40.0)
 
@@ -263,7 +263,7 @@ def test_hosm_recovers_after_the_friction_doubles(tmp_path):
 
     # Recovered within three periods, by re-adapting theta_c.
     assert per_period[k + 2] <= 1.5 * before
-    theta = np.asarray(log["controller_theta_hat"])
+    theta = np.asarray(log["controller_theta_hat_si"])
     theta_at_change = theta[np.searchsorted(t, change_s)]
     for i in (1, 2):  # the pitch joints carry the motion
         assert theta[-1, i] > 1.5 * theta_at_change[i]

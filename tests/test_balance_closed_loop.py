@@ -55,9 +55,9 @@ def window_com_z_rmse(log, station, end_s: float) -> float:
     """com_z_rmse_m of ``log`` over [0, end_s) (the definition of metrics.humanoid_metrics)."""
     t = np.asarray(log["time_s"])
     keep = t < end_s
-    X = np.asarray(log["ground_truth_state"])[keep]
+    X = np.asarray(log["ground_truth_state_si"])[keep]
     _, com_rel = metrics_mod.relative_to_soles(station.plant, X)
-    return metrics_mod.rmse(com_rel[:, 2] - np.asarray(log["controller_com_reference"])[keep, 2])
+    return metrics_mod.rmse(com_rel[:, 2] - np.asarray(log["controller_com_reference_si"])[keep, 2])
 
 
 # ------------------------------------------------------------------------------------------
@@ -77,7 +77,7 @@ def test_ports_follow_the_state_source():
     outputs = [ekf.get_output_port(i) for i in range(ekf.num_output_ports())]
     sizes = {port.get_name(): port.size() for port in outputs}
     for name, size in {
-        "joint_torque": 12, "com_reference": 9, "state_estimate": 37, "desired_wrenches_n": 12,
+        "joint_torque": 12, "com_reference": 9, "state_estimate": 37, "desired_wrenches": 12,
         "constraint_status": 3, "sliding_sigma": 6, "task_error": 6, "com_position_m": 3,
         "ekf_covariance_diagonal": 27,
     }.items():
@@ -135,9 +135,9 @@ def test_initial_reference_is_the_true_com_over_the_feet():
     com0 = initial_com_relative_to_soles(plant, q0)
     assert 0.6 < com0[2] < 1.0 and np.linalg.norm(com0[:2]) < 0.05  # over the feet, standing
     m, log, station = run_metrics(scenario)
-    X0 = np.asarray(log["ground_truth_state"])[:1]
+    X0 = np.asarray(log["ground_truth_state_si"])[:1]
     _, com_true = metrics_mod.relative_to_soles(station.plant, X0)
-    reference0 = np.asarray(log["controller_com_reference"])[0, :3]
+    reference0 = np.asarray(log["controller_com_reference_si"])[0, :3]
     np.testing.assert_allclose(reference0, com_true[0], atol=1e-4)
     assert m["com_z_max_abs_error_m"] < 1e-4
 
@@ -272,5 +272,5 @@ def test_lateral_push_of_15_ns_is_survived_with_the_qp():
     np.testing.assert_allclose(forces[after][:, [2, 5]].sum(axis=1), weight, rtol=0.02)
     assert m["base_tilt_max_rad"] <= 0.01
     # The push did move the robot: the pelvis went sideways by more than a millimetre.
-    base_y = np.asarray(log["ground_truth_state"])[:, 5]
+    base_y = np.asarray(log["ground_truth_state_si"])[:, 5]
     assert np.ptp(base_y) > 1e-3

@@ -26,9 +26,9 @@ def run_metrics(scenario):
 def com_z_rmse_until(log, station, end_s: float) -> float:
     """com_z_rmse_m (as in metrics.humanoid_metrics) over the samples before ``end_s``."""
     keep = np.asarray(log["time_s"]) < end_s
-    X = np.asarray(log["ground_truth_state"])[keep]
+    X = np.asarray(log["ground_truth_state_si"])[keep]
     _, com_rel = metrics_mod.relative_to_soles(station.plant, X)
-    return metrics_mod.rmse(com_rel[:, 2] - np.asarray(log["controller_com_reference"])[keep, 2])
+    return metrics_mod.rmse(com_rel[:, 2] - np.asarray(log["controller_com_reference_si"])[keep, 2])
 
 
 #: Issue 5 is the balance controller of issue 4 on the EKF: no friction compensation.

@@ -51,7 +51,7 @@ def run_in_process(scenario, *, controller_stops_at_s=None):
 
 def after_kill(log, kill_s, window_s=np.inf):
     """Base height drop (m), peak tilt (rad), peak sinking speed (m/s) in ``window_s`` after ``kill_s``."""
-    t, X = np.asarray(log["time_s"]), np.asarray(log["ground_truth_state"])
+    t, X = np.asarray(log["time_s"]), np.asarray(log["ground_truth_state_si"])
     after = (t >= kill_s) & (t <= kill_s + window_s)
     z = X[after, 6]
     tilt = [metrics_mod.tilt_angle(x[:4]) for x in X[after]]

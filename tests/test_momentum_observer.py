@@ -120,7 +120,7 @@ def test_closed_loop_estimate_of_a_lateral_push():
     )
     log, *_ = simulate(scenario, progress=False)
     t = np.asarray(log["time_s"])
-    w = np.asarray(log["controller_estimated_pelvis_wrench"])
+    w = np.asarray(log["controller_estimated_pelvis_wrench_si"])
     assert np.all(np.asarray(log["sole_contact_forces_n"])[t > 0.0, 6] == 8)
     during = (t >= 1.015) & (t < 1.1)
     np.testing.assert_allclose(w[during, 1], 80.0, rtol=0.01)

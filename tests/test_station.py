@@ -101,7 +101,7 @@ def arm_hold(extra_nm: float, duration: float = 0.6):
         """,
     )
     log, *_ = simulate(scenario, progress=False)
-    q = np.asarray(log["ground_truth_state"])[:, :3]
+    q = np.asarray(log["ground_truth_state_si"])[:, :3]
     return q - q[0]
 
 
@@ -124,7 +124,7 @@ def test_humanoid_stands_five_seconds_under_a_joint_pd_hold():
     assert "error" not in log
     t = np.asarray(log["time_s"])
     assert t[-1] == pytest.approx(5.0)
-    x = np.asarray(log["ground_truth_state"])
+    x = np.asarray(log["ground_truth_state_si"])
     assert np.max(np.abs(x[:, 6] - x[0, 6])) < 0.02  # pelvis height held within 2 cm
     forces = np.asarray(log["sole_contact_forces_n"])
     settled = t >= 0.1  # after touch-down of the 8 contact points
@@ -139,5 +139,5 @@ def test_same_scenario_same_measurements():
     scenario = load_scenario(None, "duration: 0.2\nplant: {robot: humanoid}")
     log1, *_ = simulate(scenario, progress=False)
     log2, *_ = simulate(scenario, progress=False)
-    for key in ("joint_position_rad", "imu_linear_acceleration_mps2", "ground_truth_state"):
+    for key in ("joint_position_rad", "imu_linear_acceleration_mps2", "ground_truth_state_si"):
         np.testing.assert_array_equal(log1[key], log2[key])

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from afc_drake import models
+from afc_drake import models, resources
 from afc_drake.apps.sweep import (
     JOURNAL,
     TIMING_METRICS,
@@ -33,7 +33,7 @@ from afc_drake.apps.sweep import (
 )
 from afc_drake.scenario import ScenarioError
 
-ARM = models.MODELS_DIR.parent / "diagrams" / "manipulator_3dof.yaml"
+ARM = resources.scenarios_dir() / "manipulator_3dof.yaml"
 #: One 1-s period of the sine: a run takes a few seconds of wall time.
 SHORT = "{duration: 1.0, controller: {arm: {period_s: 1.0}}}"
 DASK = Path(sys.executable).with_name("dask")

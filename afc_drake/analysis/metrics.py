@@ -57,7 +57,7 @@ def tilt_angle(quat_wxyz) -> float:
 
 
 def theta_final(log, joint_names):
-    key = "controller_theta_hat"
+    key = "controller_theta_hat_si"
     if key not in log or len(log[key]) == 0:
         return None
     theta = np.asarray(log[key])[-1]
@@ -117,7 +117,7 @@ def humanoid_metrics(scenario, log, station) -> dict:
     plant = station.plant
     context = plant.CreateDefaultContext()
     t = np.asarray(log["time_s"])
-    X = np.asarray(log["ground_truth_state"])
+    X = np.asarray(log["ground_truth_state_si"])
     nq = plant.num_positions()
     soles = [plant.GetFrameByName(f) for f in models.SOLE_FRAMES]
     com_rel = np.zeros((len(t), 3))
@@ -158,10 +158,10 @@ def humanoid_metrics(scenario, log, station) -> dict:
         ) if settled.any() else None,
         "min_active_contacts": int(np.min(forces[settled][:, 6])) if settled.any() else None,
     }
-    est_key = "controller_state_estimate"
+    est_key = "controller_state_estimate_si"
     if est_key in log and getattr(scenario.controller, "state_source", None) == "ekf":
         m.update(ekf_metrics(plant, X, log[est_key]))
-    ref_key = "controller_com_reference"
+    ref_key = "controller_com_reference_si"
     if ref_key in log:
         err = com_rel - np.asarray(log[ref_key])[:, :3]
         m["com_z_rmse_m"] = rmse(err[:, 2])
@@ -175,7 +175,7 @@ def true_end_effector_positions(station, log) -> np.ndarray:
     plant = station.plant
     context = plant.CreateDefaultContext()
     frame = plant.GetFrameByName(models.ARM_END_EFFECTOR)
-    X = np.asarray(log["ground_truth_state"])
+    X = np.asarray(log["ground_truth_state_si"])
     out = np.zeros((len(X), 3))
     for k, x in enumerate(X):
         plant.SetPositions(context, x[: plant.num_positions()])
@@ -203,6 +203,9 @@ def compute(scenario, log, wall_time_s: float, station) -> dict:
     ticks = np.asarray(time_controller_ticks(scenario, log)) * 1e3
     metrics = {
         "scenario": scenario.name,
+        # False when the run was stopped by Ctrl-C: the figures cover sim_time_s, not duration_s.
+        "complete": bool(log.get("complete", True)),
+        "duration_s": float(scenario.duration),
         "sim_time_s": sim_time,
         "wall_time_s": float(wall_time_s),
         "realtime_factor": sim_time / wall_time_s if wall_time_s > 0 else None,

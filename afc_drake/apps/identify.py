@@ -2,39 +2,65 @@
 
 import json
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
-from afc_drake.apps.common import _common_parser, _load, configure_logging
+from afc_drake.apps.common import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_USAGE,
+    _common_parser,
+    _load,
+    configure_logging,
+    interrupted,
+    output_folder,
+)
 
 
 def identify_main(argv=None) -> int:
+    """afc-identify SCENARIO [--scenario-text YAML] [--out DIR] (see :func:`_identify_main`)."""
+    try:
+        return _identify_main(argv)
+    except KeyboardInterrupt:
+        return interrupted("afc-identify")
+
+
+def _identify_main(argv=None) -> int:
     """afc-identify diagrams/identification.yaml [--scenario-text YAML] [--out DIR]
 
     Runs the Eq. (18) excitation on the hung robot and writes ``friction_fit.json`` (per joint:
     Coulomb + viscous fit, static LuGre fit, the compensator's starting theta),
-    ``torque_velocity_map.png`` (Fig. 5d) and, in simulation, ``identification_report.json``
-    comparing the fit with the simulated plant's true friction.
+    ``torque_velocity_map.png`` (Fig. 5d), ``scenario.json``, ``log.npz`` and, in simulation,
+    ``identification_report.json`` comparing the fit with the simulated plant's true friction.
+    Interrupted by Ctrl-C, it writes ``scenario.json`` and the ``log.npz`` of what was simulated,
+    fits nothing, and exits 130.
     """
     parser = _common_parser("Identify joint friction from motor currents (Sec. IV-B, Eq. (18)).")
     args = parser.parse_args(argv)
     configure_logging()
     scenario = _load(args)
     if scenario.controller.kind != "identification":
-        print("error: controller.kind: afc-identify needs 'identification'", file=sys.stderr)
-        return 2
-    out = Path(args.out or Path("runs") / scenario.name)
-    out.mkdir(parents=True, exist_ok=True)
+        print("error: controller.kind: afc-identify needs 'identification', got "
+              f"'{scenario.controller.kind}'", file=sys.stderr)
+        return EXIT_USAGE
+    out = output_folder(args.out or Path("runs") / scenario.name)
     from afc_drake.analysis.identification_plots import plot_torque_velocity_maps  # noqa: PLC0415
     from afc_drake.control import identification  # noqa: PLC0415
     from afc_drake.controllers.model import make_model_plant  # noqa: PLC0415
     from afc_drake.plant.lugre import LuGreArrays, steady_state_torque  # noqa: PLC0415
     from afc_drake.scenario import joint_friction  # noqa: PLC0415
-    from afc_drake.simulation import simulate  # noqa: PLC0415
+    from afc_drake.simulation import simulate, write_log  # noqa: PLC0415
 
     log, wall, _, station, _ = simulate(scenario, progress=not args.no_progress)
+    (out / "scenario.json").write_text(json.dumps(asdict(scenario), indent=2) + "\n")
+    write_log(out / "log.npz", log, station)
+    if not log["complete"]:
+        print(f"afc-identify: interrupted at t = {log['sim_end_time_s']:.2f} s of {scenario.duration:.2f} s; "
+              f"wrote {out}/scenario.json and log.npz, no fit", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if "error" in log:
         print(f"error: the simulation stopped: {log['error']}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     model = make_model_plant(scenario.plant.robot, hung=True)
     fits, maps = identification.identify(
         log, model, station.joint_names, scenario.controller.excitation, station.torque_per_amp_nm
@@ -63,5 +89,6 @@ def identify_main(argv=None) -> int:
     print(f"{'joint':20s} {'Coulomb true':>12s} {'LuGre fit':>10s} {'C+V fit':>8s}  [N m]")
     for j, r in report.items():
         print(f"{j:20s} {r['coulomb_true_nm']:12.2f} {r['coulomb_fit_lugre_nm']:10.2f} {r['coulomb_fit_cv_nm']:8.2f}")
-    print(f"wrote {out}/friction_fit.json, torque_velocity_map.png, identification_report.json", file=sys.stderr)
+    print(f"wrote in {out}/: friction_fit.json, identification_report.json, log.npz, scenario.json, "
+          "torque_velocity_map.png (and .pdf)", file=sys.stderr)
     return 0

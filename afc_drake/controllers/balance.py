@@ -35,11 +35,11 @@ Exported outputs (logged by ``afc_drake.simulation`` as ``controller_<name>``):
         midpoint (world axes), m, m/s, m/s^2.
     state_estimate (37): ``[q; v]`` the chain uses (Drake ordering, world frame).
     com_position_m (3), com_velocity_mps (3): CoM of the model at the estimate, world.
-    desired_wrenches_n (12): F^d, ``[f (N); n (N m)]`` per sole (left, right), world.
+    desired_wrenches (12): F^d, ``[f (N); n (N m)]`` per sole (left, right), world.
     task_error (6): e^d of Eq. (6), ``[Pdot (N); Ldot (N m)]``.
     sliding_sigma (6): sigma of Eq. (13), m/s and rad/s (the compensator's input in issue 6).
     constraint_status (3): worst contact margins [unilateral N, friction N, CoP N m].
-    estimated_pelvis_wrench (6), estimated_contact_wrenches_n (12): only with
+    estimated_pelvis_wrench (6), estimated_contact_wrenches (12): only with
         ``controller.disturbance_observer.enabled`` (afc_drake.control.momentum_observer): the estimated
         push ``[f; n]`` at the pelvis origin and the sole wrenches the joint torques imply.
     ekf_covariance_diagonal (27), ekf_rejected_sample_count (1): only with the EKF.
@@ -287,14 +287,14 @@ def build_balance_controller(scenario):
             builder.Connect(observer.GetOutputPort("generalized_force"),
                             tsid.GetInputPort("external_generalized_force"))
         builder.ExportOutput(observer.GetOutputPort("base_wrench"), "estimated_pelvis_wrench")
-        builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches_n")
+        builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches")
 
     builder.ExportOutput(tsid.GetOutputPort("joint_torque"), "tsid_torque_nm")
     builder.ExportOutput(reference.GetOutputPort("com_reference"), "com_reference")
     builder.ExportOutput(state, "state_estimate")
     builder.ExportOutput(kinematics.GetOutputPort("com_position_m"), "com_position_m")
     builder.ExportOutput(kinematics.GetOutputPort("com_velocity_mps"), "com_velocity_mps")
-    builder.ExportOutput(centroidal.GetOutputPort("desired_wrenches"), "desired_wrenches_n")
+    builder.ExportOutput(centroidal.GetOutputPort("desired_wrenches"), "desired_wrenches")
     builder.ExportOutput(centroidal.GetOutputPort("task_error"), "task_error")
     builder.ExportOutput(centroidal.GetOutputPort("sliding_sigma"), "sliding_sigma")
     builder.ExportOutput(centroidal.GetOutputPort("constraint_status"), "constraint_status")

@@ -54,7 +54,7 @@ from afc_drake.lcm.bridge import (
 from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
 from afc_drake.plant.station import initial_positions, make_simulated_station
 from afc_drake.realtime import frozen_heap
-from afc_drake.simulation import add_logger, add_station_loggers
+from afc_drake.simulation import add_logger, add_station_loggers, write_log
 
 _log = logging.getLogger(__name__)
 
@@ -316,11 +316,11 @@ class LcmRobot:
         period = self.scenario.logging.period_s
         loggers = add_station_loggers(builder, station_sys, self.station, period)
         add_logger(builder, loggers, receiver.GetOutputPort("commanded_torque"), "commanded_torque_nm", period)
-        add_logger(builder, loggers, receiver.GetOutputPort("robot_interface"), "robot_interface", period)
+        add_logger(builder, loggers, receiver.GetOutputPort("robot_interface"), "robot_interface_si", period)
         reference = scenario_com_reference(self.scenario, self.period_s)
         if reference is not None:
             builder.AddNamedSystem("scenario_com_reference", reference)
-            add_logger(builder, loggers, reference.get_output_port(), "controller_com_reference", period)
+            add_logger(builder, loggers, reference.get_output_port(), "controller_com_reference_si", period)
         return loggers
 
     # One tick, in three steps.
@@ -444,5 +444,6 @@ def run_robot(scenario, out_dir, lcm=None) -> dict:
     metrics = robot.metrics(log, wall)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     (out / "scenario.json").write_text(json.dumps(asdict(scenario), indent=2) + "\n")
-    np.savez_compressed(out / "log.npz", **{k: np.asarray(v) for k, v in log.items() if v is not None})
+    interface = (list(RECEIVER_FIELDS), ["s" if f.endswith("_s") else "1" for f in RECEIVER_FIELDS])
+    write_log(out / "log.npz", log, robot.station, extra_layouts={"robot_interface_si": interface})
     return metrics

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import AddContactMaterial, HalfSpace, ProximityProperties
+from pydrake.geometry import AddContactMaterial, Box, HalfSpace, ProximityProperties
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import (
@@ -74,8 +74,9 @@ def add_ground(plant, *, mu: float = 1.0, stiffness_n_per_m: float = 1.0e7) -> N
     plant.RegisterCollisionGeometry(
         plant.world_body(), RigidTransform(), HalfSpace(), "ground_collision", props
     )
+    # Drawn as a 6 m x 6 m slab (visualizers cannot draw an infinite half space).
     plant.RegisterVisualGeometry(
-        plant.world_body(), RigidTransform([0, 0, -0.005]), HalfSpace(), "ground_visual",
+        plant.world_body(), RigidTransform([0, 0, -0.005]), Box(6.0, 6.0, 0.01), "ground_visual",
         np.array([0.85, 0.85, 0.8, 1.0]),
     )
 
@@ -145,6 +146,26 @@ class PushDisturbance(LeafSystem):
         push.p_BoBq_B = np.zeros(3)
         push.F_Bq_W = SpatialForce(np.zeros(3), self.force_at(context.get_time()))
         output.set_value([push])
+
+
+#: Contact force arrows in Meshcat: 1 m of arrow per this many newtons (Drake's default, 10 N/m,
+#: draws a standing humanoid's ~100 N per sole corner as 10 m arrows through the robot).
+CONTACT_ARROW_N_PER_M = 1000.0
+
+
+def add_visualization(builder, plant, meshcat) -> None:
+    """The robot (illustration geometry) and its contact forces in ``meshcat``."""
+    from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams  # noqa: PLC0415
+    from pydrake.visualization import ApplyVisualizationConfig, VisualizationConfig  # noqa: PLC0415
+
+    ApplyVisualizationConfig(
+        VisualizationConfig(publish_proximity=False, publish_inertia=False, publish_contacts=False),
+        builder, meshcat=meshcat,
+    )
+    ContactVisualizer.AddToBuilder(
+        builder, plant, meshcat,
+        ContactVisualizerParams(newtons_per_meter=CONTACT_ARROW_N_PER_M, newton_meters_per_meter=CONTACT_ARROW_N_PER_M / 10),
+    )
 
 
 def make_simulated_station(scenario: Scenario, *, command: str = "torque", meshcat=None) -> Station:
@@ -241,9 +262,7 @@ def make_simulated_station(scenario: Scenario, *, command: str = "torque", meshc
     builder.ExportOutput(plant.get_body_poses_output_port(), "ground_truth_body_poses")
 
     if meshcat is not None:
-        from pydrake.visualization import AddDefaultVisualization  # noqa: PLC0415
-
-        AddDefaultVisualization(builder, meshcat)
+        add_visualization(builder, plant, meshcat)
 
     diagram = builder.Build()
     diagram.set_name("simulated_station")
