@@ -286,7 +286,11 @@ def load_scenario(filename: "str | Path | None" = None, scenario_text: "str | li
         path = Path(filename)
         if not path.is_file():
             raise ScenarioError(f"scenario file not found: {path}")
-        documents.append((path.read_text(), str(path)))
+        text = path.read_text()
+        if not yaml.safe_load(text):  # empty, or only comments: not a scenario, a mistake
+            raise ScenarioError(f"{path}: the scenario file is empty (a scenario sets at least its "
+                                "name, duration, plant and controller; see the shipped ones: afc-simulate --list)")
+        documents.append((text, str(path)))
     for text in [scenario_text] if isinstance(scenario_text, str) else scenario_text:
         documents.append((text, "--scenario-text"))
     scenario = _merge(Scenario(), documents)

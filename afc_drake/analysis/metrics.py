@@ -198,6 +198,19 @@ def arm_metrics(scenario, log, station) -> dict:
     return m
 
 
+def finite_or_none(value):
+    """``value`` with every non-finite float (an RMSE of no samples, say) replaced by ``None``,
+    through lists and dicts: metrics.json says ``null`` for a figure it has not got, never NaN
+    (which is not JSON)."""
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_or_none(v) for v in value]
+    return value
+
+
 def compute(scenario, log, wall_time_s: float, station) -> dict:
     sim_time = float(log["sim_end_time_s"])
     ticks = np.asarray(time_controller_ticks(scenario, log)) * 1e3
@@ -217,4 +230,4 @@ def compute(scenario, log, wall_time_s: float, station) -> dict:
         metrics.update(humanoid_metrics(scenario, log, station))
     else:
         metrics.update(arm_metrics(scenario, log, station))
-    return metrics
+    return finite_or_none(metrics)

@@ -86,16 +86,24 @@ def _load(args):
         fail(str(e))
 
 
-def output_folder(path, *, flag: str = "--out") -> Path:
-    """``path`` as an output folder, created if missing. A path that is a file, or lies under
-    one, or cannot be created exits 2 with a message naming ``flag``."""
+def make_output_folder(path, *, flag: str = "--out") -> Path:
+    """``path`` as an output folder, created if missing. Raises ValueError naming ``flag`` for a
+    path that is a file, lies under one, or cannot be created."""
     out = Path(path)
     for parent in (out, *out.parents):
         if parent.exists() and not parent.is_dir():
             where = "is" if parent == out else f"lies under {parent}, which is"
-            fail(f"{flag}: {out} {where} a file, not a folder")
+            raise ValueError(f"{flag}: {out} {where} a file, not a folder")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        fail(f"{flag}: cannot create {out}: {e.strerror}")
+        raise ValueError(f"{flag}: cannot create {out}: {e.strerror}") from None
     return out
+
+
+def output_folder(path, *, flag: str = "--out") -> Path:
+    """:func:`make_output_folder` for a console program: a bad folder exits 2 with the message."""
+    try:
+        return make_output_folder(path, flag=flag)
+    except ValueError as e:
+        fail(str(e))

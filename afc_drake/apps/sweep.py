@@ -67,6 +67,8 @@ from typing import Optional
 import numpy as np
 import yaml
 
+from afc_drake import resources
+from afc_drake.apps.common import add_scenario_arguments, configure_logging, make_output_folder
 from afc_drake.apps.compare import parse_modes, with_mode
 from afc_drake.scenario import (
     Scenario,
@@ -172,6 +174,9 @@ def parse_param(text: str) -> ParamSpec:
         if kind == "normal" and not b > 0:
             raise ScenarioError(f"{where}: normal(mean, std) needs std > 0, got {spec}")
         param = ParamSpec(key, kind, a=a, b=b)
+    elif ":" in spec and not _GRID.match(spec):
+        raise ScenarioError(f"{where}: {spec!r} is not a SPEC; a grid is START:STOP:COUNT "
+                            f"(e.g. {key}=0.5:2.0:7), a list [a, b], a value, uniform(lo,hi) or normal(mean,std)")
     elif m := _GRID.match(spec):
         start, stop = _number(m.group(1), where), _number(m.group(2), where)
         try:
@@ -272,7 +277,9 @@ def plan_runs(params, modes, runs: int = 1, seed: int = 0) -> list[PlannedRun]:
 def scenario_for(task: dict) -> Scenario:
     """The run's scenario from the YAML texts of ``task`` (file, --scenario-text, overrides), in
     that order, then its compensator mode."""
-    scenario = load_scenario(None, [task["file_text"], task["scenario_text"], task["override_text"]])
+    texts = task["scenario_text"]
+    texts = [texts] if isinstance(texts, str) else list(texts)
+    scenario = load_scenario(None, [task["file_text"], *texts, task["override_text"]])
     scenario = with_mode(scenario, task["mode"])
     scenario.name = f"{scenario.name}_{task['run_id']}"
     return scenario
@@ -614,7 +621,7 @@ def local_cluster(workers: Optional[int]):
     return cluster
 
 
-def sweep(scenario_file, params, *, scenario_text: str = "", modes=None, runs: int = 1, seed: int = 0,
+def sweep(scenario_file, params, *, scenario_text: "str | list[str]" = "", modes=None, runs: int = 1, seed: int = 0,
           out=None, scheduler: Optional[str] = None, workers: Optional[int] = None, resume: bool = False,
           fmt: str = "parquet", timeout_s: Optional[float] = None, retries: int = 1,
           progress: bool = True, plots: bool = True) -> "SweepResult":
@@ -632,12 +639,13 @@ def sweep(scenario_file, params, *, scenario_text: str = "", modes=None, runs: i
         raise ValueError(f"--retries must be >= 0, got {retries}")
     if scheduler and workers:
         raise ValueError("--workers sizes the local cluster; it cannot be combined with --scheduler")
+    scenario_file = resources.scenario_path(scenario_file)  # a file, or a shipped scenario's name
     base = load_scenario(scenario_file, scenario_text)
     specs = [parse_param(p) for p in params]
     modes = list(modes or [base.controller.compensator])
     plan = plan_runs(specs, modes, runs, seed)
     file_text = Path(scenario_file).read_text()
-    out = Path(out or Path("runs") / f"{base.name}_sweep")
+    out = make_output_folder(out or Path("runs") / f"{base.name}_sweep")
     tasks = {r.run_id: {"run_id": r.run_id, "scenario_file": str(scenario_file), "file_text": file_text,
                         "scenario_text": scenario_text, "override_text": r.override_text(),
                         "mode": r.mode, "timeout_s": timeout_s} for r in plan}
@@ -747,8 +755,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         description="Robustness sweep of a scenario over parameters and compensator modes, on Dask.",
         epilog="SPEC: grid 0.5:2.0:7, list [a, b], fixed 4.0, random uniform(-0.1,0.1) or normal(m,s).")
-    parser.add_argument("scenario", help="scenario YAML file (diagrams/*.yaml)")
-    parser.add_argument("--scenario-text", default="", help="YAML merged over the file, e.g. 'duration: 4.0'")
+    add_scenario_arguments(parser)
     parser.add_argument("--param", action="append", default=[], metavar="KEY=SPEC",
                         help="a dotted scenario key and its values; repeat for several")
     parser.add_argument("--modes", default=None, help="comma-separated compensator modes (default: the scenario's)")
@@ -764,8 +771,6 @@ def main(argv=None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-plots", action="store_true", help="table and summary only")
     args = parser.parse_args(argv)
-    from afc_drake.apps.common import configure_logging  # noqa: PLC0415
-
     configure_logging()
     try:
         result = sweep(args.scenario, args.param, scenario_text=args.scenario_text,
@@ -773,7 +778,7 @@ def main(argv=None) -> int:
                      out=args.out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
                      fmt=args.format, timeout_s=args.timeout_s, retries=args.retries,
                      progress=not args.no_progress, plots=not args.no_plots)
-    except (ScenarioError, ValueError) as e:
+    except (ScenarioError, ValueError, resources.ResourceError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
