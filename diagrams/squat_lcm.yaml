@@ -20,7 +20,7 @@ controller:
   compensator_gains:
     # Eq. (14b), (16); theta_hat(0) = 0 (or from controller.friction_fit). Tuned on this squat:
     # lambda 200 s/rad and gamma_2 5 1/s let u swing through zero at each velocity reversal
-    # (the equations.md starting values 100 and 2 leave the first cycles at ~2x the oracle);
+    # (the docs/equations.md starting values 100 and 2 leave the first cycles at ~2x the oracle);
     # gamma_1 = 5 made the robot fall (u1 = -gamma_1 sqrt|s| tanh(lambda s) reacts to estimate noise).
     gamma_c: 1000.0
     gamma_s: 100.0

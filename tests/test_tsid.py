@@ -208,7 +208,7 @@ def test_config_loads_from_yaml():
 
 
 def pinv_tsid(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base=6, qddot_j0=None):
-    """Eq. (2a)/(2b) written as in equations.md, with separate solves and the SVD pseudoinverse."""
+    """Eq. (2a)/(2b) written as in docs/equations.md, with separate solves and the SVD pseudoinverse."""
     M_b, M_bj, M_j = M[:n_base, :n_base], M[:n_base, n_base:], M[n_base:, n_base:]
     h_b, h_j = h[:n_base], h[n_base:]
     J_cb, J_cj = Jc[:, :n_base], Jc[:, n_base:]

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from afc_drake.apps.common import configure_logging
+from afc_drake.apps.common import add_scenario_arguments, configure_logging
 from afc_drake.lcm.bridge import LcmControllerLoop, load_lcm_scenario, make_lcm
 from afc_drake.realtime import frozen_heap
 
@@ -14,8 +14,7 @@ from afc_drake.realtime import frozen_heap
 def controller_main(argv=None) -> int:
     """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML]: the controller next to the robot."""
     parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.")
-    parser.add_argument("scenario", help="scenario YAML with an 'lcm' section (diagrams/*_lcm.yaml)")
-    parser.add_argument("--scenario-text", default="", help="YAML merged over the file")
+    add_scenario_arguments(parser)
     args = parser.parse_args(argv)
     configure_logging()
     scenario = load_lcm_scenario(args.scenario, args.scenario_text)

@@ -5,7 +5,8 @@ import json
 import sys
 from pathlib import Path
 
-from afc_drake.apps.common import configure_logging
+from afc_drake.analysis.summary import summary_table
+from afc_drake.apps.common import add_scenario_arguments, configure_logging, output_folder
 from afc_drake.lcm.bridge import load_lcm_scenario
 from afc_drake.lcm.robot import run_robot
 
@@ -13,18 +14,18 @@ from afc_drake.lcm.robot import run_robot
 def robot_main(argv=None) -> int:
     """afc-lcm-robot SCENARIO.yaml [--scenario-text YAML] [--out DIR]"""
     parser = argparse.ArgumentParser(description="Simulated robot speaking the robot's LCM protocol.")
-    parser.add_argument("scenario", help="scenario YAML with an 'lcm' section (diagrams/*_lcm.yaml)")
-    parser.add_argument("--scenario-text", default="", help="YAML merged over the file")
+    add_scenario_arguments(parser)
     parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>)")
     args = parser.parse_args(argv)
     configure_logging()
     scenario = load_lcm_scenario(args.scenario, args.scenario_text)
     if scenario is None:
         return 2
-    out = Path(args.out or Path("runs") / scenario.name)
+    out = output_folder(args.out or Path("runs") / scenario.name)
     print(f"afc-lcm-robot: publishing {scenario.lcm.status_channel}, listening on {scenario.lcm.command_channel} "
           f"({scenario.lcm.url}, {'lock-step' if scenario.lcm.lockstep else 'real time'})", file=sys.stderr, flush=True)
     metrics = run_robot(scenario, out)
-    print(json.dumps(metrics, indent=2))
-    print(f"wrote {out}/metrics.json and log.npz", file=sys.stderr)
+    print(summary_table(metrics))
+    print("lcm: " + json.dumps(metrics.get("lcm", {})))
+    print(f"wrote in {out}/: log.npz, metrics.json, scenario.json", file=sys.stderr)
     return 0

@@ -9,7 +9,7 @@ CoM, and the sole wrenches are chosen so that `X F = e^d - F_g`, either
   contact limits, or
 - ``qp``: the wrench closest to `e^d - F_g` in a weighted norm that keeps every sole's normal force
   above a minimum, inside a linearised friction pyramid and its centre of pressure (CoP) inside
-  the sole rectangle with a margin (equations.md, note under (7)), or (``cop_region: corners``)
+  the sole rectangle with a margin (docs/equations.md, note under (7)), or (``cop_region: corners``)
   every sole corner loaded in the rigid-sole, four-corner contact model (`corner_forces`).
 
 Stacked wrench order: `com_kinematics.WRENCH_ORDER` (``[force; torque]`` per sole, world frame,

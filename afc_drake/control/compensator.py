@@ -1,7 +1,7 @@
 """Adaptive LuGre friction compensation (the "adaptive friction compensation" block of Fig. 2).
 
 Implements, element-wise over the ``n`` actuated joints, the compensator of Sec. III-B as
-restated in ``design/equations.md``:
+restated in ``docs/equations.md``:
 
 - Eq. (12)/(14a): ``tau^c = Y_f theta_hat``, ``Y_f = [diag(u), diag(|qdot| u)]``, i.e. per joint
   ``tau^c_i = u_i (theta_c,i + theta_s,i |qdot_i|)``;
@@ -11,7 +11,7 @@ restated in ``design/equations.md``:
 - Eq. (16): the direction ``u`` from Levant's super-twisting algorithm with a smooth sign
   (``hosm``), or ``u = -sign(s)`` (``first_order``, Panteley).
 
-Sign convention (equations.md, Eq. (13)): ``s`` is **actual minus desired**, in rad/s, mapped to
+Sign convention (docs/equations.md, Eq. (13)): ``s`` is **actual minus desired**, in rad/s, mapped to
 the joints. Then ``u ~ -sign(s)`` and ``tau^c`` push against the error, and ``u_i s_i <= 0`` so
 ``theta_hat`` grows while an error persists.
 
@@ -42,7 +42,7 @@ ADAPTIVE_MODES = ("first_order", "hosm")
 
 @dataclass
 class CompensatorConfig:
-    """Gains and bounds of the adaptive compensator, Eq. (12)-(16) (defaults: equations.md).
+    """Gains and bounds of the adaptive compensator, Eq. (12)-(16) (defaults: docs/equations.md).
 
     Per-joint values are a scalar default plus an optional ``*_by_joint`` mapping from joint
     name to an override (loadable by ``yaml_load_typed``).

@@ -5,8 +5,8 @@
 "State Estimation for a Humanoid Robot" (IROS 2014): the state holds the base, both soles (position
 AND orientation) and the IMU biases; the IMU drives the prediction and the leg forward kinematics
 (sole pose relative to the base, from the encoders) is the measurement. The paper ([13] in
-Sec. II-A) uses such a filter but prints no equations for it; equations.md has none either, so
-this docstring numbers them (E1)-(E6) and the functions cite those numbers.
+Sec. II-A) uses such a filter but prints no equations for it, so this docstring numbers them (E1)-(E6)
+(``docs/equations.md`` restates them) and the functions cite those numbers.
 
 Frames and symbols: W world (z up), B the base (pelvis) body, I the IMU frame (`imu_link`: on the
 pelvis origin, rotated pi about x, so z down, y right; ``X_BI`` comes from the controller plant),

@@ -13,7 +13,7 @@ torque is what the model does not explain: ``tau_f = tau - (M qddot + h)`` (join
 Fits (Fig. 5d): Coulomb + viscous ``c sign(v) + b v`` (the paper's red line), and the static LuGre
 map ``sign(v) (alpha_0 + alpha_1 exp(-(v/v_s)^2)) + sigma_2 v`` (linear least squares for each
 Stribeck velocity on a grid). The compensator's starting ``theta_c`` is the fitted stiction torque
-``alpha_0 + alpha_1`` (equations.md (10-11)); ``theta_s`` needs the bristle damping, which a static
+``alpha_0 + alpha_1`` (docs/equations.md (10-11)); ``theta_s`` needs the bristle damping, which a static
 map cannot show, so it starts at zero.
 
 Of the two fits the Coulomb + viscous one is the robust one (two well-separated regressors); the
@@ -240,7 +240,7 @@ class JointFit:
     lugre_stiction_nm: float
     lugre_stribeck_velocity_radps: float
     lugre_viscous_nms_per_rad: float
-    theta_c0_nm: float  # compensator start, equations.md (10-11)
+    theta_c0_nm: float  # compensator start, docs/equations.md (10-11)
     theta_s0: float
     samples: int
 

@@ -1,7 +1,7 @@
 """The compensator's sliding variable from the task-space error, Eq. (13), double support.
 
 ``s = J_s_bar^# sigma + (I - J_s_bar^# J_s_bar) qdot_d``, with ``J_s_bar`` the joint-space task
-Jacobian of the stacked CoM and base-orientation tasks with both soles fixed (equations.md (13),
+Jacobian of the stacked CoM and base-orientation tasks with both soles fixed (docs/equations.md (13),
 computed by `CenterOfMassKinematics`) and ``sigma`` the scaled task error of `CentroidalPd`
 (velocity units, actual minus desired, no feed-forward). ``s`` is in rad/s, per joint, and has the
 sign of "actual minus desired": the compensator's ``u ~ -sign(s)`` pushes against the error.

@@ -37,7 +37,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, TriggerType
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 
-from afc_drake import models
+from afc_drake import models, resources
 from afc_drake.controllers.build import build_controller, connect_by_name
 from afc_drake.lcm.config import DEFAULT_LCM_URL, LcmConfig  # noqa: F401  (re-exported)
 from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
@@ -520,13 +520,14 @@ class LcmControllerLoop:
 
 
 def load_lcm_scenario(path, scenario_text):
-    """The scenario of ``path`` for an LCM program, or None after printing why it is invalid."""
-
+    """The scenario of ``path`` (a file or a shipped scenario's name) for an LCM program, or None
+    after printing why it is invalid."""
     try:
-        scenario = load_scenario(path, scenario_text)
+        scenario = load_scenario(resources.scenario_path(path), scenario_text)
         if scenario.lcm is None:
-            raise ScenarioError("lcm: the scenario has no 'lcm' section")
-    except ScenarioError as e:
+            raise ScenarioError("lcm: the scenario has no 'lcm' section (use squat_lcm or stand_lcm, "
+                                "or add one)")
+    except (ScenarioError, resources.ResourceError) as e:
         print(f"error: {e}", file=sys.stderr)
         return None
     return scenario

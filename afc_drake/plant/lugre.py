@@ -9,7 +9,7 @@ Per joint, with bristle deflection ``xi`` (rad):
 ``tau_f`` opposes motion: the torque that reaches the joint is ``tau_motor - tau_f``.
 
 The bristle state is stiff (rate ``sigma_0 k`` up to ~1e5 1/s), so it is advanced with the exact
-solution of (8b) over one plant step with ``qdot`` held (equations.md, "Numerics"), and (8a) uses
+solution of (8b) over one plant step with ``qdot`` held (docs/equations.md, "Numerics"), and (8a) uses
 the step's mean ``xidot``. MultibodyPlant has no joint dry friction of its own; the torque of this
 system goes into the plant's ``applied_generalized_force``.
 """

@@ -1,8 +1,8 @@
 # Drives of the REEM-C-class humanoid: the simulated robot's truth.
 # torque_per_amp_nm: joint N m per motor A (REEM-C's nominal factors, the inverse of its
-#   'motor_torque_constant'; reemc_facts.md sec. 9a). The controller and the LCM bridge use these.
+#   'motor_torque_constant' in PAL's public REEM-C description). The controller and the LCM bridge use these.
 # friction: LuGre parameters, Eq. (8). No identified REEM-C friction exists; these are chosen in
-#   the ranges of equations.md (Coulomb 2-8 N m, larger at hip yaw and knee; stiction ~1.25x
+#   the ranges typical of harmonic-drive joints of this size (Coulomb 2-8 N m, larger at hip yaw and knee; stiction ~1.25x
 #   Coulomb; pre-sliding deflection alpha_0/sigma_0 ~ 2.5e-4..7.5e-4 rad), for both legs alike.
 joints:
   leg_left_1_joint:  # hip yaw
