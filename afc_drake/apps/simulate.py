@@ -30,12 +30,15 @@ def list_scenarios() -> str:
     """One line per shipped scenario: its name and the first line of its comment header."""
     lines = []
     for name in resources.scenario_names():
-        first = ""
+        header = []
         for line in (resources.scenarios_dir() / f"{name}.yaml").read_text().splitlines():
-            if line.startswith("#"):
-                first = line.lstrip("# ").strip()
+            if not line.startswith("#"):
                 break
-        lines.append(f"{name:22s} {first}")
+            header.append(line.lstrip("# ").strip())
+        sentence = " ".join(header)
+        if len(sentence) > 100:
+            sentence = sentence[:97].rsplit(" ", 1)[0] + " ..."
+        lines.append(f"{name:22s} {sentence}")
     return "\n".join(lines)
 
 
