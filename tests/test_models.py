@@ -191,7 +191,6 @@ def test_urdf_materials_are_named_and_urdfdom_keeps_every_visual(robot, capfd):
 
 def test_drake_parses_the_models_silently_with_the_material_colours(capfd):
     """Drake reads the named materials (colours as defined at the robot's top), no warning."""
-    from pydrake.geometry import Role  # noqa: PLC0415
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig  # noqa: PLC0415
     from pydrake.systems.framework import DiagramBuilder  # noqa: PLC0415
 
