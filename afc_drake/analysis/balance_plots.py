@@ -3,7 +3,8 @@
 `plot_balance` (registered as ``plots.PLOTTERS["balance"]``) writes ``balance.png``:
 (a) CoM z relative to the sole midpoint, desired vs actual (ground truth; also the controller's
 estimate), (b) base roll, (c) ``e_z`` = actual minus desired CoM z. It also writes the
-plant-check plot of the joints and sole forces.
+plant-check plot of the joints and sole forces. Every figure is also written as a PDF
+(`afc_drake.analysis.figures.save_figure`).
 """
 
 from pathlib import Path
@@ -16,8 +17,18 @@ import numpy as np  # noqa: E402
 from pydrake.common.eigen_geometry import Quaternion  # noqa: E402
 from pydrake.math import RollPitchYaw  # noqa: E402
 
-from afc_drake.analysis.figures import _save, plot_plant_check  # noqa: E402
+from afc_drake.analysis.figures import (  # noqa: E402
+    joint_label,
+    legend_above,
+    legend_outside,
+    no_adaptation_panel,
+    paper_figure,
+    plot_plant_check,
+    save_figure,
+    wrap,
+)
 from afc_drake.analysis.metrics import relative_to_soles  # noqa: E402
+from afc_drake.control.compensator import ADAPTIVE_MODES  # noqa: E402
 
 
 def base_roll_rad(X) -> np.ndarray:
@@ -28,49 +39,87 @@ def base_roll_rad(X) -> np.ndarray:
     )
 
 
-def plot_balance(scenario, log, station, out: Path) -> None:
-    """Fig. 5a/b/c of the run in ``log``; writes ``out/balance.png`` and the plant-check plot."""
+def com_z_error(plant, log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(t, com_z, e_z)`` of a balance run: the true CoM height relative to the sole midpoint
+    (`metrics.relative_to_soles` of ``ground_truth_state_si``) and its error against the
+    controller's reference ``controller_com_reference_si`` (m)."""
+    t = np.asarray(log["time_s"])
+    _, com = relative_to_soles(plant, np.asarray(log["ground_truth_state_si"]))
+    z_d = np.asarray(log["controller_com_reference_si"])[:, 2]
+    return t, com[:, 2], com[:, 2] - z_d
+
+
+@paper_figure
+def plot_balance(scenario, log, station, out: Path) -> list[Path]:
+    """Fig. 5a/b/c of the run in ``log``; writes ``out/balance.png`` (.pdf) and the plant-check
+    plot; returns the files written."""
 
     out = Path(out)
-    t = np.asarray(log["time_s"])
-    X = np.asarray(log["ground_truth_state"])
-    _, com_true = relative_to_soles(station.plant, X)
-    z_d = np.asarray(log["controller_com_reference"])[:, 2]
-    e_z = com_true[:, 2] - z_d
+    t, com_z, e_z = com_z_error(station.plant, log)
+    X = np.asarray(log["ground_truth_state_si"])
+    z_d = np.asarray(log["controller_com_reference_si"])[:, 2]
     c = scenario.controller
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
-    axes[0].plot(t, z_d, "k--", lw=1.0, label="desired")
-    axes[0].plot(t, com_true[:, 2], lw=1.0, label="actual")
-    if "controller_state_estimate" in log and c.state_source == "ekf":
-        _, com_est = relative_to_soles(station.plant, log["controller_state_estimate"])
-        axes[0].plot(t, com_est[:, 2], lw=0.8, alpha=0.7, label="EKF estimate")
-    axes[0].set_ylabel("CoM z (sole frame) [m]")
-    axes[0].legend(loc="lower right", fontsize=8)
-    axes[0].set_title(
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True, layout="constrained")
+    axes[0].plot(t, z_d, "k--", label="desired")
+    axes[0].plot(t, com_z, color="C0", label="actual (truth)")
+    if "controller_state_estimate_si" in log and c.state_source == "ekf":
+        _, com_est = relative_to_soles(station.plant, log["controller_state_estimate_si"])
+        axes[0].plot(t, com_est[:, 2], color="C1", ls=":", label="EKF estimate")
+    axes[0].set_ylabel("CoM z, sole frame [m]")
+    legend_outside(axes[0])
+    fig.suptitle(
         f"{scenario.name}: {c.state_source}, {c.distribution}, compensator {c.compensator}, "
         f"friction x{scenario.plant.friction_scale:g}"
     )
-    axes[1].plot(t, np.degrees(base_roll_rad(X)), lw=1.0)
+    axes[1].plot(t, np.degrees(base_roll_rad(X)), color="C0")
     axes[1].set_ylabel("base roll [deg]")
-    axes[2].plot(t, 1e3 * e_z, lw=1.0)
+    axes[2].plot(t, 1e3 * e_z, color="C0")
     axes[2].axhline(0.0, color="k", lw=0.5)
     axes[2].set_ylabel("e_z [mm]")
     axes[-1].set_xlabel("time [s]")
-    _save(fig, out / "balance.png")
-    plot_plant_check(log, station, out)
+    written = save_figure(fig, out / "balance.png")
+    return written + plot_plant_check(log, station, out)
 
 
 #: The joint of Fig. 5d-f: the paper shows "the third leg joint" (hip pitch).
 FIG5_JOINT = "leg_left_3_joint"
 
+#: What the dashed lines of Fig. 5e/f are, and why theta_hat does not sit on them.
+THETA_NOTE = ("theta_hat is adapted (Eq. 14b: it grows while the sliding error s persists), "
+              "not identified: it settles where tau^c removes the error, not on the bound.")
+THETA_C_NOTE = ("tau^c = u (theta_c + theta_s |qdot|): where |u| < 1 (hosm) theta_c can exceed "
+                "the stiction torque.")
+THETA_S_NOTE = ("Dashed: the worst-case bound of Eq. (10-11), not a target. The velocity-proportional friction ((sigma_1 + sigma_2) qdot, Eq. 9) is not "
+                "compensated: like the joint damping D of Eq. (2a) it only dissipates, so "
+                "theta_s stays small.")
 
-def plot_fig5(scenario, log, station, out: Path, baseline) -> Path:
+
+def _theta_panel(ax, t, theta, name: str, bound: float, bound_label: str, unit: str, note: str) -> None:
+    """theta_hat of one joint against its bound of Eq. (10-11). The bound is drawn when it is
+    on the scale of theta_hat, else named in the legend as off scale (above the axis)."""
+    ax.plot(t, theta, color="C0", label=name)
+    top = max(float(np.max(theta)), 1e-12)
+    if bound <= 3.0 * top:
+        ax.axhline(bound, color="k", ls="--", lw=0.8, label=f"bound {bound_label} = {bound:.3g} {unit}")
+    else:
+        ax.plot([], [], color="k", ls="--", lw=0.8,
+                label=wrap(f"bound {bound_label} = {bound:.3g} {unit}: off scale, "
+                           f"{bound / top:.0f}x the largest theta_hat"))
+    legend_outside(ax, title=wrap(note), alignment="left")
+
+
+@paper_figure
+def plot_fig5(scenario, log, station, out: Path, baseline) -> list[Path]:
     """The six panels of the paper's Fig. 5 from a compensated run and its uncompensated baseline.
 
     (a) CoM z (sole frame), desired and actual with and without compensation; (b) base roll;
     (c) e_z; (d) friction torque against velocity of ``FIG5_JOINT``: the plant's true LuGre torque
     (simulation truth) and the compensator's torque; (e), (f) theta_c and theta_s of that joint,
-    with the true bounds of equations.md (10-11) for reference (simulation truth).
+    with the bounds of equations.md (10-11) (simulation truth): ``theta_c = alpha_0 + alpha_1``
+    (the stiction torque), ``theta_s = sigma_1 alpha_01 / alpha_0``. They are bounds on the
+    bristle disturbance of Eq. (9), not values theta_hat converges to (see `THETA_NOTE`).
+    For a non-adaptive compensator (e) and (f) say so instead of showing a constant.
+    Writes ``fig5.png`` (and .pdf); returns the files written (PNG first).
     """
     from afc_drake.scenario import joint_friction  # noqa: PLC0415
 
@@ -78,49 +127,57 @@ def plot_fig5(scenario, log, station, out: Path, baseline) -> Path:
     joints = list(station.joint_names)
     j = joints.index(FIG5_JOINT)
     n = len(joints)
-    runs = {f"with compensation ({scenario.controller.compensator})": log,
+    mode = scenario.controller.compensator
+    runs = {f"with compensation ({mode})": log,
             f"without ({scenario.logging.baseline_compensator})": baseline}
-    fig, axes = plt.subplots(3, 2, figsize=(13, 9))
+    fig, axes = plt.subplots(3, 2, figsize=(13, 8.5), layout="constrained")
     (ax_z, ax_tv), (ax_roll, ax_tc), (ax_e, ax_ts) = axes
     t = np.asarray(log["time_s"])
-    ax_z.plot(t, np.asarray(log["controller_com_reference"])[:, 2], "k--", lw=1.0, label="desired")
-    for (label, run), color in zip(runs.items(), ("C0", "C3")):
-        tr = np.asarray(run["time_s"])
-        X = np.asarray(run["ground_truth_state"])
-        _, com = relative_to_soles(station.plant, X)
-        e_z = com[:, 2] - np.asarray(run["controller_com_reference"])[:, 2]
-        ax_z.plot(tr, com[:, 2], color=color, lw=1.0, label=label)
-        ax_roll.plot(tr, np.degrees(base_roll_rad(X)), color=color, lw=1.0, label=label)
-        ax_e.plot(tr, 1e3 * e_z, color=color, lw=1.0, label=label)
-    ax_z.set_ylabel("(a) CoM z, sole frame [m]")
-    ax_z.legend(fontsize=7, loc="lower right")
-    ax_roll.set_ylabel("(b) base roll [deg]")
-    ax_e.set_ylabel("(c) e_z [mm]")
+    ax_z.plot(t, np.asarray(log["controller_com_reference_si"])[:, 2], "k--", label="desired")
+    for (label, run), (color, ls) in zip(runs.items(), (("C0", "-"), ("C3", "-."))):
+        tr, com_z, e_z = com_z_error(station.plant, run)
+        X = np.asarray(run["ground_truth_state_si"])
+        ax_z.plot(tr, com_z, color=color, ls=ls, label=label)
+        ax_roll.plot(tr, np.degrees(base_roll_rad(X)), color=color, ls=ls, label=label)
+        ax_e.plot(tr, 1e3 * e_z, color=color, ls=ls, label=label)
+    ax_z.set_ylabel("CoM z, sole frame [m]")
+    ax_z.set_title("(a) CoM height", loc="left")
+    legend_above(ax_z, bbox_to_anchor=(0.25, 1.01))
+    ax_roll.set_ylabel("base roll [deg]")
+    ax_roll.set_title("(b) base roll (colours as in (a))", loc="left")
+    ax_e.set_ylabel("e_z [mm]")
+    ax_e.set_title("(c) CoM height error e_z = actual - desired", loc="left")
     ax_e.axhline(0.0, color="k", lw=0.5)
     ax_e.set_xlabel("time [s]")
+
+    joint = joint_label(FIG5_JOINT)
     qdot = np.asarray(log["joint_velocity_radps"])[:, j]
     ax_tv.plot(qdot, np.asarray(log["ground_truth_friction_torque_nm"])[:, j], ".", ms=2, color="0.6",
                label="plant LuGre torque (truth)")
     if "controller_compensation_torque_nm" in log:
         ax_tv.plot(qdot, np.asarray(log["controller_compensation_torque_nm"])[:, j], ".", ms=2, color="C0",
-                   label="compensation torque")
-    ax_tv.set_xlabel(f"(d) {FIG5_JOINT} velocity [rad/s]")
+                   label=f"compensation torque ({mode})")
+    ax_tv.set_title(f"(d) friction torque vs velocity, {joint}", loc="left")
+    ax_tv.set_xlabel("joint velocity [rad/s]")
     ax_tv.set_ylabel("torque [N m]")
-    ax_tv.legend(fontsize=7)
+    legend_outside(ax_tv, markerscale=4)
+
     truth = joint_friction(scenario, joints)[j]
-    if "controller_theta_hat" in log:
-        theta = np.asarray(log["controller_theta_hat"])
-        ax_tc.plot(t, theta[:, j], color="C0")
-        ax_ts.plot(t, theta[:, n + j], color="C0")
-    ax_tc.axhline(truth.stiction_nm, color="k", ls="--", lw=0.8, label="true alpha_0 + alpha_1")
-    ax_ts.axhline(truth.sigma1_nms_per_rad * truth.stiction_nm / truth.coulomb_nm, color="k", ls="--", lw=0.8,
-                  label="true sigma_1 alpha_01 / alpha_0")
-    ax_tc.set_ylabel("(e) theta_c [N m]")
-    ax_ts.set_ylabel("(f) theta_s [N m s/rad]")
-    ax_ts.set_xlabel("time [s]")
-    for ax in (ax_tc, ax_ts):
-        ax.legend(fontsize=7)
-    fig.suptitle(f"{scenario.name}: Fig. 5 ({scenario.controller.state_source} state, friction x{scenario.plant.friction_scale:g})")
-    path = out / "fig5.png"
-    _save(fig, path)
-    return path
+    ax_tc.set_title(f"(e) theta_c, {joint}", loc="left")
+    ax_ts.set_title(f"(f) theta_s, {joint}", loc="left")
+    if mode in ADAPTIVE_MODES and "controller_theta_hat_si" in log:
+        theta = np.asarray(log["controller_theta_hat_si"])
+        _theta_panel(ax_tc, t, theta[:, j], f"theta_c ({mode})", truth.stiction_nm, "alpha_0 + alpha_1", "N m",
+                     f"{THETA_NOTE}\n{THETA_C_NOTE}")
+        _theta_panel(ax_ts, t, theta[:, n + j], f"theta_s ({mode})",
+                     truth.sigma1_nms_per_rad * truth.stiction_nm / truth.coulomb_nm,
+                     "sigma_1 alpha_01 / alpha_0", "N m s/rad", THETA_S_NOTE)
+        ax_tc.set_ylabel("theta_c [N m]")
+        ax_ts.set_ylabel("theta_s [N m s/rad]")
+        ax_ts.set_xlabel("time [s]")
+    else:
+        no_adaptation_panel(ax_tc, mode)
+        no_adaptation_panel(ax_ts, mode)
+    fig.suptitle(f"{scenario.name}: Fig. 5 ({scenario.controller.state_source} state, "
+                 f"friction x{scenario.plant.friction_scale:g})")
+    return save_figure(fig, out / "fig5.png")

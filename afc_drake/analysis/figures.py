@@ -1,5 +1,14 @@
-"""What every figure shares: saving, and the plant-check plot every run can draw."""
+"""What every figure shares: the paper style, saving, and the plant-check plot every run can draw.
 
+Every figure of the package is written by :func:`save_figure`: a PNG at `PNG_DPI` and a vector
+copy (PDF) beside it. The plotting functions draw inside :func:`paper_style` (fonts of at least
+`MIN_FONT_PT`), and their legends sit outside the axes (:func:`legend_outside`,
+:func:`legend_above`), never over the data.
+"""
+
+import functools
+import re
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -8,33 +17,166 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+#: Resolution of the PNG copy of every figure (dots per inch).
+PNG_DPI = 200
+#: The vector copy written beside every PNG.
+VECTOR_SUFFIX = ".pdf"
+#: No text of a figure is smaller than this (points).
+MIN_FONT_PT = 8.0
 
-def _save(fig, path: Path) -> None:
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+#: Matplotlib settings of the figures: sizes for a paper (>= 8 pt), fonts embedded as TrueType
+#: in the PDF (editable text).
+PAPER_STYLE = {
+    "font.size": 9,
+    "axes.titlesize": 9,
+    "axes.labelsize": 9,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+    "legend.fontsize": 8,
+    "legend.title_fontsize": 8,
+    "figure.titlesize": 10,
+    "legend.framealpha": 0.9,
+    "lines.linewidth": 1.0,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "pdf.fonttype": 42,
+    "ps.fonttype": 42,
+}
+
+#: Roles of the six joints of a REEM-C leg (``leg_<side>_<k>_joint``), k = 1..6.
+LEG_JOINT_ROLES = {1: "hip yaw", 2: "hip roll", 3: "hip pitch", 4: "knee", 5: "ankle pitch", 6: "ankle roll"}
+_LEG_JOINT = re.compile(r"leg_(left|right)_(\d)_joint$")
+
+#: Shown in a panel of the adaptive gains when the run's compensator does not adapt them.
+NO_ADAPTATION = "no adaptation in this mode ({mode}):\ntheta_hat is not adapted"
 
 
-def plot_plant_check(log, station, out: Path) -> None:
-    """Joint angles, commanded and friction torques; for the humanoid also height and sole forces."""
+def paper_style():
+    """A context in which figures get the `PAPER_STYLE` (fonts >= `MIN_FONT_PT`)."""
+    return plt.rc_context(PAPER_STYLE)
+
+
+def paper_figure(function):
+    """Decorator: ``function`` draws (and saves) its figures inside :func:`paper_style`."""
+
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        with paper_style():
+            return function(*args, **kwargs)
+
+    return wrapper
+
+
+def save_figure(fig, path_png) -> list[Path]:
+    """Writes ``fig`` as a PNG at `PNG_DPI` (``path_png``, suffix forced to .png) and as a PDF
+    beside it, closes it, and returns the two paths written (PNG first).
+
+    A figure without a layout engine gets ``tight_layout``; the bounding box is tight, so
+    legends placed outside the axes are kept whole.
+    """
+    png = Path(path_png).with_suffix(".png")
+    vector = png.with_suffix(VECTOR_SUFFIX)
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
+    try:
+        fig.savefig(png, dpi=PNG_DPI, bbox_inches="tight", pad_inches=0.05)
+        fig.savefig(vector, bbox_inches="tight", pad_inches=0.05)
+    finally:
+        plt.close(fig)
+    return [png, vector]
+
+
+def legend_outside(ax, handles=None, labels=None, **kwargs):
+    """A legend to the right of ``ax``, outside it (top aligned). Returns the legend."""
+    args = () if handles is None else (handles, labels) if labels is not None else (handles,)
+    kwargs.setdefault("loc", "upper left")
+    kwargs.setdefault("bbox_to_anchor", (1.01, 1.0))
+    kwargs.setdefault("borderaxespad", 0.0)
+    return ax.legend(*args, **kwargs)
+
+
+def legend_above(ax, handles=None, labels=None, **kwargs):
+    """A legend in one row above ``ax``, outside it. Returns the legend."""
+    args = () if handles is None else (handles, labels) if labels is not None else (handles,)
+    n = len(labels if labels is not None else handles if handles is not None else ax.get_legend_handles_labels()[1])
+    kwargs.setdefault("loc", "lower left")
+    kwargs.setdefault("bbox_to_anchor", (0.0, 1.01))
+    kwargs.setdefault("borderaxespad", 0.0)
+    kwargs.setdefault("ncol", max(1, n))
+    kwargs.setdefault("frameon", False)
+    return ax.legend(*args, **kwargs)
+
+
+def wrap(text: str, width: int = 38) -> str:
+    """``text`` wrapped to lines of ``width`` characters (paragraphs split at newlines)."""
+    return "\n".join(textwrap.fill(p, width) for p in text.split("\n"))
+
+
+def no_adaptation_panel(ax, mode: str) -> None:
+    """Marks ``ax`` as a theta_hat panel with nothing to show (a non-adaptive ``mode``)."""
+    ax.text(0.5, 0.5, NO_ADAPTATION.format(mode=mode), transform=ax.transAxes, ha="center",
+            va="center", fontsize=9, color="0.3")
+    # tick_params, not set_xticks: the ticks of axes sharing x with this one stay.
+    ax.tick_params(left=False, bottom=False, labelleft=False, labelbottom=False)
+    ax.grid(False)
+
+
+def joint_label(name: str) -> str:
+    """``leg_left_3_joint`` -> ``leg_left_3_joint (hip pitch)``; other names unchanged."""
+    m = _LEG_JOINT.match(name)
+    return f"{name} ({LEG_JOINT_ROLES[int(m.group(2))]})" if m and int(m.group(2)) in LEG_JOINT_ROLES else name
+
+
+def joint_styles(names) -> list[dict]:
+    """A distinct colour and line style per joint, as ``plot`` keyword arguments.
+
+    Leg joints ``leg_<side>_<k>_joint``: colour by k (the same joint of both legs shares a
+    colour), solid for the left leg, dashed for the right. Other joints: a colour each, solid.
+    """
+    styles = []
+    others = 0
+    for name in names:
+        m = _LEG_JOINT.match(name)
+        if m:
+            k = int(m.group(2))
+            styles.append({"color": f"C{(k - 1) % 10}", "ls": "-" if m.group(1) == "left" else "--"})
+        else:
+            styles.append({"color": f"C{others % 10}", "ls": ("-", "--", ":", "-.")[(others // 10) % 4]})
+            others += 1
+    return styles
+
+
+@paper_figure
+def plot_plant_check(log, station, out: Path) -> list[Path]:
+    """Joint angles, commanded and friction torques; for the humanoid also the sole forces.
+
+    Writes ``plant_check.png`` (and .pdf); returns the files written.
+    """
     t = np.asarray(log["time_s"])
-    names = station.joint_names
+    names = list(station.joint_names)
+    styles = joint_styles(names)
     rows = 4 if station.robot.floating else 3
-    fig, axes = plt.subplots(rows, 1, figsize=(9, 2.4 * rows), sharex=True)
-    axes[0].plot(t, log["joint_position_rad"])
-    axes[0].set_ylabel("joint angle [rad]")
-    axes[1].plot(t, log["commanded_torque_nm"])
-    axes[1].set_ylabel("command [N m]")
-    axes[2].plot(t, log["ground_truth_friction_torque_nm"])
-    axes[2].set_ylabel("LuGre torque [N m]")
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows), sharex=True, layout="constrained")
+    for ax, key, label in zip(
+        axes,
+        ("joint_position_rad", "commanded_torque_nm", "ground_truth_friction_torque_nm"),
+        ("joint angle [rad]", "command [N m]", "LuGre torque [N m]"),
+    ):
+        data = np.asarray(log[key])
+        for i, style in enumerate(styles):
+            ax.plot(t, data[:, i], lw=0.9, **style)
+        ax.set_ylabel(label)
+    handles = axes[0].get_lines()
+    legend_outside(axes[0], handles, [joint_label(n) for n in names], title="joints",
+                   handlelength=2.5)
     if station.robot.floating:
         f = np.asarray(log["sole_contact_forces_n"])
-        axes[3].plot(t, f[:, 2], label="left sole")
-        axes[3].plot(t, f[:, 5], label="right sole")
-        axes[3].plot(t, f[:, 2] + f[:, 5], "k--", label="sum")
-        axes[3].axhline(station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * 9.81, color="r", lw=0.8, label="m g")
+        axes[3].plot(t, f[:, 2], color="C0", label="left sole")
+        axes[3].plot(t, f[:, 5], color="C1", ls="--", label="right sole")
+        axes[3].plot(t, f[:, 2] + f[:, 5], "k:", label="sum")
+        axes[3].axhline(station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * 9.81,
+                        color="r", lw=0.8, label="m g")
         axes[3].set_ylabel("normal force [N]")
-        axes[3].legend(loc="lower right", fontsize=8)
-    axes[0].legend(names, fontsize=6, ncol=4, loc="upper right")
+        legend_outside(axes[3])
     axes[-1].set_xlabel("time [s]")
-    _save(fig, out / "plant_check.png")
+    return save_figure(fig, Path(out) / "plant_check.png")
