@@ -204,6 +204,7 @@ def test_ctrl_c_stops_after_the_interrupted_mode_and_writes_what_was_done(tmp_pa
     assert list(results) == ["none", "hosm"] and results["hosm"]["complete"] is False
     table = (tmp_path / "comparison.md").read_text()
     assert "| hosm (interrupted at 0.75 s) |" in table
+    assert "Interrupted (Ctrl-C) in mode hosm at 0.75 s; not run: oracle." in table
     assert not list(tmp_path.glob("comparison_*.png"))  # no overlays of a partial comparison
     err = capsys.readouterr().err.strip().splitlines()
     assert sum("interrupted" in line for line in err) == 1
@@ -217,4 +218,5 @@ def test_ctrl_c_outside_the_simulation_loop(tmp_path, fake_run, capsys):
     assert code == EXIT_INTERRUPTED
     assert [c.mode for c in fake.calls] == ["none", "hosm"]
     assert list(json.loads((tmp_path / "comparison.json").read_text())) == ["none"]
+    assert "Interrupted (Ctrl-C); not run: hosm, oracle." in (tmp_path / "comparison.md").read_text()
     assert capsys.readouterr().err.strip().splitlines()[-1].startswith("afc-compare: interrupted before mode hosm")

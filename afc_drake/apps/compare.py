@@ -261,8 +261,14 @@ def compare(scenario: Scenario, modes, out_dir, *, progress: bool = True, plots:
     (out / "comparison.json").write_text(json.dumps(results, indent=2) + "\n")
     files.append(out / "comparison.json")
     table = comparison_table(results)
-    note = "" if complete else (f"\nInterrupted: modes {', '.join(results) or 'none'} of "
-                                f"{', '.join(modes)} were run.\n")
+    note = ""
+    if not complete:
+        stopped = [m for m, r in results.items() if r.get("complete") is False]
+        not_run = list(modes)[len(results):]  # the modes run are the first len(results)
+        note = ("\nInterrupted (Ctrl-C)"
+                + (f" in mode {stopped[0]} at {results[stopped[0]].get('sim_time_s', float('nan')):.2f} s"
+                   if stopped else "")
+                + (f"; not run: {', '.join(not_run)}" if not_run else "") + ".\n")
     (out / "comparison.md").write_text(f"# {scenario.name}: compensator modes\n\n{table}{note}")
     files.append(out / "comparison.md")
     if plots and complete:
