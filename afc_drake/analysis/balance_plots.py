@@ -71,8 +71,8 @@ def plot_balance(scenario, log, station, out: Path) -> list[Path]:
         f"{scenario.name}: {c.state_source}, {c.distribution}, compensator {c.compensator}, "
         f"friction x{scenario.plant.friction_scale:g}"
     )
-    axes[1].plot(t, np.degrees(base_roll_rad(X)), color="C0")
-    axes[1].set_ylabel("base roll [deg]")
+    axes[1].plot(t, 1e3 * base_roll_rad(X), color="C0")
+    axes[1].set_ylabel("base roll [mrad]")
     axes[2].plot(t, 1e3 * e_z, color="C0")
     axes[2].axhline(0.0, color="k", lw=0.5)
     axes[2].set_ylabel("e_z [mm]")
@@ -115,7 +115,7 @@ def plot_fig5(scenario, log, station, out: Path, baseline) -> list[Path]:
     (a) CoM z (sole frame), desired and actual with and without compensation; (b) base roll;
     (c) e_z; (d) friction torque against velocity of ``FIG5_JOINT``: the plant's true LuGre torque
     (simulation truth) and the compensator's torque; (e), (f) theta_c and theta_s of that joint,
-    with the bounds of equations.md (10-11) (simulation truth): ``theta_c = alpha_0 + alpha_1``
+    with the bounds of Eq. (10-11) (docs/equations.md) (simulation truth): ``theta_c = alpha_0 + alpha_1``
     (the stiction torque), ``theta_s = sigma_1 alpha_01 / alpha_0``. They are bounds on the
     bristle disturbance of Eq. (9), not values theta_hat converges to (see `THETA_NOTE`).
     For a non-adaptive compensator (e) and (f) say so instead of showing a constant.
@@ -138,12 +138,12 @@ def plot_fig5(scenario, log, station, out: Path, baseline) -> list[Path]:
         tr, com_z, e_z = com_z_error(station.plant, run)
         X = np.asarray(run["ground_truth_state_si"])
         ax_z.plot(tr, com_z, color=color, ls=ls, label=label)
-        ax_roll.plot(tr, np.degrees(base_roll_rad(X)), color=color, ls=ls, label=label)
+        ax_roll.plot(tr, 1e3 * base_roll_rad(X), color=color, ls=ls, label=label)
         ax_e.plot(tr, 1e3 * e_z, color=color, ls=ls, label=label)
     ax_z.set_ylabel("CoM z, sole frame [m]")
     ax_z.set_title("(a) CoM height", loc="left")
     legend_above(ax_z, bbox_to_anchor=(0.25, 1.01))
-    ax_roll.set_ylabel("base roll [deg]")
+    ax_roll.set_ylabel("base roll [mrad]")
     ax_roll.set_title("(b) base roll (colours as in (a))", loc="left")
     ax_e.set_ylabel("e_z [mm]")
     ax_e.set_title("(c) CoM height error e_z = actual - desired", loc="left")

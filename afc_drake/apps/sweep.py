@@ -520,9 +520,9 @@ def _numeric(p: ParamSpec) -> bool:
 def plot_sweep(rows, params, modes, robot: str, out) -> list[Path]:
     """Error versus each swept numeric parameter (per mode), and the error map / fall regions of
     the first two. Returns the files written."""
-    import matplotlib  # noqa: PLC0415
+    from afc_drake.analysis.figures import legend_outside, save_figure  # noqa: PLC0415, I001  (sets Agg first)
 
-    matplotlib.use("Agg")
+    import matplotlib  # noqa: PLC0415
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
     metric = ERROR_METRIC.get(robot, "z_rmse_m")
@@ -545,13 +545,9 @@ def plot_sweep(rows, params, modes, robot: str, out) -> list[Path]:
                 ax.plot(p.values, med, color=colors[mode], lw=1.2)
         ax.set_xlabel(p.key)
         ax.set_ylabel(f"{metric} [mm]")
-        ax.legend(fontsize=8)
+        legend_outside(ax)
         ax.grid(alpha=0.3)
-        fig.tight_layout()
-        path = Path(out) / f"sweep_error_vs_{p.key.replace('.', '_')}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
+        written.extend(save_figure(fig, Path(out) / f"sweep_error_vs_{p.key.replace('.', '_')}.png"))
     if len(swept) >= 2:
         px, py = swept[:2]
         fig, axes = plt.subplots(1, len(modes), figsize=(4.5 * len(modes) + 1, 4), squeeze=False,
@@ -577,15 +573,12 @@ def plot_sweep(rows, params, modes, robot: str, out) -> list[Path]:
                 ax.scatter([float(r[px.key]) for r in failed], [float(r[py.key]) for r in failed],
                            marker="s", s=40, facecolors="none", edgecolors="grey", label="failed run")
             if fallen or failed:
-                ax.legend(fontsize=8)
+                ax.legend(loc="best", framealpha=0.8)
             ax.set_title(mode)
             ax.set_xlabel(px.key)
         axes[0][0].set_ylabel(py.key)
         fig.colorbar(sc, ax=axes[0].tolist(), label=f"{metric} [mm]")
-        path = Path(out) / f"sweep_map_{px.key.replace('.', '_')}__{py.key.replace('.', '_')}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
+        written.extend(save_figure(fig, Path(out) / f"sweep_map_{px.key.replace('.', '_')}__{py.key.replace('.', '_')}.png"))
     return written
 
 
