@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Writes the project's own robot descriptions into models/.
 
-The numbers (lengths, masses, inertias, limits, gear ratios) are REEM-C's public facts as
-collected in the design notes (`reemc_facts.md`); no file of PAL's is used. All link frames
+The numbers (lengths, masses, inertias, limits, gear ratios) are REEM-C's public facts (PAL's
+published robot description and datasheet figures, written out in this script); no file of
+PAL's is used. All link frames
 of the humanoid are parallel to the pelvis at q = 0, so every joint axis is a unit x, y or z
 vector and the model reads like the kinematics table.
 

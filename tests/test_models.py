@@ -1,4 +1,4 @@
-"""The robot models: what the URDF says matches REEM-C's facts (reemc_facts.md)."""
+"""The robot models: what the URDF says matches REEM-C's public figures."""
 
 import subprocess
 import sys
@@ -12,7 +12,7 @@ from afc_drake import models
 
 REPO = Path(__file__).resolve().parent.parent
 
-# reemc_facts.md sec. 3, leg v0 effort limits (N m), joints 1..6.
+# REEM-C's published leg effort limits (N m), joints 1..6.
 EFFORT_NM = [42.7, 64.0, 55.7, 138.3, 80.9, 64.0]
 
 
