@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
+from scipy.integrate import solve_ivp
 
 from afc_drake.plant.lugre import (
     LuGreArrays,
@@ -16,6 +17,9 @@ from afc_drake.plant.lugre import (
 H = 1e-3
 KNEE = LuGreParams(coulomb_nm=7.5, stiction_nm=9.5, stribeck_velocity_radps=0.05,
                    sigma0_nm_per_rad=1e4, sigma1_nms_per_rad=5.0, viscous_nms_per_rad=5.0)
+#: models/reemc_c/drives.yaml's hip yaw: more viscous than bristle damping.
+HIP_YAW = LuGreParams(coulomb_nm=6.0, stiction_nm=7.5, stribeck_velocity_radps=0.05,
+                      sigma0_nm_per_rad=1e4, sigma1_nms_per_rad=5.0, viscous_nms_per_rad=8.0)
 
 
 def arrays(*params):
@@ -105,36 +109,114 @@ def test_friction_is_dissipative_over_a_cycle(amplitude_rad):
         assert -work_by_friction > 0.9 * 2 * 4 * KNEE.coulomb_nm * amplitude_rad
 
 
-def reference_solution(p, qdot_fn, seconds, h_fine=1e-5):
-    """Fine-step reference of (8b): the same exact-exponential step at 10 us (100x finer)."""
-    xi = np.zeros(1)
-    n_fine = int(round(H / h_fine))
-    xi_coarse = []
-    for k in range(int(round(seconds / H))):
-        for j in range(n_fine):
-            xi, _ = lugre_step(p, xi, np.array([qdot_fn(k * H + (j + 0.5) * h_fine)]), h_fine)
-        xi_coarse.append(xi[0])
-    return np.array(xi_coarse)
+def continuous_reference(params: LuGreParams, qdot_fn, seconds):
+    """An independent integration of Eq. (8) with SciPy: (8b) by Radau (implicit, for the stiff
+    bristle) at tight tolerance with the velocity varying continuously, and (8a) evaluated on its
+    dense output. Returns ``(xi(t), tau_f(t))`` as functions of time."""
+    a0, a1 = params.coulomb_nm, params.stiction_nm - params.coulomb_nm
+    qs, s0 = params.stribeck_velocity_radps, params.sigma0_nm_per_rad
+    s1, s2 = params.sigma1_nms_per_rad, params.viscous_nms_per_rad
+
+    def rate(v):  # sigma_0 k(qdot), Eq. (8c)
+        return s0 * np.abs(v) / (a0 + a1 * np.exp(-np.square(v / qs)))
+
+    solution = solve_ivp(lambda t, x: qdot_fn(t) - rate(qdot_fn(t)) * x, (0.0, seconds), [0.0],
+                         method="Radau", jac=lambda t, x: [[-rate(qdot_fn(t))]],
+                         rtol=1e-10, atol=1e-13, dense_output=True)
+    assert solution.success
+
+    def xi(t):
+        return solution.sol(t)[0]
+
+    def tau(t):
+        v = qdot_fn(t)
+        xi_dot = v - rate(v) * xi(t)  # Eq. (8b)
+        return s0 * xi(t) + s1 * xi_dot + s2 * v  # Eq. (8a)
+
+    return xi, tau
 
 
 @pytest.mark.parametrize("sigma0", [1e3, 1e4, 1e5])
-def test_discrete_update_finite_and_accurate_at_1ms(sigma0):
-    """The 1 ms update stays finite and tracks a 1 us reference for bristle stiffness up to 1e5."""
+def test_discrete_update_at_the_plant_step_tracks_an_independent_integration_of_eq8(sigma0):
+    """The plant's 1 ms step (velocity held at the step's midpoint) against SciPy's Radau solution
+    of Eq. (8) with the velocity varying continuously, bristle stiffness up to 1e5.
+
+    Measured (sigma_0 = 1e3 / 1e4 / 1e5): deflection torque sigma_0 xi at the step ends within
+    7e-5 / 4e-4 / 6e-3 N m; the step's torque against the continuous torque at the step's end
+    within 0.023 N m everywhere; the friction impulse since t = 0 within 0.0031 N m s. The bounds
+    are a few times those: 0.02 N m, 0.1 N m (1.5 % of stiction), 0.01 N m s. Without the bristle
+    damping sigma_1 xidot the torque is off by up to sigma_1 |qdot| = 1.5 N m; with the Stribeck
+    exponent 1 instead of 2 the deflection is off by ~0.3 N m.
+    """
     params = LuGreParams(coulomb_nm=5.0, stiction_nm=6.5, stribeck_velocity_radps=0.05,
                          sigma0_nm_per_rad=sigma0, sigma1_nms_per_rad=5.0, viscous_nms_per_rad=3.0)
-    p = arrays(params)
     qdot_fn = lambda t: 0.3 * np.sin(2 * np.pi * t / 0.5)  # crosses zero twice in 0.5 s  # noqa: E731
     seconds = 0.6
-    xi_ref = reference_solution(p, qdot_fn, seconds)
+    xi_ref, tau_ref = continuous_reference(params, qdot_fn, seconds)
+    p = arrays(params)
+    steps = round(seconds / H)
     xi = np.zeros(1)
-    xi_1ms = []
-    for k in range(int(round(seconds / H))):
+    xi_1ms, tau_1ms = np.empty(steps), np.empty(steps)
+    for k in range(steps):
         xi, tau = lugre_step(p, xi, np.array([qdot_fn((k + 0.5) * H)]), H)
         assert np.all(np.isfinite(xi)) and np.all(np.isfinite(tau))
-        xi_1ms.append(xi[0])
-    # Deflection torque sigma_0 xi within 2 % of the stiction torque of the reference, everywhere.
-    err_nm = sigma0 * np.abs(np.array(xi_1ms) - xi_ref)
-    assert err_nm.max() < 0.02 * params.stiction_nm
+        xi_1ms[k], tau_1ms[k] = xi[0], tau[0]
+    ends = (np.arange(steps) + 1) * H
+    assert np.max(sigma0 * np.abs(xi_1ms - xi_ref(ends))) < 0.02
+    assert np.max(np.abs(tau_1ms - tau_ref(ends))) < 0.1
+    # The impulse of friction (what it takes out of the joint's momentum), by Gauss-Legendre
+    # quadrature of the continuous torque over each step.
+    nodes, weights = np.polynomial.legendre.leggauss(5)
+    t_nodes = (ends[:, None] - H) + 0.5 * H * (nodes + 1.0)
+    impulse_ref = np.cumsum(0.5 * H * (tau_ref(t_nodes.ravel()).reshape(steps, -1) @ weights))
+    assert np.max(np.abs(np.cumsum(tau_1ms * H) - impulse_ref)) < 0.01
+
+
+@pytest.mark.parametrize("params", [KNEE, HIP_YAW], ids=["knee", "hip_yaw"])
+def test_presliding_dissipation_per_cycle_is_bristle_damping_plus_viscous(params):
+    """A small sinusoid q = A sin(w t), deep in pre-sliding (A = 1e-7 rad against the pre-sliding
+    deflection alpha_0 / sigma_0 = 6e-4 rad), is a spring sigma_0 with the damping
+    sigma_1 + sigma_2 (Eq. (8) with xi = q): the work friction takes per cycle is
+    pi (sigma_1 + sigma_2) w A^2. Without sigma_1 it is sigma_2 / (sigma_1 + sigma_2) of that.
+
+    Prescribed motion at a 10 us step: pairing the torque of a step with the motion over it is
+    ambiguous by O(sigma_0 h) (at the plant's 1 ms, sigma_0 h / 2 = 5 N m s/rad is as large as
+    sigma_1); at 10 us it is 0.5 % (measured: 1.005 and 1.004 of the formula).
+    """
+    h, amplitude, w = 1e-5, 1e-7, 2 * np.pi * 50.0
+    steps_per_cycle = round(2 * np.pi / w / h)
+    p = arrays(params)
+    xi = np.zeros(1)
+    work = 0.0
+    for k in range(2 * steps_per_cycle):
+        qdot = amplitude * w * np.cos(w * (k + 0.5) * h)
+        dq = amplitude * (np.sin(w * (k + 1) * h) - np.sin(w * k * h))
+        xi, tau = lugre_step(p, xi, np.array([qdot]), h)
+        if k >= steps_per_cycle:  # the second cycle (the first starts from xi = 0)
+            work += tau[0] * dq
+    damping = params.sigma1_nms_per_rad + params.viscous_nms_per_rad
+    assert work / (np.pi * damping * w * amplitude**2) == pytest.approx(1.0, rel=0.02)
+
+
+@pytest.mark.parametrize("inertia", [0.3, 1.0])
+def test_free_presliding_oscillation_decays_with_bristle_damping_plus_viscous(inertia):
+    """At the plant step, arranged as in the station (the friction of a step from the velocity at
+    its start, semi-implicit Euler): a joint released from a small bristle deflection rings on the
+    bristle spring, and its energy J v^2 / 2 + sigma_0 xi^2 / 2 decays as
+    exp(-(sigma_1 + sigma_2) t / J). Measured: damping 10.18 (J = 0.3), 10.09 (J = 1.0) for 10
+    N m s/rad; 5.05 without sigma_1."""
+    p = arrays(KNEE)
+    v, xi = 0.0, np.array([1e-6])
+    energy = []
+    steps = int(0.5 / H)
+    for _ in range(steps):
+        xi, tau = lugre_step(p, xi, np.array([v]), H)
+        v -= H * tau[0] / inertia
+        energy.append(0.5 * inertia * v**2 + 0.5 * KNEE.sigma0_nm_per_rad * xi[0] ** 2)
+    assert np.max(np.abs(xi)) <= 1e-6  # stays in pre-sliding
+    decay_rate = -np.polyfit(np.arange(1, steps + 1) * H, np.log(energy), 1)[0]
+    damping = KNEE.sigma1_nms_per_rad + KNEE.viscous_nms_per_rad
+    assert decay_rate * inertia == pytest.approx(damping, rel=0.04)
 
 
 def test_system_matches_pure_function_and_keeps_state_in_context():
