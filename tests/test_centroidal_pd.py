@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
@@ -163,6 +164,38 @@ def test_com_pd_and_sigma_are_consistent(standing):
     np.testing.assert_allclose(
         feedback + config.kd_com_ns_per_m * v_err, -config.kp_com_n_per_m * offset, rtol=1e-12
     )
+
+
+@pytest.mark.parametrize("kp_o, kd_o", [(1000.0, 200.0), (400.0, 50.0)])
+def test_every_row_of_sigma_is_the_velocity_error_plus_kd_inverse_kp_times_the_pose_error(
+        standing, kp_o, kd_o):
+    """Eq. (13), "Scaling": sigma = [(rdot - rdot_d) + K_DC^-1 K_PC (r - r_d);
+    (w - w_d) + K_DO^-1 K_PO 2 eta eps], and the feedback part of e^d (Eq. (6)) is -K_D sigma row
+    by row. The truth is built independently: the desired orientation is the actual one turned back
+    by a known angle theta about a known axis a (world), so Q_e = Q Q_d^-1 = (cos theta/2,
+    sin theta/2 a) and 2 eta eps = sin(theta) a exactly; K_PC, K_DC differ per axis."""
+    config = CentroidalPdConfig(kp_orientation_nm_per_rad=kp_o, kd_orientation_nms_per_rad=kd_o,
+                                kp_com_horizontal_n_per_m=774.0, kd_com_horizontal_ns_per_m=464.4)
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    theta = 0.4  # rad: large enough that sin(theta) != theta
+    Q = Quaternion(standing.base_quaternion_wxyz / np.linalg.norm(standing.base_quaternion_wxyz))
+    Q_d = (AngleAxis(-theta, axis).quaternion().multiply(Q))  # Q_e = Q Q_d^-1 = Exp(theta a)
+    w, w_d = np.array([0.2, -0.1, 0.05]), np.array([-0.03, 0.04, 0.1])
+    moving = dataclasses.replace(standing, base_angular_velocity_rps=w)
+    r_err, v_err = np.array([0.01, -0.02, 0.005]), np.array([-0.1, 0.05, 0.02])
+    ref = holding_reference(standing)
+    ref[0:3] -= r_err
+    ref[3:6] = standing.com_velocity_mps - v_err
+    error = centroidal_pd(config, moving, ref, np.concatenate([Q_d.wxyz(), w_d]))
+
+    kp_c, kd_c = np.array([774.0, 774.0, config.kp_com_n_per_m]), np.array([464.4, 464.4, config.kd_com_ns_per_m])
+    np.testing.assert_allclose(error.sigma[0:3], v_err + kp_c / kd_c * r_err, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(error.sigma[3:6], (w - w_d) + kp_o / kd_o * np.sin(theta) * axis,
+                               rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(error.e_d[3:6], -kp_o * np.sin(theta) * axis - kd_o * (w - w_d),
+                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(error.e_d[0:3], -kd_c * error.sigma[0:3], rtol=1e-12)
+    np.testing.assert_allclose(error.e_d[3:6], -kd_o * error.sigma[3:6], rtol=1e-12)
 
 
 def test_horizontal_com_gains_soften_x_and_y_only(standing):
