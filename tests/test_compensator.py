@@ -132,6 +132,41 @@ def test_theta_grows_while_error_held_and_stops_at_projection_bound(mode, sign):
     assert np.all(history <= bounds)
 
 
+@pytest.mark.parametrize("theta_min", [0.0, 0.5])
+def test_projection_holds_theta_exactly_at_its_lower_bound(theta_min):
+    """Where u_i s_i > 0 Eq. (14b) lowers theta; the Euler step would take joint 0's theta_c and
+    theta_s below the bound (checked), so the projection returns the bound itself, not a value
+    near it. Joint 1 (u s < 0) grows and keeps its plain Euler step."""
+    u, qdot, s = np.array([1.0, -1.0]), np.array([0.8, 0.3]), np.array([0.2, 0.1])
+    gain = np.array([1000.0, 1000.0, 100.0, 100.0])
+    theta = theta_min + np.array([0.05, 1.0, 0.01, 1.0])
+    low, high = np.full(4, theta_min), np.full(4, theta_min + 50.0)
+    euler = theta - PERIOD_S * gain * (friction_regressor(u, qdot).T @ s)
+    assert euler[0] < theta_min and euler[2] < theta_min  # the update pushes below the bound
+    step = projected_adaptation_step(theta, u, qdot, s, PERIOD_S, gain=gain, theta_min=low, theta_max=high)
+    assert step[0] == theta_min and step[2] == theta_min
+    np.testing.assert_allclose(step[[1, 3]], euler[[1, 3]], rtol=1e-14)
+
+
+def test_super_twisting_overshoot_lowers_theta_to_its_bound_and_no_further():
+    """hosm: with the integral term u_2 still at +1 from a past error, u and a small positive s
+    share a sign (u s > 0), so Eq. (14b) lowers theta every tick; theta_c and theta_s come down
+    to their lower bounds (0.2 N m, 0.1 N m s/rad here) and stay exactly there."""
+    config = CompensatorConfig(theta_c_min_nm=0.2, theta_s_min=0.1, theta_c0_nm=0.3, theta_s0=0.15)
+    harness = Harness("hosm", config, joints=("j1",))
+    harness.context.SetDiscreteState(np.array([0.3, 0.15, 1.0]))  # [theta_c, theta_s, u_2]
+    s, qdot = np.array([1e-3]), np.array([0.5])
+    history, signs = [], []
+    for _ in range(300):
+        signs.append(harness.outputs()["u"][0] * s[0] > 0.0)
+        history.append(harness.tick(s, qdot)["theta_hat"])
+    history = np.array(history)
+    assert all(signs)  # the update pushed down on every tick
+    assert np.all(np.diff(history, axis=0) <= 0.0)
+    np.testing.assert_array_equal(history[-1], [0.2, 0.1])
+    assert np.all(history >= [0.2, 0.1])
+
+
 def test_theta_does_not_adapt_without_error_or_in_fixed_modes():
     harness = Harness("hosm")
     for _ in range(100):
