@@ -13,7 +13,7 @@ from afc_drake.control.identification import (
 )
 from afc_drake.models import HUMANOID_JOINTS
 from afc_drake.plant.lugre import LuGreArrays, LuGreParams, steady_state_torque
-from afc_drake.scenario import ScenarioError, load_scenario
+from afc_drake.scenario import ScenarioError, joint_friction, load_scenario
 
 
 def test_excitation_derivatives_are_consistent():
@@ -49,15 +49,69 @@ def test_identification_needs_the_robot_hung():
         load_scenario("diagrams/identification.yaml", "controller: {excitation: {joints: [knee]}}")
 
 
+def plant_friction():
+    """{joint: LuGreParams} of the plant the identification run simulates (the drive table)."""
+    from conftest import IDENTIFICATION_TEXT  # noqa: PLC0415
+
+    scenario = load_scenario("diagrams/identification.yaml", IDENTIFICATION_TEXT)
+    return dict(zip(HUMANOID_JOINTS, joint_friction(scenario, HUMANOID_JOINTS)))
+
+
+def static_map(fit, v):
+    """The fitted static LuGre map of Eq. (18) step 5 at velocities ``v`` > 0 (N m)."""
+    hump = (fit["lugre_stiction_nm"] - fit["lugre_coulomb_nm"]) * np.exp(
+        -np.square(v / fit["lugre_stribeck_velocity_radps"]))
+    return fit["lugre_coulomb_nm"] + hump + fit["lugre_viscous_nms_per_rad"] * v
+
+
+#: What the identification achieves (all 12 joints, 6 s each, seed 0; measured): Coulomb of the
+#: C+V fit within 8.7 % of the plant's; the static LuGre map within 7.0 % of the plant's
+#: steady-state friction for 0.1-0.6 rad/s; the stiction 10-28 % LOW (fit / plant 0.72-0.90:
+#: see `test_identified_stiction_within_10_percent_of_the_plant`), and theta_c0 likewise.
+COULOMB_REL_TOL = 0.15
+MAP_REL_TOL = 0.10
+STICTION_RATIO_RANGE = (0.65, 1.05)
+
+
 @pytest.mark.closed_loop
-def test_identified_coulomb_within_25_percent_of_the_plant(identified_friction):
-    """All 12 leg joints, 6 s each, torque read back from the motor currents (conftest)."""
+def test_identified_friction_against_the_plant(identified_friction):
+    """All 12 leg joints, 6 s each, torque read back from the motor currents (conftest). The fit
+    in friction_fit.json is compared with the plant's LuGre parameters (not with itself)."""
     out, report = identified_friction
     assert sorted(report) == sorted(HUMANOID_JOINTS)
-    for joint, r in report.items():
-        assert abs(r["coulomb_rel_error_cv"]) < 0.25, (joint, r)
-        assert r["viscous_fit_nms_per_rad"] == pytest.approx(r["viscous_true_nms_per_rad"], rel=0.5), joint
+    plant = plant_friction()
     fit = json.loads((out / "friction_fit.json").read_text())["joints"]
+    assert sorted(fit) == sorted(HUMANOID_JOINTS)
+    v = np.linspace(0.1, 0.6, 51)  # rad/s: sliding, on the static map, excited on every joint
     for joint, f in fit.items():
-        assert f["theta_c0_nm"] >= f["coulomb_nm"] > 0
+        truth = plant[joint]
+        assert report[joint]["coulomb_true_nm"] == truth.coulomb_nm  # the report's truth is the plant
+        assert report[joint]["stiction_fit_nm"] == f["lugre_stiction_nm"]
+        assert f["coulomb_nm"] == pytest.approx(truth.coulomb_nm, rel=COULOMB_REL_TOL), joint
+        plant_map = steady_state_torque(LuGreArrays.from_params([truth]), v)
+        assert np.max(np.abs(static_map(f, v) / plant_map - 1.0)) < MAP_REL_TOL, joint
+        low, high = STICTION_RATIO_RANGE
+        assert low < f["lugre_stiction_nm"] / truth.stiction_nm < high, (joint, f, truth)
+        # Eq. (18) step 6: the compensator starts from the fitted stiction, at least the Coulomb
+        # level of the C+V fit; so it starts near the plant's stiction too.
+        assert f["theta_c0_nm"] == max(f["lugre_stiction_nm"], f["coulomb_nm"], 0.0)
+        assert low < f["theta_c0_nm"] / truth.stiction_nm < high, joint
+        assert f["viscous_nms_per_rad"] == pytest.approx(truth.viscous_nms_per_rad, rel=0.5), joint
+        assert report[joint]["viscous_fit_nms_per_rad"] == pytest.approx(truth.viscous_nms_per_rad, rel=0.5), joint
     assert (out / "torque_velocity_map.png").stat().st_size > 10_000
+
+
+@pytest.mark.closed_loop
+@pytest.mark.xfail(strict=True, reason=(
+    "identification bug (afc_drake/control/identification.py:262-264, the sample selection of "
+    "Eq. (18) step 4): the static map is fitted to low-speed samples (|v| < ~0.05 rad/s, >= 50 ms "
+    "after a reversal) where the bristles are not at their steady state: the plant's own friction "
+    "there is ~4.7 N m where the static map says ~7.5 N m (hip yaw). The Stribeck hump is not "
+    "identified (v_s hits the grid's 0.5 rad/s on 8 joints) and the stiction comes out 10-28 % "
+    "low; theta_c0 (the stiction by docs/equations.md) with it."))
+def test_identified_stiction_within_10_percent_of_the_plant(identified_friction):
+    out, _ = identified_friction
+    plant = plant_friction()
+    fit = json.loads((out / "friction_fit.json").read_text())["joints"]
+    errors = {j: f["lugre_stiction_nm"] / plant[j].stiction_nm - 1.0 for j, f in fit.items()}
+    assert all(abs(e) < 0.10 for e in errors.values()), errors
