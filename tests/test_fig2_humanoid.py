@@ -70,7 +70,12 @@ def test_hosm_closes_most_of_the_friction_gap(mode_metrics):
 @pytest.mark.closed_loop
 def test_starting_from_the_identified_theta(identified_friction, tmp_path):
     """Issue 6 item 3: from afc-identify's theta the parameters stay bounded, and hosm's torque
-    varies less than the first-order (sign) law's."""
+    varies less than the first-order (sign) law's.
+
+    first_order is Panteley's u = -sign(s): the law that chatters, which the paper's
+    super-twisting replaces. It may fall; whether or not it does, hosm must stand and beat it
+    clearly on both tracking and chattering. Measured (seed 0): first_order stands, CoM z RMSE
+    9.7 mm and torque total variation 77 900 N m/s; hosm 0.26 mm and 345 N m/s."""
     out, _ = identified_friction
     fit = f"{{controller: {{friction_fit: {out / 'friction_fit.json'}}}}}"
     hosm = squat_metrics(tmp_path, "hosm", fit)
@@ -81,8 +86,11 @@ def test_starting_from_the_identified_theta(identified_friction, tmp_path):
     assert np.all((theta[:, 0] >= gains.theta_c_min_nm) & (theta[:, 0] <= gains.theta_c_max_nm))
     assert np.all((theta[:, 1] >= gains.theta_s_min) & (theta[:, 1] <= gains.theta_s_max))
     print("torque TV hosm", hosm["torque_total_variation_nm_per_s"], "first_order",
-          first["torque_total_variation_nm_per_s"], "first_order fell", first["fell"])
-    assert hosm["torque_total_variation_nm_per_s"] < first["torque_total_variation_nm_per_s"]
+          first["torque_total_variation_nm_per_s"], "com_z_rmse_m hosm", hosm["com_z_rmse_m"],
+          "first_order", first["com_z_rmse_m"], "first_order fell", first["fell"])
+    assert hosm["com_z_rmse_m"] < 1e-3
+    assert hosm["com_z_rmse_m"] < 0.2 * first["com_z_rmse_m"]
+    assert hosm["torque_total_variation_nm_per_s"] < 0.1 * first["torque_total_variation_nm_per_s"]
 
 
 ROBUSTNESS = {
