@@ -84,11 +84,19 @@ def test_squat_without_compensation_through_the_lcm_station_matches_the_direct_r
     check_lcm_matches_direct(*lcm_and_direct("controller: {compensator: none}"))
 
 
+#: LCM and direct runs are the same simulation (lock-step, same time grid). Measured: equal to
+#: the last digit with ``compensator: none``; with hosm com_z_rmse_m 1.8e-5 relative,
+#: com_z_max_abs_error_m 4e-7, base_tilt_max_rad 7e-8, min_foot_normal_force_n 1.6e-5 (why hosm
+#: differs in the fifth digit is not known). The bound is ~5 x the worst of those.
+LCM_VS_DIRECT_REL = 1e-4
+
+
 def check_lcm_matches_direct(direct, over_lcm):
-    print("com_z_rmse_m direct", direct["com_z_rmse_m"], "lcm", over_lcm["com_z_rmse_m"])
+    keys = ("com_z_rmse_m", "com_z_max_abs_error_m", "base_tilt_max_rad", "min_foot_normal_force_n")
+    print({k: (direct[k], over_lcm[k], abs(over_lcm[k] / direct[k] - 1.0)) for k in keys})
     assert not direct["fell"] and not over_lcm["fell"]
-    assert over_lcm["com_z_rmse_m"] == pytest.approx(direct["com_z_rmse_m"], rel=0.10)
-    assert over_lcm["base_tilt_max_rad"] == pytest.approx(direct["base_tilt_max_rad"], rel=0.10)
+    for key in keys:
+        assert over_lcm[key] == pytest.approx(direct[key], rel=LCM_VS_DIRECT_REL), key
     lcm = over_lcm["lcm"]
     assert lcm["accepted_count"] == lcm["ticks"] == 2800  # every tick answered, in order
     assert lcm["malformed_count"] == lcm["duplicate_count"] == lcm["stale_count"] == lcm["damping"] == 0
