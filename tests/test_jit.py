@@ -9,9 +9,15 @@ whatever the loop needs): no kernel gains a compiled version once the simulation
 """
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1",
+                                reason="NUMBA_DISABLE_JIT=1: nothing is compiled")
 
 ROOT = Path(__file__).resolve().parents[1]
 
