@@ -95,6 +95,8 @@ def _quat(roll=0.0, pitch=0.0, yaw=0.0, scale=1.0):
     (_quat(pitch=0.2, scale=0.1), 0.2),
     ([0.0, 1.0, 0.0, 0.0], math.pi),  # upside down
     ([0.0, 0.0, 3.0, 0.0], math.pi),
+    # upside down, where the rotation's z-z entry rounds to -1.0000000000000004: still pi, not NaN
+    ([0.0, -0.6520162635843662, -0.7582049802141122, 0.0], math.pi),
 ])
 def test_tilt_angle(quat, expected):
     assert metrics.tilt_angle(quat) == pytest.approx(expected, abs=1e-9)
@@ -194,11 +196,13 @@ def test_ekf_metrics_of_known_estimate_errors(plant, stance):
     v0[6:] = 0.7  # joint velocities are not a base velocity error
     v2 = np.zeros(nv)
     v2[5] = 0.12
-    X_true = np.array([state(plant, q0, shift=SHIFT)] * 3)
+    v_true = np.zeros(nv)
+    v_true[3:6] = [0.2, -0.1, 0.3]  # the robot moves: the error is the difference
+    X_true = np.array([state(plant, q0, shift=SHIFT, v=v_true)] * 3)
     X_est = np.array([
-        state(plant, q0, shift=SHIFT + [0.1, 0.2, 0.2], v=v0),
-        state(plant, q0, shift=SHIFT, rotation=Rz, quat_scale=2.0),
-        state(plant, q0, shift=SHIFT, rotation=Rx, v=v2),
+        state(plant, q0, shift=SHIFT + [0.1, 0.2, 0.2], v=v_true + v0),
+        state(plant, q0, shift=SHIFT, rotation=Rz, quat_scale=2.0, v=v_true),
+        state(plant, q0, shift=SHIFT, rotation=Rx, v=v_true + v2),
     ])
     e_pos = [0.0, np.linalg.norm(Rz.matrix() @ b - b), np.linalg.norm(Rx.matrix() @ b - b)]
     m = metrics.ekf_metrics(plant, X_true, X_est)
@@ -470,6 +474,7 @@ def test_compute_for_the_humanoid(station, stance, ticks):
     scenario = SimpleNamespace(name="squat", duration=3, controller=SimpleNamespace(state_source="ekf"))
     log = humanoid_log(station.plant, stance, complete=False, error="RuntimeError: boom",
                        sim_end_time_s=1.0)
+    log["controller_state_estimate_si"] = log["ground_truth_state_si"]  # a perfect estimate
     m = metrics.compute(scenario, log, 0.0, station)
     assert set(m) == RUN_KEYS | HUMANOID_KEYS
     assert m["scenario"] == "squat" and m["complete"] is False and m["error"] == "RuntimeError: boom"
@@ -479,3 +484,4 @@ def test_compute_for_the_humanoid(station, stance, ticks):
     assert m["fell"] is True  # the run stopped on an error
     assert m["foot_slip_max_m"] == pytest.approx(0.05, abs=1e-9)
     assert m["com_z_max_abs_error_m"] == pytest.approx(0.03, rel=1e-6)
+    assert m["ekf_velocity_rmse_mps"] == 0.0 and m["ekf_tilt_rmse_rad"] == pytest.approx(0.0, abs=1e-12)
