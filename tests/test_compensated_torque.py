@@ -138,3 +138,19 @@ def test_torque_sum_adds_its_two_inputs(size):
     np.testing.assert_array_equal(system.get_output_port().Eval(context), a + b)
     for i in range(2):
         assert system.HasDirectFeedthrough(i, 0)
+
+
+def test_torque_sum_depends_on_its_inputs_only():
+    """The sum is not recomputed when only the time changes (so neither is anything downstream of
+    it, the drives' Python model), only when an input does."""
+    system = TorqueSum(2)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("torque").FixValue(context, [1.0, 2.0])
+    system.GetInputPort("compensation_torque").FixValue(context, [0.5, 0.5])
+    entry = system.get_output_port().cache_entry()
+    system.get_output_port().Eval(context)
+    context.SetTime(0.25)
+    assert not entry.is_out_of_date(context)
+    system.GetInputPort("compensation_torque").FixValue(context, [0.5, 1.5])
+    assert entry.is_out_of_date(context)
+    np.testing.assert_array_equal(system.get_output_port().Eval(context), [1.5, 3.5])

@@ -127,3 +127,17 @@ def test_a_bad_factor_error_raises_naming_the_key(config, key):
 @pytest.mark.parametrize("error", [-0.999, 0.0, 3.0])
 def test_factor_errors_above_minus_one_are_accepted(error):
     ActuatorConfig(torque_factor_error=error, torque_factor_error_per_joint={"a": error}).validate(JOINTS)
+
+
+@pytest.mark.parametrize("command", ["torque", "current"])
+def test_the_outputs_are_recomputed_only_when_the_command_changes(command):
+    """Not at every plant step (time): the drives' outputs depend on the command alone."""
+    system = drive(command=command)
+    context = system.CreateDefaultContext()
+    system.get_input_port().FixValue(context, [1.0, 2.0, 3.0])
+    for i in range(2):
+        system.get_output_port(i).Eval(context)
+    context.SetTime(0.5)
+    assert not any(system.get_output_port(i).cache_entry().is_out_of_date(context) for i in range(2))
+    system.get_input_port().FixValue(context, [1.0, 2.0, 4.0])
+    assert all(system.get_output_port(i).cache_entry().is_out_of_date(context) for i in range(2))

@@ -146,3 +146,18 @@ def test_friction_scale_applies_from_its_time_on(time_s, scale):
     np.testing.assert_allclose(system.params(context).alpha0, [2.0 * scale])
     np.testing.assert_allclose(parameter_rows(system.params(context))[:, 0],
                                parameter_rows(LuGreArrays.from_params([P.scaled(scale)]))[:, 0], rtol=1e-15)
+
+
+@pytest.mark.parametrize("scale_changes, recomputed", [((), False), (((1.0, 2.0),), True)])
+def test_the_torque_is_recomputed_with_time_only_under_scheduled_changes(scale_changes, recomputed):
+    """The step (and its torque) is computed once per (deflection, velocity, parameters); the time
+    enters only when the friction is scheduled to change."""
+    system, context = friction([P, Q], scale_changes)
+    system.get_input_port().FixValue(context, [0.1, -0.2])
+    port = system.GetOutputPort("friction_torque")
+    port.Eval(context)
+    context.SetTime(0.5)
+    assert port.cache_entry().is_out_of_date(context) is recomputed
+    port.Eval(context)
+    system.get_input_port().FixValue(context, [0.1, -0.3])
+    assert port.cache_entry().is_out_of_date(context)
