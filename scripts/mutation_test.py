@@ -13,6 +13,7 @@ tests then run the mutated Python. Everything else is mutmut's own command line:
     NUMBA_DISABLE_JIT=1 python scripts/mutation_test.py run        # all modules of [tool.mutmut]
     NUMBA_DISABLE_JIT=1 python scripts/mutation_test.py run "afc_drake.plant.lugre*"
     python scripts/mutation_test.py results                         # the survivors
+    python scripts/mutation_test.py summary                         # per module: killed, survived, score
     python scripts/mutation_test.py show afc_drake.plant.lugre.x_lugre_step_rows__mutmut_3
 
 Too slow for CI (an hour or more on 2 cores for every module); run it after changing the math.
@@ -21,7 +22,9 @@ Configuration: ``[tool.mutmut]`` in pyproject.toml. Needs the ``mutation`` extra
 """
 
 import os
+import subprocess
 import sys
+from collections import Counter, defaultdict
 
 import libcst as cst
 from mutmut.__main__ import cli
@@ -56,7 +59,35 @@ def _allow_kernels() -> None:
     file_mutation.MutationVisitor._skip_node_and_children = skip
 
 
+#: mutmut's verdicts that count as "the tests noticed the mutant".
+DETECTED = ("killed", "timeout")
+
+
+def summary() -> str:
+    """Per module: mutants, killed (or timed out), survived, with no test, and the score
+    (detected / all mutants; a mutant no test reaches counts against it)."""
+    listing = subprocess.run([sys.executable, __file__, "results", "--all", "true"], check=True,
+                             capture_output=True, text=True).stdout
+    counts = defaultdict(Counter)
+    for line in listing.splitlines():
+        name, sep, status = line.strip().rpartition(": ")
+        if not sep or "__mutmut_" not in name:
+            continue
+        module = name.split(".x_")[0].split(".x\u01c1")[0].split(".xǁ")[0]
+        counts[module][status] += 1
+    rows = ["| module | mutants | killed | survived | no tests | score |", "|---|---:|---:|---:|---:|---:|"]
+    for module, c in sorted(counts.items()):
+        total = sum(c.values())
+        detected = sum(c[s] for s in DETECTED)
+        rows.append(f"| `{module}` | {total} | {detected} | {c['survived']} | {c['no tests']} | "
+                    f"{100.0 * detected / total:.1f} % |")
+    return "\n".join(rows)
+
+
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["summary"]:
+        print(summary())
+        sys.exit(0)
     if sys.argv[1:2] == ["run"] and os.environ.get("NUMBA_DISABLE_JIT") != "1":
         sys.exit("scripts/mutation_test.py run: set NUMBA_DISABLE_JIT=1, so that the mutants of the "
                  "kernels run as Python (compiled kernels would not see them)")
