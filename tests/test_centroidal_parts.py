@@ -5,7 +5,9 @@ of hand-made wrenches, the QP's fallback, and the block's construction checks.""
 import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
+from test_centroidal_pd import standing_state
 
 from afc_drake.control.centroidal_pd import (
     CentroidalPd,
@@ -13,10 +15,13 @@ from afc_drake.control.centroidal_pd import (
     ContactWrenchQp,
     centers_of_pressure,
     distribute_pseudoinverse,
+    gravity_wrench,
     orientation_error,
     quaternion_multiply,
     wrench_map,
 )
+from afc_drake.control.com_kinematics import compute_task_kinematics
+from afc_drake.controllers.model import make_model_plant
 
 RNG = np.random.default_rng(3)
 QUATERNIONS = [q / np.linalg.norm(q) for q in RNG.standard_normal((6, 4))]
@@ -118,9 +123,35 @@ def test_default_configuration_and_ports():
 
 @pytest.mark.parametrize("hold", [(1.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0, 0.0)])
 def test_the_held_orientation_must_be_a_non_zero_quaternion(hold):
-    with pytest.raises(ValueError, match=r"hold_orientation_wxyz must be a non-zero quaternion"):
+    with pytest.raises(ValueError, match=r"^hold_orientation_wxyz must be a non-zero quaternion \[w, x, y, z\]$"):
         CentroidalPd(hold_orientation_wxyz=hold)
 
 
 def test_a_non_unit_held_orientation_is_accepted():
     CentroidalPd(hold_orientation_wxyz=(0.0, 0.0, 0.0, 2.0))
+
+
+@pytest.fixture(scope="module")
+def standing():
+    plant = make_model_plant("humanoid")
+    return compute_task_kinematics(plant, plant.CreateDefaultContext(), standing_state(plant))
+
+
+@pytest.mark.parametrize("distribution", ["pseudoinverse", "qp"])
+def test_the_soles_deliver_the_request_less_the_known_external_wrench(standing, distribution):
+    """Holding the stance (e^d = 0) with a known external wrench W about the CoM: X F = -F_g - W,
+    Eq. (5) with the extra term; with ``pseudoinverse`` F is exactly Eq. (7)'s split."""
+    system = CentroidalPd(CentroidalPdConfig(distribution=distribution))
+    assert system.GetInputPort("external_wrench").size() == 6
+    context = system.CreateDefaultContext()
+    system.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(standing))
+    system.GetInputPort("com_reference").FixValue(context, np.concatenate([standing.com_position_m, np.zeros(6)]))
+    external = np.array([30.0, -20.0, 100.0, 4.0, -3.0, 2.0])
+    system.GetInputPort("external_wrench").FixValue(context, external)
+    F = system.GetOutputPort("desired_wrenches").Eval(context)
+    X = wrench_map(standing.sole_positions_m, standing.com_position_m)
+    target = -gravity_wrench(standing.mass_kg) - external
+    weight = standing.mass_kg * 9.81
+    np.testing.assert_allclose(X @ F, target, rtol=0, atol=1e-7 * weight)
+    if distribution == "pseudoinverse":
+        np.testing.assert_allclose(F, distribute_pseudoinverse(X, target), rtol=1e-12, atol=1e-9)
