@@ -155,3 +155,6 @@ def test_the_soles_deliver_the_request_less_the_known_external_wrench(standing, 
     np.testing.assert_allclose(X @ F, target, rtol=0, atol=1e-7 * weight)
     if distribution == "pseudoinverse":
         np.testing.assert_allclose(F, distribute_pseudoinverse(X, target), rtol=1e-12, atol=1e-9)
+    # Computed once per change of the inputs, not again when only the time moves on.
+    context.SetTime(0.5)
+    assert not system.GetOutputPort("desired_wrenches").cache_entry().is_out_of_date(context)

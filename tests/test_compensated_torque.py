@@ -20,7 +20,7 @@ from afc_drake.control.compensator import (
     add_compensated_torque,
 )
 
-PERIOD_S = 0.005
+PERIOD_S = 0.004  # not the default 0.005: the period must be passed on
 JOINTS = ("a", "b", "c")
 S = np.array([0.1, -0.2, 0.0])  # sliding variable, rad/s
 QDOT = np.array([0.5, -1.0, 0.02])  # joint velocity, rad/s
