@@ -97,7 +97,7 @@ def test_the_small_step_branch_is_the_exact_solution():
     ah = 1.0e3 * qdot / g * h  # 3.3e-13
     assert ah < 1e-12
     xi, _ = lugre_step(p, np.zeros(1), np.array([qdot]), h)
-    assert xi[0] == pytest.approx(qdot * h * math.expm1(-ah) / -ah, rel=1e-15)
+    assert xi[0] == pytest.approx(qdot * h * math.expm1(-ah) / -ah, rel=1e-15, abs=0.0)  # xi ~ 1e-15 rad
 
 
 H = 1e-3
