@@ -132,7 +132,7 @@ def simulate(scenario: Scenario, *, meshcat=None, progress: bool = True):
         meshcat.StartRecording()
     simulator.Initialize()
     _log.info("simulating %s: %.1f s, compensator %s (Ctrl-C stops and keeps what was simulated)",
-              scenario.name, scenario.duration, getattr(scenario.controller, "compensator", "-"))
+              scenario.name, scenario.duration, scenario.controller.compensator)
     wall_start = time.perf_counter()
     chunks = max(1, int(np.ceil(scenario.duration / 0.1)))
     bar = None
@@ -189,7 +189,8 @@ def run(scenario: Scenario, out_dir, *, meshcat=None, progress: bool = True, plo
 
     def write_text(name, text):
         (out / name).write_text(text)
-        files.append(out / name)
+        if out / name not in files:
+            files.append(out / name)
 
     log, wall, diagram, station, _ = simulate(scenario, meshcat=meshcat, progress=progress)
     metrics = metrics_mod.compute(scenario, log, wall, station)
@@ -214,8 +215,7 @@ def run(scenario: Scenario, out_dir, *, meshcat=None, progress: bool = True, plo
             metrics["complete"] = False
             metrics["baseline_interrupted_at_s"] = float(baseline["sim_end_time_s"])
             write_text("metrics.json", json.dumps(metrics, indent=2) + "\n")
-            files.pop()  # listed once
             baseline = None
     if plots:
-        files.extend(plots_mod.plot_run(scenario, log, station, out, baseline=baseline) or [])
+        files.extend(plots_mod.plot_run(scenario, log, station, out, baseline=baseline))
     return metrics

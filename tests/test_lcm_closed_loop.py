@@ -20,7 +20,8 @@ import pytest
 from pydrake.lcm import DrakeLcm
 
 from afc_drake.analysis import metrics as metrics_mod
-from afc_drake.lcm.bridge import DEFAULT_LCM_URL, LcmControllerLoop, multicast_loopback_ok
+from afc_drake.lcm.bridge import LcmControllerLoop, multicast_loopback_ok
+from afc_drake.lcm.config import DEFAULT_LCM_URL
 from afc_drake.lcm.lcmtypes import afc_robot_status_t
 from afc_drake.lcm.robot import LcmRobot
 from afc_drake.scenario import load_scenario

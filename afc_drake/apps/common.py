@@ -86,6 +86,22 @@ def _load(args):
         fail(str(e))
 
 
+def describe_written(out: Path, files) -> str:
+    """``wrote in OUT/: a, b; none/: c, d`` - every file written, grouped by folder."""
+    out = Path(out)
+    groups: dict[str, list[str]] = {}
+    for p in dict.fromkeys(Path(f) for f in files):
+        try:
+            rel = p.relative_to(out)
+        except ValueError:
+            rel = p
+        folder = "" if str(rel.parent) == "." else f"{rel.parent}/"
+        groups.setdefault(folder, []).append(rel.name)
+    parts = [f"{folder or ''}{': ' if folder else ''}{', '.join(sorted(names))}"
+             for folder, names in sorted(groups.items(), key=lambda kv: (kv[0] != "", kv[0]))]
+    return f"wrote in {out}/: " + "; ".join(parts)
+
+
 def make_output_folder(path, *, flag: str = "--out") -> Path:
     """``path`` as an output folder, created if missing. Raises ValueError naming ``flag`` for a
     path that is a file, lies under one, or cannot be created."""

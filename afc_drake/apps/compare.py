@@ -23,6 +23,17 @@ from pathlib import Path
 
 import numpy as np
 
+from afc_drake.apps.common import (
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    _load,
+    add_scenario_arguments,
+    configure_logging,
+    describe_written,
+    fail,
+    interrupted,
+    output_folder,
+)
 from afc_drake.control.compensator import ADAPTIVE_MODES, COMPENSATOR_MODES
 from afc_drake.scenario import Scenario, ScenarioError, validate
 
@@ -280,25 +291,7 @@ def compare(scenario: Scenario, modes, out_dir, *, progress: bool = True, plots:
     return results
 
 
-def describe_written(out: Path, files) -> str:
-    """``wrote in OUT/: a, b; none/: c, d`` - every file written, grouped by folder."""
-    out = Path(out)
-    groups: dict[str, list[str]] = {}
-    for p in dict.fromkeys(Path(f) for f in files):
-        try:
-            rel = p.relative_to(out)
-        except ValueError:
-            rel = p
-        folder = "" if str(rel.parent) == "." else f"{rel.parent}/"
-        groups.setdefault(folder, []).append(rel.name)
-    parts = [f"{folder or ''}{': ' if folder else ''}{', '.join(sorted(names))}"
-             for folder, names in sorted(groups.items(), key=lambda kv: (kv[0] != "", kv[0]))]
-    return f"wrote in {out}/: " + "; ".join(parts)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    from afc_drake.apps.common import add_scenario_arguments  # noqa: PLC0415
-
     parser = argparse.ArgumentParser(
         prog="afc-compare",
         description="Run one scenario once per compensator mode and compare (comparison.json, "
@@ -315,8 +308,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """afc-compare SCENARIO --modes none,coulomb_viscous,first_order,hosm,oracle [--scenario-text YAML ...] [--out DIR]"""
-    from afc_drake.apps.common import interrupted  # noqa: PLC0415
-
     try:
         return _main(argv)
     except KeyboardInterrupt:  # before the first run or while writing the comparison
@@ -324,15 +315,6 @@ def main(argv=None) -> int:
 
 
 def _main(argv) -> int:
-    from afc_drake.apps.common import (  # noqa: PLC0415
-        EXIT_INTERRUPTED,
-        EXIT_OK,
-        _load,
-        configure_logging,
-        fail,
-        output_folder,
-    )
-
     args = build_parser().parse_args(argv)
     configure_logging()
     try:

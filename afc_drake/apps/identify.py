@@ -12,6 +12,7 @@ from afc_drake.apps.common import (
     _common_parser,
     _load,
     configure_logging,
+    describe_written,
     interrupted,
     output_folder,
 )
@@ -53,10 +54,10 @@ def _identify_main(argv=None) -> int:
 
     log, wall, _, station, _ = simulate(scenario, progress=not args.no_progress)
     (out / "scenario.json").write_text(json.dumps(asdict(scenario), indent=2) + "\n")
-    write_log(out / "log.npz", log, station)
+    written = [out / "scenario.json", write_log(out / "log.npz", log, station)]
     if not log["complete"]:
         print(f"afc-identify: interrupted at t = {log['sim_end_time_s']:.2f} s of {scenario.duration:.2f} s; "
-              f"wrote {out}/scenario.json and log.npz, no fit", file=sys.stderr)
+              f"no fit; {describe_written(out, written)}", file=sys.stderr)
         return EXIT_INTERRUPTED
     if "error" in log:
         print(f"error: the simulation stopped: {log['error']}", file=sys.stderr)
@@ -66,9 +67,10 @@ def _identify_main(argv=None) -> int:
         log, model, station.joint_names, scenario.controller.excitation, station.torque_per_amp_nm
     )
     identification.write_fit(fits, out / "friction_fit.json")
+    written.append(out / "friction_fit.json")
     truth_params = dict(zip(station.joint_names, joint_friction(scenario, station.joint_names)))
     truth = {j: (lambda v, p=LuGreArrays.from_params([truth_params[j]]): steady_state_torque(p, v)) for j in truth_params}
-    plot_torque_velocity_maps(maps, fits, out, truth)
+    written += plot_torque_velocity_maps(maps, fits, out, truth)
     report = {
         f.joint: {
             "coulomb_true_nm": truth_params[f.joint].coulomb_nm,
@@ -86,9 +88,9 @@ def _identify_main(argv=None) -> int:
     (out / "identification_report.json").write_text(json.dumps(
         {"note": "simulation only: the plant's true LuGre parameters, for checking the fit",
          "wall_time_s": wall, "joints": report}, indent=2) + "\n")
+    written.append(out / "identification_report.json")
     print(f"{'joint':20s} {'Coulomb true':>12s} {'LuGre fit':>10s} {'C+V fit':>8s}  [N m]")
     for j, r in report.items():
         print(f"{j:20s} {r['coulomb_true_nm']:12.2f} {r['coulomb_fit_lugre_nm']:10.2f} {r['coulomb_fit_cv_nm']:8.2f}")
-    print(f"wrote in {out}/: friction_fit.json, identification_report.json, log.npz, scenario.json, "
-          "torque_velocity_map.png (and .pdf)", file=sys.stderr)
+    print(describe_written(out, written), file=sys.stderr)
     return 0

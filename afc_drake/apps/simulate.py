@@ -21,6 +21,7 @@ from afc_drake.apps.common import (
     _common_parser,
     _load,
     configure_logging,
+    describe_written,
     interrupted,
     output_folder,
 )
@@ -96,7 +97,7 @@ def _simulate_main(argv) -> int:
     baseline = json.loads(baseline_path.read_text()) if baseline_path in written else None
     print(summary_table(metrics, baseline=baseline,
                         baseline_label=f"baseline ({scenario.logging.baseline_compensator})"))
-    print(f"wrote in {out}/: " + ", ".join(sorted(str(p.relative_to(out)) for p in written)), file=sys.stderr)
+    print(describe_written(out, written), file=sys.stderr)
     if not metrics["complete"]:
         print(f"afc-simulate: interrupted at t = {metrics['sim_time_s']:.2f} s of {scenario.duration:.2f} s; "
               "the outputs cover what was simulated (metrics.json: \"complete\": false)", file=sys.stderr)

@@ -39,7 +39,7 @@ from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 
 from afc_drake import models, resources
 from afc_drake.controllers.build import build_controller, connect_by_name
-from afc_drake.lcm.config import DEFAULT_LCM_URL, LcmConfig  # noqa: F401  (re-exported)
+from afc_drake.lcm.config import LcmConfig
 from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
 from afc_drake.plant.drives import torque_to_current
 from afc_drake.scenario import ScenarioError, load_drive_table, load_scenario
