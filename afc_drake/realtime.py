@@ -16,7 +16,10 @@ before.
 """
 
 import gc
+import os
 from contextlib import contextmanager
+
+import numpy as np
 
 
 @contextmanager
@@ -28,3 +31,24 @@ def frozen_heap():
         yield
     finally:
         gc.unfreeze()
+
+
+def percentiles_ms(name: str, seconds) -> dict:
+    """``{name_p50_ms, name_p99_ms, name_max_ms}`` of durations in seconds (None without any)."""
+    ms = np.asarray(seconds, float) * 1e3
+    if not ms.size:
+        return {f"{name}_p50_ms": None, f"{name}_p99_ms": None, f"{name}_max_ms": None}
+    return {f"{name}_p50_ms": float(np.percentile(ms, 50)), f"{name}_p99_ms": float(np.percentile(ms, 99)),
+            f"{name}_max_ms": float(ms.max())}
+
+
+def pin_to_cpu(cpu) -> str:
+    """Pins this process to CPU ``cpu`` (an int; None leaves it alone); returns what was done, for
+    the program's start-up line. Unprivileged, unlike a real-time scheduling class."""
+    if cpu is None:
+        return "no CPU pinning"
+    available = sorted(os.sched_getaffinity(0))
+    if cpu not in available:
+        raise ValueError(f"--cpu {cpu}: this process may run on CPUs {available}")
+    os.sched_setaffinity(0, {cpu})
+    return f"pinned to CPU {cpu}"

@@ -1,31 +1,37 @@
-"""LCM hardware bridge: protocol checks, safety of both sides, and injected faults (issue 7).
+"""LCM hardware bridge: each side's rules, and injected faults through the real systems.
 
-Fast tests only; the closed loops are in test_lcm_closed_loop.py and test_lcm_processes.py.
+Fast tests only (the closed loops and the processes are in test_lcm_closed_loop.py). Faults go
+in as raw bytes on the transport the systems listen to, built with the generated types or by
+hand, never through the code under test; each test asserts the counters and that nothing
+non-finite or beyond the drive limits reached the drives.
 """
 
 import numpy as np
 import pytest
-from pydrake.lcm import DrakeLcm
 
 from afc_drake import models
 from afc_drake.lcm.bridge import (
     LINK_FIELDS,
+    ControllerRefused,
     LcmControllerLoop,
+    allowed_jump,
     command_currents,
     initial_link,
     link_step,
-    make_command,
     make_lcm_station,
-    make_status,
 )
-from afc_drake.lcm.lcmtypes import afc_robot_command_t
+from afc_drake.lcm.protocol import make_command, make_status
 from afc_drake.lcm.robot import (
     RECEIVER_FIELDS,
+    REJECTION_REASONS,
     LcmRobot,
     damping_current,
     initial_receiver,
     receive_commands,
+    received_total,
+    simulated_utime,
 )
+from afc_drake.lcm.transport import Transport
 from afc_drake.plant.station import make_simulated_station
 from afc_drake.scenario import ScenarioError, load_scenario
 
@@ -33,15 +39,21 @@ JOINTS = ("j1", "j2")
 L = {name: i for i, name in enumerate(LINK_FIELDS)}
 R = {name: i for i, name in enumerate(RECEIVER_FIELDS)}
 STAND = "diagrams/stand_lcm.yaml"
+T = 0.005
 
 
-def status(seq, q=(0.1, 0.2), names=JOINTS):
+def status(seq, q=(0.1, 0.2), names=JOINTS, **kw):
     zeros = [0.0] * len(q)
-    return make_status(seq * 5000, seq, names, q, zeros, zeros, [0, 0, 0], [0, 0, 9.81]).encode()
+    return make_status(seq * 5000, seq, names, q, zeros, zeros, [0, 0, 0], [0, 0, 9.81], **kw).encode()
 
 
-def command(seq, answers, current=(1.0, -1.0), names=JOINTS):
-    return make_command(seq * 5000, seq, answers, names, current).encode()
+def arrived(*statuses, at=0.0):
+    """(bytes, arrival_s) pairs, one period apart from ``at``."""
+    return [(data, at + i * T) for i, data in enumerate(statuses)]
+
+
+def step(book, messages, last=b""):
+    return link_step(book, messages, last, JOINTS, 3, T)
 
 
 # ------------------------------------------------------------------------------------------
@@ -49,43 +61,75 @@ def command(seq, answers, current=(1.0, -1.0), names=JOINTS):
 
 
 def test_link_accepts_a_valid_status_and_holds_its_measurements():
-    book, meas, event = link_step(initial_link(3), status(0), True, JOINTS, 3)
+    book, meas, used, events = step(initial_link(3), arrived(status(0, bound_session_id=7, damping=True)))
     assert meas is not None and np.allclose(meas[:2], [0.1, 0.2])
-    assert book[L["link_ok"]] == 1 and book[L["last_sequence"]] == 0 and event is None
+    assert book[L["link_ok"]] == 1 and book[L["last_sequence"]] == 0 and events == []
+    assert (book[L["bound_session_id"]], book[L["robot_damping"]], book[L["last_utime"]]) == (7, 1, 0)
+    assert used == status(0, bound_session_id=7, damping=True)
 
 
 @pytest.mark.parametrize("data, why", [
     (b"\x00garbage", "not an afc_robot_status_t"),
+    (status(1) + b"\x00" * 16, "16 bytes after the end"),
+    (status(1)[:-3], "truncated"),
     (status(1, names=("j1", "other")), "joint_names"),
     (status(1, q=(0.1, 0.2, 0.3), names=("j1", "j2", "j3")), "num_joints"),
-    (status(1, q=(np.nan, 0.2)), "non-finite"),
+    (status(1, q=(np.nan, 0.2)), "joint_position_rad has non-finite"),
 ])
 def test_link_rejects_and_counts_malformed_statuses(data, why):
-    book, _, _ = link_step(initial_link(3), status(0), True, JOINTS, 3)
-    book, meas, event = link_step(book, data, True, JOINTS, 3)
-    assert meas is None and why in event
+    book, _, last, _ = step(initial_link(3), arrived(status(0)))
+    book, meas, _, events = step(book, arrived(data, at=T), last)
+    assert meas is None and why in events[0]
     assert book[L["malformed_count"]] == 1 and book[L["last_sequence"]] == 0
 
 
-def test_link_rejects_a_replayed_older_status():
-    book = initial_link(3)
+def test_link_rejects_a_replayed_older_status_and_ignores_a_resent_one():
+    book, last = initial_link(3), b""
     for seq in (0, 1, 2):
-        book, _, _ = link_step(book, status(seq), True, JOINTS, 3)
-    book, meas, event = link_step(book, status(1, q=(9.0, 9.0)), True, JOINTS, 3)
-    assert meas is None and "not after" in event
-    assert book[L["out_of_sequence_count"]] == 1 and book[L["last_sequence"]] == 2
+        book, _, last, _ = step(book, arrived(status(seq), at=seq * T), last)
+    book, meas, _, events = step(book, arrived(status(2), status(1, q=(9.0, 9.0)), at=3 * T), last)
+    assert meas is None and "not after" in events[0]
+    assert (book[L["resent_count"]], book[L["out_of_sequence_count"]], book[L["last_sequence"]]) == (1, 1, 2)
+
+
+def test_link_uses_the_newest_of_a_burst_and_counts_every_status_of_it():
+    burst = [status(seq, q=(seq, seq)) for seq in range(1, 41)]
+    book, _, last, _ = step(initial_link(3), arrived(status(0)))
+    garbage = [b"\x07" * n for n in range(1, 6)]
+    messages = arrived(*burst[:20], *garbage, *burst[20:], at=T)
+    book, meas, _, _ = step(book, messages, last)
+    assert np.allclose(meas[:2], [40, 40])  # the newest
+    assert (book[L["accepted_count"]], book[L["superseded_count"]], book[L["malformed_count"]]) == (2, 39, 5)
+    assert book[L["missed_count"]] == 0  # all of them were received
+    used = sum(book[L[f"{k}_count"]] for k in ("accepted", "superseded", "resent", "malformed", "out_of_sequence",
+                                               "sequence_jump"))
+    assert used == 1 + len(messages)
+
+
+def test_an_absurd_status_sequence_is_rejected_and_does_not_lock_the_link_out():
+    book, last = initial_link(3), b""
+    for seq in (0, 1):
+        book, _, last, _ = step(book, arrived(status(seq), at=seq * T), last)
+    book, meas, _, events = step(book, arrived(status(10**15), at=2 * T), last)
+    assert meas is None and book[L["sequence_jump_count"]] == 1 and "wall time" in events[0]
+    book, meas, _, _ = step(book, arrived(status(2), at=2.1 * T), last)
+    assert meas is not None and book[L["last_sequence"]] == 2
+    # A real gap is accepted: 1 s of lost statuses after 1 s of wall time.
+    book, meas, _, _ = step(book, arrived(status(202), at=2.1 * T + 1.0), last)
+    assert meas is not None and book[L["missed_count"]] == 199
+    assert allowed_jump(1.0, -1.0, T, 3) == np.inf and allowed_jump(0.0101, 0.0, T, 3) == 3 + 4
 
 
 def test_link_goes_stale_after_more_than_three_ticks_and_recovers():
-    book, _, _ = link_step(initial_link(3), status(0), True, JOINTS, 3)
+    book, _, last, _ = step(initial_link(3), arrived(status(0)))
     ok = []
-    for _ in range(5):  # the same bytes again = nothing new
-        book, _, event = link_step(book, status(0), False, JOINTS, 3)
+    for _ in range(5):
+        book, _, last, _ = step(book, [], last)
         ok.append(book[L["link_ok"]])
     assert ok == [1, 1, 1, 0, 0]  # stale once older than 3 ticks
     assert book[L["stale_tick_count"]] == 2
-    book, _, event = link_step(book, status(9), True, JOINTS, 3)
-    assert book[L["link_ok"]] == 1 and "recovered" in event and book[L["missed_count"]] == 8
+    book, _, _, events = step(book, arrived(status(9), at=0.05), last)
+    assert book[L["link_ok"]] == 1 and "recovered" in events[-1] and book[L["missed_count"]] == 8
 
 
 def test_commands_are_zero_when_the_link_is_not_ok():
@@ -97,7 +141,7 @@ def test_commands_are_zero_when_the_link_is_not_ok():
 
 def test_lcm_station_has_the_simulated_station_measurement_ports():
     scenario = load_scenario(STAND, "lcm: {url: 'memq://'}")
-    lcm_station = make_lcm_station(scenario, DrakeLcm("memq://")).diagram
+    lcm_station = make_lcm_station(scenario).diagram
     sim = make_simulated_station(scenario).diagram
     measurements = {sim.get_output_port(i).get_name() for i in range(sim.num_output_ports())}
     measurements = {m for m in measurements if not m.startswith("ground_truth_")}
@@ -105,40 +149,120 @@ def test_lcm_station_has_the_simulated_station_measurement_ports():
     assert measurements == {"joint_position", "joint_velocity", "motor_current", "imu_angular_velocity",
                             "imu_linear_acceleration"}
     assert measurements <= ours and not any(o.startswith("ground_truth_") for o in ours)
-    assert lcm_station.get_input_port(0).get_name() == "joint_torque" and lcm_station.num_input_ports() == 1
+    inputs = {lcm_station.get_input_port(i).get_name() for i in range(lcm_station.num_input_ports())}
+    assert inputs == {"joint_torque", "received_statuses"}
 
 
 # ------------------------------------------------------------------------------------------
-# Robot side: the command link and damping.
+# Robot side: the command rules.
+
+I_MAX = np.array([2.0, 2.0])
+RULES = dict(joint_names=JOINTS, current_limit_a=I_MAX, implausible_factor=1.5, timeout_ticks=3,
+             utime_of=lambda s: simulated_utime(s, T))
 
 
-def test_robot_accepts_clamps_and_rejects_commands():
-    i_max = np.array([2.0, 2.0])
-    kw = dict(time_s=0.0, joint_names=JOINTS, current_limit_a=i_max, timeout_ticks=3)
-    book, held, _ = receive_commands(initial_receiver(), np.zeros(2), [command(0, 0, (1.0, -5.0))],
-                                     status_sequence=0, **kw)
+def command(seq, answers, current=(1.0, -1.0), names=JOINTS, session=11, utime=None):
+    status_utime = simulated_utime(answers, T) if utime is None else utime
+    return make_command(session, seq, answers, status_utime, names, current).encode()
+
+
+def receive(book, held, messages, tick):
+    return receive_commands(book, held, messages, status_sequence=tick, time_s=tick * T, **RULES)
+
+
+def bound_robot():
+    """A receiver that obeys session 11 after its command 1 answering status 0."""
+    book, held, events = receive(initial_receiver(3), np.zeros(2), [command(1, 0, (1.0, -2.5))], 0)
+    assert ("bound", "obeying controller session 11") in events
+    return book, held
+
+
+def test_robot_starts_in_damping_mode_and_stays_there_until_a_valid_command():
+    book, held = initial_receiver(3), np.zeros(2)
+    assert book[R["damping"]] == 1 and book[R["bound_session_id"]] == 0
+    for tick in range(5):  # no command: never a tick of held (zero) current
+        book, held, events = receive(book, held, [], tick)
+        assert book[R["damping"]] == 1 and not any(kind == "active" for kind, _ in events)
+    assert book[R["damping_episode_count"]] == 0  # start-up is not an episode
+    book, held, events = receive(book, held, [command(1, 5)], 5)
+    assert book[R["damping"]] == 0 and ("active", "valid command: leaving damping-only mode") in events
+
+
+def test_robot_accepts_clamps_and_binds_the_first_session():
+    book, held = bound_robot()
     assert np.allclose(held, [1.0, -2.0]) and book[R["clamped_count"]] == 1 and book[R["damping"]] == 0
-    bad = [b"junk", command(1, 1, (np.inf, 0.0)), command(2, 1, names=("j2", "j1")),
-           command(0, 1, (0.5, 0.5)),  # duplicate sequence
-           command(3, 1 - 4, (0.5, 0.5))]  # answers a status 4 ticks old
-    book, held2, events = receive_commands(book, held, bad, status_sequence=1, **kw)
-    assert np.array_equal(held2, held)  # nothing applied
-    assert (book[R["malformed_count"]], book[R["duplicate_count"]], book[R["stale_count"]]) == (3, 1, 1)
-    assert len(events) == 5
+    assert (book[R["bound_session_id"]], book[R["binding_count"]], book[R["accepted_count"]]) == (11, 1, 1)
 
 
-def test_robot_goes_damping_only_after_three_ticks_without_a_command():
-    kw = dict(joint_names=JOINTS, current_limit_a=np.array([2.0, 2.0]), timeout_ticks=3)
-    book, held, _ = receive_commands(initial_receiver(), np.zeros(2), [command(0, 0)], status_sequence=0,
-                                     time_s=0.0, **kw)
+@pytest.mark.parametrize("data, reason", [
+    (b"junk", "malformed"),
+    (command(2, 1) + b"\x00" * 16, "malformed"),  # trailing bytes
+    (command(2, 1, (np.inf, 0.0)), "malformed"),
+    (command(2, 1, names=("j2", "j1")), "malformed"),
+    (command(2, 1, session=0), "malformed"),
+    (command(2, 1, session=2**53), "malformed"),
+    (command(2, 2), "future"),  # the robot is at status 1
+    (command(2, 1 - 4), "stale"),
+    (command(2, 1, utime=123), "status_mismatch"),
+    (command(2, 1, (1e6, 0.0)), "implausible"),
+    (command(2, 1, (1e300, 0.0)), "implausible"),
+    (command(2, 1, (3.01, 0.0)), "implausible"),  # just beyond 1.5 x 2 A
+    (command(2, 1, session=12), "other_session"),
+    (command(1, 1), "duplicate"),  # sequence not after 1
+    (command(2, 0), "duplicate"),  # answers status 0 again
+    (command(3, 1), "sequence_jump"),  # 2 commands after the last, 1 status after it
+    (command(10**9, 1), "sequence_jump"),
+])
+def test_robot_rejects_each_bad_command_by_its_reason_and_applies_nothing(data, reason):
+    book, held = bound_robot()
+    book2, held2, events = receive(book, held, [data], 1)
+    assert np.array_equal(held2, held)
+    assert [kind for kind, _ in events] == [reason]
+    assert book2[R[f"{reason}_count"]] == 1 and received_total(book2) == 2
+    assert book2[R["bound_session_id"]] == 11  # no lasting effect: the next real command is taken
+    book3, held3, _ = receive(book2, held2, [command(2, 1, (0.5, 0.5))], 1)
+    assert book3[R["accepted_count"]] == 2 and np.allclose(held3, 0.5)
+
+
+def test_robot_counts_every_command_of_a_burst_of_40_and_uses_the_newest():
+    book, held = bound_robot()
+    copies = [command(2, 1, (0.3, 0.3))] * 10  # one valid, nine duplicates
+    garbage = [bytes([n]) * n for n in range(1, 6)]
+    fresh = [command(3, 2, (0.4, 0.4))]
+    others = [command(s, 2, session=99) for s in range(1, 25)]
+    burst = copies + garbage + others + fresh
+    assert len(burst) == 40
+    book, held, _ = receive(book, held, burst, 2)
+    assert np.allclose(held, 0.4)  # the newest valid one, after the garbage
+    assert (book[R["superseded_count"]], book[R["duplicate_count"]], book[R["malformed_count"]],
+            book[R["other_session_count"]]) == (1, 9, 5, 24)
+    assert received_total(book) == 1 + 40
+
+
+def test_robot_goes_damping_after_three_silent_ticks_and_releases_the_session():
+    book, held = bound_robot()
     modes = []
-    for k in range(1, 5):
-        book, held, _ = receive_commands(book, held, [], status_sequence=k, time_s=k * 0.005, **kw)
+    for tick in range(1, 5):
+        book, held, _ = receive(book, held, [], tick)
         modes.append(book[R["damping"]])
-    assert modes == [0, 0, 1, 1] and book[R["damping_entered_s"]] == pytest.approx(0.015)
-    # Damping opposes the motion and respects the limit.
-    i = damping_current([1.0, -100.0], 30.0, np.array([10.0, 10.0]), np.array([4.0, 4.0]))
-    assert np.allclose(i, [-3.0, 4.0])
+    assert modes == [0, 0, 1, 1] and book[R["damping_entered_s"]] == pytest.approx(3 * T)
+    assert book[R["bound_session_id"]] == 0 and book[R["damping_episode_count"]] == 1
+    # A new session takes over at once: a restarted controller.
+    book, held, events = receive(book, held, [command(1, 4, session=12)], 4)
+    assert book[R["bound_session_id"]] == 12 and book[R["binding_count"]] == 2 and book[R["damping"]] == 0
+
+
+def test_robot_counts_commands_lost_in_transport():
+    book, held = bound_robot()
+    book, held, _ = receive(book, held, [command(3, 2)], 2)  # command 2 never arrived
+    assert book[R["commands_lost_count"]] == 1 and book[R["accepted_count"]] == 2
+
+
+def test_damping_law_opposes_motion_holds_the_pose_and_respects_the_limit():
+    k, i_max = np.array([10.0, 10.0]), np.array([4.0, 4.0])
+    assert np.allclose(damping_current([1.0, -100.0], 30.0, k, i_max), [-3.0, 4.0])
+    i = damping_current([0.0, 0.0], 30.0, k, i_max, stiffness_nm_per_rad=100.0, position_error_rad=[0.1, -0.2])
+    assert np.allclose(i, [-1.0, 2.0])
 
 
 def test_lcm_config_errors_name_the_key():
@@ -148,83 +272,152 @@ def test_lcm_config_errors_name_the_key():
         load_scenario(STAND, "lcm: {url: 'tcp://x'}")
     with pytest.raises(ScenarioError, match="lcm.bogus"):
         load_scenario(STAND, "lcm: {bogus: 1}")
+    with pytest.raises(ScenarioError, match="lcm.implausible_current_factor"):
+        load_scenario(STAND, "lcm: {implausible_current_factor: 0.5}")
+
+
+@pytest.mark.parametrize("url, why", [
+    ("udpm://239.255.76.67:7667?ttl=1", "has ttl=1"),
+    ("udpm://239.255.76.67:7667", "names no ttl"),
+    ("udpm://239.255.76.67:7667?ttl=x", "not an integer"),
+])
+def test_a_multicast_url_must_stay_on_this_host_unless_the_scenario_allows_the_network(url, why):
+    with pytest.raises(ScenarioError, match=f"lcm.url.*{why}.*allow_network"):
+        load_scenario(STAND, f"lcm: {{url: '{url}'}}")
+    assert load_scenario(STAND, f"lcm: {{url: '{url}', allow_network: true}}").lcm.url == url
 
 
 # ------------------------------------------------------------------------------------------
-# Injected faults through the real systems on memq://.
+# Injected faults through the real systems on one memq:// transport.
+
+NAMES = models.HUMANOID_JOINTS
+N = len(NAMES)
 
 
-def robot_status_bytes(n, seq, q):
-    names = models.HUMANOID_JOINTS
-    return make_status(seq * 5000, seq, names, q, np.zeros(n), np.zeros(n), np.zeros(3), [0, 0, 9.81]).encode()
+def robot_status_bytes(seq, q, **kw):
+    return make_status(simulated_utime(seq, T), seq, NAMES, q, np.zeros(N), np.zeros(N), np.zeros(3),
+                       [0, 0, 9.81], **kw).encode()
 
 
-def test_controller_loop_rejects_injected_malformed_stale_and_duplicated_statuses():
+def test_controller_loop_rejects_injected_statuses_and_answers_only_fresh_ones():
     scenario = load_scenario(STAND, "lcm: {url: 'memq://'}")
-    lcm = DrakeLcm("memq://")
-    loop = LcmControllerLoop(scenario, lcm)
-    sent = []
-    lcm.Subscribe(scenario.lcm.command_channel, lambda d: sent.append(afc_robot_command_t.decode(d)))
-    channel, n = scenario.lcm.status_channel, len(models.HUMANOID_JOINTS)
-    q0 = np.full(n, 0.1)
+    transport = Transport("memq://")
+    loop = LcmControllerLoop(scenario, transport, session_id=5)
+    sent = transport.subscribe(scenario.lcm.command_channel)
+    channel, q0 = scenario.lcm.status_channel, np.full(N, 0.1)
 
-    def tick(data=None):
-        if data is not None:
-            lcm.Publish(channel, data)
+    def tick(*data):
+        for d in data:
+            transport.publish(channel, d)
         loop.tick()
-        lcm.HandleSubscriptions(0)
-        return sent[-1]
+        transport.handle(0.0)
+        return [m for m, _ in sent.take()]
 
-    assert np.any(np.abs(tick(robot_status_bytes(n, 0, q0)).motor_current_a) > 0)
-    tick(robot_status_bytes(n, 1, q0))
-    # Malformed: NaN joint position, then garbage bytes.
+    first = tick(robot_status_bytes(0, q0))
+    assert len(first) == 1
+    cmd = make_command(0, 0, 0, 0, (), ())  # the generated type decodes what the loop sent
+    cmd = type(cmd).decode(first[0])
+    assert (cmd.session_id, cmd.sequence, cmd.status_sequence, cmd.status_utime) == (5, 1, 0, 0)
+    assert np.any(np.abs(cmd.motor_current_a) > 0)
     bad_q = q0.copy()
     bad_q[3] = np.nan
-    cmd = tick(robot_status_bytes(n, 2, bad_q))
-    assert cmd.status_sequence == 1 and np.all(np.isfinite(cmd.motor_current_a))
-    tick(b"\x01\x02not lcm")
-    # Duplicated: an older status replayed.
-    cmd = tick(robot_status_bytes(n, 0, np.zeros(n)))
+    assert tick(robot_status_bytes(1, bad_q)) == []  # malformed: nothing to answer
+    assert tick(b"\x01\x02not lcm", robot_status_bytes(0, np.zeros(N))) == []  # garbage, replay
+    assert tick(robot_status_bytes(10**12, q0)) == []  # absurd sequence
+    answer = tick(robot_status_bytes(1, q0), robot_status_bytes(2, q0))  # a burst of two
+    assert len(answer) == 1 and type(cmd).decode(answer[0]).status_sequence == 2
     counters = loop.counters()
-    assert (counters["malformed_count"], counters["out_of_sequence_count"]) == (2, 1)
-    # Three ticks without a new valid status so far: still ok. The fourth: zero current.
-    assert counters["link_ok"] == 1 and np.any(np.abs(cmd.motor_current_a) > 0)
-    cmd = tick()
-    assert loop.counters()["link_ok"] == 0 and np.allclose(cmd.motor_current_a, 0.0)
-    cmd = tick(robot_status_bytes(n, 7, q0))  # a new valid status: torque again
-    assert loop.counters()["link_ok"] == 1 and np.any(np.abs(cmd.motor_current_a) > 0)
-    assert loop.counters()["accepted_count"] == 3
+    assert (counters["malformed_count"], counters["out_of_sequence_count"], counters["sequence_jump_count"],
+            counters["superseded_count"], counters["accepted_count"]) == (2, 1, 1, 1, 2)
+    assert loop.ticks == 2 and loop.sent == 2  # one command per status used, none otherwise
 
 
-def test_robot_rejects_injected_commands_and_damps_when_they_stop():
+def test_a_second_controller_is_refused_and_stops_instead_of_fighting():
+    scenario = load_scenario(STAND, "duration: 0.5\nlcm: {url: 'memq://'}")
+    transport = Transport("memq://")
+    robot = LcmRobot(scenario, transport)
+    first = LcmControllerLoop(scenario, transport, session_id=1)
+    second = LcmControllerLoop(scenario, transport, session_id=2)
+    robot.publish_status()
+    refused_at = None
+    while robot.tick < robot.last_tick:
+        first.tick()
+        if robot.tick >= 20 and refused_at is None:
+            try:
+                second.tick()
+            except ControllerRefused as e:
+                refused_at = robot.tick
+                assert "obeys controller session 1" in str(e)
+        robot.advance(robot.collect_commands())
+        robot.publish_status()
+    state = robot.interface()
+    assert refused_at is not None and refused_at - 20 <= scenario.lcm.command_timeout_ticks + 4
+    assert state["other_session_count"] == second.sent and second.sent >= 1
+    assert state["bound_session_id"] == 1 and state["binding_count"] == 1
+    assert state["accepted_count"] == robot.tick and state["damping_tick_count"] == 0
+    assert_drives_got_only_finite_currents_within_limits(robot)
+
+
+def assert_drives_got_only_finite_currents_within_limits(robot):
+    drive = robot.log()["drive_current_a"]
+    assert np.all(np.isfinite(drive))
+    assert np.all(np.abs(drive) <= robot.station.actuator.current_limit_a * (1 + 1e-12))
+
+
+def test_robot_rejects_injected_commands_keeps_its_controller_and_damps_when_it_stops():
     scenario = load_scenario(STAND, "duration: 0.2\nlcm: {url: 'memq://'}")
-    lcm = DrakeLcm("memq://")
-    robot = LcmRobot(scenario, lcm)
-    names = models.HUMANOID_JOINTS
-    n = len(names)
+    transport = Transport("memq://")
+    robot = LcmRobot(scenario, transport)
     channel = scenario.lcm.command_channel
+    limit = robot.station.actuator.current_limit_a
+    seq = [0]
+
+    def good(current=None):
+        seq[0] += 1
+        return make_command(3, seq[0], robot.tick, simulated_utime(robot.tick, T), NAMES,
+                            np.full(N, 0.5) if current is None else current).encode()
 
     def tick(*messages):
-        robot.publish_status()
         for m in messages:
-            lcm.Publish(channel, m)
+            transport.publish(channel, m)
         robot.advance(robot.collect_commands())
+        robot.publish_status()
         return robot.interface()
 
-    good = make_command(0, 0, 0, names, np.full(n, 0.5)).encode()
-    state = tick(good, good)  # the second copy is a duplicate
-    assert (state["accepted_count"], state["duplicate_count"], state["damping"]) == (1, 1, 0)
-    nan = np.full(n, 0.5)
+    robot.publish_status()
+    state = tick(good())
+    assert (state["accepted_count"], state["bound_session_id"], state["damping"]) == (1, 3, 0)
+    nan = np.full(N, 0.5)
     nan[0] = np.nan
-    state = tick(make_command(0, 1, 1, names, nan).encode(),  # non-finite
-                 make_command(0, 2, 1, names[:-1], np.zeros(n - 1)).encode(),  # wrong length
-                 make_command(0, 3, 1, names, np.full(n, 1e3)).encode())  # out of range: clamped, applied
-    assert (state["malformed_count"], state["clamped_count"], state["accepted_count"]) == (2, n, 2)
-    state = tick(make_command(0, 4, -3, names, np.zeros(n)).encode())  # answers a status 5 ticks old
-    assert state["stale_count"] == 1
+    state = tick(*[b"\xff" * 7] * 5, good(np.full(N, 1.2) * limit))  # garbage just before a command
+    assert (state["malformed_count"], state["accepted_count"], state["clamped_count"]) == (5, 2, N)
+    state = tick(make_command(3, seq[0] + 1, robot.tick, simulated_utime(robot.tick, T), NAMES, nan).encode(),
+                 make_command(3, 10**9, robot.tick, simulated_utime(robot.tick, T), NAMES, np.zeros(N)).encode(),
+                 make_command(3, seq[0] + 1, robot.tick + 1, simulated_utime(robot.tick + 1, T), NAMES,
+                              np.zeros(N)).encode(),  # a future status
+                 make_command(3, seq[0] + 1, robot.tick, simulated_utime(robot.tick, T), NAMES,
+                              np.full(N, 1e300)).encode(),
+                 good())
+    assert (state["malformed_count"], state["sequence_jump_count"], state["future_count"],
+            state["implausible_count"], state["accepted_count"]) == (6, 1, 1, 1, 3)
     modes = [tick()["damping"] for _ in range(3)]
-    assert modes == [0, 1, 1]  # no valid command since tick 1: damping from tick 4
-    assert state["damping"] == 0 and robot.interface()["damping_entered_s"] == pytest.approx(4 * 0.005 + 0.0005)
+    assert modes == [0, 0, 1]  # no valid command since tick 2: damping from the third silent tick
+    assert received_total(list(robot.interface().values())) == 1 + 6 + 5  # every command sent
+    assert set(robot.link_metrics()["rejected"]) == set(REJECTION_REASONS)
+    assert_drives_got_only_finite_currents_within_limits(robot)
+
+
+def test_lockstep_robot_waits_past_a_command_for_a_future_status():
+    scenario = load_scenario(STAND, "duration: 0.2\nlcm: {url: 'memq://', lockstep: true, lockstep_timeout_s: 0.2}")
+    transport = Transport("memq://")
+    robot = LcmRobot(scenario, transport)
+    robot.publish_status()
+    future = make_command(3, 1, 1, simulated_utime(1, T), NAMES, np.zeros(N)).encode()
+    transport.publish(scenario.lcm.command_channel, future)
+    messages = robot.collect_commands(wait_s=0.2)
+    assert messages == [future] and robot.lockstep_timeouts == 1  # it waited the whole time
+    robot.advance(messages)
+    assert robot.interface()["future_count"] == 1 and robot.interface()["damping"] == 1
 
 
 def test_squat_lcm_is_the_squat_with_the_lcm_interface():
@@ -232,3 +425,32 @@ def test_squat_lcm_is_the_squat_with_the_lcm_interface():
     assert over_lcm.lcm is not None and over_lcm.lcm.lockstep and plain.lcm is None
     for key in ("duration", "random_seed", "plant", "controller"):
         assert getattr(over_lcm, key) == getattr(plain, key), f"squat_lcm.yaml {key} differs from squat.yaml"
+
+
+# ------------------------------------------------------------------------------------------
+# The transport: bursts are queued, not dropped.
+
+
+@pytest.mark.parametrize("burst", [10, 40])
+def test_the_transport_keeps_every_message_of_a_burst(burst):
+    """Drake's DrakeLcm kept one message of a burst; our subscriptions queue lcm.queue_capacity.
+    On udpm:// (ttl=0, a channel of its own) the burst comes from a second, independent LCM
+    instance; where multicast does not come back to this host, memq:// in one instance."""
+    import lcm as lcm_lib  # noqa: PLC0415
+
+    from afc_drake.lcm.config import DEFAULT_LCM_URL  # noqa: PLC0415
+    from afc_drake.lcm.transport import multicast_loopback_ok  # noqa: PLC0415
+
+    url = DEFAULT_LCM_URL if multicast_loopback_ok(Transport(DEFAULT_LCM_URL)) else "memq://"
+    transport = Transport(url, queue_capacity=256)
+    channel = f"AFC_BURST_TEST_{burst}_{id(transport)}"
+    inbox = transport.subscribe(channel)
+    sender = lcm_lib.LCM(url) if url != "memq://" else transport._lcm
+    for i in range(burst):
+        sender.publish(channel, bytes([i]) * 64)
+    import time  # noqa: PLC0415
+
+    deadline = time.perf_counter() + 2.0
+    transport.handle_until(deadline, done=lambda: len(inbox) >= burst)
+    received = [data for data, _ in inbox.take()]
+    assert received == [bytes([i]) * 64 for i in range(burst)]  # all, in order

@@ -1,51 +1,53 @@
-"""The controller diagram against a robot over LCM, closed loop (issue 7, done-when 1-3).
+"""The controller diagram against a robot over LCM, closed loop.
 
-In one process on ``memq://`` (one shared DrakeLcm) and as two processes (``afc-lcm-robot``,
-``afc-lcm-controller``) on UDP multicast with ttl=0, lock-step. Where this host's multicast does
-not come back, the two processes run inside their own user and network namespace
-(``unshare -rn``, loopback up, a multicast route on lo); the host's network is never touched.
+In one process on ``memq://`` (one shared transport) and as two processes (``afc-lcm-robot``,
+``afc-lcm-controller``) on UDP multicast with ttl=0, in lock-step and in real time, recorded by
+LCM's own ``lcm-logger``. Where this host's multicast does not come back, the processes run
+inside their own user and network namespace (``unshare -rn``, loopback up, a multicast route on
+lo) with the driver that starts them (``tests/lcm_driver.py``); the host's network is never
+touched.
 """
 
 import dataclasses
 import json
+import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import lcm
 import numpy as np
 import pytest
-from pydrake.lcm import DrakeLcm
 
 from afc_drake.analysis import metrics as metrics_mod
-from afc_drake.lcm.bridge import LcmControllerLoop, multicast_loopback_ok
+from afc_drake.lcm.bridge import LcmControllerLoop
 from afc_drake.lcm.config import DEFAULT_LCM_URL
-from afc_drake.lcm.lcmtypes import afc_robot_status_t
+from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
 from afc_drake.lcm.robot import LcmRobot
+from afc_drake.lcm.transport import Transport, multicast_loopback_ok
 from afc_drake.scenario import load_scenario
 from afc_drake.simulation import simulate
 
 pytestmark = pytest.mark.closed_loop
 
 ROOT = Path(__file__).resolve().parent.parent
-BIN = Path(sys.executable).parent
 
 
 def run_in_process(scenario, *, controller_stops_at_s=None):
-    """Robot and controller ticking in turn on one memq:// DrakeLcm. Returns (robot, log, metrics)."""
-    lcm = DrakeLcm("memq://")
-    robot = LcmRobot(scenario, lcm)
-    controller = LcmControllerLoop(scenario, lcm)
+    """Robot and controller ticking in turn on one memq:// transport, lock-step.
+    Returns (robot, log, metrics)."""
+    transport = Transport("memq://")
+    robot = LcmRobot(scenario, transport)
+    controller = LcmControllerLoop(scenario, transport)
     start = time.perf_counter()
-    while True:
-        robot.publish_status()
-        if robot.tick >= robot.last_tick:
-            break
+    robot.publish_status()
+    while robot.tick < robot.last_tick:
         if controller_stops_at_s is None or robot.tick * robot.period_s < controller_stops_at_s:
             controller.tick()
         robot.advance(robot.collect_commands())
+        robot.publish_status()
     log = robot.log()
     return robot, log, robot.metrics(log, time.perf_counter() - start)
 
@@ -100,21 +102,22 @@ def check_lcm_matches_direct(direct, over_lcm):
         assert over_lcm[key] == pytest.approx(direct[key], rel=LCM_VS_DIRECT_REL), key
     lcm = over_lcm["lcm"]
     assert lcm["accepted_count"] == lcm["ticks"] == 2800  # every tick answered, in order
-    assert lcm["malformed_count"] == lcm["duplicate_count"] == lcm["stale_count"] == lcm["damping"] == 0
+    assert sum(lcm["rejected"].values()) == lcm["damping"] == lcm["damping_tick_count"] == 0
+    assert lcm["received_count"] == 2800 and lcm["binding_count"] == 1
 
 
 def test_stopped_controller_puts_the_robot_into_damping_within_three_ticks():
     scenario = load_scenario(ROOT / "diagrams/stand_lcm.yaml", "duration: 3.0\nlcm: {url: 'memq://'}")
     robot, log, metrics = run_in_process(scenario, controller_stops_at_s=1.0)
     state = metrics["lcm"]
-    last_command_tick = state["last_command_sequence"]  # answers status k, applied from k*T + dt
-    assert last_command_tick == 199
+    last_command_tick = state["last_status_answered"]  # answers status k, applied from k*T + dt/2
+    assert last_command_tick == 199 and state["last_command_sequence"] == 200
     ticks_to_damping = (state["damping_entered_s"] - 0.5 * scenario.plant.time_step_s) / robot.period_s - last_command_tick
     assert state["damping"] == 1 and ticks_to_damping == pytest.approx(3)
     drop, tilt, speed = after_kill(log, 1.0)
     print(f"after the stop: base drop {drop:.4f} m, peak tilt {tilt:.4f} rad, peak sinking speed {speed:.4f} m/s")
-    # Damping only: it sinks and tips slowly, it does not collapse in the 2 s.
-    assert not metrics["fell"] and drop < 0.05 and tilt < 0.3 and speed < 0.2
+    # Damping mode holds the pose the robot had (lcm.hold_stiffness_nm_per_rad).
+    assert not metrics["fell"] and drop < 0.01 and tilt < 0.05 and speed < 0.05
 
 
 # ------------------------------------------------------------------------------------------
@@ -123,7 +126,7 @@ def test_stopped_controller_puts_the_robot_into_damping_within_three_ticks():
 
 def namespace_prefix():
     """[] if UDP multicast comes back on this host, else an ``unshare -rn`` wrapper, else skip."""
-    if multicast_loopback_ok(DrakeLcm(DEFAULT_LCM_URL)):
+    if multicast_loopback_ok(Transport(DEFAULT_LCM_URL)):
         return []
     if shutil.which("unshare") and shutil.which("ip"):
         probe = subprocess.run(["unshare", "-rn", "true"], capture_output=True, check=False)
@@ -131,71 +134,179 @@ def namespace_prefix():
             return ["unshare", "-rn", "sh", "-c",
                     'ip link set lo up && ip route add 224.0.0.0/4 dev lo && "$0" "$@"']
     pytest.skip("no multicast route on this host and no unprivileged network namespace (unshare -rn); "
-                "the two-process LCM test needs one of them")
+                "the two-process LCM tests need one of them")
 
 
-def start_pair(tmp_path, scenario_file, text):
-    """Starts robot and controller as separate processes (in one namespace when needed)."""
-    out = tmp_path / "robot"
-    robot = [str(BIN / "afc-lcm-robot"), str(ROOT / scenario_file), "--scenario-text", text, "--out", str(out)]
-    controller = [str(BIN / "afc-lcm-controller"), str(ROOT / scenario_file), "--scenario-text", text]
-    prefix = namespace_prefix()
-    if prefix:  # one namespace for both: a driver script inside it starts them
-        script = ('import subprocess, sys, json\n'
-                  f'r = subprocess.Popen({robot!r})\n'
-                  f'c = subprocess.Popen({controller!r})\n'
-                  'sys.exit(max(r.wait(), c.wait()))\n')
-        return [subprocess.Popen(prefix + [sys.executable, "-c", script], cwd=ROOT)], out
-    return [subprocess.Popen(robot, cwd=ROOT, stdout=subprocess.DEVNULL),
-            subprocess.Popen(controller, cwd=ROOT, stdout=subprocess.DEVNULL)], out
+def run_processes(tmp_path, scenario_file, text, controllers, *, logger=True, timeout_s=600):
+    """Runs the robot and ``controllers`` (tests/lcm_driver.py plan entries) on private channels,
+    robot on CPU 0 and controllers on CPU 1 (where there are two). Returns (result, robot metrics,
+    log path or None)."""
+    name = tmp_path.name.upper().replace("-", "_")
+    channels = f"lcm: {{status_channel: {name}_S, command_channel: {name}_C}}"
+    two_cpus = len(os.sched_getaffinity(0)) >= 2
+    plan = {"scenario": str(ROOT / scenario_file), "texts": [text, channels] if text else [channels],
+            "out": str(tmp_path / "run"), "url": DEFAULT_LCM_URL, "status_channel": f"{name}_S",
+            "robot_cpu": 0 if two_cpus else None, "controller_cpu": 1 if two_cpus else None,
+            "logger": str(tmp_path / "run.lcmlog") if logger else None, "controllers": controllers}
+    plan_path, result_path = tmp_path / "plan.json", tmp_path / "result.json"
+    plan_path.write_text(json.dumps(plan))
+    subprocess.run(namespace_prefix() + [sys.executable, str(ROOT / "tests" / "lcm_driver.py"), str(plan_path),
+                                         str(result_path)], cwd=ROOT, check=True, timeout=timeout_s)
+    result = json.loads(result_path.read_text())
+    metrics_path = tmp_path / "run" / "robot" / "metrics.json"
+    assert result["robot_rc"] == 0, result["robot_stderr_tail"]
+    return result, json.loads(metrics_path.read_text()), (tmp_path / "run.lcmlog" if logger else None), name
+
+
+def read_lcm_log(path, name):
+    """(statuses, commands) of an lcm-logger log, decoded with the generated types:
+    lists of (event timestamp s, message)."""
+    statuses, commands = [], []
+    for event in lcm.EventLog(str(path), "r"):
+        if event.channel == f"{name}_S":
+            statuses.append((event.timestamp * 1e-6, afc_robot_status_t.decode(event.data)))
+        elif event.channel == f"{name}_C":
+            commands.append((event.timestamp * 1e-6, afc_robot_command_t.decode(event.data)))
+    return statuses, commands
+
+
+def controller_metrics(tmp_path, i=0):
+    return json.loads((tmp_path / "run" / f"controller{i}" / "metrics.json").read_text())
+
+
+def assert_drives_got_finite_currents_within_limits(tmp_path):
+    log = np.load(tmp_path / "run" / "robot" / "log.npz")
+    drive = log["drive_current_a"]
+    from afc_drake.lcm.bridge import nominal_drive_factors, robot_joint_names  # noqa: PLC0415
+    _, limit = nominal_drive_factors("humanoid", robot_joint_names("humanoid"))
+    assert np.all(np.isfinite(drive)) and np.all(np.abs(drive) <= limit * (1 + 1e-12))
 
 
 def test_two_processes_run_the_squat_lock_step(tmp_path, squat_runs):
-    channels = f"lcm: {{status_channel: SQUAT_{tmp_path.name}_STATUS, command_channel: SQUAT_{tmp_path.name}_COMMAND}}"
-    processes, out = start_pair(tmp_path, "diagrams/squat_lcm.yaml", channels)
-    codes = [p.wait(timeout=300) for p in processes]
-    assert codes == [0] * len(processes)  # both exit by themselves at the end of the duration
-    metrics = json.loads((out / "metrics.json").read_text())
-    lcm = metrics["lcm"]
+    result, metrics, log_path, name = run_processes(tmp_path, "diagrams/squat_lcm.yaml", "",
+                                                    [{"start": "now"}])
+    assert [c["rc"] for c in result["controllers"]] == [0]  # both exit by themselves at the end
+    lcm_ = metrics["lcm"]
     print("two processes:", {k: metrics[k] for k in ("com_z_rmse_m", "base_tilt_max_rad", "wall_time_s")},
-          "round trip p50/p99 ms", lcm["round_trip_p50_ms"], lcm["round_trip_p99_ms"])
-    assert lcm["lockstep"] and lcm["accepted_count"] == lcm["ticks"] == 2800 and lcm["damping"] == 0
+          "round trip p50/p99 ms", lcm_["round_trip_p50_ms"], lcm_["round_trip_p99_ms"])
+    assert lcm_["lockstep"] and lcm_["accepted_count"] == lcm_["ticks"] == 2800 and lcm_["damping_tick_count"] == 0
+    assert lcm_["lockstep_timeouts"] == 0
     # Lock-step: the same run as in one process (measured: equal to 3e-6 relative, not to the last
     # digit; the cause of that last difference is not found yet).
-    assert lcm["lockstep_timeouts"] == 0
     assert metrics["com_z_rmse_m"] == pytest.approx(squat_runs[1]["com_z_rmse_m"], rel=1e-4)
     assert not metrics["fell"]
+    # LCM's own logger saw every status answered once, by one session, echoing it exactly.
+    statuses, commands = read_lcm_log(log_path, name)
+    utime_of = {msg.sequence: msg.utime for _, msg in statuses}
+    assert len({msg.session_id for _, msg in commands}) == 1
+    # (the controller also answers the last status, 2800, which the robot does not wait for: the
+    # logger may stop before that command)
+    assert len(commands) in (2800, 2801)
+    assert [msg.status_sequence for _, msg in commands] == list(range(len(commands)))
+    assert all(msg.status_utime == utime_of[msg.status_sequence] for _, msg in commands)
+    assert [msg.sequence for _, msg in commands] == list(range(1, len(commands) + 1))
 
 
-def test_killing_the_controller_process_puts_the_robot_into_damping(tmp_path):
-    channels = f"duration: 6.0\nlcm: {{status_channel: KILL_{tmp_path.name}_S, command_channel: KILL_{tmp_path.name}_C}}"
-    if namespace_prefix():
-        pytest.skip("the kill test signals the controller process directly; it runs on hosts with multicast")
-    processes, out = start_pair(tmp_path, "diagrams/stand_lcm.yaml", channels)
-    robot, controller = processes
-    # Kill the controller once the robot's status says 1.5 s of simulated time have passed.
-    lcm = DrakeLcm(DEFAULT_LCM_URL)
-    seen = []
-    lcm.Subscribe(f"KILL_{tmp_path.name}_S", lambda data: seen.append(afc_robot_status_t.decode(data).utime))
-    deadline = time.monotonic() + 120
-    while not (seen and seen[-1] >= 1_500_000) and time.monotonic() < deadline:
-        lcm.HandleSubscriptions(10)
-    assert controller.poll() is None, "the controller ended before it was killed"
-    controller.send_signal(signal.SIGKILL)
-    controller.wait()
-    assert robot.wait(timeout=120) == 0
-    metrics = json.loads((out / "metrics.json").read_text())
+def test_two_processes_run_the_squat_in_real_time(tmp_path, squat_runs):
+    """Issue 15, item 1: real time, udpm ttl=0; the figures of both sides' metrics.json."""
+    result, metrics, log_path, name = run_processes(tmp_path, "diagrams/squat_lcm.yaml", "{lcm: {lockstep: false}}",
+                                                    [{"start": "now"}])
+    assert [c["rc"] for c in result["controllers"]] == [0]
+    lcm_, ctrl = metrics["lcm"], controller_metrics(tmp_path)
+    direct = squat_runs[0]["com_z_rmse_m"]
+    print(f"real time: CoM z RMSE {metrics['com_z_rmse_m'] * 1e3:.3f} mm (direct {direct * 1e3:.3f} mm), "
+          f"fresh {lcm_['fresh_command_fraction']:.4f}, damping ticks {lcm_['damping_tick_count']}, late ticks "
+          f"{lcm_['late_tick_count']}, round trip p50/p99 {lcm_['round_trip_p50_ms']:.2f}/"
+          f"{lcm_['round_trip_p99_ms']:.2f} ms, status interval p99 {lcm_['status_interval_p99_ms']:.2f} ms; "
+          f"controller receive-to-publish p50/p99/max {ctrl['compute_p50_ms']:.2f}/{ctrl['compute_p99_ms']:.2f}/"
+          f"{ctrl['compute_max_ms']:.2f} ms, deadline misses {ctrl['deadline_miss_count']}")
+    assert not lcm_["lockstep"] and lcm_["ticks"] == 2800 and not metrics["fell"]
+    assert lcm_["fresh_command_fraction"] >= 0.995
+    assert lcm_["damping_tick_count"] == 0 and sum(lcm_["rejected"].values()) == 0
+    assert metrics["com_z_rmse_m"] <= 1.3 * direct
+    for key in ("round_trip_p99_ms", "status_interval_p99_ms"):
+        assert lcm_[key] is not None and np.isfinite(lcm_[key])
+    for key in ("compute_p50_ms", "compute_p99_ms", "compute_max_ms", "deadline_miss_count", "status_interval_p99_ms"):
+        assert ctrl[key] is not None
+    # LCM's own logger: each command echoes a status the robot sent, and answers it within 3 ticks.
+    statuses, commands = read_lcm_log(log_path, name)
+    utime_of = {msg.sequence: msg.utime for _, msg in statuses}
+    assert ctrl["commands_sent"] - len(commands) in (0, 1)  # the last may come after the logger stopped
+    assert all(msg.status_utime == utime_of[msg.status_sequence] for _, msg in commands)
+
+
+def test_the_controller_killed_and_restarted_in_real_time_regains_control(tmp_path):
+    """Issue 15, item 2: SIGKILL mid-squat, a new controller process at once: the robot holds
+    (damping mode) until the new session's first command, which it obeys at its next tick."""
+    result, metrics, log_path, name = run_processes(
+        tmp_path, "diagrams/squat_lcm.yaml", "{duration: 8.0, lcm: {lockstep: false}}",
+        [{"start": "now", "kill_at_s": 2.5}, {"start": "after_kill"}])
+    first, second = result["controllers"]
+    assert first["rc"] == -9 and second["rc"] == 0, second["stderr_tail"]
+    statuses, commands = read_lcm_log(log_path, name)
+    sessions = list(dict.fromkeys(msg.session_id for _, msg in commands))
+    assert len(sessions) == 2
+    new_first_command = next(t for t, msg in commands if msg.session_id == sessions[1])
+    bound = next(t for t, msg in statuses if msg.bound_session_id == sessions[1] and not msg.damping)
+    lcm_ = metrics["lcm"]
+    restart_s = new_first_command - max(t for t, msg in commands if msg.session_id == sessions[0])
+    print(f"restart: {restart_s:.2f} s from the last command of the old session to the first of the new one; "
+          f"the robot obeyed it {1e3 * (bound - new_first_command):.1f} ms later; damping ticks "
+          f"{lcm_['damping_tick_count']}, base tilt max {metrics['base_tilt_max_rad']:.3f} rad")
+    assert 0 <= bound - new_first_command <= 0.5
+    assert lcm_["binding_count"] == 2 and lcm_["bound_session_id"] == sessions[1]
+    assert lcm_["damping_episode_count"] == 1 and sum(lcm_["rejected"].values()) == 0
+    assert not metrics["fell"]
+    assert_drives_got_finite_currents_within_limits(tmp_path)
+
+
+def test_a_second_controller_started_mid_run_is_refused_and_the_first_keeps_control(tmp_path):
+    result, metrics, _, _ = run_processes(
+        tmp_path, "diagrams/squat_lcm.yaml", "{duration: 6.0, lcm: {lockstep: false}}",
+        # The second one does not spin (three busy processes on two cores would starve the robot).
+        [{"start": "now"}, {"start": 2.0, "texts": ["{lcm: {controller_spin_wait: false}}"]}], logger=False)
+    first, second = result["controllers"]
+    assert first["rc"] == 0 and second["rc"] == 1 and "another controller drives it" in second["stderr_tail"]
+    lcm_ = metrics["lcm"]
+    print("second controller:", {k: lcm_[k] for k in ("other_session_count", "binding_count", "damping_tick_count",
+                                                       "fresh_command_fraction")})
+    assert lcm_["other_session_count"] >= 1 and lcm_["binding_count"] == 1
+    assert lcm_["damping_tick_count"] == 0 and not metrics["fell"]
+    # Every command of the second one was refused (a late one may be stale as well).
+    assert controller_metrics(tmp_path, 1)["commands_sent"] == lcm_["other_session_count"] + lcm_["stale_count"]
+    assert_drives_got_finite_currents_within_limits(tmp_path)
+
+
+def test_killing_the_controller_process_puts_the_robot_into_damping_within_three_ticks(tmp_path):
+    result, metrics, _, _ = run_processes(tmp_path, "diagrams/stand_lcm.yaml", "duration: 4.0",
+                                          [{"start": "now", "kill_at_s": 1.5}], logger=False)
     state = metrics["lcm"]
     period = 1.0 / 200.0
-    kill_s = (state["last_command_sequence"] + 1) * period
-    assert 0.2 < kill_s < 5.5, f"the kill landed at {kill_s} s of simulated time"
-    ticks_to_damping = (state["damping_entered_s"] - 0.0005) / period - state["last_command_sequence"]
+    log = np.load(tmp_path / "run" / "robot" / "log.npz")
+    # The last command answered status k and was applied from k T + dt/2: damping 3 ticks on.
+    last_answered = state["last_status_answered"]
+    ticks_to_damping = (state["damping_entered_s"] - 0.0005) / period - last_answered
     assert state["damping"] == 1 and ticks_to_damping == pytest.approx(3)
-    log = np.load(out / "log.npz")
-    remaining = 6.0 - kill_s
+    kill_s = (last_answered + 1) * period
     drop, tilt, speed = after_kill(log, kill_s, 1.0)
     print(f"killed at {kill_s:.3f} s; in the 1 s after: base drop {drop:.4f} m, peak tilt {tilt:.4f} rad, "
-          f"peak sinking speed {speed:.4f} m/s; in all {remaining:.2f} s after: %s" % (after_kill(log, kill_s),))
-    # Damping only: in the first second it sinks and tips slowly (left alone for longer, the
-    # inverted pendulum tips over: damping slows a fall, it cannot stop it).
-    assert drop < 0.03 and tilt < 0.1 and speed < 0.1
+          f"peak sinking speed {speed:.4f} m/s")
+    assert drop < 0.01 and tilt < 0.05 and speed < 0.05  # the drives hold the pose
+    assert_drives_got_finite_currents_within_limits(tmp_path)
+
+
+def test_a_cold_start_compiles_before_it_listens_and_still_answers_tick_0(tmp_path):
+    """Issue 15, item 3: an empty kernel cache (NUMBA_CACHE_DIR) for the controller; the
+    lock-step robot waits for its first command, and gets it for status 0."""
+    cache = tmp_path / "empty_numba_cache"
+    cache.mkdir()
+    result, metrics, log_path, name = run_processes(
+        tmp_path, "diagrams/squat_lcm.yaml", "duration: 0.5",
+        [{"start": "now", "env": {"NUMBA_CACHE_DIR": str(cache)}}], timeout_s=900)
+    assert result["controllers"][0]["rc"] == 0
+    assert any(cache.rglob("*.nbi")), "the controller did not compile into the empty cache"
+    lcm_ = metrics["lcm"]
+    assert lcm_["lockstep_timeouts"] == 0 and lcm_["accepted_count"] == lcm_["ticks"] == 100
+    statuses, commands = read_lcm_log(log_path, name)
+    assert commands[0][1].status_sequence == 0 and commands[0][1].sequence == 1
+    assert lcm_["damping_tick_count"] == 0

@@ -3,33 +3,59 @@
 import argparse
 import json
 import sys
+from pathlib import Path
 
-import numpy as np
+from afc_drake.apps.common import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    add_scenario_arguments,
+    configure_logging,
+    output_folder,
+)
+from afc_drake.lcm.bridge import ControllerRefused, LcmControllerLoop, LinkLost, load_lcm_scenario
+from afc_drake.lcm.transport import make_transport
+from afc_drake.realtime import frozen_heap, pin_to_cpu
 
-from afc_drake.apps.common import add_scenario_arguments, configure_logging
-from afc_drake.lcm.bridge import LcmControllerLoop, load_lcm_scenario, make_lcm
-from afc_drake.realtime import frozen_heap
+
+def add_cpu_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--cpu", type=int, default=None,
+                        help="pin the process to this CPU (keep the robot and the controller on different ones)")
 
 
 def controller_main(argv=None) -> int:
-    """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML]: the controller next to the robot."""
+    """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--cpu N]"""
     parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.")
     add_scenario_arguments(parser)
+    parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>_controller)")
+    add_cpu_argument(parser)
     args = parser.parse_args(argv)
     configure_logging()
     scenario = load_lcm_scenario(args.scenario, args.scenario_text)
     if scenario is None:
-        return 2
-    loop = LcmControllerLoop(scenario, make_lcm(scenario.lcm))
-    print(f"afc-lcm-controller: listening on {scenario.lcm.status_channel}, publishing "
-          f"{scenario.lcm.command_channel} ({scenario.lcm.url})", file=sys.stderr, flush=True)
+        return EXIT_USAGE
+    try:
+        pinning = pin_to_cpu(args.cpu)
+        out = output_folder(args.out or Path("runs") / f"{scenario.name}_controller")
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    loop = LcmControllerLoop(scenario, make_transport(scenario.lcm, spin=scenario.lcm.controller_spin_wait))  # builds and compiles first
+    print(f"afc-lcm-controller: session {loop.session_id} listening on {scenario.lcm.status_channel}, "
+          f"publishing {scenario.lcm.command_channel} ({scenario.lcm.url}; {pinning})", file=sys.stderr, flush=True)
+    code = EXIT_OK
     try:
         with frozen_heap():
-            counters = loop.run()
-    except TimeoutError as e:
+            loop.run()
+    except (TimeoutError, ControllerRefused, LinkLost) as e:
         print(f"afc-lcm-controller: {e}", file=sys.stderr)
-        return 1
-    ticks_ms = np.asarray(loop.tick_wall_s) * 1e3
-    print(json.dumps({"ticks": loop.ticks, "tick_p50_ms": float(np.percentile(ticks_ms, 50)),
-                      "tick_p99_ms": float(np.percentile(ticks_ms, 99)), **counters}))
-    return 0
+        code = EXIT_FAILED
+    except KeyboardInterrupt:
+        print("afc-lcm-controller: interrupted; writing what was measured", file=sys.stderr)
+        code = EXIT_INTERRUPTED
+    metrics = loop.link_metrics()
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    print(json.dumps(metrics))
+    print(f"wrote in {out}/: metrics.json", file=sys.stderr)
+    return code

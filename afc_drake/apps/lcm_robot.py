@@ -6,26 +6,46 @@ import sys
 from pathlib import Path
 
 from afc_drake.analysis.summary import summary_table
-from afc_drake.apps.common import add_scenario_arguments, configure_logging, output_folder
+from afc_drake.apps.common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_USAGE,
+    add_scenario_arguments,
+    configure_logging,
+    output_folder,
+)
+from afc_drake.apps.lcm_controller import add_cpu_argument
 from afc_drake.lcm.bridge import load_lcm_scenario
 from afc_drake.lcm.robot import run_robot
+from afc_drake.realtime import pin_to_cpu
 
 
 def robot_main(argv=None) -> int:
-    """afc-lcm-robot SCENARIO.yaml [--scenario-text YAML] [--out DIR]"""
+    """afc-lcm-robot SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--cpu N]"""
     parser = argparse.ArgumentParser(description="Simulated robot speaking the robot's LCM protocol.")
     add_scenario_arguments(parser)
     parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>)")
+    add_cpu_argument(parser)
     args = parser.parse_args(argv)
     configure_logging()
     scenario = load_lcm_scenario(args.scenario, args.scenario_text)
     if scenario is None:
-        return 2
-    out = output_folder(args.out or Path("runs") / scenario.name)
+        return EXIT_USAGE
+    try:
+        pinning = pin_to_cpu(args.cpu)
+        out = output_folder(args.out or Path("runs") / scenario.name)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
     print(f"afc-lcm-robot: publishing {scenario.lcm.status_channel}, listening on {scenario.lcm.command_channel} "
-          f"({scenario.lcm.url}, {'lock-step' if scenario.lcm.lockstep else 'real time'})", file=sys.stderr, flush=True)
-    metrics = run_robot(scenario, out)
+          f"({scenario.lcm.url}, {'lock-step' if scenario.lcm.lockstep else 'real time'}; {pinning})",
+          file=sys.stderr, flush=True)
+    try:
+        metrics = run_robot(scenario, out)
+    except TimeoutError as e:
+        print(f"afc-lcm-robot: {e}", file=sys.stderr)
+        return EXIT_FAILED
     print(summary_table(metrics))
     print("lcm: " + json.dumps(metrics.get("lcm", {})))
     print(f"wrote in {out}/: log.npz, metrics.json, scenario.json", file=sys.stderr)
-    return 0
+    return EXIT_OK

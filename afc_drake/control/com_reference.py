@@ -147,6 +147,13 @@ class ComReference(LeafSystem):
             self._state, np.concatenate([initial, self._reference(context.get_time(), initial)])
         )
 
+    def restart_from(self, context, initial_com_m) -> None:
+        """Sets the initial CoM to ``initial_com_m`` (3, m) in ``context`` (this system's): the
+        profile then starts from there at the context's time (a controller that joins a robot
+        already running starts from where the robot is)."""
+        initial = np.asarray(initial_com_m, dtype=float)
+        context.SetDiscreteState(np.concatenate([initial, self._reference(context.get_time(), initial)]))
+
     def _sample(self, context, discrete_state) -> None:
         initial = context.get_discrete_state(self._state).get_value()[0:3]
         discrete_state.set_value(

@@ -133,6 +133,28 @@ def initial_com_relative_to_soles(plant, q: np.ndarray) -> np.ndarray:
     return plant.CalcCenterOfMassPositionInWorld(context) - sole_midpoint(soles)
 
 
+def com_relative_to_soles_at_joints(plant, joint_names, joint_positions_rad) -> np.ndarray:
+    """CoM minus the sole midpoint (m) at the given joint positions, in the left sole's axes:
+    the world's axes when the feet stand flat on level ground, whatever the joints."""
+    context = plant.CreateDefaultContext()
+    for name, q in zip(joint_names, joint_positions_rad):
+        plant.GetJointByName(name).set_angle(context, float(q))
+    soles = [plant.GetFrameByName(f).CalcPoseInWorld(context) for f in models.SOLE_FRAMES]
+    rel = plant.CalcCenterOfMassPositionInWorld(context) - sole_midpoint([X.translation() for X in soles])
+    return soles[0].rotation().matrix().T @ rel
+
+
+def start_from_measured_pose(controller, context, joint_positions_rad) -> None:
+    """For a balance controller that joins a robot already running (a restarted controller):
+    its CoM reference starts from the CoM of the measured joint positions, not from the
+    scenario's initial pose. ``controller``: the diagram of :func:`build_balance_controller`;
+    ``context``: the root context of the diagram that holds it, initialized."""
+    reference = controller.GetSubsystemByName("com_reference")
+    plant = make_model_plant("humanoid")
+    com0 = com_relative_to_soles_at_joints(plant, models.HUMANOID_JOINTS, joint_positions_rad)
+    reference.restart_from(reference.GetMyMutableContextFromRoot(context), com0)
+
+
 # --------------------------------------------------------------------------------------------
 # Systems.
 # --------------------------------------------------------------------------------------------

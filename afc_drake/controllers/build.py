@@ -20,6 +20,9 @@ from afc_drake.control.joint_hold import JointHoldController, static_holding_tor
 from afc_drake.control.sample_hold import add_sampled_inputs
 from afc_drake.controllers.arm import build_arm_controller
 from afc_drake.controllers.balance import build_balance_controller
+from afc_drake.controllers.balance import (
+    start_from_measured_pose as balance_start_from_measured_pose,
+)
 from afc_drake.controllers.model import make_model_plant
 from afc_drake.plant.station import initial_positions
 from afc_drake.scenario import Scenario
@@ -97,6 +100,15 @@ CONTROLLER_BUILDERS = {
 
 def build_controller(scenario: Scenario):
     return CONTROLLER_BUILDERS[scenario.controller.kind](scenario)
+
+
+def start_from_measured_pose(scenario: Scenario, controller, context, joint_positions_rad) -> None:
+    """A controller joining a robot that is already running starts its references from the
+    robot's measured joint positions (``controller``: built by :func:`build_controller`;
+    ``context``: the root context of the diagram that holds it, initialized). Controllers that latch their targets from the first
+    measurement anyway need nothing."""
+    if scenario.controller.kind == "balance":
+        balance_start_from_measured_pose(controller, context, joint_positions_rad)
 
 
 def connect_by_name(builder, station, controller) -> None:

@@ -1,58 +1,116 @@
 """The scenario's ``lcm:`` section: where and how the controller and the robot talk.
 
-The protocol itself (messages, rules) is in ``docs/protocol.md``."""
+The protocol itself (messages, rules, timing) is in ``docs/protocol.md``."""
 
 import math
 from dataclasses import dataclass
+from urllib.parse import parse_qs, urlsplit
 
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+def url_ttl(url: str):
+    """The ``ttl`` of a ``udpm://`` URL (an int), None if it names none, or a string saying why
+    it is not an integer."""
+    values = parse_qs(urlsplit(url).query).get("ttl")
+    if not values:
+        return None
+    try:
+        return int(values[-1])
+    except ValueError:
+        return f"ttl={values[-1]!r} is not an integer"
 
 
 @dataclass
 class LcmConfig:
     """The robot's LCM interface (scenario key ``lcm``); both processes read the same values."""
 
-    #: LCM URL; ``memq://`` for one process with one shared DrakeLcm (tests).
+    #: LCM URL; ``memq://`` for one process with one shared transport (tests).
     url: str = DEFAULT_LCM_URL
+    #: A ``udpm://`` URL must carry ``ttl=0`` (packets stay on this host) unless this is true.
+    allow_network: bool = False
     #: Robot -> controller, ``afc_robot_status_t``, one per robot tick.
     status_channel: str = "AFC_ROBOT_STATUS"
-    #: Controller -> robot, ``afc_robot_command_t``, one per status answered.
+    #: Controller -> robot, ``afc_robot_command_t``, at most one per status answered.
     command_channel: str = "AFC_ROBOT_COMMAND"
-    #: True: the simulated robot advances one tick per command (deterministic); the controller
-    #: ticks once per status in both modes. False: the robot runs on its wall clock.
+    #: True: the simulated robot waits for the command answering each status before it simulates
+    #: the tick (deterministic, the run of ``afc-simulate``). False: the robot runs on its wall
+    #: clock and simulates each tick with the newest command received by then. The controller
+    #: ticks once per new status in both modes.
     lockstep: bool = False
+    #: Messages each side's LCM subscription holds between two ticks (bursts beyond it are lost
+    #: inside LCM; the sequence gaps count them).
+    queue_capacity: int = 256
+    #: The controller polls LCM without sleeping while it waits for a status: its core stays
+    #: awake and it answers sooner (measured on 2 cores, the squat in real time: receive to
+    #: publish p50 1.67 -> 0.98 ms, p99 2.53 -> 1.66 ms). It keeps one core busy: pin the
+    #: controller and the robot to different cores (``--cpu``). False: it waits in ``select``.
+    controller_spin_wait: bool = True
     #: Controller side: no new valid status for more than this many ticks -> zero current.
     stale_status_ticks: int = 3
-    #: Robot side: no valid command for this many ticks -> damping-only mode. A command that
-    #: answers a status older than this many ticks is rejected as stale.
+    #: Robot side: no valid command for this many ticks -> damping-only mode, and the session it
+    #: obeyed is released. A command must answer one of the last this-many statuses.
     command_timeout_ticks: int = 3
+    #: Robot side: a command with a current beyond this factor times the drive's limit is
+    #: rejected as implausible; within it, currents are clamped to the limit.
+    implausible_current_factor: float = 1.5
     #: Robot side, damping-only mode: joint torque -damping * qdot, N m s/rad. 400 lets the
     #: humanoid sink and tip slowly (~3 cm, 0.26 rad in 2 s from the bent-knee stance); 30 lets
     #: it collapse in 1 s. Too high for light links (the law is explicit at the plant step).
     damping_nms_per_rad: float = 400.0
-    #: Lock-step robot: wall time it waits for the command of a tick before going on without.
+    #: Robot side, damping mode: stiffness (N m/rad) holding the joint positions of the moment
+    #: the mode began, as the drives' own position loop would. Measured on the humanoid stopped
+    #: mid-squat: 3000 settles at 0.037 rad of tilt within 0.5 s and keeps it standing through a
+    #: controller restart (~2 s); 600 lets it tip over in 2.5 s; 0 (damping only) in ~1.5 s.
+    hold_stiffness_nm_per_rad: float = 3000.0
+    #: Real-time robot: if the command answering the last status has not arrived when a tick
+    #: starts, it waits up to this fraction of a tick for it (the simulated robot needs the rest
+    #: of the tick to simulate it) before it goes on with the command it holds.
+    command_grace_fraction: float = 0.3
+    #: Lock-step robot: wall time it waits for the command of a tick (after the first) before it
+    #: goes on without.
     lockstep_timeout_s: float = 0.5
-    #: Lock-step robot: while waiting, the current status is re-sent at this wall period (s).
+    #: Robot, while it waits for a command: the current status is re-sent at this wall period (s).
     resend_period_s: float = 0.05
-    #: Both sides: wall time to wait for the other side's first message, and the controller's
-    #: wait for a status before it gives up.
-    startup_timeout_s: float = 60.0
+    #: Robot: wall time it waits, at tick 0, for the first valid command (the controller compiles
+    #: its kernels before it listens: 45-90 s on a cold cache); the controller: wall time it
+    #: waits for the first status.
+    startup_timeout_s: float = 600.0
+    #: Controller: its budget from receiving a status to publishing the command, as a fraction of
+    #: the tick (ticks over it are counted as deadline misses).
+    deadline_fraction: float = 0.5
 
     def validate(self, where: str = "lcm") -> None:
         if not self.url.startswith(("udpm://", "memq://")):
             raise ValueError(f"{where}.url must be a udpm:// or memq:// LCM URL, got {self.url!r}")
+        if self.url.startswith("udpm://") and not self.allow_network:
+            ttl = url_ttl(self.url)
+            if ttl != 0:
+                said = "names no ttl" if ttl is None else (ttl if isinstance(ttl, str) else f"has ttl={ttl}")
+                raise ValueError(
+                    f"{where}.url {self.url!r} {said}: a udpm:// URL must end in '?ttl=0' (packets stay on "
+                    f"this host), or set {where}.allow_network: true to send robot commands over the network")
         for name in ("status_channel", "command_channel"):
             if not getattr(self, name):
                 raise ValueError(f"{where}.{name} must be a non-empty channel name")
         if self.status_channel == self.command_channel:
             raise ValueError(f"{where}.command_channel must differ from {where}.status_channel")
-        for name in ("stale_status_ticks", "command_timeout_ticks"):
+        for name in ("stale_status_ticks", "command_timeout_ticks", "queue_capacity"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{where}.{name} must be >= 1 tick, got {getattr(self, name)}")
-        for name in ("damping_nms_per_rad",):
+                raise ValueError(f"{where}.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("damping_nms_per_rad", "hold_stiffness_nm_per_rad"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{where}.{name} must be finite and >= 0, got {value}")
+        value = self.implausible_current_factor
+        if not (math.isfinite(value) and value >= 1.0):
+            raise ValueError(f"{where}.implausible_current_factor must be finite and >= 1, got {value}")
+        value = self.deadline_fraction
+        if not (math.isfinite(value) and 0 < value <= 1):
+            raise ValueError(f"{where}.deadline_fraction must be in (0, 1], got {value}")
+        value = self.command_grace_fraction
+        if not (math.isfinite(value) and 0 <= value < 1):
+            raise ValueError(f"{where}.command_grace_fraction must be in [0, 1), got {value}")
         for name in ("lockstep_timeout_s", "resend_period_s", "startup_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):

@@ -4,25 +4,33 @@ The friction-affected station of :mod:`afc_drake.plant.station` with ``command="
 the way a robot's firmware would be::
 
     received command bytes --> CommandReceiver --> motor_current --> station --> measurements
-      (this tick's, a list)     (validation,           ^                          |
+      (this tick's, a list)     (rules, session,       ^                          |
                                  damping mode)  <------+---- joint_velocity <------+
-    measurements --> StatusEncoder --> LcmPublisherSystem (afc_robot_status_t, once per tick)
+    measurements, robot_interface --> StatusEncoder --> robot_status (afc_robot_status_t)
 
 Tick ``k`` (time ``k / controller.rate_hz``, the robot's interface rate): publish status ``k``
-(sampled alongside the plant step at ``k``), collect the commands that arrived (lock-step: wait until the one answering ``k`` is in, or
-``lcm.lockstep_timeout_s``), hand them to the receiver, simulate to tick ``k + 1``. The receiver
-takes them in one plant step after the tick, as the direct simulation's controller output is
-(so a lock-step run reproduces the direct run).
+(sampled alongside the plant step at ``k``), take the commands that have arrived, hand them to
+the receiver, simulate to tick ``k + 1``. The receiver takes them in half a plant step after the
+tick, so that they drive the tick's plant steps after the first, as the direct simulation's
+controller output does. In lock-step (``lcm.lockstep: true``) the robot first waits for the
+command answering status ``k``, and a run repeats the direct run; in real time it keeps its wall
+clock and takes what has arrived (the command answering status ``k - 1``, computed while it
+simulated tick ``k - 1``).
 
-Safety: a command that is undecodable, names other joints, has other lengths or non-finite
-currents is rejected and counted (``malformed``); one whose sequence does not increase is a
-duplicate; one answering a status older than ``lcm.command_timeout_ticks`` is stale; currents
-beyond the drive limits are clamped and counted. With no valid command for
-``lcm.command_timeout_ticks`` ticks (also before the first one) the drives go damping-only:
-``i = -damping * qdot / k_nom``, until a valid command for the current status arrives.
+The rules a command must pass (:func:`receive_commands`, ``docs/protocol.md``): it decodes
+exactly, names the robot's joints, is finite; it answers one of the last
+``lcm.command_timeout_ticks`` statuses the robot published (sequence and utime); its currents are
+plausible (within ``lcm.implausible_current_factor`` times the drive limits; within those, they
+are clamped to the limits); it comes from the session the robot obeys (the first valid session
+binds; the binding is released when the session has been silent for the time-out); and it is
+newer than that session's last command, by no more commands than statuses. Every command
+received is used or counted by its reason. With no valid command for
+``lcm.command_timeout_ticks`` ticks (and before the first one) the drives go to damping mode:
+``i = (-damping * qdot - stiffness * (q - q_hold)) / k_nom``, holding the joints where they were
+when the mode began (``lcm.hold_stiffness_nm_per_rad``; 0 for damping only).
 
 :func:`run_robot` writes the same ``metrics.json`` as a simulation run (``metrics.compute``),
-plus an ``lcm`` section with the counters.
+plus an ``lcm`` section with the counters and the link's timing.
 """
 
 import json
@@ -34,26 +42,18 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem, TriggerType
-from pydrake.systems.lcm import LcmPublisherSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from afc_drake.analysis import metrics as metrics_mod
 from afc_drake.control.com_reference import ComReference
 from afc_drake.controllers.balance import initial_com_relative_to_soles
 from afc_drake.controllers.model import make_model_plant
-from afc_drake.lcm.bridge import (
-    COMMAND_ARRAYS,
-    IMU_AXES,
-    decode_joint_message,
-    decode_or_none,
-    make_lcm,
-    make_status,
-    robot_joint_names,
-    tick_index,
-)
-from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
+from afc_drake.lcm.bridge import robot_joint_names
+from afc_drake.lcm.lcmtypes import afc_robot_status_t
+from afc_drake.lcm.protocol import IMU_AXES, answered_status, make_status, parse_command, tick_index
+from afc_drake.lcm.transport import make_transport
 from afc_drake.plant.station import initial_positions, make_simulated_station
-from afc_drake.realtime import frozen_heap
+from afc_drake.realtime import frozen_heap, percentiles_ms
 from afc_drake.simulation import add_logger, add_station_loggers, write_log
 
 _log = logging.getLogger(__name__)
@@ -61,84 +61,157 @@ _log = logging.getLogger(__name__)
 # ------------------------------------------------------------------------------------------
 # Pure functions.
 
+#: Why a received command was not used; each has a counter ``<reason>_count``.
+REJECTION_REASONS = (
+    "malformed",  # does not decode exactly, wrong joints or lengths, non-finite, bad session_id
+    "future",  # answers a status the robot has not published
+    "stale",  # answers a status older than command_timeout_ticks
+    "status_mismatch",  # status_utime is not that status's utime
+    "implausible",  # a current beyond implausible_current_factor * limit
+    "other_session",  # from a session other than the bound one
+    "duplicate",  # not newer than the session's last command (sequence or answered status)
+    "sequence_jump",  # sequence ahead of the last by more than the statuses in between
+)
+
 #: Named entries of CommandReceiver's bookkeeping (state) and ``robot_interface`` output.
 RECEIVER_FIELDS = (
-    "last_command_sequence",  # -1 before the first accepted command
+    "bound_session_id",  # the session obeyed, 0 for none
+    "last_command_sequence",  # of the last accepted command, -1 before one
+    "last_status_answered",  # status_sequence of that command, -1 before one
     "ticks_without_command",  # ticks since the last accepted command
     "damping",  # 1 in damping-only mode
-    "accepted_count",
-    "malformed_count",  # undecodable, wrong names, wrong lengths, non-finite
-    "duplicate_count",  # sequence not greater than the last accepted one
-    "stale_count",  # answers a status older than command_timeout_ticks (or a future one)
+    "accepted_count",  # commands that drove a tick (at most one a tick)
+    "superseded_count",  # valid, but a newer valid command of the same tick drove it
+    *(f"{reason}_count" for reason in REJECTION_REASONS),
+    "commands_lost_count",  # gaps in the bound session's sequence
+    "binding_count",  # times the robot bound to a session
     "clamped_count",  # joint currents clamped to the drive limit
     "damping_tick_count",  # ticks spent in damping-only mode
+    "damping_episode_count",  # times damping-only mode was entered after a command
     "damping_entered_s",  # time the last damping-only period began, -1 if none yet
 )
 _R = {name: i for i, name in enumerate(RECEIVER_FIELDS)}
 
 
-def initial_receiver() -> np.ndarray:
+def initial_receiver(timeout_ticks: int) -> np.ndarray:
+    """Before the first command: no session, damping only (as after ``timeout_ticks`` silent ticks)."""
     book = np.zeros(len(RECEIVER_FIELDS))
     book[_R["last_command_sequence"]] = -1
-    book[_R["damping"]] = 1.0  # no command yet: the drives only damp
-    book[_R["damping_entered_s"]] = 0.0
+    book[_R["last_status_answered"]] = -1
+    book[_R["ticks_without_command"]] = timeout_ticks
+    book[_R["damping"]] = 1.0
+    book[_R["damping_entered_s"]] = -1.0
     return book
 
 
-def damping_current(qdot, damping_nms_per_rad: float, torque_per_amp_nm, current_limit_a) -> np.ndarray:
-    """Damping-only drive law: the current of joint torque ``-damping * qdot``, limited."""
-    return np.clip(-damping_nms_per_rad * np.asarray(qdot) / torque_per_amp_nm, -current_limit_a, current_limit_a)
+def received_total(book) -> int:
+    """Commands handed to :func:`receive_commands` so far: accepted, superseded or rejected."""
+    return int(sum(book[_R[f"{name}_count"]] for name in ("accepted", "superseded", *REJECTION_REASONS)))
 
 
-def receive_commands(book, held_current, messages, *, status_sequence: int, time_s: float, joint_names,
-                     current_limit_a, timeout_ticks: int):
+def damping_current(qdot, damping_nms_per_rad: float, torque_per_amp_nm, current_limit_a, *,
+                    stiffness_nm_per_rad: float = 0.0, position_error_rad=0.0) -> np.ndarray:
+    """Damping-mode drive law: the current of joint torque
+    ``-damping * qdot - stiffness * (q - q_hold)`` (``position_error_rad = q - q_hold``), limited."""
+    tau = -damping_nms_per_rad * np.asarray(qdot) - stiffness_nm_per_rad * np.asarray(position_error_rad)
+    return np.clip(tau / torque_per_amp_nm, -current_limit_a, current_limit_a)
+
+
+def command_rejection(msg, book, *, status_sequence: int, utime_of, current_limit_a, implausible_factor: float,
+                      timeout_ticks: int):
+    """``(reason, text)`` if the decoded, well-formed command ``msg`` is not to be used now, else None.
+
+    ``utime_of(s)``: the utime the robot published with status ``s``."""
+    age = status_sequence - msg.status_sequence
+    if age < 0:
+        return "future", f"answers status {msg.status_sequence}, the robot is at {status_sequence}"
+    if age > timeout_ticks:
+        return "stale", f"answers status {msg.status_sequence}, {age} ticks old (limit {timeout_ticks})"
+    if msg.status_utime != utime_of(msg.status_sequence):
+        return "status_mismatch", (f"status_utime {msg.status_utime} is not status {msg.status_sequence}'s "
+                                   f"{utime_of(msg.status_sequence)}")
+    current = msg.motor_current_a
+    if np.any(np.abs(current) > implausible_factor * current_limit_a):
+        joint = int(np.argmax(np.abs(current) / current_limit_a))
+        return "implausible", (f"current {current[joint]:.4g} A on joint {joint} is beyond "
+                               f"{implausible_factor:g} x its limit {current_limit_a[joint]:.4g} A")
+    bound = book[_R["bound_session_id"]]
+    if bound == 0:
+        return None  # binds
+    if msg.session_id != bound:
+        return "other_session", f"session {msg.session_id}, the robot obeys session {int(bound)}"
+    last_seq, last_status = book[_R["last_command_sequence"]], book[_R["last_status_answered"]]
+    if msg.sequence <= last_seq or msg.status_sequence <= last_status:
+        return "duplicate", (f"sequence {msg.sequence} answering status {msg.status_sequence}; the last accepted "
+                             f"was {int(last_seq)} answering {int(last_status)}")
+    if msg.sequence - last_seq > msg.status_sequence - last_status:
+        return "sequence_jump", (f"sequence {msg.sequence} is {msg.sequence - last_seq:.0f} after the last "
+                                 f"accepted, over {msg.status_sequence - last_status:.0f} statuses")
+    return None
+
+
+def receive_commands(book, held_current, messages, *, status_sequence: int, utime_of, time_s: float, joint_names,
+                     current_limit_a, implausible_factor: float, timeout_ticks: int):
     """One robot tick of the command link.
 
-    ``messages``: the command bytes received this tick, in arrival order. Each is validated
-    (see the module docstring); the newest accepted one sets the held current (clamped).
-    Returns (new book, new held current, list of event texts).
+    ``messages``: the command bytes received for this tick, in arrival order. Each is checked
+    (module docstring); the newest accepted one sets the held current (clamped to the limits).
+    Returns (new book, new held current, list of ``(kind, text)`` events: a rejection reason,
+    ``"clamped"``, ``"bound"``, ``"damping"`` or ``"active"``).
     """
     book = np.array(book, float)
     held = np.array(held_current, float)
+    limit = np.asarray(current_limit_a, float)
     events = []
     accepted = False
     for data in messages:
-        msg, problem = decode_joint_message(afc_robot_command_t, data, joint_names, COMMAND_ARRAYS)
-        if problem is not None:
-            book[_R["malformed_count"]] += 1
-            events.append(f"rejected command: {problem}")
+        msg, problem = parse_command(data, joint_names)
+        rejection = ("malformed", problem) if problem is not None else command_rejection(
+            msg, book, status_sequence=status_sequence, utime_of=utime_of, current_limit_a=limit,
+            implausible_factor=implausible_factor, timeout_ticks=timeout_ticks)
+        if rejection is not None:
+            book[_R[f"{rejection[0]}_count"]] += 1
+            events.append(rejection)
             continue
-        if msg.sequence <= book[_R["last_command_sequence"]]:
-            book[_R["duplicate_count"]] += 1
-            events.append(f"rejected command {msg.sequence}: duplicate (last accepted "
-                          f"{int(book[_R['last_command_sequence']])})")
-            continue
-        age = status_sequence - msg.status_sequence
-        if not 0 <= age <= timeout_ticks:
-            book[_R["stale_count"]] += 1
-            events.append(f"rejected command {msg.sequence}: answers status {msg.status_sequence}, "
-                          f"robot is at {status_sequence}")
-            continue
-        current = np.asarray(msg.motor_current_a, float)
-        clamped = np.abs(current) > current_limit_a
+        if book[_R["bound_session_id"]] == 0:
+            book[_R["bound_session_id"]] = msg.session_id
+            book[_R["binding_count"]] += 1
+            events.append(("bound", f"obeying controller session {msg.session_id}"))
+        elif book[_R["last_command_sequence"]] >= 0:
+            book[_R["commands_lost_count"]] += msg.sequence - book[_R["last_command_sequence"]] - 1
+        current = msg.motor_current_a
+        clamped = np.abs(current) > limit
         if clamped.any():
             book[_R["clamped_count"]] += int(clamped.sum())
-            events.append(f"command {msg.sequence}: {int(clamped.sum())} current(s) clamped to the drive limit")
-        held = np.clip(current, -current_limit_a, current_limit_a)
+            events.append(("clamped", f"command {msg.sequence}: {int(clamped.sum())} current(s) clamped to the limit"))
+        held = np.clip(current, -limit, limit)
         book[_R["last_command_sequence"]] = msg.sequence
-        book[_R["accepted_count"]] += 1
+        book[_R["last_status_answered"]] = msg.status_sequence
+        book[_R["superseded_count"]] += accepted  # the previous accepted one of this tick
         accepted = True
-    book[_R["ticks_without_command"]] = 0 if accepted else book[_R["ticks_without_command"]] + 1
+    if accepted:
+        book[_R["accepted_count"]] += 1
+        book[_R["ticks_without_command"]] = 0
+    else:
+        book[_R["ticks_without_command"]] += 1
     damping = book[_R["ticks_without_command"]] >= timeout_ticks
     if damping and not book[_R["damping"]]:
         book[_R["damping_entered_s"]] = time_s
-        events.append(f"no valid command for {int(book[_R['ticks_without_command']])} ticks: damping only")
+        book[_R["damping_episode_count"]] += 1
+        events.append(("damping", f"no valid command for {int(book[_R['ticks_without_command']])} ticks: damping "
+                                  f"only; session {int(book[_R['bound_session_id']])} released"))
     elif not damping and book[_R["damping"]]:
-        events.append("valid command: leaving damping-only mode")  # logged at INFO
-    book[_R["damping"]] = 1.0 if damping else 0.0
-    if damping:
+        events.append(("active", "valid command: leaving damping-only mode"))
+    if damping:  # the session that went silent no longer holds the robot
+        book[_R["bound_session_id"]] = 0
         book[_R["damping_tick_count"]] += 1
+    book[_R["damping"]] = 1.0 if damping else 0.0
     return book, held, events
+
+
+def simulated_utime(sequence: int, period_s: float) -> int:
+    """The simulated robot's status utime of tick ``sequence``: its time in microseconds."""
+    return round(sequence * period_s * 1e6)
 
 
 # ------------------------------------------------------------------------------------------
@@ -148,32 +221,42 @@ def receive_commands(book, held_current, messages, *, status_sequence: int, time
 class CommandReceiver(LeafSystem):
     """The robot's drive interface: received commands -> ``motor_current`` (n, A).
 
-    Inputs ``received_commands`` (abstract list of bytes, the commands of this tick) and
-    ``joint_velocity`` (n, rad/s, for the damping law). Once per tick, half a plant step after
+    Inputs ``received_commands`` (abstract list of bytes, the commands of this tick),
+    ``joint_position`` (n, rad) and ``joint_velocity`` (n, rad/s), for the damping mode's law,
+    which holds the joint positions of the moment the mode began (at the start: the initial
+    ones) with ``hold_stiffness_nm_per_rad`` and damps with ``damping_nms_per_rad``. Once per tick, half a plant step after
     it (periodic unrestricted update at offset ``plant_step_s / 2``: the next plant step uses it),
     :func:`receive_commands` updates the held current and counters; a forced update does the
     same at once (the robot's start: the first command drives the first plant step).
-    Outputs ``motor_current`` (n, A): the held current, or the damping law in damping-only
-    mode; ``commanded_torque`` (n, N m): the held current times the nominal factors (what the
+    Outputs ``motor_current`` (n, A): the held current, or the damping mode's law; ``commanded_torque`` (n, N m): the held current times the nominal factors (what the
     controller asked for); ``robot_interface`` (``RECEIVER_FIELDS``).
+
+    Rejections are counted, and each reason is logged the first time it occurs (a robot's
+    control loop must not log per message); mode changes are logged each time.
     """
 
     def __init__(self, joint_names, torque_per_amp_nm, current_limit_a, *, period_s: float, plant_step_s: float,
-                 timeout_ticks: int, damping_nms_per_rad: float):
+                 timeout_ticks: int, damping_nms_per_rad: float, implausible_factor: float,
+                 hold_stiffness_nm_per_rad: float = 0.0):
         super().__init__()
         self._joints = tuple(joint_names)
         self._k = np.asarray(torque_per_amp_nm, float)
         self._i_max = np.asarray(current_limit_a, float)
         self._period, self._timeout, self._damping = float(period_s), int(timeout_ticks), float(damping_nms_per_rad)
+        self._implausible = float(implausible_factor)
+        self._stiffness = float(hold_stiffness_nm_per_rad)
+        self._logged = set()
         n = len(self._joints)
         self._messages = self.DeclareAbstractInputPort("received_commands", AbstractValue.Make([]))
+        self._q = self.DeclareVectorInputPort("joint_position", n)
         self._qdot = self.DeclareVectorInputPort("joint_velocity", n)
         self._held = self.DeclareDiscreteState(n)
-        self._book = self.DeclareDiscreteState(initial_receiver())
+        self._hold = self.DeclareDiscreteState(n)  # joint positions the damping mode holds
+        self._book = self.DeclareDiscreteState(initial_receiver(self._timeout))
         held_ticket = self.discrete_state_ticket(self._held)
         book_ticket = self.discrete_state_ticket(self._book)
-        self.DeclareVectorOutputPort("motor_current", n, self._calc_current,
-                                     prerequisites_of_calc={held_ticket, book_ticket, self._qdot.ticket()})
+        self.DeclareVectorOutputPort("motor_current", n, self._calc_current, prerequisites_of_calc={
+            held_ticket, book_ticket, self.discrete_state_ticket(self._hold), self._q.ticket(), self._qdot.ticket()})
         self.DeclareVectorOutputPort(
             "commanded_torque", n,
             lambda c, o: o.SetFromVector(self._k * c.get_discrete_state(self._held).value()),
@@ -184,23 +267,39 @@ class CommandReceiver(LeafSystem):
         # the two event clocks (at the same time, unrestricted updates would run first too).
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.5 * plant_step_s, self._tick)
         self.DeclareForcedUnrestrictedUpdateEvent(self._tick)
+        self.DeclareInitializationDiscreteUpdateEvent(self._hold_initial_pose)
+
+    def _hold_initial_pose(self, context, discrete_state) -> None:
+        discrete_state.set_value(self._hold, self._q.Eval(context))
 
     def _calc_current(self, context, output) -> None:
         if context.get_discrete_state(self._book).value()[_R["damping"]]:
-            output.SetFromVector(damping_current(self._qdot.Eval(context), self._damping, self._k, self._i_max))
+            error = self._q.Eval(context) - context.get_discrete_state(self._hold).value()
+            output.SetFromVector(damping_current(self._qdot.Eval(context), self._damping, self._k, self._i_max,
+                                                 stiffness_nm_per_rad=self._stiffness, position_error_rad=error))
         else:
             output.SetFromVector(context.get_discrete_state(self._held).value())
+
+    def utime_of(self, sequence: int) -> int:
+        return simulated_utime(sequence, self._period)
 
     def _tick(self, context, state) -> None:
         t = context.get_time()
         book, held, events = receive_commands(
             context.get_discrete_state(self._book).value(), context.get_discrete_state(self._held).value(),
-            self._messages.Eval(context), status_sequence=tick_index(t, self._period), time_s=t,
-            joint_names=self._joints, current_limit_a=self._i_max, timeout_ticks=self._timeout,
+            self._messages.Eval(context), status_sequence=tick_index(t, self._period), utime_of=self.utime_of,
+            time_s=t, joint_names=self._joints, current_limit_a=self._i_max,
+            implausible_factor=self._implausible, timeout_ticks=self._timeout,
         )
-        for event in events:
-            level = logging.INFO if event.startswith("valid command") else logging.WARNING
-            _log.log(level, "CommandReceiver t=%.3f s: %s", t, event)
+        for kind, text in events:
+            if kind == "damping":  # hold where the robot is now
+                state.get_mutable_discrete_state(self._hold).SetFromVector(self._q.Eval(context))
+            if kind in ("bound", "damping", "active"):
+                _log.log(logging.WARNING if kind == "damping" else logging.INFO, "robot t=%.3f s: %s", t, text)
+            elif kind not in self._logged:
+                self._logged.add(kind)
+                what = "currents clamped" if kind == "clamped" else f"{kind} command rejected"
+                _log.warning("robot t=%.3f s: %s: %s (further ones are counted, not logged)", t, what, text)
         state.get_mutable_discrete_state(self._book).SetFromVector(book)
         state.get_mutable_discrete_state(self._held).SetFromVector(held)
 
@@ -212,7 +311,8 @@ class StatusEncoder(LeafSystem):
     ``imu_angular_velocity``, ``imu_linear_acceleration`` (3; zeros without). They are sampled
     at each tick (periodic discrete update, and at initialization), alongside the tick's plant
     step, as a controller reading the station directly samples them. ``utime`` is the robot's
-    time in microseconds, ``sequence`` its tick.
+    time in microseconds, ``sequence`` its tick; ``bound_session_id`` and ``damping`` come from
+    the input ``robot_interface`` (the receiver's state when the status is sent).
     """
 
     def __init__(self, joint_names, *, imu: bool, period_s: float):
@@ -224,12 +324,14 @@ class StatusEncoder(LeafSystem):
             ["imu_angular_velocity", "imu_linear_acceleration"] if imu else [])
         self._ports = [self.DeclareVectorInputPort(name, n if name.startswith(("joint", "motor")) else IMU_AXES)
                        for name in names]
+        self._interface = self.DeclareVectorInputPort("robot_interface", len(RECEIVER_FIELDS))
         self._sample = self.DeclareDiscreteState(3 * n + 2 * IMU_AXES)
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._take_sample)
         self.DeclareInitializationDiscreteUpdateEvent(self._take_sample)
         self.DeclareAbstractOutputPort(
             "robot_status", lambda: AbstractValue.Make(afc_robot_status_t()), self._calc,
-            prerequisites_of_calc={self.discrete_state_ticket(self._sample), self.time_ticket()},
+            prerequisites_of_calc={self.discrete_state_ticket(self._sample), self.time_ticket(),
+                                   self._interface.ticket()},
         )
 
     def _take_sample(self, context, discrete_state) -> None:
@@ -238,10 +340,14 @@ class StatusEncoder(LeafSystem):
 
     def _calc(self, context, output) -> None:
         x = context.get_discrete_state(self._sample).value()
+        book = self._interface.Eval(context)
         n = len(self._joints)
-        t = context.get_time()
-        output.set_value(make_status(round(t * 1e6), tick_index(t, self._period), self._joints,
-                                     x[:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:3 * n + 3], x[3 * n + 3:]))
+        k = tick_index(context.get_time(), self._period)
+        output.set_value(make_status(
+            simulated_utime(k, self._period), k, self._joints, x[:n], x[n:2 * n], x[2 * n:3 * n],
+            x[3 * n:3 * n + 3], x[3 * n + 3:], bound_session_id=int(book[_R["bound_session_id"]]),
+            damping=bool(book[_R["damping"]]),
+        ))
 
 
 def scenario_com_reference(scenario, period_s: float):
@@ -262,16 +368,18 @@ def scenario_com_reference(scenario, period_s: float):
 
 
 class LcmRobot:
-    """The simulated robot on ``lcm``: one ``Simulator``, ticked by :meth:`publish_status`,
-    :meth:`collect_commands` and :meth:`advance` (or all of it by :meth:`run`)."""
+    """The simulated robot on a :class:`~afc_drake.lcm.transport.Transport`: one ``Simulator``,
+    ticked by :meth:`publish_status`, :meth:`collect_commands` and :meth:`advance` (or all of it
+    by :meth:`run`)."""
 
-    def __init__(self, scenario, lcm):
+    def __init__(self, scenario, transport):
         if scenario.lcm is None:
             raise ValueError("scenario has no 'lcm' section: the LCM robot needs one")
         self.scenario = scenario
         self.config = scenario.lcm
-        self.lcm = lcm
+        self.transport = transport
         self.period_s = 1.0 / scenario.controller.rate_hz
+        self.plant_step_s = scenario.plant.time_step_s
         self.last_tick = tick_index(scenario.duration, self.period_s)
         builder = DiagramBuilder()
         self.station = make_simulated_station(scenario, command="current")
@@ -280,42 +388,52 @@ class LcmRobot:
         imu = self.station.robot.floating
         receiver = builder.AddNamedSystem("command_receiver", CommandReceiver(
             joints, self.station.torque_per_amp_nm, self.station.actuator.current_limit_a,
-            period_s=self.period_s, plant_step_s=scenario.plant.time_step_s,
+            period_s=self.period_s, plant_step_s=self.plant_step_s,
             timeout_ticks=self.config.command_timeout_ticks, damping_nms_per_rad=self.config.damping_nms_per_rad,
+            implausible_factor=self.config.implausible_current_factor,
+            hold_stiffness_nm_per_rad=self.config.hold_stiffness_nm_per_rad,
         ))
         encoder = builder.AddNamedSystem("status_encoder", StatusEncoder(joints, imu=imu, period_s=self.period_s))
-        self.publisher = builder.AddNamedSystem("status_publisher", LcmPublisherSystem.Make(
-            self.config.status_channel, afc_robot_status_t, lcm, publish_triggers={TriggerType.kForced},
-        ))
         builder.Connect(receiver.GetOutputPort("motor_current"), station_sys.GetInputPort("motor_current"))
-        builder.Connect(station_sys.GetOutputPort("joint_velocity"), receiver.GetInputPort("joint_velocity"))
+        for name in ("joint_position", "joint_velocity"):
+            builder.Connect(station_sys.GetOutputPort(name), receiver.GetInputPort(name))
+        builder.Connect(receiver.GetOutputPort("robot_interface"), encoder.GetInputPort("robot_interface"))
         for i in range(encoder.num_input_ports()):
             name = encoder.get_input_port(i).get_name()
-            builder.Connect(station_sys.GetOutputPort(name), encoder.get_input_port(i))
-        builder.Connect(encoder.get_output_port(), self.publisher.get_input_port())
+            if name != "robot_interface":
+                builder.Connect(station_sys.GetOutputPort(name), encoder.get_input_port(i))
         builder.ExportInput(receiver.GetInputPort("received_commands"), "received_commands")
+        builder.ExportOutput(encoder.get_output_port(), "robot_status")
         self.loggers = self._add_loggers(builder, station_sys, receiver)
         self.diagram = builder.Build()
         self.diagram.set_name(f"lcm_robot_{scenario.name}")
         self.receiver = receiver
         self.simulator = Simulator(self.diagram)
         self._commands_port = self.diagram.GetInputPort("received_commands")
+        self._status_port = self.diagram.GetOutputPort("robot_status")
         self._commands_port.FixValue(self.simulator.get_mutable_context(), AbstractValue.Make([]))
-        self._inbox = []
-        lcm.Subscribe(self.config.command_channel, self._receive)
+        self.inbox = transport.subscribe(self.config.command_channel)
         self.tick = 0
+        #: Wall times (perf_counter, s): when each tick's status was first sent, and the intervals.
+        self._sent = {}  # tick -> first publication, until answered or too old to be
+        self._last_sent = None
+        self.status_interval_s = []
+        #: Status publication to the arrival of the first command answering it, per status (s).
         self.round_trip_s = []
         #: Lock-step ticks that went on without the command (after lcm.lockstep_timeout_s).
         self.lockstep_timeouts = 0
-        self._status_wall = None
+        #: Real time: ticks whose status went out more than a fifth of a period behind schedule.
+        self.late_tick_count = 0
         self.simulator.Initialize()
 
     def _add_loggers(self, builder, station_sys, receiver) -> dict:
-        """The log of a simulation run (simulate.STATION_LOG_UNITS keys), with the commanded
-        torque as the robot received it and, for ``balance``, the scenario's CoM reference."""
+        """The log of a simulation run (``STATION_LOG_UNITS`` keys), with the commanded torque as
+        the robot received it, the current its drives got and, for ``balance``, the scenario's
+        CoM reference."""
         period = self.scenario.logging.period_s
         loggers = add_station_loggers(builder, station_sys, self.station, period)
         add_logger(builder, loggers, receiver.GetOutputPort("commanded_torque"), "commanded_torque_nm", period)
+        add_logger(builder, loggers, receiver.GetOutputPort("motor_current"), "drive_current_a", period)
         add_logger(builder, loggers, receiver.GetOutputPort("robot_interface"), "robot_interface_si", period)
         reference = scenario_com_reference(self.scenario, self.period_s)
         if reference is not None:
@@ -323,50 +441,67 @@ class LcmRobot:
             add_logger(builder, loggers, reference.get_output_port(), "controller_com_reference_si", period)
         return loggers
 
+    def utime_of(self, sequence: int) -> int:
+        return simulated_utime(sequence, self.period_s)
+
     # One tick, in three steps.
 
     def publish_status(self, *, resend: bool = False) -> None:
         """Publishes the status of the current tick (again, with ``resend``)."""
-        if not resend:  # round trips are timed from the start of the tick's status
-            self._status_wall = time.perf_counter()
-        self.publisher.ForcedPublish(self.publisher.GetMyContextFromRoot(self.simulator.get_context()))
+        msg = self._status_port.Eval(self.simulator.get_context())
+        self.transport.publish(self.config.status_channel, msg.encode())
+        if not resend:  # round trips are timed from the tick's first status
+            now = time.perf_counter()
+            if self._last_sent is not None:
+                self.status_interval_s.append(now - self._last_sent)
+            self._last_sent = self._sent[self.tick] = now
+            self._sent.pop(self.tick - self.config.command_timeout_ticks - 2, None)
 
-    def _receive(self, data: bytes) -> None:
-        self._inbox.append((data, time.perf_counter()))
+    def answers_current_status(self, data: bytes) -> bool:
+        """The command decodes exactly, is well formed, and answers the current status."""
+        msg, problem = parse_command(data, self.station.joint_names)
+        return problem is None and msg.status_sequence == self.tick and msg.status_utime == self.utime_of(self.tick)
 
-    def _answer_time(self):
-        """Wall time the first command answering the current status arrived, or None."""
-        for data, wall in self._inbox:
-            msg = decode_or_none(afc_robot_command_t, data)
-            if msg is not None and msg.status_sequence >= self.tick:
-                return wall
-        return None
+    def _answers_any(self, messages, sequence: int) -> bool:
+        """Some of ``messages`` (bytes) claims to answer status ``sequence`` (header only)."""
+        return any(answered_status(data) == (sequence, self.utime_of(sequence)) for data in messages)
+
+    def _waiting_for_answer(self) -> bool:
+        return not any(self.answers_current_status(data) for data, _ in self.inbox.messages)
 
     def collect_commands(self, *, wait_s: float = 0.0) -> list:
         """The commands received since the last tick; waits up to ``wait_s`` (re-sending the
         status every ``lcm.resend_period_s``) for one that answers the current status."""
-        self.lcm.HandleSubscriptions(0)
-        deadline = time.monotonic() + wait_s
-        next_resend = time.monotonic() + self.config.resend_period_s
-        while self._answer_time() is None and time.monotonic() < deadline:
-            self.lcm.HandleSubscriptions(2)
-            if time.monotonic() >= next_resend:
+        self.transport.handle(0.0)
+        deadline = time.perf_counter() + wait_s
+        while self._waiting_for_answer() and time.perf_counter() < deadline:
+            self.transport.handle_until(min(deadline, time.perf_counter() + self.config.resend_period_s),
+                                        done=lambda: not self._waiting_for_answer())
+            if self._waiting_for_answer() and time.perf_counter() < deadline:
                 self.publish_status(resend=True)
-                next_resend += self.config.resend_period_s
-        answered = self._answer_time()
-        if answered is None and wait_s > 0:
+        if wait_s > 0 and self._waiting_for_answer():
             self.lockstep_timeouts += 1
-        if answered is not None and self._status_wall is not None:
-            self.round_trip_s.append(answered - self._status_wall)
-        messages, self._inbox[:] = [data for data, _ in self._inbox], []
-        return messages
+        taken = self.inbox.take()
+        self._time_round_trips(taken)
+        return [data for data, _ in taken]
 
-    def advance(self, messages) -> None:
+    def _time_round_trips(self, taken) -> None:
+        for data, arrival in taken:
+            answered = answered_status(data)
+            if answered is None:
+                continue
+            sequence, utime = answered
+            if sequence in self._sent and utime == self.utime_of(sequence):
+                self.round_trip_s.append(arrival - self._sent.pop(sequence))
+
+    def advance(self, messages, *, poll: bool = False) -> None:
         """Hands this tick's commands to the receiver and simulates to the next tick.
 
         At tick 0 the receiver takes them in at once, so that the first command drives the
         first plant step (the robot waits for it, as the direct simulation's controller is
-        initialized from the first measurements).
+        initialized from the first measurements). With ``poll`` the plant steps are simulated
+        one at a time with the transport's messages dispatched in between, so that arrivals are
+        timed to within a plant step (real time).
         """
         context = self.simulator.get_mutable_context()
         if self.tick == 0 and messages:
@@ -374,7 +509,13 @@ class LcmRobot:
             self.receiver.ExecuteForcedEvents(self.receiver.GetMyMutableContextFromRoot(context), publish=False)
             messages = []
         self._commands_port.FixValue(context, AbstractValue.Make(list(messages)))
+        start = self.tick * self.period_s
         self.tick += 1
+        if poll:
+            steps = max(1, round(self.period_s / self.plant_step_s))
+            for j in range(1, steps):
+                self.simulator.AdvanceTo(start + j * self.period_s / steps)
+                self.transport.handle(0.0)
         self.simulator.AdvanceTo(self.tick * self.period_s)
         self.simulator.AdvancePendingEvents()  # the tick's plant step; the status is sampled
 
@@ -383,26 +524,51 @@ class LcmRobot:
         values = self.receiver.GetOutputPort("robot_interface").Eval(context)
         return {name: (float(v) if name == "damping_entered_s" else int(v)) for name, v in zip(RECEIVER_FIELDS, values)}
 
+    def wait_for_first_command(self) -> list:
+        """Tick 0: the status re-sent every ``lcm.resend_period_s`` until a command answers it
+        (up to ``lcm.startup_timeout_s``; the drives damp meanwhile, and the plant does not move)."""
+        messages = self.collect_commands(wait_s=self.config.startup_timeout_s)
+        if not any(self.answers_current_status(data) for data in messages):
+            raise TimeoutError(
+                f"no valid command answering status 0 on {self.config.command_channel} within "
+                f"{self.config.startup_timeout_s} s (lcm.startup_timeout_s); is afc-lcm-controller running with "
+                f"the same scenario and lcm.url ({self.config.url})?")
+        self.lockstep_timeouts = 0
+        self.round_trip_s.clear()  # tick 0's includes the controller's start: timing starts at tick 1
+        self.status_interval_s.clear()
+        self._last_sent = None
+        return messages
+
     def run(self) -> float:
-        """Runs the scenario to its duration; returns the wall time (s)."""
+        """Runs the scenario to its duration; returns the wall time (s) from the first command."""
+        self.publish_status()
+        messages = self.wait_for_first_command()
         wall_start = time.perf_counter()
-        first = True
         while True:
+            self.advance(messages, poll=not self.config.lockstep)
+            if not self.config.lockstep:
+                scheduled = wall_start + self.tick * self.period_s
+                self.transport.handle_until(scheduled)
+                late = time.perf_counter() - scheduled
+                if late > 0.2 * self.period_s:
+                    # The simulation overran the tick: the clock moves on from now (as a robot's
+                    # cycle starts at its next period), rather than sending statuses in a rush.
+                    self.late_tick_count += 1
+                    wall_start += late
             self.publish_status()
             if self.tick >= self.last_tick:
                 break
             if self.config.lockstep:
-                damping = self.interface()["damping"] and not first
-                wait = self.config.startup_timeout_s if first else (0.0 if damping else self.config.lockstep_timeout_s)
+                wait = 0.0 if self.interface()["damping"] else self.config.lockstep_timeout_s
+                messages = self.collect_commands(wait_s=wait)
             else:
-                wait = 0.0
-            messages = self.collect_commands(wait_s=wait)
-            first = first and not messages
-            if not self.config.lockstep:
-                delay = wall_start + (self.tick + 1) * self.period_s - time.perf_counter()
-                if delay > 0:
-                    time.sleep(delay)
-            self.advance(messages)
+                messages = self.collect_commands()
+                if not self._answers_any(messages, self.tick - 1) and not self.interface()["damping"]:
+                    # The command of the last status is late: wait a little for it.
+                    self.transport.handle_until(
+                        time.perf_counter() + self.config.command_grace_fraction * self.period_s,
+                        done=lambda: self._answers_any([d for d, _ in self.inbox.messages], self.tick - 1))
+                    messages += self.collect_commands()
         return time.perf_counter() - wall_start
 
     def log(self) -> dict:
@@ -416,28 +582,37 @@ class LcmRobot:
         log["sim_end_time_s"] = context.get_time()
         return log
 
+    def link_metrics(self) -> dict:
+        """The ``lcm`` section of the robot's ``metrics.json``."""
+        book = self.interface()
+        ticks = max(self.tick, 1)
+        return {
+            "url": self.config.url,
+            "lockstep": self.config.lockstep,
+            "ticks": self.tick,
+            "fresh_command_fraction": book["accepted_count"] / ticks,
+            "received_count": received_total(list(book.values())),
+            "rejected": {reason: book[f"{reason}_count"] for reason in REJECTION_REASONS},
+            "lockstep_timeouts": self.lockstep_timeouts,
+            "late_tick_count": self.late_tick_count,
+            **book,
+            **percentiles_ms("round_trip", self.round_trip_s),
+            **percentiles_ms("status_interval", self.status_interval_s),
+        }
+
     def metrics(self, log: dict, wall_s: float) -> dict:
         """``metrics.compute`` of the run (controller tick times from an off-line replay of the
         scenario's controller on the logged measurements, as for a simulation run), plus ``lcm``."""
         m = metrics_mod.compute(self.scenario, log, wall_s, self.station)
-        rt = np.asarray(self.round_trip_s) * 1e3
-        m["lcm"] = {
-            "url": self.config.url,
-            "lockstep": self.config.lockstep,
-            "ticks": self.tick,
-            "lockstep_timeouts": self.lockstep_timeouts,
-            **self.interface(),
-            "round_trip_p50_ms": float(np.percentile(rt, 50)) if rt.size else None,
-            "round_trip_p99_ms": float(np.percentile(rt, 99)) if rt.size else None,
-        }
+        m["lcm"] = self.link_metrics()
         return m
 
 
-def run_robot(scenario, out_dir, lcm=None) -> dict:
+def run_robot(scenario, out_dir, transport=None) -> dict:
     """Runs the LCM robot of ``scenario``; writes ``metrics.json``, ``scenario.json``, ``log.npz``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    robot = LcmRobot(scenario, lcm if lcm is not None else make_lcm(scenario.lcm))
+    robot = LcmRobot(scenario, transport if transport is not None else make_transport(scenario.lcm))
     with frozen_heap():
         wall = robot.run()
     log = robot.log()

@@ -8,30 +8,42 @@ from io import BytesIO
 import struct
 
 class afc_robot_command_t(object):
-    """ Controller -> robot, one per status received. SI units; arrays in the order of joint_names. """
+    """
+    Controller -> robot, at most one per status received. SI units; arrays in the order of
+    joint_names. The rules the robot applies are in docs/protocol.md.
+    """
 
-    __slots__ = ["utime", "sequence", "status_sequence", "num_joints", "joint_names", "motor_current_a"]
+    __slots__ = ["session_id", "sequence", "status_sequence", "status_utime", "utime", "num_joints", "joint_names", "motor_current_a"]
 
-    __typenames__ = ["int64_t", "int64_t", "int64_t", "int32_t", "string", "double"]
+    __typenames__ = ["int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int32_t", "string", "double"]
 
-    __dimensions__ = [None, None, None, None, ["num_joints"], ["num_joints"]]
+    __dimensions__ = [None, None, None, None, None, None, ["num_joints"], ["num_joints"]]
 
     def __init__(self):
-        self.utime = 0
+        self.session_id = 0
         """
-        Controller clock when the command was computed, microseconds (lock-step: the status's utime).
+        The controller session that sent the command: a random number in [1, 2^53) drawn when the
+        controller process starts. The robot obeys one session at a time.
         LCM Type: int64_t
         """
 
         self.sequence = 0
         """
-        Increases by one per command sent.
+        Increases by one per command the session sends (its first command: 1).
         LCM Type: int64_t
         """
 
         self.status_sequence = 0
         """
-        The afc_robot_status_t.sequence this command answers.
+        The afc_robot_status_t.sequence and .utime of the status this command was computed from.
+        LCM Type: int64_t
+        """
+
+        self.status_utime = 0
+        """ LCM Type: int64_t """
+        self.utime = 0
+        """
+        The controller's monotonic clock when it sent the command, microseconds (diagnostics only).
         LCM Type: int64_t
         """
 
@@ -53,7 +65,7 @@ class afc_robot_command_t(object):
         return buf.getvalue()
 
     def _encode_one(self, buf):
-        buf.write(struct.pack(">qqqi", self.utime, self.sequence, self.status_sequence, self.num_joints))
+        buf.write(struct.pack(">qqqqqi", self.session_id, self.sequence, self.status_sequence, self.status_utime, self.utime, self.num_joints))
         for i0 in range(self.num_joints):
             __joint_names_encoded = self.joint_names[i0].encode('utf-8')
             buf.write(struct.pack('>I', len(__joint_names_encoded)+1))
@@ -74,7 +86,7 @@ class afc_robot_command_t(object):
     @staticmethod
     def _decode_one(buf):
         self = afc_robot_command_t()
-        self.utime, self.sequence, self.status_sequence, self.num_joints = struct.unpack(">qqqi", buf.read(28))
+        self.session_id, self.sequence, self.status_sequence, self.status_utime, self.utime, self.num_joints = struct.unpack(">qqqqqi", buf.read(44))
         self.joint_names = []
         for i0 in range(self.num_joints):
             __joint_names_len = struct.unpack('>I', buf.read(4))[0]
@@ -85,7 +97,7 @@ class afc_robot_command_t(object):
     @staticmethod
     def _get_hash_recursive(parents):
         if afc_robot_command_t in parents: return 0
-        tmphash = (0xfd963aa6b9b4c4ea) & 0xffffffffffffffff
+        tmphash = (0x84e1c331db762fcb) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

@@ -8,13 +8,16 @@ from io import BytesIO
 import struct
 
 class afc_robot_status_t(object):
-    """ Robot -> controller, once per robot tick (200 Hz). SI units; arrays in the order of joint_names. """
+    """
+    Robot -> controller, once per robot tick (200 Hz). SI units; arrays in the order of
+    joint_names. The rules the controller applies are in docs/protocol.md.
+    """
 
-    __slots__ = ["utime", "sequence", "num_joints", "joint_names", "joint_position_rad", "joint_velocity_rad_per_s", "motor_current_a", "imu_angular_velocity_rad_per_s", "imu_linear_acceleration_m_per_s2"]
+    __slots__ = ["utime", "sequence", "bound_session_id", "damping", "num_joints", "joint_names", "joint_position_rad", "joint_velocity_rad_per_s", "motor_current_a", "imu_angular_velocity_rad_per_s", "imu_linear_acceleration_m_per_s2"]
 
-    __typenames__ = ["int64_t", "int64_t", "int32_t", "string", "double", "double", "double", "double", "double"]
+    __typenames__ = ["int64_t", "int64_t", "int64_t", "boolean", "int32_t", "string", "double", "double", "double", "double", "double"]
 
-    __dimensions__ = [None, None, None, ["num_joints"], ["num_joints"], ["num_joints"], ["num_joints"], [3], [3]]
+    __dimensions__ = [None, None, None, None, None, ["num_joints"], ["num_joints"], ["num_joints"], ["num_joints"], [3], [3]]
 
     def __init__(self):
         self.utime = 0
@@ -25,8 +28,20 @@ class afc_robot_status_t(object):
 
         self.sequence = 0
         """
-        Increases by exactly one per tick; the command answering this status echoes it.
+        Increases by exactly one per tick; a command answering this status echoes it and utime.
         LCM Type: int64_t
+        """
+
+        self.bound_session_id = 0
+        """
+        The controller session the robot obeys (0: none, the drives only damp).
+        LCM Type: int64_t
+        """
+
+        self.damping = False
+        """
+        True while the drives are in damping-only mode (no valid command for the time-out).
+        LCM Type: boolean
         """
 
         self.num_joints = 0
@@ -63,7 +78,7 @@ class afc_robot_status_t(object):
         return buf.getvalue()
 
     def _encode_one(self, buf):
-        buf.write(struct.pack(">qqi", self.utime, self.sequence, self.num_joints))
+        buf.write(struct.pack(">qqqbi", self.utime, self.sequence, self.bound_session_id, self.damping, self.num_joints))
         for i0 in range(self.num_joints):
             __joint_names_encoded = self.joint_names[i0].encode('utf-8')
             buf.write(struct.pack('>I', len(__joint_names_encoded)+1))
@@ -88,7 +103,9 @@ class afc_robot_status_t(object):
     @staticmethod
     def _decode_one(buf):
         self = afc_robot_status_t()
-        self.utime, self.sequence, self.num_joints = struct.unpack(">qqi", buf.read(20))
+        self.utime, self.sequence, self.bound_session_id = struct.unpack(">qqq", buf.read(24))
+        self.damping = bool(struct.unpack('b', buf.read(1))[0])
+        self.num_joints = struct.unpack(">i", buf.read(4))[0]
         self.joint_names = []
         for i0 in range(self.num_joints):
             __joint_names_len = struct.unpack('>I', buf.read(4))[0]
@@ -103,7 +120,7 @@ class afc_robot_status_t(object):
     @staticmethod
     def _get_hash_recursive(parents):
         if afc_robot_status_t in parents: return 0
-        tmphash = (0xde7537b02bd2caa2) & 0xffffffffffffffff
+        tmphash = (0xc246527f3161842) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
