@@ -252,6 +252,25 @@ def test_robot_goes_damping_after_three_silent_ticks_and_releases_the_session():
     assert book[R["bound_session_id"]] == 12 and book[R["binding_count"]] == 2 and book[R["damping"]] == 0
 
 
+def test_after_a_release_the_robot_keeps_itself_for_the_released_session_for_takeover_ticks():
+    book, held = bound_robot()
+    for tick in range(1, 4):
+        book, held, _ = receive(book, held, [], tick)  # session 11 silent: released at tick 3
+    assert book[R["bound_session_id"]] == 0 and book[R["released_session_id"]] == 11
+
+    def take(book, tick, session, seq):
+        return receive_commands(book, held, [command(seq, tick, session=session)], status_sequence=tick,
+                                time_s=tick * T, takeover_ticks=5, **RULES)[0]
+
+    refused = take(book, 4, 12, 1)  # a second controller, 1 tick after the release: refused
+    assert refused[R["other_session_count"]] == 1 and refused[R["bound_session_id"]] == 0
+    back = take(book, 4, 11, 2)  # the released one comes back at once
+    assert back[R["bound_session_id"]] == 11 and back[R["binding_count"]] == 2
+    for tick in range(4, 8):  # still silent: after 3 + 5 ticks another session may bind
+        book, held, _ = receive(book, held, [], tick)
+    assert take(book, 8, 12, 1)[R["bound_session_id"]] == 12
+
+
 def test_robot_counts_commands_lost_in_transport():
     book, held = bound_robot()
     book, held, _ = receive(book, held, [command(3, 2)], 2)  # command 2 never arrived

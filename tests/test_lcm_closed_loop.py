@@ -11,7 +11,6 @@ touched.
 import dataclasses
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -26,7 +25,7 @@ from afc_drake.lcm.bridge import LcmControllerLoop
 from afc_drake.lcm.config import DEFAULT_LCM_URL
 from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
 from afc_drake.lcm.robot import LcmRobot
-from afc_drake.lcm.transport import Transport, multicast_loopback_ok
+from afc_drake.lcm.transport import Transport, private_network_prefix
 from afc_drake.scenario import load_scenario
 from afc_drake.simulation import simulate
 
@@ -126,15 +125,11 @@ def test_stopped_controller_puts_the_robot_into_damping_within_three_ticks():
 
 def namespace_prefix():
     """[] if UDP multicast comes back on this host, else an ``unshare -rn`` wrapper, else skip."""
-    if multicast_loopback_ok(Transport(DEFAULT_LCM_URL)):
-        return []
-    if shutil.which("unshare") and shutil.which("ip"):
-        probe = subprocess.run(["unshare", "-rn", "true"], capture_output=True, check=False)
-        if probe.returncode == 0:
-            return ["unshare", "-rn", "sh", "-c",
-                    'ip link set lo up && ip route add 224.0.0.0/4 dev lo && "$0" "$@"']
-    pytest.skip("no multicast route on this host and no unprivileged network namespace (unshare -rn); "
-                "the two-process LCM tests need one of them")
+    prefix = private_network_prefix(DEFAULT_LCM_URL)
+    if prefix is None:
+        pytest.skip("no multicast route on this host and no unprivileged network namespace (unshare -rn); "
+                    "the two-process LCM tests need one of them")
+    return prefix
 
 
 def run_processes(tmp_path, scenario_file, text, controllers, *, logger=True, timeout_s=600):

@@ -51,6 +51,11 @@ class LcmConfig:
     #: Robot side: no valid command for this many ticks -> damping-only mode, and the session it
     #: obeyed is released. A command must answer one of the last this-many statuses.
     command_timeout_ticks: int = 3
+    #: Robot side: after releasing a silent session the robot keeps itself for that session this
+    #: many more ticks (it may come back at once; another may not): a controller that stalls
+    #: for a moment is not replaced by a second one started by mistake. A restarted controller
+    #: (a new session, back after ~2 s) takes over after them.
+    takeover_ticks: int = 40
     #: Robot side: a command with a current beyond this factor times the drive's limit is
     #: rejected as implausible; within it, currents are clamped to the limit.
     implausible_current_factor: float = 1.5
@@ -98,6 +103,8 @@ class LcmConfig:
         for name in ("stale_status_ticks", "command_timeout_ticks", "queue_capacity"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{where}.{name} must be >= 1, got {getattr(self, name)}")
+        if self.takeover_ticks < 0:
+            raise ValueError(f"{where}.takeover_ticks must be >= 0, got {self.takeover_ticks}")
         for name in ("damping_nms_per_rad", "hold_stiffness_nm_per_rad"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):

@@ -22,7 +22,8 @@ exactly, names the robot's joints, is finite; it answers one of the last
 ``lcm.command_timeout_ticks`` statuses the robot published (sequence and utime); its currents are
 plausible (within ``lcm.implausible_current_factor`` times the drive limits; within those, they
 are clamped to the limits); it comes from the session the robot obeys (the first valid session
-binds; the binding is released when the session has been silent for the time-out); and it is
+binds; the binding is released when the session has been silent for the time-out, and for
+``lcm.takeover_ticks`` more only the released session may bind again); and it is
 newer than that session's last command, by no more commands than statuses. Every command
 received is used or counted by its reason. With no valid command for
 ``lcm.command_timeout_ticks`` ticks (and before the first one) the drives go to damping mode:
@@ -76,6 +77,7 @@ REJECTION_REASONS = (
 #: Named entries of CommandReceiver's bookkeeping (state) and ``robot_interface`` output.
 RECEIVER_FIELDS = (
     "bound_session_id",  # the session obeyed, 0 for none
+    "released_session_id",  # the last session released for silence, 0 for none
     "last_command_sequence",  # of the last accepted command, -1 before one
     "last_status_answered",  # status_sequence of that command, -1 before one
     "ticks_without_command",  # ticks since the last accepted command
@@ -118,7 +120,7 @@ def damping_current(qdot, damping_nms_per_rad: float, torque_per_amp_nm, current
 
 
 def command_rejection(msg, book, *, status_sequence: int, utime_of, current_limit_a, implausible_factor: float,
-                      timeout_ticks: int):
+                      timeout_ticks: int, takeover_ticks: int = 0):
     """``(reason, text)`` if the decoded, well-formed command ``msg`` is not to be used now, else None.
 
     ``utime_of(s)``: the utime the robot published with status ``s``."""
@@ -137,6 +139,12 @@ def command_rejection(msg, book, *, status_sequence: int, utime_of, current_limi
                                f"{implausible_factor:g} x its limit {current_limit_a[joint]:.4g} A")
     bound = book[_R["bound_session_id"]]
     if bound == 0:
+        released = book[_R["released_session_id"]]
+        ticks_since_release = book[_R["ticks_without_command"]] + 1 - timeout_ticks  # this tick included
+        reserved = ticks_since_release < takeover_ticks
+        if released != 0 and msg.session_id != released and reserved:
+            return "other_session", (f"session {msg.session_id}: the robot keeps itself for session {int(released)} "
+                                     f"for {takeover_ticks} ticks after releasing it")
         return None  # binds
     if msg.session_id != bound:
         return "other_session", f"session {msg.session_id}, the robot obeys session {int(bound)}"
@@ -151,7 +159,7 @@ def command_rejection(msg, book, *, status_sequence: int, utime_of, current_limi
 
 
 def receive_commands(book, held_current, messages, *, status_sequence: int, utime_of, time_s: float, joint_names,
-                     current_limit_a, implausible_factor: float, timeout_ticks: int):
+                     current_limit_a, implausible_factor: float, timeout_ticks: int, takeover_ticks: int = 0):
     """One robot tick of the command link.
 
     ``messages``: the command bytes received for this tick, in arrival order. Each is checked
@@ -168,7 +176,7 @@ def receive_commands(book, held_current, messages, *, status_sequence: int, utim
         msg, problem = parse_command(data, joint_names)
         rejection = ("malformed", problem) if problem is not None else command_rejection(
             msg, book, status_sequence=status_sequence, utime_of=utime_of, current_limit_a=limit,
-            implausible_factor=implausible_factor, timeout_ticks=timeout_ticks)
+            implausible_factor=implausible_factor, timeout_ticks=timeout_ticks, takeover_ticks=takeover_ticks)
         if rejection is not None:
             book[_R[f"{rejection[0]}_count"]] += 1
             events.append(rejection)
@@ -203,6 +211,8 @@ def receive_commands(book, held_current, messages, *, status_sequence: int, utim
     elif not damping and book[_R["damping"]]:
         events.append(("active", "valid command: leaving damping-only mode"))
     if damping:  # the session that went silent no longer holds the robot
+        if book[_R["bound_session_id"]] != 0:
+            book[_R["released_session_id"]] = book[_R["bound_session_id"]]
         book[_R["bound_session_id"]] = 0
         book[_R["damping_tick_count"]] += 1
     book[_R["damping"]] = 1.0 if damping else 0.0
@@ -237,13 +247,14 @@ class CommandReceiver(LeafSystem):
 
     def __init__(self, joint_names, torque_per_amp_nm, current_limit_a, *, period_s: float, plant_step_s: float,
                  timeout_ticks: int, damping_nms_per_rad: float, implausible_factor: float,
-                 hold_stiffness_nm_per_rad: float = 0.0):
+                 hold_stiffness_nm_per_rad: float = 0.0, takeover_ticks: int = 0):
         super().__init__()
         self._joints = tuple(joint_names)
         self._k = np.asarray(torque_per_amp_nm, float)
         self._i_max = np.asarray(current_limit_a, float)
         self._period, self._timeout, self._damping = float(period_s), int(timeout_ticks), float(damping_nms_per_rad)
         self._implausible = float(implausible_factor)
+        self._takeover = int(takeover_ticks)
         self._stiffness = float(hold_stiffness_nm_per_rad)
         self._logged = set()
         n = len(self._joints)
@@ -289,7 +300,7 @@ class CommandReceiver(LeafSystem):
             context.get_discrete_state(self._book).value(), context.get_discrete_state(self._held).value(),
             self._messages.Eval(context), status_sequence=tick_index(t, self._period), utime_of=self.utime_of,
             time_s=t, joint_names=self._joints, current_limit_a=self._i_max,
-            implausible_factor=self._implausible, timeout_ticks=self._timeout,
+            implausible_factor=self._implausible, timeout_ticks=self._timeout, takeover_ticks=self._takeover,
         )
         for kind, text in events:
             if kind == "damping":  # hold where the robot is now
@@ -391,7 +402,7 @@ class LcmRobot:
             period_s=self.period_s, plant_step_s=self.plant_step_s,
             timeout_ticks=self.config.command_timeout_ticks, damping_nms_per_rad=self.config.damping_nms_per_rad,
             implausible_factor=self.config.implausible_current_factor,
-            hold_stiffness_nm_per_rad=self.config.hold_stiffness_nm_per_rad,
+            hold_stiffness_nm_per_rad=self.config.hold_stiffness_nm_per_rad, takeover_ticks=self.config.takeover_ticks,
         ))
         encoder = builder.AddNamedSystem("status_encoder", StatusEncoder(joints, imu=imu, period_s=self.period_s))
         builder.Connect(receiver.GetOutputPort("motor_current"), station_sys.GetInputPort("motor_current"))
@@ -543,6 +554,7 @@ class LcmRobot:
         """Runs the scenario to its duration; returns the wall time (s) from the first command."""
         self.publish_status()
         messages = self.wait_for_first_command()
+        deferred = []
         wall_start = time.perf_counter()
         while True:
             self.advance(messages, poll=not self.config.lockstep)
@@ -562,13 +574,18 @@ class LcmRobot:
                 wait = 0.0 if self.interface()["damping"] else self.config.lockstep_timeout_s
                 messages = self.collect_commands(wait_s=wait)
             else:
-                messages = self.collect_commands()
+                messages = deferred + self.collect_commands()
                 if not self._answers_any(messages, self.tick - 1) and not self.interface()["damping"]:
                     # The command of the last status is late: wait a little for it.
                     self.transport.handle_until(
                         time.perf_counter() + self.config.command_grace_fraction * self.period_s,
                         done=lambda: self._answers_any([d for d, _ in self.inbox.messages], self.tick - 1))
                     messages += self.collect_commands()
+                # A fixed latency of one tick: a command answering this tick's status (it came
+                # quickly) drives the next tick, as the others do.
+                now = [data for data in messages if (answered_status(data) or (-1,))[0] != self.tick]
+                deferred = [data for data in messages if (answered_status(data) or (-1,))[0] == self.tick]
+                messages = now
         return time.perf_counter() - wall_start
 
     def log(self) -> dict:

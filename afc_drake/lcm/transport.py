@@ -9,6 +9,7 @@ wraps it: every received message is kept with its arrival time (``time.perf_coun
 """
 
 import logging
+import shutil
 import subprocess
 import time
 
@@ -115,3 +116,16 @@ def make_transport(config, *, spin: bool = False) -> Transport:
             config.url, (route.stdout or route.stderr).strip() or "no answer",
         )
     return transport
+
+
+def private_network_prefix(url: str):
+    """How to run programs that talk on ``url`` on this host: ``[]`` if its multicast comes back,
+    else a command prefix that runs them inside a private user and network namespace with
+    loopback up and a multicast route on it (``unshare -rn``: no privileges, the host's network
+    untouched), else None (neither works here)."""
+    if multicast_loopback_ok(Transport(url)):
+        return []
+    if shutil.which("unshare") and shutil.which("ip"):
+        if subprocess.run(["unshare", "-rn", "true"], capture_output=True, check=False).returncode == 0:
+            return ["unshare", "-rn", "sh", "-c", 'ip link set lo up && ip route add 224.0.0.0/4 dev lo && "$0" "$@"']
+    return None
