@@ -318,14 +318,19 @@ def _require(cond: bool, key: str, message: str) -> None:
 
 
 def _check_finite(obj, prefix: str) -> None:
-    """Every float in the dataclass tree must be finite."""
-    for f in fields(obj):
-        value = getattr(obj, f.name)
-        key = f"{prefix}.{f.name}" if prefix else f.name
-        if isinstance(value, float):
-            _require(math.isfinite(value), key, f"must be finite, got {value}")
-        elif is_dataclass(value):
-            _check_finite(value, key)
+    """Every float in the dataclass tree must be finite, also inside lists and mappings
+    (``plant.pushes[0].impulse_ns[1]``, ``controller.extra_torque_nm.<joint>``)."""
+    if is_dataclass(obj):
+        for f in fields(obj):
+            _check_finite(getattr(obj, f.name), f"{prefix}.{f.name}" if prefix else f.name)
+    elif isinstance(obj, float):
+        _require(math.isfinite(obj), prefix, f"must be finite, got {obj}")
+    elif isinstance(obj, (list, tuple)):
+        for i, item in enumerate(obj):
+            _check_finite(item, f"{prefix}[{i}]")
+    elif isinstance(obj, dict):
+        for name, item in obj.items():
+            _check_finite(item, f"{prefix}.{name}")
 
 
 def joint_friction(scenario: Scenario, joint_names) -> list[LuGreParams]:

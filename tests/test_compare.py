@@ -15,7 +15,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from afc_drake import models, resources, simulation
 from afc_drake.analysis.metrics import relative_to_soles, true_end_effector_positions
 from afc_drake.apps import compare as compare_mod
-from afc_drake.apps.common import EXIT_INTERRUPTED
+from afc_drake.apps.common import EXIT_FAILED, EXIT_INTERRUPTED
 from afc_drake.control.compensator import COMPENSATOR_MODES
 from afc_drake.scenario import load_scenario
 
@@ -48,9 +48,9 @@ def arm_log(mode):
 class FakeRun:
     """Stands in for `simulation.run`: records each call, writes metrics.json and log.npz."""
 
-    def __init__(self, interrupt_in=None, raise_in=None):
+    def __init__(self, interrupt_in=None, raise_in=None, error_in=None):
         self.calls = []
-        self.interrupt_in, self.raise_in = interrupt_in, raise_in
+        self.interrupt_in, self.raise_in, self.error_in = interrupt_in, raise_in, error_in
 
     def __call__(self, scenario, out_dir, *, meshcat=None, progress=True, plots=True, written=None):
         mode = scenario.controller.compensator
@@ -63,7 +63,8 @@ class FakeRun:
         complete = mode != self.interrupt_in
         metrics = {"scenario": scenario.name, "sim_time_s": 2.0 if complete else 0.75,
                    "wall_time_s": 1.0, "complete": complete, "fell": mode == "none",
-                   "z_rmse_m": ARM_ERROR_M[mode] / np.sqrt(2), "z_rmse_per_period_m": [0.02, 0.01]}
+                   "z_rmse_m": ARM_ERROR_M[mode] / np.sqrt(2), "z_rmse_per_period_m": [0.02, 0.01],
+                   "error": "RuntimeError: the solver diverged" if mode == self.error_in else None}
         (out_dir / "metrics.json").write_text(json.dumps(metrics))
         np.savez(out_dir / "log.npz", **arm_log(mode))
         if written is not None:
@@ -209,6 +210,14 @@ def test_ctrl_c_stops_after_the_interrupted_mode_and_writes_what_was_done(tmp_pa
     err = capsys.readouterr().err.strip().splitlines()
     assert sum("interrupted" in line for line in err) == 1
     assert err[-1].startswith("afc-compare: interrupted in mode hosm at t = 0.75 s")
+
+
+def test_a_mode_whose_simulation_stopped_on_an_error_fails_the_program(tmp_path, fake_run, capsys):
+    fake = fake_run(error_in="hosm")
+    code = compare_mod.main(["manipulator_3dof", "--modes", "none,hosm,oracle", "--out", str(tmp_path),
+                             "--no-progress", "--no-plots"])
+    assert code == EXIT_FAILED == 1 and [c.mode for c in fake.calls] == ["none", "hosm", "oracle"]
+    assert "mode(s) hosm stopped on an error (RuntimeError: the solver diverged)" in capsys.readouterr().err
 
 
 def test_ctrl_c_outside_the_simulation_loop(tmp_path, fake_run, capsys):

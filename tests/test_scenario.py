@@ -37,6 +37,15 @@ def test_shipped_scenarios_load(path):
         ("plant: {actuator: {torque_factor_error_per_joint: {leg_left_9_joint: 0.1}}}",
          "plant.actuator.torque_factor_error_per_joint"),
         ("plant: {imu: {accelerometer: {sigma: -0.1}}}", "plant.imu.accelerometer.sigma"),
+        # non-finite numbers inside lists and mappings
+        ("plant: {pushes: [{start_s: 1.0, impulse_ns: [0.0, .nan, 0.0]}]}", "plant.pushes[0].impulse_ns[1]"),
+        ("plant: {initial: {joint_positions_rad: {leg_left_4_joint: .inf}}}",
+         "plant.initial.joint_positions_rad.leg_left_4_joint"),
+        ("controller: {extra_torque_nm: {leg_left_4_joint: -.inf}}", "controller.extra_torque_nm.leg_left_4_joint"),
+        ("{plant: {hung: true}, controller: {kind: identification, excitation: {min_speed_radps: -0.1}}}",
+         "controller.excitation.min_speed_radps"),
+        ("{plant: {hung: true}, controller: {kind: identification, excitation: {reversal_exclusion_s: 1.5}}}",
+         "controller.excitation.reversal_exclusion_s"),
     ],
 )
 def test_bad_scenario_names_the_key(text, key):

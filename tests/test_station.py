@@ -141,3 +141,17 @@ def test_same_scenario_same_measurements():
     log2, *_ = simulate(scenario, progress=False)
     for key in ("joint_position_rad", "imu_linear_acceleration_mps2", "ground_truth_state_si"):
         np.testing.assert_array_equal(log1[key], log2[key])
+
+
+def test_a_controller_is_not_wired_into_a_station_that_takes_amperes():
+    """connect_by_name refuses a ``command="current"`` station (A) for the controller's N m."""
+    from pydrake.systems.framework import DiagramBuilder  # noqa: PLC0415
+
+    from afc_drake.controllers.build import build_controller, connect_by_name  # noqa: PLC0415
+
+    scenario = load_scenario("diagrams/stand_lcm.yaml")
+    builder = DiagramBuilder()
+    station = builder.AddSystem(make_simulated_station(scenario, command="current").diagram)
+    controller = builder.AddSystem(build_controller(scenario))
+    with pytest.raises(ValueError, match="no 'joint_torque' input.*motor_current"):
+        connect_by_name(builder, station, controller)

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from afc_drake.apps.common import (
+    EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_OK,
     _load,
@@ -340,6 +341,11 @@ def _main(argv) -> int:
         print(f"afc-compare: interrupted {where}; comparison.json and comparison.md cover the "
               f"{len(results)} of {len(modes)} modes run", file=sys.stderr)
         return EXIT_INTERRUPTED
+    failed = [m for m, r in results.items() if r.get("error")]
+    if failed:  # as afc-simulate: a simulation that stopped on an error fails the program
+        print(f"afc-compare: the simulation of mode(s) {', '.join(failed)} stopped on an error "
+              f"({results[failed[0]]['error']}); see comparison.md", file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_OK
 
 

@@ -62,6 +62,12 @@ class ExcitationConfig:
                 raise ValueError(f"{where}.{name} must be > 0, got {getattr(self, name)}")
         if not 0 <= self.amplitude_start_rad <= self.amplitude_end_rad:
             raise ValueError(f"{where}.amplitude_start_rad must be in [0, amplitude_end_rad]")
+        for name in ("min_speed_radps", "reversal_exclusion_s"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{where}.{name} must be >= 0, got {getattr(self, name)}")
+        if not self.reversal_exclusion_s < self.period_s / 2:
+            raise ValueError(f"{where}.reversal_exclusion_s must be below half the period ({self.period_s / 2} s): "
+                             f"reversals come every half period, nothing would be left to fit")
 
     def joint_order(self, joint_names) -> list[str]:
         return list(self.joints) if self.joints else list(joint_names)

@@ -114,7 +114,8 @@ def start_from_measured_pose(scenario: Scenario, controller, context, joint_posi
 def connect_by_name(builder, station, controller) -> None:
     """Wires every controller input to the station output of the same name, and the torque back.
 
-    Raises if the controller asks for a signal the station does not have.
+    Raises if the controller asks for a signal the station does not have, or the station takes
+    no joint torque (a ``command="current"`` station takes amperes).
     """
     for i in range(controller.num_input_ports()):
         port = controller.get_input_port(i)
@@ -122,5 +123,9 @@ def connect_by_name(builder, station, controller) -> None:
         if not station.HasOutputPort(name):
             raise ValueError(f"controller input '{name}' has no station output of that name")
         builder.Connect(station.GetOutputPort(name), port)
-    command = "joint_torque" if station.HasInputPort("joint_torque") else "motor_current"
-    builder.Connect(controller.GetOutputPort("joint_torque"), station.GetInputPort(command))
+    if not station.HasInputPort("joint_torque"):
+        inputs = [station.get_input_port(i).get_name() for i in range(station.num_input_ports())]
+        raise ValueError(f"the station has no 'joint_torque' input (N m) for the controller's torque; its inputs "
+                         f"are {inputs} (a 'motor_current' station takes amperes: convert with the drive factors, "
+                         f"plant.drives.torque_to_current)")
+    builder.Connect(controller.GetOutputPort("joint_torque"), station.GetInputPort("joint_torque"))

@@ -62,8 +62,8 @@ class ActuatorModel(LeafSystem):
 
     Input ``joint_torque`` (n, N m) or, with ``command="current"``, ``motor_current`` (n, A):
     what the controller (or the LCM bridge) commands. Non-finite entries are replaced by zero
-    current (the drive switches that motor off) and counted in the output
-    ``rejected_command_count``.
+    current (the drive switches that motor off), with a warning naming the time and the number
+    of joints.
 
     Outputs ``applied_torque`` (n, N m, into the plant's actuation input) and
     ``motor_current`` (n, A, the current the drives report).
