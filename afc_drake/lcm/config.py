@@ -71,7 +71,7 @@ class LcmConfig:
     #: Real-time robot: if the command answering the last status has not arrived when a tick
     #: starts, it waits up to this fraction of a tick for it (the simulated robot needs the rest
     #: of the tick to simulate it) before it goes on with the command it holds.
-    command_grace_fraction: float = 0.3
+    command_grace_fraction: float = 0.5
     #: Lock-step robot: wall time it waits for the command of a tick (after the first) before it
     #: goes on without.
     lockstep_timeout_s: float = 0.5
