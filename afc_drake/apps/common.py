@@ -69,6 +69,12 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                         help="YAML merged over the file, e.g. 'duration: 2.0' (repeatable; later ones win)")
 
 
+def add_cpu_argument(parser: argparse.ArgumentParser) -> None:
+    """``--cpu N`` of the two LCM programs."""
+    parser.add_argument("--cpu", type=int, default=None,
+                        help="pin the process to this CPU (keep the robot and the controller on different ones)")
+
+
 def _common_parser(description: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=description)
     add_scenario_arguments(parser)

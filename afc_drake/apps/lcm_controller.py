@@ -10,6 +10,7 @@ from afc_drake.apps.common import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_USAGE,
+    add_cpu_argument,
     add_scenario_arguments,
     configure_logging,
     output_folder,
@@ -17,11 +18,6 @@ from afc_drake.apps.common import (
 from afc_drake.lcm.bridge import ControllerRefused, LcmControllerLoop, LinkLost, load_lcm_scenario
 from afc_drake.lcm.transport import make_transport
 from afc_drake.realtime import frozen_heap, pin_to_cpu
-
-
-def add_cpu_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--cpu", type=int, default=None,
-                        help="pin the process to this CPU (keep the robot and the controller on different ones)")
 
 
 def controller_main(argv=None) -> int:

@@ -10,11 +10,11 @@ from afc_drake.apps.common import (
     EXIT_FAILED,
     EXIT_OK,
     EXIT_USAGE,
+    add_cpu_argument,
     add_scenario_arguments,
     configure_logging,
     output_folder,
 )
-from afc_drake.apps.lcm_controller import add_cpu_argument
 from afc_drake.lcm.bridge import load_lcm_scenario
 from afc_drake.lcm.robot import run_robot
 from afc_drake.realtime import pin_to_cpu

@@ -118,30 +118,28 @@ def ekf_config_at_rate(config: EkfConfig, rate_hz: float) -> EkfConfig:
     )
 
 
-def initial_com_relative_to_soles(plant, q: np.ndarray) -> np.ndarray:
-    """CoM minus the sole midpoint (world axes, m) of ``plant`` at positions ``q``.
+def initial_com_relative_to_soles(plant, q: np.ndarray, *, in_left_sole_axes: bool = False) -> np.ndarray:
+    """CoM minus the sole midpoint (m) of ``plant`` at positions ``q``, in world axes or, with
+    ``in_left_sole_axes``, in the left sole's (the world's when the feet stand flat on level
+    ground, whatever the base pose in ``q``).
 
     Uniform mass errors do not move the CoM, so the nominal model gives the same answer as a
     mass-scaled one.
     """
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
-    soles = [
-        plant.GetFrameByName(f).CalcPoseInWorld(context).translation()
-        for f in models.SOLE_FRAMES
-    ]
-    return plant.CalcCenterOfMassPositionInWorld(context) - sole_midpoint(soles)
+    soles = [plant.GetFrameByName(f).CalcPoseInWorld(context) for f in models.SOLE_FRAMES]
+    rel = plant.CalcCenterOfMassPositionInWorld(context) - sole_midpoint([X.translation() for X in soles])
+    return soles[0].rotation().matrix().T @ rel if in_left_sole_axes else rel
 
 
 def com_relative_to_soles_at_joints(plant, joint_names, joint_positions_rad) -> np.ndarray:
-    """CoM minus the sole midpoint (m) at the given joint positions, in the left sole's axes:
-    the world's axes when the feet stand flat on level ground, whatever the joints."""
+    """:func:`initial_com_relative_to_soles` in the left sole's axes at the given joint positions
+    (the base pose does not matter)."""
     context = plant.CreateDefaultContext()
     for name, q in zip(joint_names, joint_positions_rad):
         plant.GetJointByName(name).set_angle(context, float(q))
-    soles = [plant.GetFrameByName(f).CalcPoseInWorld(context) for f in models.SOLE_FRAMES]
-    rel = plant.CalcCenterOfMassPositionInWorld(context) - sole_midpoint([X.translation() for X in soles])
-    return soles[0].rotation().matrix().T @ rel
+    return initial_com_relative_to_soles(plant, plant.GetPositions(context), in_left_sole_axes=True)
 
 
 def start_from_measured_pose(controller, context, joint_positions_rad) -> None:

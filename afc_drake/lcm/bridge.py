@@ -38,7 +38,13 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from afc_drake import models, resources
 from afc_drake.controllers.build import build_controller, connect_by_name, start_from_measured_pose
-from afc_drake.lcm.protocol import IMU_AXES, SESSION_ID_LIMIT, encode_command, parse_status
+from afc_drake.lcm.protocol import (
+    IMU_AXES,
+    SESSION_ID_LIMIT,
+    encode_command,
+    parse_status,
+    session_id_problem,
+)
 from afc_drake.plant.drives import torque_to_current
 from afc_drake.realtime import percentiles_ms
 from afc_drake.scenario import ScenarioError, load_drive_table, load_scenario
@@ -337,8 +343,9 @@ class LcmControllerLoop:
         self.transport = transport
         self.period_s = 1.0 / scenario.controller.rate_hz
         self.session_id = new_session_id() if session_id is None else int(session_id)
-        if not 0 < self.session_id < SESSION_ID_LIMIT:
-            raise ValueError(f"session_id must be in [1, 2^53), got {self.session_id}")
+        problem = session_id_problem(self.session_id)
+        if problem is not None:
+            raise ValueError(problem)
         builder = DiagramBuilder()
         self.station = make_lcm_station(scenario)
         station_sys = builder.AddNamedSystem("lcm_station", self.station.diagram)

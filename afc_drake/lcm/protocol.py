@@ -79,11 +79,16 @@ def decode_joint_message(lcm_type, data: bytes, joint_names, arrays):
     return msg, joint_message_problem(msg, joint_names, arrays)
 
 
+def session_id_problem(session_id: int) -> Optional[str]:
+    """Why ``session_id`` is not a controller session's, or None."""
+    if not 0 < session_id < SESSION_ID_LIMIT:
+        return f"session_id {session_id} is outside [1, 2^53)"
+    return None
+
+
 def command_problem(msg, joint_names) -> Optional[str]:
     """:func:`joint_message_problem` of a command, plus its session id's range."""
-    if not 0 < msg.session_id < SESSION_ID_LIMIT:
-        return f"session_id {msg.session_id} is outside [1, 2^53)"
-    return joint_message_problem(msg, joint_names, COMMAND_ARRAYS)
+    return session_id_problem(msg.session_id) or joint_message_problem(msg, joint_names, COMMAND_ARRAYS)
 
 
 # ------------------------------------------------------------------------------------------
@@ -193,8 +198,9 @@ def parse_command(data: bytes, joint_names):
                            np.asarray(msg.motor_current_a, float)), None
     header, values = fast
     view = CommandView(*header, values)
-    if not 0 < view.session_id < SESSION_ID_LIMIT:
-        return None, f"session_id {view.session_id} is outside [1, 2^53)"
+    problem = session_id_problem(view.session_id)
+    if problem is not None:
+        return None, problem
     if layout.non_finite_array(values) is not None:
         return None, "motor_current_a has non-finite values"
     return view, None

@@ -485,7 +485,7 @@ class LcmRobot:
         status every ``lcm.resend_period_s``) for one that answers the current status."""
         self.transport.handle(0.0)
         deadline = time.perf_counter() + wait_s
-        while self._waiting_for_answer() and time.perf_counter() < deadline:
+        while time.perf_counter() < deadline and self._waiting_for_answer():  # no parsing without a wait
             self.transport.handle_until(min(deadline, time.perf_counter() + self.config.resend_period_s),
                                         done=lambda: not self._waiting_for_answer())
             if self._waiting_for_answer() and time.perf_counter() < deadline:
@@ -583,9 +583,10 @@ class LcmRobot:
                     messages += self.collect_commands()
                 # A fixed latency of one tick: a command answering this tick's status (it came
                 # quickly) drives the next tick, as the others do.
-                now = [data for data in messages if (answered_status(data) or (-1,))[0] != self.tick]
-                deferred = [data for data in messages if (answered_status(data) or (-1,))[0] == self.tick]
-                messages = now
+                split = {True: [], False: []}
+                for data in messages:
+                    split[(answered_status(data) or (-1,))[0] == self.tick].append(data)
+                messages, deferred = split[False], split[True]
         return time.perf_counter() - wall_start
 
     def log(self) -> dict:

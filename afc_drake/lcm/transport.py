@@ -49,7 +49,7 @@ class Transport:
         self.spin = bool(spin)
         self.queue_capacity = int(queue_capacity)
         self._lcm = lcm_lib.LCM(url)
-        self._subscriptions = []
+        self._subscriptions = []  # kept with the instance they belong to
 
     def subscribe(self, channel: str) -> Inbox:
         inbox = Inbox()
@@ -85,11 +85,6 @@ class Transport:
                 self.handle(0.0)
                 return
             self.handle(min(remaining, 0.05) - 0.5e-3)
-
-    def close(self) -> None:
-        for subscription in self._subscriptions:
-            self._lcm.unsubscribe(subscription)
-        self._subscriptions = []
 
 
 def multicast_loopback_ok(transport: Transport, timeout_s: float = 0.5) -> bool:
