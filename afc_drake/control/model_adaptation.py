@@ -292,6 +292,20 @@ def _low_pass(Y_f, z_f, Y, z, alpha):
     return alpha * Y_f + (1.0 - alpha) * Y, alpha * z_f + (1.0 - alpha) * z
 
 
+def consistent_body_parameters(parameters, com_m, com_bound_m: float) -> np.ndarray:
+    """``[m; h_B]`` with its CoM ``h_B / m`` clipped into the box ``com_m +- com_bound_m`` (the
+    mass is bounded by the update; see `prior`)."""
+    return _consistent_body_parameters(floats(parameters), floats(com_m), float(com_bound_m))
+
+
+@kernel
+def _consistent_body_parameters(parameters, com_m, com_bound_m):
+    out = parameters.copy()
+    com = np.minimum(np.maximum(parameters[1:4] / parameters[0], com_m - com_bound_m), com_m + com_bound_m)
+    out[1:4] = parameters[0] * com
+    return out
+
+
 @kernel
 def _estimate_step(phi_r, P, Y_f, z_f, T, W, still_variance, R_diag, Q, P_max, lo, hi, com0, com_bound, body_keep):
     """One update of the tied parameters ``phi_r`` (`kalman_parameter_update` on ``Y_f T``, the
@@ -301,8 +315,7 @@ def _estimate_step(phi_r, P, Y_f, z_f, T, W, still_variance, R_diag, Q, P_max, l
     R = np.diag(R_diag) + (W * still_variance) @ W.T
     phi_r, P = kalman_parameter_update(phi_r, P, Y_f @ T, z_f, R, Q, P_max, lo, hi)
     phi = T @ phi_r
-    com = np.minimum(np.maximum(phi[1:4] / phi[0], com0 - com_bound), com0 + com_bound)
-    phi[1:4] = phi[0] * com
+    phi[0:4] = _consistent_body_parameters(phi[0:4].copy(), com0, com_bound)
     for k in range(body_keep.size):
         phi_r[k] = phi[body_keep[k]]
     phi = T @ phi_r
@@ -315,15 +328,6 @@ def friction_feedforward_torque(theta_c, theta_s, qdot, band):
     the torque the joint loses and the command adds back)."""
     qdot = np.asarray(qdot, dtype=float)
     return np.asarray(theta_c) * np.tanh(qdot / band) + np.asarray(theta_s) * qdot
-
-
-def consistent_body_parameters(parameters, com_m, com_bound_m: float) -> np.ndarray:
-    """``[m; h_B]`` with its CoM ``h_B / m`` clipped into the box ``com_m +- com_bound_m`` (the
-    mass is bounded by the update; see `prior`)."""
-    parameters = np.array(parameters, dtype=float)
-    com = np.clip(parameters[1:4] / parameters[0], np.asarray(com_m) - com_bound_m, np.asarray(com_m) + com_bound_m)
-    parameters[1:4] = parameters[0] * com
-    return parameters
 
 
 def body_parameters_to_mass_and_com(parameters) -> tuple[float, np.ndarray]:
@@ -460,7 +464,6 @@ class ModelParameterEstimator(LeafSystem):
         fixed = [a for a in range(3) if config.com_prior_std_m[a] == 0.0]
         self._T, keep = tie_matrix(n, mirror_pairs if config.mirror_legs else (), fixed, com_m)
         self._body_keep = np.array([k for k in keep if k < 4], dtype=np.int64)
-        self._num_body = len(self._body_keep)
         self._lo, self._hi, self._Q = lo[keep], hi[keep], Q[keep] * period_s
         P0 = P0[np.ix_(keep, keep)]
         self._P_max = np.diag(P0).copy()
