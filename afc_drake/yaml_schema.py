@@ -90,3 +90,19 @@ def first_non_finite(obj, prefix: str = ""):
     else:
         return None
     return next((bad for bad in (first_non_finite(item, key) for item, key in items) if bad), None)
+
+
+def check_numbers(config, where: str, *, positive=(), non_negative=(), finite=()) -> None:
+    """Raises ValueError ``<where>.<field> must be ...`` for the first field of ``config`` that is
+    not finite (every field named), then not > 0 (``positive``), then not >= 0 (``non_negative``).
+    ``finite``: fields with no sign of their own (bounds checked against each other by the caller)."""
+    for name in (*positive, *non_negative, *finite):
+        value = getattr(config, name)
+        if not math.isfinite(value):
+            raise ValueError(f"{where}.{name} must be finite, got {value}")
+    for name in positive:
+        if not getattr(config, name) > 0:
+            raise ValueError(f"{where}.{name} must be > 0, got {getattr(config, name)}")
+    for name in non_negative:
+        if not getattr(config, name) >= 0:
+            raise ValueError(f"{where}.{name} must be >= 0, got {getattr(config, name)}")

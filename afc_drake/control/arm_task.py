@@ -30,6 +30,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from afc_drake import models
+from afc_drake.yaml_schema import check_numbers
 
 #: Layout of the 9-vector ``ee_reference``: position, velocity, acceleration (world, m, m/s, m/s^2).
 REFERENCE_SIZE = 9
@@ -52,16 +53,8 @@ class ArmTaskConfig:
 
     def validate(self, *, where: str = "controller.arm") -> None:
         """Raises ValueError naming the offending field (prefixed by ``where``)."""
-        for name in ("z_amplitude_m", "period_s", "start_s", "k_p_per_s2", "k_d_per_s"):
-            value = getattr(self, name)
-            if not np.isfinite(value):
-                raise ValueError(f"{where}.{name} must be finite, got {value}")
-        for name in ("period_s", "k_p_per_s2", "k_d_per_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{where}.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("z_amplitude_m", "start_s"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{where}.{name} must be >= 0, got {getattr(self, name)}")
+        check_numbers(self, where, positive=("period_s", "k_p_per_s2", "k_d_per_s"),
+                      non_negative=("z_amplitude_m", "start_s"))
 
 
 # ---------------------------------------------------------------------------------------------

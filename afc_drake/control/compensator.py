@@ -28,6 +28,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from afc_drake.jit import floats, kernel, warm_up
+from afc_drake.yaml_schema import check_numbers
 
 #: Compensator modes (the scenario's ``controller.compensator``).
 #: ``none``: no compensation; ``coulomb_viscous``: fixed, identified feed-forward
@@ -98,16 +99,8 @@ class CompensatorConfig:
             "coulomb_nm",
             "viscous_nm_s_per_rad",
         )
-        for name in positive + non_negative + ("theta_c_max_nm", "theta_s_max"):
-            value = getattr(self, name)
-            if not np.isfinite(value):
-                raise ValueError(f"{where}.{name} must be finite, got {value}")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{where}.{name} must be > 0, got {getattr(self, name)}")
-        for name in non_negative:
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{where}.{name} must be >= 0, got {getattr(self, name)}")
+        check_numbers(self, where, positive=positive, non_negative=non_negative,
+                      finite=("theta_c_max_nm", "theta_s_max"))
         for lo, hi in (("theta_c_min_nm", "theta_c_max_nm"), ("theta_s_min", "theta_s_max")):
             if not getattr(self, lo) <= getattr(self, hi):
                 raise ValueError(

@@ -44,6 +44,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
 from afc_drake.control.ekf import _quat_to_rotation
 from afc_drake.jit import floats, kernel
+from afc_drake.yaml_schema import check_numbers
 
 #: Gravity in world, m/s^2.
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -164,16 +165,7 @@ class ModelAdaptationConfig:
                         "viscous_prior_std_nms_per_rad", "fitted_torque_factor_std", "fit_max_std", "coulomb_prior_nm", "viscous_prior_nms_per_rad",
                         "mass_random_walk_fraction", "com_random_walk_m", "torque_factor_random_walk",
                         "coulomb_random_walk_nm", "viscous_random_walk_nms_per_rad")
-        for name in positive + non_negative + ("torque_factor_max",):
-            value = getattr(self, name)
-            if not np.isfinite(value):
-                raise ValueError(f"{where}.{name} must be finite, got {value}")
-        for name in positive:
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"{where}.{name} must be > 0, got {getattr(self, name)}")
-        for name in non_negative:
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"{where}.{name} must be >= 0, got {getattr(self, name)}")
+        check_numbers(self, where, positive=positive, non_negative=non_negative, finite=("torque_factor_max",))
         com_std = np.asarray(self.com_prior_std_m, dtype=float)
         if com_std.shape != (3,) or not (np.isfinite(com_std).all() and (com_std >= 0).all()):
             raise ValueError(f"{where}.com_prior_std_m must be 3 finite numbers >= 0 (m), got {self.com_prior_std_m}")
