@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, RotationalInertia, SpatialInertia
+from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, SpatialInertia
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.description import RobotDescription, describe
@@ -126,16 +126,30 @@ def body_mass_and_com(body, plant_context) -> tuple[float, np.ndarray]:
     return float(M.get_mass()), np.array(M.get_com())
 
 
-def set_body_mass_and_com(body, plant_context, mass_kg: float, com_m) -> None:
+def central_unit_inertia(body, plant_context):
+    """``body``'s rotational inertia about its CoM per kg (its shape), in ``plant_context``."""
+    M = body.CalcSpatialInertiaInBodyFrame(plant_context)
+    return M.Shift(M.get_com()).get_unit_inertia()
+
+
+def set_body_mass_and_com(body, plant_context, mass_kg: float, com_m, unit_inertia=None) -> None:
     """Gives ``body`` (in ``plant_context``) the mass ``mass_kg`` and the CoM ``com_m`` (body
-    frame), its rotational inertia about the CoM scaled with the mass (its shape kept)."""
+    frame), its rotational inertia about the CoM scaled with the mass (its shape kept:
+    ``unit_inertia``, `central_unit_inertia` of the body as it is when not given)."""
     if not (np.isfinite(mass_kg) and mass_kg > 0.0) or not np.isfinite(com_m).all():
         raise ValueError(f"{body.name()}: mass must be > 0 and the CoM finite, got {mass_kg}, {com_m}")
-    M = body.CalcSpatialInertiaInBodyFrame(plant_context)
-    G = M.Shift(M.get_com()).get_unit_inertia().CopyToFullMatrix3() * mass_kg  # about the CoM
-    inertia = RotationalInertia(G[0, 0], G[1, 1], G[2, 2], G[0, 1], G[0, 2], G[1, 2])
-    body.SetSpatialInertiaInBodyFrame(
-        plant_context, SpatialInertia.MakeFromCentralInertia(mass_kg, np.asarray(com_m, dtype=float), inertia))
+    G = central_unit_inertia(body, plant_context) if unit_inertia is None else unit_inertia
+    body.SetSpatialInertiaInBodyFrame(plant_context, SpatialInertia.MakeFromCentralInertia(
+        float(mass_kg), np.asarray(com_m, dtype=float), G * float(mass_kg)))
+
+
+def com_relative_to_soles(plant, plant_context, sole_frames, q) -> tuple[np.ndarray, list]:
+    """``(CoM minus the midpoint of the sole frames' origins, world axes, m; the sole frames'
+    poses)`` of ``plant`` at positions ``q`` (set in ``plant_context``)."""
+    plant.SetPositions(plant_context, q)
+    soles = [frame.CalcPoseInWorld(plant_context) for frame in sole_frames]
+    midpoint = np.mean([X.translation() for X in soles], axis=0)
+    return plant.CalcCenterOfMassPositionInWorld(plant_context) - midpoint, soles
 
 
 @dataclass(frozen=True)
@@ -283,16 +297,13 @@ class CenterOfMassKinematics(LeafSystem):
         if not upper_body_mass_fraction > -1.0:
             raise ValueError(f"upper_body_mass_fraction must be > -1, got {upper_body_mass_fraction}")
         self._base = base
+        #: The base body's rotational inertia about its CoM per kg (its shape, kept as its mass changes).
+        self._unit_inertia = central_unit_inertia(base, self._plant_context)
         m, com = body_mass_and_com(base, self._plant_context)
-        set_body_mass_and_com(base, self._plant_context, m * (1.0 + upper_body_mass_fraction),
-                              com + np.asarray(upper_body_com_offset_m, dtype=float))
         #: The upper body as the model starts (and stays, without adaptation): [m; p_BoBcm].
         self._upper_body = np.concatenate([[m * (1.0 + upper_body_mass_fraction)],
                                            com + np.asarray(upper_body_com_offset_m, dtype=float)])
-        self._applied_upper_body = self._upper_body.copy()
-        M = base.CalcSpatialInertiaInBodyFrame(self._plant_context)
-        #: The base body's rotational inertia about its CoM per kg (its shape, kept as its mass changes).
-        self._central_inertia_per_kg = M.Shift(M.get_com()).get_unit_inertia()
+        self._set_upper_body(self._upper_body)
         self._handles = ModelHandles.of(plant, robot)
 
         nx = plant.num_positions() + plant.num_velocities()
@@ -322,15 +333,16 @@ class CenterOfMassKinematics(LeafSystem):
         """The model's base body as built (with the model errors): ``(mass kg, CoM m, base frame)``."""
         return float(self._upper_body[0]), self._upper_body[1:4].copy()
 
-    def com_relative_to_soles(self, q: np.ndarray) -> np.ndarray:
+    def com_relative_to_soles_at(self, q: np.ndarray) -> np.ndarray:
         """The model's CoM minus the midpoint of its sole frames (world axes, m) at positions
         ``q``, with the model as built (its model errors, no estimate)."""
-        if self._body_port is not None:
-            set_body_mass_and_com(self._base, self._plant_context, float(self._upper_body[0]), self._upper_body[1:4])
-            self._applied_upper_body = self._upper_body.copy()
-        self._plant.SetPositions(self._plant_context, q)
-        soles = [frame.CalcPoseInWorld(self._plant_context).translation() for frame in self._handles.sole_frames]
-        return self._plant.CalcCenterOfMassPositionInWorld(self._plant_context) - np.mean(soles, axis=0)
+        self._set_upper_body(self._upper_body)
+        return com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)[0]
+
+    def _set_upper_body(self, body: np.ndarray) -> None:
+        """The model's base body at ``[m; p_BoBcm]`` (in the scratch context)."""
+        set_body_mass_and_com(self._base, self._plant_context, body[0], body[1:4], self._unit_inertia)
+        self._applied_upper_body = np.array(body, dtype=float)
 
     def _calc_kinematics(self, context, output: AbstractValue) -> None:
         x = self._state_port.Eval(context)
@@ -338,9 +350,7 @@ class CenterOfMassKinematics(LeafSystem):
             body = self._body_port.Eval(context)
             # Below 1 g and 0.01 mm the model is the same model (the estimate creeps every tick).
             if np.abs(body - self._applied_upper_body).max() > 1e-5:
-                self._base.SetSpatialInertiaInBodyFrame(self._plant_context, SpatialInertia.MakeFromCentralInertia(
-                    float(body[0]), body[1:4], self._central_inertia_per_kg * float(body[0])))
-                self._applied_upper_body = np.array(body)
+                self._set_upper_body(body)
         output.set_value(compute_task_kinematics(self._plant, self._plant_context, x, self._handles))
 
     def _calc_com_position(self, context, output: BasicVector) -> None:

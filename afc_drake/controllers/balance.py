@@ -53,7 +53,11 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
 from afc_drake.control.centroidal_pd import CentroidalPd, CentroidalPdConfig
-from afc_drake.control.com_kinematics import CenterOfMassKinematics, TaskKinematics
+from afc_drake.control.com_kinematics import (
+    CenterOfMassKinematics,
+    TaskKinematics,
+    com_relative_to_soles,
+)
 from afc_drake.control.com_reference import ComReference
 from afc_drake.control.compensator import CompensatorConfig, add_compensated_torque
 from afc_drake.control.ekf import EkfConfig, FloatingBaseEkf
@@ -129,10 +133,8 @@ def initial_com_relative_to_soles(plant, robot, q: np.ndarray, *, in_left_sole_a
     Uniform mass errors do not move the CoM, so the nominal model gives the same answer as a
     mass-scaled one.
     """
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, q)
-    soles = [plant.GetFrameByName(f).CalcPoseInWorld(context) for f in describe(robot).sole_frames]
-    rel = plant.CalcCenterOfMassPositionInWorld(context) - sole_midpoint([X.translation() for X in soles])
+    frames = [plant.GetFrameByName(f) for f in describe(robot).sole_frames]
+    rel, soles = com_relative_to_soles(plant, plant.CreateDefaultContext(), frames, q)
     return soles[0].rotation().matrix().T @ rel if in_left_sole_axes else rel
 
 
@@ -275,7 +277,7 @@ def build_balance_controller(scenario):
         upper_body_com_offset_m=c.model_error.upper_body_com_offset_m))
     # The squat starts from the CoM of the controller's own model (with its model errors), as on
     # a robot: it has no other.
-    com0_rel = kinematics.com_relative_to_soles(q0)
+    com0_rel = kinematics.com_relative_to_soles_at(q0)
     reference = builder.AddNamedSystem(
         "com_reference", ComReference(c.reference, initial_com_m=com0_rel, sample_period_s=period_s)
     )
