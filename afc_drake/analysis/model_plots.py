@@ -59,19 +59,17 @@ def plot_model_adaptation(scenario, log, station, out: Path) -> list[Path]:
     axes[1].set_ylabel("CoM, base frame [mm]")
     axes[1].set_title("(b) upper body CoM", loc="left")
     legend_outside(axes[1])
-    for k, i in enumerate(left):
-        label = joint_label(joints[i], robot)
-        axes[2].plot(t, kappa[:, i], color=f"C{k}", label=label)
-        axes[2].plot(t, truth["torque_factors"][:, i], color=f"C{k}", ls="--", lw=1)
+    def per_joint(ax, estimate, true, indices):
+        for k, i in enumerate(indices):
+            ax.plot(t, estimate[:, i], color=f"C{k}", label=joint_label(joints[i], robot))
+            ax.plot(t, true[:, i], color=f"C{k}", ls="--", lw=1)
+
+    per_joint(axes[2], kappa, truth["torque_factors"], left)
     axes[2].set_ylabel("torque factor (true / nominal)")
     axes[2].set_title("(c) torque factors, left leg (dashed: truth)", loc="left")
     legend_outside(axes[2])
-    for k, i in enumerate(moving):
-        label = joint_label(joints[i], robot)
-        axes[3].plot(t, friction[:, i], color=f"C{k}", label=label)
-        axes[3].plot(t, truth["coulomb_nm"][:, i], color=f"C{k}", ls="--", lw=1)
-        axes[4].plot(t, friction[:, n + i], color=f"C{k}", label=label)
-        axes[4].plot(t, truth["viscous_nms_per_rad"][:, i], color=f"C{k}", ls="--", lw=1)
+    per_joint(axes[3], friction[:, :n], truth["coulomb_nm"], moving)
+    per_joint(axes[4], friction[:, n:], truth["viscous_nms_per_rad"], moving)
     axes[3].set_ylabel("theta_c [N m]")
     axes[3].set_title("(d) Coulomb level, sliding joints of the left leg (dashed: plant alpha_0)", loc="left")
     axes[4].set_ylabel("theta_s [N m s/rad]")
