@@ -348,8 +348,10 @@ class CenterOfMassKinematics(LeafSystem):
         x = self._state_port.Eval(context)
         if self._body_port.HasValue(context):
             body = self._body_port.Eval(context)
-            # Below 1 g and 0.01 mm the model is the same model (the estimate creeps every tick).
-            if np.abs(body - self._applied_upper_body).max() > 1e-5:
+            # Below 1 g and 0.01 mm the model is the same model (the estimate creeps every tick;
+            # resetting the body's inertia costs ~30 us of a tick).
+            change = np.abs(body - self._applied_upper_body)
+            if change[0] > 1e-3 or change[1:4].max() > 1e-5:
                 self._set_upper_body(body)
         output.set_value(compute_task_kinematics(self._plant, self._plant_context, x, self._handles))
 

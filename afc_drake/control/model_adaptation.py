@@ -465,14 +465,14 @@ class ModelParameterEstimator(LeafSystem):
                                   np.full(3, config.force_residual_std_n**2)])
         self._alpha = float(np.exp(-2.0 * np.pi * config.filter_cutoff_hz * period_s))
         p = L.size
-        self._slices = {}
-        sizes = (("phi", p), ("phi_r", r), ("applied", p), ("P", r * r), ("Y", 6 * p), ("z", 6),
-                 ("v_prev", num_velocities),
-                 ("sliding", n), ("changed_at", 1), ("tick", 1), ("ready", 1), ("std", p))
-        start = 0
-        for name, size in sizes:
-            self._slices[name] = slice(start, start + size)
-            start += size
+        sizes = dict(phi=p, phi_r=r, applied=p, P=r * r, Y=6 * p, z=6, v_prev=num_velocities, sliding=n,
+                     changed_at=1, tick=1, ready=1, std=p)
+        self._slices, start = {}, 0
+        for name in STATE_SEGMENTS:
+            self._slices[name] = slice(start, start + sizes[name])
+            start += sizes[name]
+        #: Where each segment starts (and the end): `_estimator_tick`'s ``o``.
+        self._offsets = np.array([self._slices[name].start for name in STATE_SEGMENTS] + [start], dtype=np.int64)
         x0 = np.zeros(start)
         x0[self._slices["phi"]] = x0[self._slices["applied"]] = phi0
         self._blend = 1.0 - float(np.exp(-period_s / config.apply_time_constant_s))
@@ -493,20 +493,22 @@ class ModelParameterEstimator(LeafSystem):
             "friction_feedforward", n, self._calc_feedforward,
             prerequisites_of_calc={self.xd_ticket(), self._kinematics.ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
-        self._compile_kernels(num_velocities, r)
+        c = config
+        self._tick_scalars = np.array([period_s, self._alpha, self._blend, c.still_velocity_rad_per_s,
+                                       c.sliding_velocity_rad_per_s, c.update_every_ticks, c.start_time_s,
+                                       c.hold_off_s, c.static_friction_std_nm, c.com_bound_m])
+        self._compile_kernel(x0)
 
-    def _compile_kernels(self, nv: int, r: int) -> None:
-        """Compiles (or loads from the cache) the kernels of a tick, with its argument types, now
-        and not in the first tick."""
-        n, p = self._n, self._layout.size
+    def _compile_kernel(self, x0: np.ndarray) -> None:
+        """Compiles (or loads from the cache) the tick's kernel with a tick's argument types (the
+        state as Drake gives it: read-only), now and not in the first tick."""
+        n, nv = self._n, self._nv
         J_c = np.hstack([np.eye(12, NUM_BASE_VELOCITIES), np.eye(12, n)])
-        ones = np.ones(n)
-        Y, z, W = base_row_regression(np.eye(nv), np.zeros(nv), J_c, np.zeros(nv), ones, ones, np.eye(3), np.zeros(3),
-                                      np.array([1.0, 0.0, 0.0, 0.0]), ones, ones)
-        _motion_step(ones, ones, 0.02, 0.05)
-        Y_f, z_f = _low_pass(np.zeros((6, p)), np.zeros(6), Y, z, 0.9)
-        _estimate_step(np.ones(r), np.eye(r), Y_f, z_f, self._T, W, ones, self._R, self._Q, self._P_max,
-                       self._lo, self._hi, self._com0, 0.1, self._body_keep)
+        state = x0.copy()
+        state.flags.writeable = False
+        _estimator_tick(state, self._offsets, np.eye(nv), np.zeros(nv), J_c, np.zeros(nv), np.zeros(n), np.zeros(n),
+                        np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), 0.0, self._tick_scalars, self._T, self._R,
+                        self._Q, self._P_max, self._lo, self._hi, self._com0, self._body_keep)
 
     @property
     def layout(self) -> ParameterLayout:
@@ -541,47 +543,66 @@ class ModelParameterEstimator(LeafSystem):
             self._config.coulomb_velocity_band_rad_per_s))
 
     def _update(self, context, discrete_state) -> None:
-        s = self._slices
-        x = context.get_discrete_state(self._state_index).get_value().copy()
         kin: TaskKinematics = self._kinematics.Eval(context)
-        v = self._state.Eval(context)[self._nq:]
-        tau = self._torque.Eval(context)
-        if not (np.isfinite(v).all() and np.isfinite(tau).all()):
-            discrete_state.get_mutable_vector(self._state_index).SetFromVector(x)
-            return  # a sample the estimate cannot use; the filter states keep the last good one
-        p = self._layout.size
-        c = self._config
-        now = context.get_time()
-        sliding, changed = _motion_step(kin.qdot_j, x[s["sliding"]], c.still_velocity_rad_per_s,
-                                        c.sliding_velocity_rad_per_s)
-        if changed:
-            x[s["changed_at"]] = now
-        x[s["sliding"]] = sliding
-        if x[s["ready"]][0] > 0.0:
-            vdot = (v - x[s["v_prev"]]) / self._h
-            Y, z, W = base_row_regression(kin.M, kin.h, kin.J_c, vdot, floats(tau), kin.qdot_j,
-                                          _quat_to_rotation(kin.base_quaternion_wxyz), kin.base_angular_velocity_rps,
-                                          x[s["applied"]][0:4].copy(), sliding, x[s["phi"]][self._layout.kappa].copy())
-            Y_f, z_f = _low_pass(x[s["Y"]].reshape(6, p), x[s["z"]], Y, z, self._alpha)
-            x[s["Y"]], x[s["z"]] = Y_f.ravel(), z_f
-            x[s["tick"]] += 1.0
-            due = int(x[s["tick"]][0]) % c.update_every_ticks == 0
-            # A robot at rest cannot tell its load from its static friction: no update unless a
-            # joint slides.
-            if due and sliding.any() and now >= c.start_time_s and now - x[s["changed_at"]][0] >= c.hold_off_s:
-                # A joint at rest holds whatever its static friction takes (anywhere within its
-                # stiction): noise on the rows it reaches, W diag(sigma^2) W^T.
-                r = self._T.shape[1]
-                phi_r, P, phi, std = _estimate_step(
-                    x[s["phi_r"]].copy(), x[s["P"]].reshape(r, r).copy(), Y_f, z_f, self._T, W,
-                    (1.0 - sliding) * c.static_friction_std_nm**2, self._R, self._Q * c.update_every_ticks,
-                    self._P_max, self._lo, self._hi, self._com0, c.com_bound_m, self._body_keep)
-                x[s["phi_r"]], x[s["P"]], x[s["phi"]], x[s["std"]] = phi_r, P.ravel(), phi, std
-        # The controller follows the estimate (also while updates pause).
-        x[s["applied"]] += self._blend * (x[s["phi"]] - x[s["applied"]])
-        x[s["v_prev"]] = v
-        x[s["ready"]] = 1.0
+        x = _estimator_tick(
+            context.get_discrete_state(self._state_index).get_value(), self._offsets, kin.M, kin.h, kin.J_c,
+            self._state.Eval(context)[self._nq:], floats(self._torque.Eval(context)), kin.qdot_j,
+            kin.base_quaternion_wxyz, kin.base_angular_velocity_rps, context.get_time(), self._tick_scalars,
+            self._T, self._R, self._Q, self._P_max, self._lo, self._hi, self._com0, self._body_keep)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(x)
+
+
+#: The estimator's state segments, in order (`ModelParameterEstimator`; offsets in `_estimator_tick`).
+STATE_SEGMENTS = ("phi", "phi_r", "applied", "P", "Y", "z", "v_prev", "sliding", "changed_at", "tick", "ready", "std")
+
+
+@kernel
+def _estimator_tick(x0, o, M, h, J_c, v, tau, qdot_j, quat_WB, w_WB, now, c, T, R, Q, P_max, lo, hi, com0, body_keep):
+    """One tick of `ModelParameterEstimator` on its state ``x0`` (segment ``k`` of
+    `STATE_SEGMENTS` at ``o[k]:o[k + 1]``): the motion class, the regression of this sample
+    low-passed, every ``update_every_ticks`` the Kalman update (unless nothing slides, a joint
+    reverses or changed class less than ``hold_off_s`` ago, or before ``start_time_s``), and the
+    applied estimate blended toward the estimate. ``c``: ``[h (s), alpha (low-pass), blend,
+    still_below, sliding_above (rad/s), update_every_ticks, start_time_s, hold_off_s,
+    static_friction_std_nm, com_bound_m]``. A sample with a non-finite velocity or torque leaves
+    the state as it is. Returns the new state."""
+    x = x0.copy()
+    if not (np.isfinite(v).all() and np.isfinite(tau).all()):
+        return x
+    phi, phi_r, applied, Pk, Yk, zk, vprev, sl, chg, tick, ready = (
+        o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8], o[9], o[10])
+    p, r, n = o[1] - o[0], o[2] - o[1], o[8] - o[7]
+    sliding, changed = _motion_step(qdot_j, x[sl:sl + n].copy(), c[3], c[4])
+    if changed:
+        x[chg] = now
+    x[sl:sl + n] = sliding
+    if x[ready] > 0.0:
+        vdot = (v - x[vprev:vprev + v.size]) / c[0]
+        kappa = x[phi + 4:phi + 4 + n].copy()
+        Y, z, W = base_row_regression(M, h, J_c, vdot, tau, qdot_j, _quat_to_rotation(quat_WB), w_WB,
+                                      x[applied:applied + 4].copy(), sliding, kappa)
+        Y_f, z_f = _low_pass(x[Yk:Yk + 6 * p].copy().reshape(6, p), x[zk:zk + 6].copy(), Y, z, c[1])
+        x[Yk:Yk + 6 * p] = Y_f.ravel()
+        x[zk:zk + 6] = z_f
+        x[tick] += 1.0
+        due = int(x[tick]) % int(c[5]) == 0
+        # A robot at rest cannot tell its load from its static friction: no update unless a
+        # joint slides.
+        if due and sliding.any() and now >= c[6] and now - x[chg] >= c[7]:
+            # A joint at rest holds whatever its static friction takes (anywhere within its
+            # stiction): noise on the rows it reaches, W diag(sigma^2) W^T.
+            phi_r_new, P_new, phi_new, std = _estimate_step(
+                x[phi_r:phi_r + r].copy(), x[Pk:Pk + r * r].copy().reshape(r, r), Y_f, z_f, T, W,
+                (1.0 - sliding) * c[8] ** 2, R, Q * c[5], P_max, lo, hi, com0, c[9], body_keep)
+            x[phi_r:phi_r + r] = phi_r_new
+            x[Pk:Pk + r * r] = P_new.ravel()
+            x[phi:phi + p] = phi_new
+            x[o[11]:o[11] + p] = std
+    # The controller follows the estimate (also while updates pause).
+    x[applied:applied + p] += c[2] * (x[phi:phi + p] - x[applied:applied + p])
+    x[vprev:vprev + v.size] = v
+    x[ready] = 1.0
+    return x
 
 
 class ModelCorrectedCommand(LeafSystem):
