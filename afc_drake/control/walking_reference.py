@@ -25,7 +25,9 @@ beside the stance foot, at frame ``steps - 1``, parallel to it. So a walk of ``s
 moves the feet's midpoint (the pelvis) by ``(steps - 1) L`` and turns it by ``(steps - 1) dpsi``:
 "10 footsteps of 0.15 m" ends 1.35 m ahead (`final_midpoint`); ``steps = 1`` is one step that
 re-places the first swing foot beside the other (at width w). The feet alternate, starting with
-`first_swing_foot`. L = 0 walks in place; L < 0 walks backwards.
+`first_swing_foot`. L = 0 walks in place; L < 0 walks backwards. Footsteps are placed on the
+centre line, not relative to where the stance foot actually is: initial feet that are staggered,
+or further apart than w, are squared up by their first steps.
 
 Timing. Stand `start_delay_s`; shift the weight onto the first stance foot in
 `initial_double_support_s`; then footstep k swings for T_ss (lift-off ``t_lo,k``, touch-down
@@ -67,8 +69,11 @@ then follows, forwards from the initial CoM ``c(0) = c_0``, in closed form per s
 After T_end, p and xi stay at the final midpoint and c converges to it as ``exp(-omega t)``.
 The plan starts from ``c(0) = c_0`` with ``cdot(0) = omega (xi(0) - c_0)``, not exactly at rest:
 xi(0) already leads towards the first stance foot by about ``exp(-omega start_delay)`` times the
-DCM's lead at the first weight shift (``~ |pdot| / omega``). With 1 s of standing, z0 ~ 0.8 m
-and a 0.1 m shift in 1 s that is < 1 mm of DCM and < 5 mm/s of CoM velocity; the tests check it.
+DCM's lead at the first weight shift (``~ |pdot| / omega``). With 1 s of standing, z0 = 0.8 m
+and a 0.1 m shift in 1 s that is 0.83 mm of DCM and 2.9 mm/s of CoM velocity (the tests bound
+them by 1 mm and omega x 1 mm = 3.5 mm/s); each second more of standing divides them by
+exp(omega) ~ 33. The CoP starts under the CoM, so the initial CoM acceleration is zero. At T_end
+the CoM still lags the DCM (14 mm for the defaults) and settles in the following seconds.
 The CoM height is constant (initial CoM z), with zero vertical velocity and acceleration.
 
 Swing foot (`swing_foot_trajectory`), with ``tau = (t - t_lo) / T_ss`` in [0, 1] and the
@@ -365,7 +370,7 @@ class DcmPlan:
         )
         self.alphas = np.zeros((n - 1, 2))
         for i in range(n - 2, -1, -1):
-            self.alphas[i] = self.dcm_knots[i + 1] - self.points[i + 1]
+            self.alphas[i] = self.dcm_knots[i + 1] - self.points[i + 1] - self.slopes[i] / w
             self.dcm_knots[i] = self.points[i] + self.slopes[i] / w + decay[i] * self.alphas[i]
         self.com_knots = np.zeros((n, 2))
         self.com_knots[0] = np.asarray(initial_com_xy, dtype=float).reshape(2)
