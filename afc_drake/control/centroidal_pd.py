@@ -285,10 +285,39 @@ def distribute_pseudoinverse(X, wrench_about_com):
     return X.T @ np.linalg.solve(X @ X.T, wrench_about_com)
 
 
+@kernel
+def load_weights(load):
+    """The diagonal of ``Lambda`` (6 per sole) of `distribute_weighted`: each sole's load share."""
+    weights = np.empty(6 * load.size)
+    for k in range(load.size):
+        weights[6 * k:6 * k + 6] = load[k]
+    return weights
+
+
+@kernel
+def distribute_weighted(X, wrench_about_com, load):
+    """Eq. (7) with the soles weighted by their load share ``load`` (NUM_SOLES, in [0, 1]):
+    ``F = Lambda X^T (X Lambda X^T)^{-1} (e^d - F_g)``, the F of least ``F^T Lambda^-1 F`` that
+    delivers the wrench, ``Lambda = diag(load)`` (6 rows per sole).
+
+    With both shares 1 it is `distribute_pseudoinverse`; a sole at share 0 (swinging) carries
+    nothing and the other delivers the whole wrench; in between (a weight transfer) the split
+    moves continuously with the shares, so the delivered wrench stays ``X F = e^d - F_g``
+    throughout and the unloading sole's wrench reaches zero exactly when its share does.
+    """
+    XL = X * load_weights(load)
+    return XL.T @ np.linalg.solve(XL @ X.T, wrench_about_com)
+
+
 def contact_constraint_rows(
-    config: CentroidalPdConfig, sole_rectangles_m: np.ndarray, sole_rotations: np.ndarray, use_margin: bool = True
+    config: CentroidalPdConfig, sole_rectangles_m: np.ndarray, sole_rotations: np.ndarray, use_margin: bool = True,
+    load=None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Linear contact limits ``A F <= b`` on the stacked world-frame sole wrenches.
+
+    ``load`` (NUM_SOLES, in [0, 1]; None = 1): each sole's load share (`distribute_weighted`).
+    A sole's minimum normal and corner forces scale with its share, so they vanish with it: an
+    unloading sole is never asked for a force it is giving up.
 
     ``sole_rectangles_m``: (2, 4), each sole's (x_min, x_max, y_min, y_max) in its sole frame (the
     description's ``feet``).
@@ -308,7 +337,7 @@ def contact_constraint_rows(
         A[:, 6 * k : 6 * k + 3] = A_local[:, 0:3] @ R_T
         A[:, 6 * k + 3 : 6 * k + 6] = A_local[:, 3:6] @ R_T
         rows.append(A)
-        rhs.append(b_local)
+        rhs.append(b_local if load is None else b_local * float(load[k]))
         groups.append(g_local)
     return np.vstack(rows), np.concatenate(rhs), np.concatenate(groups)
 
@@ -406,16 +435,24 @@ def margin_rows(config: CentroidalPdConfig, sole_rectangles_m: np.ndarray) -> tu
     )
 
 
-@kernel
-def margins_from_local_rows(A_force, A_moment, b, group, sole_rotations, F):
+def margins_from_local_rows(A_force, A_moment, b, group, sole_rotations, F, load=None):
     """`constraint_margins` with the sole-frame rows precomputed by `margin_rows` (a block
-    builds them once): per sole, ``b - A_f R_WS^T f - A_n R_WS^T n``, worst of groups 0-2."""
+    builds them once): per sole in contact, ``load b - A_f R_WS^T f - A_n R_WS^T n``, worst of
+    groups 0-2 (``load``: the soles' shares, None = both 1; a swinging sole has no limits)."""
+    return _margins_from_local_rows(A_force, A_moment, b, group, sole_rotations, F,
+                                    np.ones(b.shape[0]) if load is None else floats(load))
+
+
+@kernel
+def _margins_from_local_rows(A_force, A_moment, b, group, sole_rotations, F, load):
     worst = np.full(3, np.inf)
     for k in range(b.shape[0]):
+        if load[k] <= 0.0:
+            continue
         R = sole_rotations[k]
         f_S = F[6 * k:6 * k + 3] @ R
         n_S = F[6 * k + 3:6 * k + 6] @ R
-        slack = b[k] - A_force[k] @ f_S - A_moment[k] @ n_S
+        slack = load[k] * b[k] - A_force[k] @ f_S - A_moment[k] @ n_S
         for i in range(slack.size):
             g = group[k, i]
             if g < 3 and slack[i] < worst[g]:
@@ -488,18 +525,30 @@ class ContactWrenchQp:
                 self._options.SetOption(self._solver.solver_id(), key, config.qp_tolerance)
 
     def solve(
-        self, X: np.ndarray, wrench_about_com: np.ndarray, sole_rotations: np.ndarray
+        self, X: np.ndarray, wrench_about_com: np.ndarray, sole_rotations: np.ndarray, load=None,
     ) -> tuple[np.ndarray, bool]:
-        """Returns ``(F, success)``; on failure F is the pseudoinverse solution of Eq. (7)."""
-        _, _, Vt = np.linalg.svd(X)
-        T = np.hstack([np.linalg.pinv(X), Vt[6:].T])  # F = T [w; z]
-        A, ub, _ = contact_constraint_rows(self._config, self._rectangles, sole_rotations)
-        least_norm = T[:, 0:6] @ wrench_about_com  # X^# w_d
-        # A (X^# (w_d + dw) + N z) <= ub
+        """Returns ``(F, success)``; on failure F is the (load-weighted) solution of Eq. (7).
+
+        ``load`` (NUM_SOLES, in [0, 1]; None = both 1): the soles' load shares. The split is then
+        ``F = L [(X L)^# w; N_L z]`` with ``L = Lambda^(1/2)`` and ``N_L`` the null space of
+        ``X L``: a sole at share 0 carries nothing whatever ``w`` and ``z`` are, and its limits
+        (all of them zero rows then) are dropped."""
+        load = np.ones(NUM_SOLES) if load is None else floats(load)
+        root = np.sqrt(load_weights(load))
+        XL = X * root
+        _, _, Vt = np.linalg.svd(XL)
+        T = root[:, None] * np.hstack([np.linalg.pinv(XL), Vt[6:].T])  # F = T [w; z]
+        A, ub, _ = contact_constraint_rows(self._config, self._rectangles, sole_rotations, load=load)
+        per_sole = len(ub) // NUM_SOLES
+        for k in range(NUM_SOLES):
+            if load[k] <= 0.0:
+                ub[k * per_sole:(k + 1) * per_sole] = np.inf
+        least_norm = T[:, 0:6] @ wrench_about_com  # L (X L)^# w_d
+        # A (L (X L)^# (w_d + dw) + L N_L z) <= ub
         self._constraint.evaluator().UpdateCoefficients(A @ T, np.full(len(ub), -np.inf), ub - A @ least_norm)
         result = self._solver.Solve(self._prog, None, self._options)
         if not result.is_success():
-            return distribute_pseudoinverse(X, wrench_about_com), False
+            return distribute_weighted(X, wrench_about_com, load), False
         return least_norm + T @ np.concatenate([result.GetSolution(self._w), result.GetSolution(self._z)]), True
 
 
@@ -508,6 +557,7 @@ def _warm_up_kernels(rows) -> None:
     rotations, zeros = np.tile(np.eye(3), (NUM_SOLES, 1, 1)), np.zeros(3)
     X = wrench_map(np.array([[0.0, 0.1, 0.0], [0.0, -0.1, 0.0]]), zeros)
     F = distribute_pseudoinverse(X, gravity_wrench(1.0))
+    distribute_weighted(X, gravity_wrench(1.0), np.ones(NUM_SOLES))
     margins_from_local_rows(*rows, rotations, F)
     task_error(zeros, zeros, np.array([1.0, 0, 0, 0]), zeros, 1.0, np.zeros(9),
                np.array([1.0, 0, 0, 0, 0, 0, 0]), np.ones(3), np.ones(3), 1.0, 1.0)
@@ -611,10 +661,11 @@ class CentroidalPd(LeafSystem):
         target = e_d - gravity_wrench(kin.mass_kg)
         if self._external_port.HasValue(context):
             target = target - self._external_port.Eval(context)
+        load = kin.in_contact
         if self._qp is None:
-            F = distribute_pseudoinverse(X, target)
+            F = distribute_weighted(X, target, floats(load))
         else:
-            F, _ = self._qp.solve(X, target, kin.sole_rotations)
-        margins = margins_from_local_rows(*self._margin_rows, kin.sole_rotations, F)
+            F, _ = self._qp.solve(X, target, kin.sole_rotations, load)
+        margins = margins_from_local_rows(*self._margin_rows, kin.sole_rotations, F, load)
         value.set_value(CentroidalPdResult(F, e_d, sigma, margins))
 

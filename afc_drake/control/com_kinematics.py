@@ -19,7 +19,7 @@ velocity, world frame), so `J_c^T F` is the generalized force of the sole wrench
 `paper_to_drake_order` convert at that boundary.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -54,26 +54,42 @@ def paper_to_drake_order(spatial6: np.ndarray) -> np.ndarray:
 
 
 @kernel
-def double_support_task_jacobian(J_s, J_c, n_base=6):
-    """Joint-space task Jacobian with both soles fixed, Eq. (13).
+def fixed_sole_task_jacobian(J_s, J_c, in_contact, n_base=6):
+    """Joint-space task Jacobian with the soles in contact fixed, Eq. (13).
 
-    With the soles fixed (`J_c v = 0`) the base velocity is `v_b = -J_cb^# J_cj qdot_j`, so the
-    task velocity `J_s v` becomes `J_s_bar qdot_j`, `J_s_bar = J_s,j - J_s,b J_cb^# J_cj`.
+    With the soles in contact fixed (their rows of `J_c v = 0`) the base velocity is `v_b =
+    -J_cb^# J_cj qdot_j`, so the task velocity `J_s v` becomes `J_s_bar qdot_j`, `J_s_bar =
+    J_s,j - J_s,b J_cb^# J_cj`. A swinging sole's rows are left out: its joints move the task
+    (the CoM) without moving the base.
 
     Args:
         J_s: task Jacobian (k x nv), here the stacked CoM and base angular-velocity Jacobians.
         J_c: stacked sole Jacobians (6 NUM_SOLES x nv).
+        in_contact: NUM_SOLES load shares; a sole above 0 is in contact (at least one).
         n_base: number of base velocities (the first columns of v).
 
-    The base block `J_cb` (6 NUM_SOLES x n_base) has full column rank whenever a sole is in
-    contact (each sole's rows are ``[[-[p_S - p_B]x, I], [I, 0]]`` in the base twist), so its
-    pseudoinverse is the least-squares solution ``J_cb^# = (J_cb^T J_cb)^{-1} J_cb^T``: one small
-    SPD solve instead of an SVD.
+    The base block of the soles in contact (6 per sole x n_base) has full column rank (each
+    sole's rows are ``[[-[p_S - p_B]x, I], [I, 0]]`` in the base twist), so its pseudoinverse is
+    the least-squares solution ``J_cb^# = (J_cb^T J_cb)^{-1} J_cb^T``: one small SPD solve.
     """
     J_sb, J_sj = J_s[:, :n_base].copy(), J_s[:, n_base:].copy()
     J_cb, J_cj = J_c[:, :n_base].copy(), J_c[:, n_base:].copy()
+    for k in range(in_contact.size):
+        if in_contact[k] <= 0.0:
+            J_cb[6 * k:6 * k + 6] = 0.0
+            J_cj[6 * k:6 * k + 6] = 0.0
     J_cb_T = J_cb.T.copy()
     return J_sj - J_sb @ np.linalg.solve(J_cb_T @ J_cb, J_cb_T @ J_cj)
+
+
+#: Both soles in contact (double support): the default of every contact-dependent block.
+DOUBLE_SUPPORT = np.ones(NUM_SOLES)
+DOUBLE_SUPPORT.flags.writeable = False
+
+
+def double_support_task_jacobian(J_s, J_c, n_base=6):
+    """`fixed_sole_task_jacobian` with both soles in contact (the paper's Eq. (13))."""
+    return fixed_sole_task_jacobian(J_s, J_c, DOUBLE_SUPPORT, n_base)
 
 
 @dataclass(frozen=True)
@@ -96,9 +112,12 @@ class TaskKinematics:
     sole_rotations: np.ndarray  # (2, 3, 3) R_WS of each sole frame
     M: np.ndarray  # (nv, nv) mass matrix
     h: np.ndarray  # (nv,) C(q, v) v - tau_g(q)
-    J_s_bar: np.ndarray  # (6, n) double-support joint-space task Jacobian, Eq. (13)
+    J_s_bar: np.ndarray  # (6, n) joint-space task Jacobian with the soles in contact fixed, Eq. (13)
     q_j: np.ndarray  # (n,) joint positions
     qdot_j: np.ndarray  # (n,) joint velocities
+    #: (12,) each sole's twist ``J_c v``, rows as `J_c` (m/s, rad/s).
+    sole_twists: np.ndarray = field(default_factory=lambda: np.zeros(6 * NUM_SOLES))
+    in_contact: np.ndarray = field(default_factory=lambda: np.ones(NUM_SOLES))  # (2,) each sole's load share, 0 swinging .. 1 full contact
 
     @property
     def num_joints(self) -> int:
@@ -176,9 +195,11 @@ _ORIGIN.flags.writeable = False
 
 
 def compute_task_kinematics(
-    plant: MultibodyPlant, plant_context, x: np.ndarray, handles: "ModelHandles | RobotDescription | str"
+    plant: MultibodyPlant, plant_context, x: np.ndarray, handles: "ModelHandles | RobotDescription | str",
+    in_contact: np.ndarray = DOUBLE_SUPPORT,
 ) -> TaskKinematics:
-    """Evaluates the `TaskKinematics` of ``plant`` at the state ``x = [q; v]`` (Drake ordering).
+    """Evaluates the `TaskKinematics` of ``plant`` at the state ``x = [q; v]`` (Drake ordering),
+    with the soles flagged in ``in_contact`` (NUM_SOLES, 1.0 = in contact) fixed in `J_s_bar`.
 
     The base quaternion in ``x`` is normalised first (an estimator's quaternion need not be).
     ``handles``: `ModelHandles.of(plant, robot)` (a system keeps its own, to skip the frame
@@ -196,6 +217,11 @@ def compute_task_kinematics(
     if not quat_norm > 0.0:
         raise ValueError("state_estimate: base quaternion must be finite and non-zero")
     q[0:4] /= quat_norm
+    in_contact = np.array(in_contact, dtype=float)
+    if in_contact.shape != (NUM_SOLES,) or not ((in_contact >= 0.0) & (in_contact <= 1.0)).all() \
+            or not (in_contact > 0.0).any():
+        raise ValueError(f"contact_schedule must be {NUM_SOLES} load shares in [0, 1], at least one sole in "
+                         f"contact, got {in_contact}")
     v = x[nq:]
     plant.SetPositions(plant_context, q)
     plant.SetVelocities(plant_context, v)
@@ -246,9 +272,11 @@ def compute_task_kinematics(
         sole_rotations=sole_R,
         M=np.ascontiguousarray(plant.CalcMassMatrix(plant_context)),  # C order, as the kernels
         h=plant.CalcBiasTerm(plant_context) - plant.CalcGravityGeneralizedForces(plant_context),
-        J_s_bar=double_support_task_jacobian(J_s, J_c, n_base),
+        J_s_bar=fixed_sole_task_jacobian(J_s, J_c, in_contact, n_base),
         q_j=q[7:],
         qdot_j=x[nq + n_base :].copy(),
+        sole_twists=J_c @ v,
+        in_contact=in_contact,
     )
 
 
@@ -260,6 +288,10 @@ class CenterOfMassKinematics(LeafSystem):
         upper_body_parameters (optional): 4, the base body's mass (kg) and CoM (m, base frame),
             from the model adaptation (`model_adaptation.ModelParameterEstimator`). Unconnected:
             the model's own (with ``model_error``).
+        contact_schedule (optional): 2, each sole's load share in [0, 1]: 0.0 swinging, 1.0 in
+            full contact, in between loading or unloading (double support). `J_s_bar` of Eq. (13)
+            fixes the soles with a share above 0; the distribution weights the soles with it
+            (`TaskKinematics.in_contact`). Unconnected: double support.
     Output ports:
         kinematics: abstract `TaskKinematics`, computed once per input change.
         com_position_m: 3, CoM position in world (for logging).
@@ -309,7 +341,9 @@ class CenterOfMassKinematics(LeafSystem):
         nx = plant.num_positions() + plant.num_velocities()
         self._state_port = self.DeclareVectorInputPort("state_estimate", nx)
         self._body_port = self.DeclareVectorInputPort("upper_body_parameters", 4)
-        on_input = {self.input_port_ticket(self._state_port.get_index()), self._body_port.ticket()}
+        self._contact_port = self.DeclareVectorInputPort("contact_schedule", NUM_SOLES)
+        on_input = {self.input_port_ticket(self._state_port.get_index()), self._body_port.ticket(),
+                    self._contact_port.ticket()}
         x0 = np.concatenate([plant.GetDefaultPositions(), np.zeros(plant.num_velocities())])
         model_value = AbstractValue.Make(
             compute_task_kinematics(plant, self._plant_context, x0, self._handles)
@@ -353,7 +387,8 @@ class CenterOfMassKinematics(LeafSystem):
             change = np.abs(body - self._applied_upper_body)
             if change[0] > 1e-3 or change[1:4].max() > 1e-5:
                 self._set_upper_body(body)
-        output.set_value(compute_task_kinematics(self._plant, self._plant_context, x, self._handles))
+        in_contact = self._contact_port.Eval(context) if self._contact_port.HasValue(context) else DOUBLE_SUPPORT
+        output.set_value(compute_task_kinematics(self._plant, self._plant_context, x, self._handles, in_contact))
 
     def _calc_com_position(self, context, output: BasicVector) -> None:
         output.SetFromVector(self._kinematics_port.Eval(context).com_position_m)

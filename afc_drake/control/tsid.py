@@ -122,6 +122,20 @@ def tsid_torque(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base=NUM_BASE_VELOCITIES, q
     return solve_tsid(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base, qddot_j0, tau_ext).tau
 
 
+def swing_sole_rows(F_d, Jcdot_v, sole_task_acceleration, in_contact):
+    """``(F^d, Jdot_c v - a^d)`` for `solve_tsid` with the swinging soles (``in_contact`` 0) as
+    acceleration tasks: their wrench rows zero and their constraint rows ``J vdot = a^d - Jdot v``;
+    the soles in contact keep their rows (``J vdot = -Jdot v``, the requested wrench)."""
+    F_d = np.array(F_d, dtype=float)
+    Jcdot_v = np.array(Jcdot_v, dtype=float)
+    for k in range(NUM_SOLES):
+        if in_contact[k] <= 0.0:
+            rows = slice(6 * k, 6 * k + 6)
+            F_d[rows] = 0.0
+            Jcdot_v[rows] -= sole_task_acceleration[rows]
+    return F_d, Jcdot_v
+
+
 class TsidTorqueSolver(LeafSystem):
     """TSID block of Fig. 2, Eq. (2a)/(2b).
 
@@ -131,6 +145,12 @@ class TsidTorqueSolver(LeafSystem):
         external_generalized_force (optional): 6 + n, a known generalized force on the robot
             besides the soles (`solve_tsid`'s ``tau_ext``; the disturbance observer's estimate).
             Unconnected: zero, the paper's Eq. (2).
+        sole_task_acceleration (optional): 12, the desired spatial acceleration of each sole
+            that swings (``kinematics.in_contact`` 0), ``[a; alpha]`` per sole, world, m/s^2 and
+            rad/s^2 (a swing-foot task, `swing_foot`). A swinging sole is one more row block of
+            the constraint of Eq. (2b), ``J_c vdot + Jdot_c v = a^d``, with ``F^d = 0``: the
+            torque then moves it as asked while the stance sole stays fixed. Rows of soles in
+            contact are ignored (their acceleration is zero). Unconnected: zero.
     Output ports:
         joint_torque: n, `tau^d` in the order of the model's joints, N m.
     """
@@ -151,13 +171,14 @@ class TsidTorqueSolver(LeafSystem):
         self._external_port = self.DeclareVectorInputPort(
             "external_generalized_force", NUM_BASE_VELOCITIES + num_joints
         )
+        self._sole_task_port = self.DeclareVectorInputPort("sole_task_acceleration", 6 * NUM_SOLES)
         self.DeclareVectorOutputPort(
             "joint_torque",
             num_joints,
             self._calc_torque,
             prerequisites_of_calc={
                 self.input_port_ticket(p.get_index())
-                for p in (self._kinematics_port, self._wrench_port, self._external_port)
+                for p in (self._kinematics_port, self._wrench_port, self._external_port, self._sole_task_port)
             },
         )
         self._num_joints = num_joints
@@ -184,8 +205,11 @@ class TsidTorqueSolver(LeafSystem):
             if self._external_port.HasValue(context)
             else self._no_external
         )
+        F_d, Jcdot_v = self._wrench_port.Eval(context), kin.Jcdot_v
+        if self._sole_task_port.HasValue(context):
+            F_d, Jcdot_v = swing_sole_rows(F_d, Jcdot_v, self._sole_task_port.Eval(context), kin.in_contact)
         tau, _, _ = solve_tsid_kernel(
-            kin.M, kin.h, kin.J_c, kin.Jcdot_v, self._wrench_port.Eval(context), kin.qdot_j,
+            kin.M, kin.h, kin.J_c, Jcdot_v, F_d, kin.qdot_j,
             self._damping, NUM_BASE_VELOCITIES, self._null_space_qddot, tau_ext,
         )
         output.SetFromVector(tau)

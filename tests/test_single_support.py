@@ -1,0 +1,171 @@
+"""The balance blocks through a contact switch (walking): one sole in contact, the other swinging.
+
+Physical facts: the TSID's torque, with the stance sole's wrench as the only contact force, makes
+Drake's dynamics accelerate the swinging sole exactly as asked while the stance sole stays fixed;
+the load-weighted distribution delivers the requested wrench about the CoM at every load share
+and hands the load over continuously; the stance task Jacobian of Eq. (13) predicts the CoM
+velocity of a motion that keeps only the stance sole fixed; the swing PD drives a sole error to
+zero.
+"""
+
+import numpy as np
+import pytest
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.tree import MultibodyForces
+from stances import bent_knee_stance
+
+from afc_drake.control.centroidal_pd import (
+    CentroidalPdConfig,
+    ContactWrenchQp,
+    distribute_pseudoinverse,
+    distribute_weighted,
+    gravity_wrench,
+    wrench_map,
+)
+from afc_drake.control.com_kinematics import compute_task_kinematics, paper_to_drake_order
+from afc_drake.control.swing_foot import SwingFootConfig, swing_sole_acceleration, yaw_rotation
+from afc_drake.control.tsid import solve_tsid, swing_sole_rows
+from afc_drake.controllers.model import make_model_plant
+from afc_drake.description import describe
+
+REEMC = describe("reemc_c")
+DAMPING = 1.0
+
+
+@pytest.fixture(scope="module")
+def model():
+    return make_model_plant("reemc_c")
+
+
+def kinematics(plant, seed, in_contact):
+    rng = np.random.default_rng(seed)
+    q, v, ctx = bent_knee_stance(plant, rng, joint_sigma_rad=0.05, velocity_sigma=1.0)
+    return compute_task_kinematics(plant, ctx, np.concatenate([q, v]), "reemc_c", in_contact), ctx, rng
+
+
+@pytest.mark.parametrize("swinging", [0, 1])
+def test_the_torque_moves_the_swinging_sole_as_asked_and_keeps_the_stance_sole_fixed(model, swinging):
+    """Drake's inverse dynamics at Eq. (2)'s accelerations, with only the stance sole's wrench
+    applied, needs no base force and exactly the TSID torque (+ damping); the swinging sole's
+    acceleration is the requested one, the stance sole's zero."""
+    in_contact = np.ones(2)
+    in_contact[swinging] = 0.0
+    kin, ctx, rng = kinematics(model, 3 + swinging, in_contact)
+    X = wrench_map(kin.sole_positions_m, kin.com_position_m)
+    F_request = distribute_weighted(X, -gravity_wrench(kin.mass_kg), in_contact) + 5.0 * rng.standard_normal(12)
+    a_swing = np.concatenate([rng.uniform(-3.0, 3.0, 3), rng.uniform(-5.0, 5.0, 3)])
+    task = np.zeros(12)
+    task[6 * swinging:6 * swinging + 6] = a_swing
+    F_d, Jcdot_v = swing_sole_rows(F_request, kin.Jcdot_v, task, in_contact)
+    assert np.all(F_d[6 * swinging:6 * swinging + 6] == 0.0)
+    sol = solve_tsid(kin.M, kin.h, kin.J_c, Jcdot_v, F_d, kin.qdot_j, DAMPING)
+    vdot = np.concatenate([sol.vdot_base, sol.qddot_j])
+
+    forces = MultibodyForces(model)
+    model.CalcForceElementsContribution(ctx, forces)  # gravity
+    stance = 1 - swinging
+    frame = model.GetFrameByName(REEMC.sole_frames[stance])
+    wrench = paper_to_drake_order(F_d[6 * stance:6 * stance + 6])
+    frame.body().AddInForceInWorld(ctx, SpatialForce(wrench[0:3], wrench[3:6]), forces)
+    tau_id = model.CalcInverseDynamics(ctx, vdot, forces)
+    np.testing.assert_allclose(tau_id[:6], 0.0, atol=1e-7)
+    np.testing.assert_allclose(tau_id[6:], sol.tau + DAMPING * kin.qdot_j, atol=1e-7)
+    sole_acc = kin.J_c @ vdot + kin.Jcdot_v
+    np.testing.assert_allclose(sole_acc[6 * stance:6 * stance + 6], 0.0, atol=1e-8)
+    np.testing.assert_allclose(sole_acc[6 * swinging:6 * swinging + 6], a_swing, atol=1e-8)
+
+
+def test_a_sole_in_contact_ignores_its_task_acceleration(model):
+    kin, _, _ = kinematics(model, 5, np.ones(2))
+    F = np.arange(12.0)
+    F_d, Jcdot_v = swing_sole_rows(F, kin.Jcdot_v, np.full(12, 7.0), np.array([1.0, 0.3]))
+    np.testing.assert_array_equal(F_d, F)
+    np.testing.assert_array_equal(Jcdot_v, kin.Jcdot_v)
+
+
+def test_the_weighted_split_delivers_the_wrench_at_every_share_and_hands_the_load_over_continuously(model):
+    kin, _, rng = kinematics(model, 6, np.ones(2))
+    X = wrench_map(kin.sole_positions_m, kin.com_position_m)
+    target = -gravity_wrench(kin.mass_kg) + np.concatenate([rng.normal(0, 20, 3), rng.normal(0, 5, 3)])
+    np.testing.assert_allclose(distribute_weighted(X, target, np.ones(2)), distribute_pseudoinverse(X, target),
+                               rtol=1e-12, atol=1e-9)
+    shares = np.linspace(0.0, 1.0, 201)
+    splits = np.array([distribute_weighted(X, target, np.array([1.0, s])) for s in shares])
+    for F in splits:
+        np.testing.assert_allclose(X @ F, target, atol=1e-8)
+    np.testing.assert_array_equal(splits[0, 6:12], 0.0)  # share 0: the right sole carries nothing
+    # Continuous: no jump between neighbouring shares larger than a smooth change would make.
+    steps = np.abs(np.diff(splits, axis=0)).max(axis=1)
+    assert steps.max() < 10.0 * np.median(steps) and steps.max() < 20.0  # N per 0.5 % of share
+    # The right sole's normal force grows with its share, from 0 to the double-support split.
+    fz = splits[:, 8]
+    assert fz[0] == 0.0 and np.all(np.diff(fz) > -1e-9) and fz[-1] == pytest.approx(distribute_pseudoinverse(X, target)[8])
+
+
+@pytest.mark.parametrize("solver", ["clarabel", "osqp"])
+def test_the_qp_gives_a_swinging_sole_nothing_and_keeps_the_stance_sole_inside_its_limits(model, solver):
+    kin, _, _ = kinematics(model, 7, np.array([1.0, 0.0]))
+    config = CentroidalPdConfig(distribution="qp", qp_solver=solver)
+    qp = ContactWrenchQp(config, REEMC.sole_rectangles_m)
+    X = wrench_map(kin.sole_positions_m, kin.com_position_m)
+    # Standing on the left sole: the weight through the left sole's centre is feasible.
+    target = -gravity_wrench(kin.mass_kg)
+    r = kin.sole_positions_m[0] - kin.com_position_m
+    target[3:6] = np.cross(r, -gravity_wrench(kin.mass_kg)[0:3])  # moment about the CoM of the weight at the sole
+    F, ok = qp.solve(X, target, kin.sole_rotations, np.array([1.0, 0.0]))
+    assert ok
+    np.testing.assert_allclose(F[6:12], 0.0, atol=1e-9)
+    np.testing.assert_allclose(X @ F, target, atol=1e-3 if solver == "osqp" else 1e-6)
+    # A share in between: the wrench is still delivered, the unloading sole's minimum force scaled down.
+    F_half, ok = qp.solve(X, -gravity_wrench(kin.mass_kg), kin.sole_rotations, np.array([1.0, 0.05]))
+    assert ok and F_half[8] >= 0.05 * config.min_normal_force_n - 1e-6
+
+
+def test_the_stance_task_jacobian_predicts_the_com_velocity_with_one_sole_fixed(model):
+    """A joint motion with the left sole fixed (base velocity from the left sole's rows alone)
+    moves the CoM and the base as J_s_bar qdot_j predicts, whatever the right leg does; the
+    double-support Jacobian does not."""
+    plant = model
+    kin, ctx, rng = kinematics(plant, 8, np.array([1.0, 0.0]))
+    qdot_j = rng.standard_normal(kin.num_joints)
+    J_cb, J_cj = kin.J_c[0:6, :6], kin.J_c[0:6, 6:]
+    v = np.concatenate([-np.linalg.solve(J_cb, J_cj @ qdot_j), qdot_j])
+    np.testing.assert_allclose(kin.J_c[0:6] @ v, 0.0, atol=1e-10)  # the left sole is fixed
+    J_s = np.vstack([kin.J_com, kin.J_base_angular])
+    np.testing.assert_allclose(kin.J_s_bar @ qdot_j, J_s @ v, atol=1e-10)
+    both, _, _ = kinematics(plant, 8, np.ones(2))
+    assert np.abs(both.J_s_bar @ qdot_j - J_s @ v).max() > 1e-3
+
+
+def test_contact_schedules_that_leave_the_robot_without_support_are_refused(model):
+    with pytest.raises(ValueError, match="contact_schedule"):
+        kinematics(model, 9, np.zeros(2))
+    with pytest.raises(ValueError, match="contact_schedule"):
+        kinematics(model, 9, np.array([1.0, 1.5]))
+
+
+def test_the_swing_pd_drives_a_sole_to_its_reference():
+    """(S1)/(S2) on a free sole (a double integrator in position and in rotation): from 5 cm and
+    0.2 rad off, the error falls below 0.1 mm and 1 mrad within 0.3 s, and a sole exactly on its
+    reference gets the reference's own acceleration."""
+    config = SwingFootConfig()
+    reference = np.zeros(12)
+    reference[0:3] = [0.3, -0.1, 0.05]
+    reference[9] = 0.4
+    p, v = reference[0:3] + [0.05, -0.03, 0.02], np.zeros(3)
+    R, w = yaw_rotation(0.2), np.zeros(3)
+    dt = 1e-4
+    from afc_drake.control.ekf import so3_exp, so3_log
+    for _ in range(int(0.3 / dt)):
+        acc = swing_sole_acceleration(reference, p, R, np.concatenate([v, w]), config)
+        v = v + dt * acc[0:3]
+        p = p + dt * v
+        w = w + dt * acc[3:6]
+        R = so3_exp(dt * w) @ R
+    assert np.linalg.norm(p - reference[0:3]) < 1e-4
+    assert np.linalg.norm(so3_log(yaw_rotation(0.4) @ R.T)) < 1e-3
+    on_reference = reference.copy()
+    on_reference[6:9] = [1.0, 2.0, 3.0]
+    on_reference[11] = 0.5
+    acc = swing_sole_acceleration(on_reference, on_reference[0:3], yaw_rotation(0.4), np.zeros(6), config)
+    np.testing.assert_allclose(acc, [1.0, 2.0, 3.0, 0.0, 0.0, 0.5], atol=1e-12)
