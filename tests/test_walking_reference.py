@@ -10,6 +10,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from afc_drake.control.walking_reference import (
+    FEET,
     SAMPLE_LAYOUT,
     WalkingPlanConfig,
     WalkingReference,
@@ -18,6 +19,7 @@ from afc_drake.control.walking_reference import (
     cop_reference,
     dcm_plan,
     final_midpoint,
+    load_shares,
     plan_footsteps,
     plan_walk,
     swing_foot_trajectory,
@@ -483,7 +485,7 @@ def kernels(plan, t):
     left, right, swing = contact_schedule(t, plan.footsteps)
     out = {
         "com_reference": np.r_[c, COM[2], cd, 0.0, cdd, 0.0],
-        "contact_schedule": np.array([left, right], dtype=float),
+        "contact_schedule": load_shares(t, plan.footsteps, plan.config),
         "dcm_reference": xi,
         "cop_reference": p,
     }
@@ -599,3 +601,30 @@ def test_system_takes_rigid_transforms_and_the_height_above_the_soles():
     swing = ref.GetOutputPort("swing_foot_reference").Eval(ctx)
     assert swing[2] == pytest.approx(z + CONFIG.step_height_m)
     assert swing[9] == pytest.approx(0.2)
+
+
+def test_load_shares_hand_the_weight_over_continuously_and_match_the_contacts(plan):
+    """0 exactly while a foot swings, 1 on the stance foot, both 1 before the walk and after it;
+    continuous in time (a linear hand-over through every double support), and the share of the
+    foot that lands grows while the other's falls, in step with the CoP moving between them."""
+    config, steps = plan.config, plan.footsteps
+    times = np.arange(0.0, config.end_time_s + 0.5, 1e-3)
+    shares = np.array([load_shares(t, steps, config) for t in times])
+    assert np.all((shares >= 0.0) & (shares <= 1.0))
+    np.testing.assert_array_equal(shares[times < config.start_delay_s], 1.0)
+    np.testing.assert_array_equal(shares[times > config.end_time_s], 1.0)
+    for t, share in zip(times, shares):
+        left, right, swing = contact_schedule(t, steps)
+        assert (left or share[0] == 0.0) and (right or share[1] == 0.0)  # a swinging foot carries nothing
+        if swing is not None:
+            assert share[FEET.index(swing.foot)] == 0.0 and share[1 - FEET.index(swing.foot)] == 1.0
+    # Continuous: the steepest ramp is 1 / (the shortest double support) per second.
+    shortest = min(config.double_support_s, config.initial_double_support_s, config.final_double_support_s)
+    assert np.abs(np.diff(shares, axis=0)).max() <= 1e-3 / shortest + 1e-9
+    # Mid-way through the double support after footstep 0: half each.
+    mid = 0.5 * (steps[0].touchdown_time_s + steps[1].liftoff_time_s)
+    np.testing.assert_allclose(load_shares(mid, steps, config), [0.5, 0.5])
+    # The landed foot (footstep 0's) loads while the next swing foot unloads.
+    before, after = (load_shares(mid + d, steps, config) for d in (-0.05, 0.05))
+    landed = FEET.index(steps[0].foot)
+    assert after[landed] > before[landed] and after[1 - landed] < before[1 - landed]

@@ -309,6 +309,37 @@ def contact_schedule(t: float, footsteps) -> tuple:
     return True, True, None
 
 
+def load_shares(t: float, footsteps, config) -> np.ndarray:
+    """Each sole's load share ``[left, right]`` at time ``t`` (the balance blocks'
+    ``contact_schedule``): 0.0 while it swings, 1.0 while it stands alone or both stand still,
+    and through each double support a linear hand-over that follows the CoP: the sole that has
+    just landed goes 0 -> 1 while the one about to lift goes 1 -> 0 (the first shift only
+    unloads the first swing foot, the last only loads the last footstep's). The shares are
+    continuous, so the distributed wrenches are too (`centroidal_pd.distribute_weighted`)."""
+    shares = np.ones(2)
+    left, right, swing = contact_schedule(t, footsteps)
+    if swing is not None:
+        shares[FEET.index(swing.foot)] = 0.0
+        return shares
+    # Double support (or standing): which transfer is under way?
+    start = config.start_delay_s
+    if t < start or not footsteps:
+        return shares
+    landed = [k for k, step in enumerate(footsteps) if step.touchdown_time_s <= t]
+    if not landed:  # the first shift, onto the first stance foot
+        ramp = (t - start) / (footsteps[0].liftoff_time_s - start)
+        shares[FEET.index(footsteps[0].foot)] = 1.0 - min(max(ramp, 0.0), 1.0)
+        return shares
+    k = landed[-1]
+    begin = footsteps[k].touchdown_time_s
+    end = footsteps[k + 1].liftoff_time_s if k + 1 < len(footsteps) else config.end_time_s
+    ramp = min(max((t - begin) / (end - begin), 0.0), 1.0)
+    shares[FEET.index(footsteps[k].foot)] = ramp
+    if k + 1 < len(footsteps):
+        shares[FEET.index(footsteps[k + 1].foot)] = 1.0 - ramp
+    return shares
+
+
 def cop_knots(config, footsteps, left_sole_xy_yaw, right_sole_xy_yaw, initial_cop_xy=None):
     """Knots ``(times (M+1,), points (M+1, 2))`` of the piecewise-linear CoP reference (world, s,
     m), from time 0 to ``config.end_time_s``; see the module docstring. ``initial_cop_xy``: the
@@ -489,8 +520,8 @@ class WalkingPlan:
         out = np.zeros(SAMPLE_SIZE)
         c, cd, cdd, xi, p = self.dcm.at(t)
         out[0:9] = np.r_[c, self.initial_com_m[2], cd, 0.0, cdd, 0.0]
-        left, right, swing = contact_schedule(t, self.footsteps)
-        out[9:11] = [float(left), float(right)]
+        _, _, swing = contact_schedule(t, self.footsteps)
+        out[9:11] = load_shares(t, self.footsteps, self.config)
         if swing is not None:
             step = self.footsteps[swing.index]
             start, end = self.swing_endpoints(swing.index)
@@ -575,7 +606,8 @@ class WalkingReference(LeafSystem):
     Output ports:
         com_reference: 9, CoM position, velocity, acceleration (world), m, m/s, m/s^2 (as
             `ComReference`); z is the initial CoM's, at rest.
-        contact_schedule: 2, [left, right], 1.0 in contact, 0.0 swinging.
+        contact_schedule: 2, [left, right] load shares (`load_shares`): 0.0 swinging, 1.0 in
+            full contact, in between a sole loading or unloading in a double support.
         swing_foot_reference: 12, the swinging sole's [position 3, velocity 3, acceleration 3,
             yaw, yaw rate, yaw acceleration] (world; m, m/s, m/s^2, rad, rad/s, rad/s^2). In
             double support: the pose of the foot that swings next (its lift-off pose), or after
