@@ -54,6 +54,11 @@ CONTROLLER_LOG_UNITS = {
     "model_torque_factors": "unitless",
     "model_friction_parameters": "si",
     "model_parameter_std": "si",
+    "walking_contact_schedule": "unitless",
+    "walking_swing_foot_reference": "si",
+    "walking_swing_foot_index": "unitless",
+    "walking_dcm_reference": "m",
+    "walking_cop_reference": "m",
 }
 
 #: The unit a key's suffix names, as printed in ``KEY__units``.
@@ -150,6 +155,16 @@ def column_layout(key: str, width: int, *, joint_names, state_names, error_state
         squared = {"p": "m^2", "v": "(m/s)^2", "theta": "rad^2", "b_a": "(m/s^2)^2", "b_g": "(rad/s)^2"}
         names = list(error_state_names)
         return [f"var_{e}" for e in names], [squared[e.rsplit("_", 1)[0].replace("_left", "").replace("_right", "")] for e in names]
+    if key == "controller_walking_contact_schedule_unitless":  # each sole's load share
+        return ["left_sole_load_share", "right_sole_load_share"], ["1", "1"]
+    if key == "controller_walking_swing_foot_index_unitless":
+        return ["swing_foot_index"], ["1"]
+    if key in ("controller_walking_dcm_reference_m", "controller_walking_cop_reference_m"):
+        return ["x", "y"], ["m", "m"]
+    if key == "controller_walking_swing_foot_reference_si":  # afc_drake.control.swing_foot
+        return ([f"p_{c}" for c in XYZ] + [f"v_{c}" for c in XYZ] + [f"a_{c}" for c in XYZ]
+                + ["yaw", "yaw_rate", "yaw_acceleration"],
+                ["m"] * 3 + ["m/s"] * 3 + ["m/s^2"] * 3 + ["rad", "rad/s", "rad/s^2"])
     if key == "controller_ekf_rejected_sample_count":
         return ["rejected_samples"], ["1"]
     if unit is not None and width == 3 and key.startswith(("imu_", "controller_com_", "controller_ee_")):

@@ -165,7 +165,11 @@ def humanoid_metrics(scenario, log, station) -> dict:
     if est_key in log and getattr(scenario.controller, "state_source", None) == "ekf":
         m.update(ekf_metrics(plant, robot, X, log[est_key]))
     ref_key = "controller_com_reference_si"
-    if ref_key in log:
+    walking = getattr(getattr(scenario.controller, "walking", None), "enabled", False)
+    if walking and ref_key in log:
+        m.update(walking_metrics(plant, soles, t, X, log, fell))
+        m["foot_slip_max_m"] = None  # the feet move on purpose: foot_placement_error_max_m instead
+    elif ref_key in log:
         err = com_rel - np.asarray(log[ref_key])[:, :3]
         m["com_z_rmse_m"] = rmse(err[:, 2])
         m["com_rmse_m"] = rmse(np.linalg.norm(err, axis=1))
@@ -175,6 +179,60 @@ def humanoid_metrics(scenario, log, station) -> dict:
             m["com_z_rmse_per_cycle_m"] = rmse_per_period(t, err[:, 2], reference.period_s, reference.start_delay_s)[
                 : reference.cycles]
     return m
+
+
+#: A footstep counts as taken when its sole lands within this of its planned placement (m).
+FOOTSTEP_TAKEN_WITHIN_M = 0.02
+
+
+def walking_metrics(plant, soles, t, X, log, fell: bool) -> dict:
+    """The walk's keys, from the true state ``X`` and the logged plan (the reference is in world).
+
+    ``com_*``: the true CoM against the planned one (world). ``dcm_rmse_m``: the true DCM
+    ``xi = c + cdot / omega`` (xy) against the plan's, omega read off the plan itself (its DCM
+    and CoM satisfy ``xi = c + cdot / omega`` exactly). Footsteps are read from the logged
+    swing-foot reference (its end pose at each touch-down is the planned placement);
+    ``foot_placement_error_max_m``: the worst horizontal distance between a planned placement
+    and where that sole stood 0.1 s after its touch-down; ``steps_taken``: the footsteps within
+    `FOOTSTEP_TAKEN_WITHIN_M`; ``final_pelvis_error_m``: the pelvis's final xy against the plan
+    (its initial offset from the CoM carried to the planned final CoM).
+    """
+    context = plant.CreateDefaultContext()
+    nq = plant.num_positions()
+    ref = np.asarray(log["controller_com_reference_si"])
+    com = np.zeros((len(t), 3))
+    com_velocity = np.zeros((len(t), 3))
+    for k in range(len(t)):
+        plant.SetPositionsAndVelocities(context, X[k])
+        com[k] = plant.CalcCenterOfMassPositionInWorld(context)
+        com_velocity[k] = plant.CalcCenterOfMassTranslationalVelocityInWorld(context)
+    err = com - ref[:, 0:3]
+    dcm_ref = np.asarray(log["controller_walking_dcm_reference_m"])
+    lead = dcm_ref - ref[:, 0:2]
+    omega = float(np.sum(ref[:, 3:5] ** 2) / np.sum(ref[:, 3:5] * lead)) if np.sum(ref[:, 3:5] * lead) > 0 else np.inf
+    dcm = com[:, 0:2] + com_velocity[:, 0:2] / omega
+    index = np.asarray(log["controller_walking_swing_foot_index_unitless"])[:, 0]
+    swing_ref = np.asarray(log["controller_walking_swing_foot_reference_si"])
+    errors = []
+    for k in np.flatnonzero((index[:-1] >= 0) & (index[1:] < 0)):  # the last sample of each swing
+        foot, planned = int(index[k]), swing_ref[k, 0:2]
+        after = np.searchsorted(t, t[k] + 0.1)
+        if after >= len(t):
+            continue
+        plant.SetPositions(context, X[after, :nq])
+        errors.append(float(np.linalg.norm(soles[foot].CalcPoseInWorld(context).translation()[:2] - planned)))
+    pelvis_plan = X[0, 4:6] + ref[-1, 0:2] - ref[0, 0:2]
+    return {
+        "com_z_rmse_m": rmse(err[:, 2]),
+        "com_rmse_m": rmse(np.linalg.norm(err, axis=1)),
+        "com_z_max_abs_error_m": float(np.max(np.abs(err[:, 2]))),
+        "dcm_rmse_m": rmse(np.linalg.norm(dcm - dcm_ref, axis=1)),
+        "footsteps_planned": int(np.sum((index[:-1] >= 0) & (index[1:] < 0))),
+        "steps_taken": int(np.sum(np.asarray(errors) <= FOOTSTEP_TAKEN_WITHIN_M)) if not fell else
+        int(np.argmax(np.asarray(errors + [np.inf]) > FOOTSTEP_TAKEN_WITHIN_M)),
+        "foot_placement_error_max_m": max(errors) if errors else None,
+        "final_pelvis_error_m": float(np.linalg.norm(X[-1, 4:6] - pelvis_plan)),
+    }
 
 
 def true_end_effector_positions(plant, robot, log) -> np.ndarray:

@@ -277,6 +277,55 @@ def task_error(com_position_m, com_velocity_mps, base_quaternion_wxyz, base_angu
 
 
 @kernel
+def orientation_pd_acceleration(base_quaternion_wxyz, base_angular_velocity_rps, orientation_reference, kp, kd):
+    """The base's angular acceleration ``-2 K_p eta eps - K_d (w - w_d)`` (rad/s^2; gains 1/s^2,
+    1/s), the orientation rows of Eq. (6) as an acceleration."""
+    eta, eps = orientation_error(base_quaternion_wxyz, orientation_reference[0:4].copy())
+    return (-2.0 * kp * eta) * eps - kd * (base_angular_velocity_rps - orientation_reference[4:7])
+
+
+@kernel
+def task_space_wrench(M, h, J_c, Jcdot_v, J_com, com_bias_acceleration, in_contact, sole_task_acceleration,
+                      com_acceleration, base_angular_acceleration, X):
+    """The wrench about the CoM (``[f; n]``, world, paper order) that gives the robot the task
+    accelerations, for walking: the centroidal moment that the pelvis and the swinging leg need
+    together (Eq. (6)'s rigid-body moment would leave the swinging leg's momentum to the pelvis).
+
+    The generalized acceleration is the one that meets every task at once (square in single and
+    in double support: 6 rows per sole, 3 of the CoM, 3 of the base's angular acceleration):
+
+        J_S vdot = -Jdot_S v (in contact) or a_S^d - Jdot_S v (swinging),
+        J_com vdot = com_acceleration - Jdot_com v,   vdot_base,angular = base_angular_acceleration,
+
+    and the base rows of (1a), which hold no joint torque, give the soles' total wrench on the
+    base, ``J_cb^T F = M_b. vdot + h_b``: ``F`` is its least-squares split over the soles in
+    contact, and ``X F`` (``X``: `wrench_map`) the wrench about the CoM, the same for every split.
+    """
+    nv = M.shape[0]
+    ns = in_contact.size
+    A = np.zeros((6 * ns + 6, nv))
+    b = np.zeros(6 * ns + 6)
+    A[0:6 * ns] = J_c
+    b[0:6 * ns] = -Jcdot_v
+    for k in range(ns):
+        if in_contact[k] <= 0.0:
+            b[6 * k:6 * k + 6] += sole_task_acceleration[6 * k:6 * k + 6]
+    A[6 * ns:6 * ns + 3] = J_com
+    b[6 * ns:6 * ns + 3] = com_acceleration - com_bias_acceleration
+    for i in range(3):
+        A[6 * ns + 3 + i, i] = 1.0  # Drake's base twist starts with w_WB (world)
+    b[6 * ns + 3:6 * ns + 6] = base_angular_acceleration
+    vdot = np.linalg.lstsq(A, b)[0]
+    base_force = M[0:6] @ vdot + h[0:6]
+    J_cb = J_c[:, 0:6].copy()
+    for k in range(ns):
+        if in_contact[k] <= 0.0:
+            J_cb[6 * k:6 * k + 6] = 0.0
+    F = np.linalg.lstsq(J_cb.T.copy(), base_force)[0]
+    return X @ F
+
+
+@kernel
 def distribute_pseudoinverse(X, wrench_about_com):
     """Minimum-norm sole wrenches `F = X^# (e^d - F_g)`, Eq. (7).
 
@@ -600,8 +649,11 @@ class CentroidalPd(LeafSystem):
         *,
         sole_rectangles_m,
         hold_orientation_wxyz=(1.0, 0.0, 0.0, 0.0),
+        base_angular_gains=None,
     ):
         super().__init__()
+        #: Walking: (K_p 1/s^2, K_d 1/s) of the base's angular-acceleration task; None = Eq. (6).
+        self._base_gains = None if base_angular_gains is None else tuple(float(g) for g in base_angular_gains)
         self._config = config if config is not None else CentroidalPdConfig()
         self._config.validate_for_soles(sole_rectangles_m)
         self._rectangles = np.asarray(sole_rectangles_m, dtype=float)
@@ -619,6 +671,7 @@ class CentroidalPd(LeafSystem):
         self._com_ref_port = self.DeclareVectorInputPort("com_reference", 9)
         self._orientation_ref_port = self.DeclareVectorInputPort("orientation_reference", 7)
         self._external_port = self.DeclareVectorInputPort("external_wrench", 6)
+        self._sole_task_port = self.DeclareVectorInputPort("sole_task_acceleration", 6 * NUM_SOLES)
         on_inputs = {
             self.input_port_ticket(p.get_index())
             for p in (
@@ -626,6 +679,7 @@ class CentroidalPd(LeafSystem):
                 self._com_ref_port,
                 self._orientation_ref_port,
                 self._external_port,
+                self._sole_task_port,
             )
         }
         model = AbstractValue.Make(
@@ -658,7 +712,10 @@ class CentroidalPd(LeafSystem):
             c.kd_orientation_nms_per_rad,
         )
         X = wrench_map(kin.sole_positions_m, kin.com_position_m)
-        target = e_d - gravity_wrench(kin.mass_kg)
+        if self._base_gains is None:
+            target = e_d - gravity_wrench(kin.mass_kg)
+        else:
+            target = self._walking_target(context, kin, orientation_ref, X, e_d)
         if self._external_port.HasValue(context):
             target = target - self._external_port.Eval(context)
         load = kin.in_contact
@@ -668,4 +725,16 @@ class CentroidalPd(LeafSystem):
             F, _ = self._qp.solve(X, target, kin.sole_rotations, load)
         margins = margins_from_local_rows(*self._margin_rows, kin.sole_rotations, F, load)
         value.set_value(CentroidalPdResult(F, e_d, sigma, margins))
+
+    def _walking_target(self, context, kin: TaskKinematics, orientation_ref, X, e_d) -> np.ndarray:
+        """`task_space_wrench` for the CoM acceleration of Eq. (6) (``e^d_f / m``, gravity
+        aside) and a base angular acceleration from the same orientation PD with the walking
+        gains (1/s^2, 1/s)."""
+        kp, kd = self._base_gains
+        alpha = orientation_pd_acceleration(kin.base_quaternion_wxyz, kin.base_angular_velocity_rps,
+                                            floats(orientation_ref), kp, kd)
+        tasks = (self._sole_task_port.Eval(context) if self._sole_task_port.HasValue(context)
+                 else np.zeros(6 * NUM_SOLES))
+        return task_space_wrench(kin.M, kin.h, kin.J_c, kin.Jcdot_v, kin.J_com, kin.com_bias_acceleration,
+                                 floats(kin.in_contact), floats(tasks), e_d[0:3] / kin.mass_kg, alpha, X)
 

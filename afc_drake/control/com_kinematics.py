@@ -115,6 +115,8 @@ class TaskKinematics:
     J_s_bar: np.ndarray  # (6, n) joint-space task Jacobian with the soles in contact fixed, Eq. (13)
     q_j: np.ndarray  # (n,) joint positions
     qdot_j: np.ndarray  # (n,) joint velocities
+    #: (3,) ``Jdot_com v``, the CoM acceleration at zero vdot (world, m/s^2).
+    com_bias_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
     #: (12,) each sole's twist ``J_c v``, rows as `J_c` (m/s, rad/s).
     sole_twists: np.ndarray = field(default_factory=lambda: np.zeros(6 * NUM_SOLES))
     in_contact: np.ndarray = field(default_factory=lambda: np.ones(NUM_SOLES))  # (2,) each sole's load share, 0 swinging .. 1 full contact
@@ -275,6 +277,7 @@ def compute_task_kinematics(
         J_s_bar=fixed_sole_task_jacobian(J_s, J_c, in_contact, n_base),
         q_j=q[7:],
         qdot_j=x[nq + n_base :].copy(),
+        com_bias_acceleration=plant.CalcBiasCenterOfMassTranslationalAcceleration(plant_context, kV, world, world),
         sole_twists=J_c @ v,
         in_contact=in_contact,
     )
@@ -372,6 +375,13 @@ class CenterOfMassKinematics(LeafSystem):
         ``q``, with the model as built (its model errors, no estimate)."""
         self._set_upper_body(self._upper_body)
         return com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)[0]
+
+    def com_and_soles_at(self, q: np.ndarray) -> tuple[np.ndarray, list]:
+        """``(the model's CoM (world, m), its sole frames' poses)`` at positions ``q``, with the
+        model as built (its model errors, no estimate)."""
+        self._set_upper_body(self._upper_body)
+        relative, soles = com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)
+        return relative + np.mean([X.translation() for X in soles], axis=0), soles
 
     def _set_upper_body(self, body: np.ndarray) -> None:
         """The model's base body at ``[m; p_BoBcm]`` (in the scratch context)."""

@@ -11,6 +11,18 @@ it move with the spatial acceleration this block asks for, with no wrench on it
 with ``R_ref = R_z(yaw_ref)`` (the sole kept flat, turned to the planned heading), ``w_ref =
 [0, 0, yaw rate]``, ``alpha_ref = [0, 0, yaw acceleration]``, and ``Log`` the rotation vector
 (world). Soles in contact get zero: their rows of Eq. (2b) keep them fixed.
+
+A sole weighs little: the torques (S1)/(S2) ask of the swinging leg's joints are small against
+their friction (an ankle's few N m move a foot of ~0.02 kg m^2 at hundreds of rad/s^2), and
+the paper's compensator sees only the CoM and base errors. So the block adds an impedance in
+the swinging leg's joints, in physical units that do not shrink with the foot's inertia:
+
+    tau_sw = J_S,j^T [K_f (p_ref - p_WS) + D_f (v_ref - v_WS);
+                      K_n Log(R_ref R_WS^T) + D_n (w_ref - w_WS)]                     (S3)
+
+(``J_S,j``: the sole's Jacobian wrt the joints, world; it reaches the swinging leg's joints
+only), added to the command. Discrete at the controller's rate, so the gains stay below what a
+5 ms sample allows on a foot's inertia (see `SwingFootConfig`).
 """
 
 from dataclasses import dataclass
@@ -19,7 +31,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from afc_drake.control.com_kinematics import NUM_SOLES, TaskKinematics
+from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
 from afc_drake.control.ekf import so3_log
 
 #: Size of a swing-foot reference: position (3), velocity (3), acceleration (3) of the sole
@@ -39,9 +51,18 @@ class SwingFootConfig:
     kp_orientation_per_s2: float = 900.0
     #: Angular-velocity gain K_w, 1/s.
     kd_angular_velocity_per_s: float = 60.0
+    #: (S3) translational stiffness K_f, N/m, and damping D_f, N s/m.
+    stiffness_n_per_m: float = 3000.0
+    damping_ns_per_m: float = 60.0
+    #: (S3) rotational stiffness K_n, N m/rad, and damping D_n, N m s/rad (a foot of ~0.015
+    #: kg m^2 sampled at 200 Hz: D_n dt / I < 1 and sqrt(K_n / I) dt < 0.5).
+    rotational_stiffness_nm_per_rad: float = 100.0
+    rotational_damping_nms_per_rad: float = 2.0
 
     def validate(self, where: str = "walking.swing_foot") -> None:
-        for name in ("kp_position_per_s2", "kd_velocity_per_s", "kp_orientation_per_s2", "kd_angular_velocity_per_s"):
+        for name in ("kp_position_per_s2", "kd_velocity_per_s", "kp_orientation_per_s2", "kd_angular_velocity_per_s",
+                     "stiffness_n_per_m", "damping_ns_per_m", "rotational_stiffness_nm_per_rad",
+                     "rotational_damping_nms_per_rad"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{where}.{name} must be finite and >= 0, got {value}")
@@ -53,6 +74,15 @@ def yaw_rotation(yaw_rad: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def sole_errors(reference, p_WS, R_WS, twist_WS) -> tuple[np.ndarray, np.ndarray]:
+    """``(pose error [p_ref - p_WS; Log(R_ref R_WS^T)], twist error [v_ref - v; w_ref - w])``
+    (6 each, world) of a sole against `SWING_REFERENCE_SIZE` ``reference``."""
+    reference = np.asarray(reference, dtype=float)
+    pose = np.concatenate([reference[0:3] - p_WS, so3_log(yaw_rotation(reference[9]) @ np.asarray(R_WS).T)])
+    twist = np.concatenate([reference[3:6], [0.0, 0.0, reference[10]]]) - np.asarray(twist_WS)
+    return pose, twist
+
+
 def swing_sole_acceleration(reference, p_WS, R_WS, twist_WS, config: SwingFootConfig) -> np.ndarray:
     """``[a^d; alpha^d]`` (6, world, sole origin) of (S1)/(S2) for one swinging sole.
 
@@ -60,14 +90,19 @@ def swing_sole_acceleration(reference, p_WS, R_WS, twist_WS, config: SwingFootCo
     ``twist_WS``: its ``[v; w]`` (world).
     """
     reference = np.asarray(reference, dtype=float)
-    p_ref, v_ref, a_ref = reference[0:3], reference[3:6], reference[6:9]
-    yaw, yaw_rate, yaw_acc = reference[9], reference[10], reference[11]
-    a = a_ref + config.kp_position_per_s2 * (p_ref - p_WS) + config.kd_velocity_per_s * (v_ref - twist_WS[0:3])
-    rotation_error = so3_log(yaw_rotation(yaw) @ np.asarray(R_WS).T)
-    w_ref = np.array([0.0, 0.0, yaw_rate])
-    alpha = (np.array([0.0, 0.0, yaw_acc]) + config.kp_orientation_per_s2 * rotation_error
-             + config.kd_angular_velocity_per_s * (w_ref - twist_WS[3:6]))
+    pose, twist = sole_errors(reference, p_WS, R_WS, twist_WS)
+    a = reference[6:9] + config.kp_position_per_s2 * pose[0:3] + config.kd_velocity_per_s * twist[0:3]
+    alpha = (np.array([0.0, 0.0, reference[11]]) + config.kp_orientation_per_s2 * pose[3:6]
+             + config.kd_angular_velocity_per_s * twist[3:6])
     return np.concatenate([a, alpha])
+
+
+def swing_sole_wrench(reference, p_WS, R_WS, twist_WS, config: SwingFootConfig) -> np.ndarray:
+    """The impedance wrench ``[f; n]`` (6, world, N and N m about the sole origin) of (S3)."""
+    pose, twist = sole_errors(reference, p_WS, R_WS, twist_WS)
+    return np.concatenate([
+        config.stiffness_n_per_m * pose[0:3] + config.damping_ns_per_m * twist[0:3],
+        config.rotational_stiffness_nm_per_rad * pose[3:6] + config.rotational_damping_nms_per_rad * twist[3:6]])
 
 
 class SwingFootTask(LeafSystem):
@@ -79,10 +114,12 @@ class SwingFootTask(LeafSystem):
     Output ports:
         sole_task_acceleration: 12, ``[a^d; alpha^d]`` per sole (`WRENCH_ORDER` rows), zero for
             the soles in contact.
+        swing_joint_torque: n, (S3)'s ``tau_sw`` (N m), zero in double support.
     """
 
-    def __init__(self, config: SwingFootConfig | None = None):
+    def __init__(self, num_joints: int, config: SwingFootConfig | None = None):
         super().__init__()
+        self._n = num_joints
         self._config = config if config is not None else SwingFootConfig()
         self._config.validate()
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
@@ -90,6 +127,20 @@ class SwingFootTask(LeafSystem):
         self.DeclareVectorOutputPort(
             "sole_task_acceleration", 6 * NUM_SOLES, self._calc,
             prerequisites_of_calc={self._kinematics.ticket(), self._reference.ticket()})
+        self.DeclareVectorOutputPort(
+            "swing_joint_torque", num_joints, self._calc_torque,
+            prerequisites_of_calc={self._kinematics.ticket(), self._reference.ticket()})
+
+    def _calc_torque(self, context, output: BasicVector) -> None:
+        kin: TaskKinematics = self._kinematics.Eval(context)
+        tau = np.zeros(self._n)
+        for k in range(NUM_SOLES):
+            if kin.in_contact[k] <= 0.0:
+                rows = slice(6 * k, 6 * k + 6)
+                tau += kin.J_c[rows, NUM_BASE_VELOCITIES:].T @ swing_sole_wrench(
+                    self._reference.Eval(context), kin.sole_positions_m[k], kin.sole_rotations[k],
+                    kin.sole_twists[rows], self._config)
+        output.SetFromVector(tau)
 
     def _calc(self, context, output: BasicVector) -> None:
         kin: TaskKinematics = self._kinematics.Eval(context)

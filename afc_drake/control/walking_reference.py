@@ -87,7 +87,7 @@ velocity and acceleration at lift-off and touch-down; z never goes below the low
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
@@ -95,6 +95,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.control.com_reference import septic_blend
+from afc_drake.control.swing_foot import SwingFootConfig
 
 FEET = ("left", "right")
 
@@ -113,7 +114,17 @@ SAMPLE_SIZE = 28
 
 @dataclass
 class WalkingPlanConfig:
-    """The walk: how many footsteps, where, and when."""
+    """``controller.walking``: the walk (how many footsteps, where, and when) and its swing-foot
+    task. ``enabled: false`` (the default): the balance controller squats (``reference``)."""
+
+    #: Walk instead of the squat reference.
+    enabled: bool = False
+    #: The swing-foot PD (`swing_foot.SwingFootTask`).
+    swing_foot: SwingFootConfig = field(default_factory=SwingFootConfig)
+    #: The base orientation as an angular-acceleration task while walking
+    #: (`centroidal_pd.task_space_wrench`): K_p, 1/s^2, and K_d, 1/s.
+    base_kp_per_s2: float = 100.0
+    base_kd_per_s: float = 20.0
 
     #: Number of footsteps, the last of which only closes the feet (>= 1).
     steps: int = 10
@@ -146,22 +157,22 @@ class WalkingPlanConfig:
     def validate(self) -> None:
         if isinstance(self.steps, bool) or not isinstance(self.steps, (int, np.integer)):
             raise ValueError(  # noqa: TRY004 (a config error, like the others)
-                f"walking.steps must be an integer >= 1, got {self.steps!r}"
+                f"controller.walking.steps must be an integer >= 1, got {self.steps!r}"
             )
         if not self.steps >= 1:
-            raise ValueError(f"walking.steps must be >= 1, got {self.steps}")
+            raise ValueError(f"controller.walking.steps must be >= 1, got {self.steps}")
         if not math.isfinite(self.step_length_m):
-            raise ValueError(f"walking.step_length_m must be finite, got {self.step_length_m}")
+            raise ValueError(f"controller.walking.step_length_m must be finite, got {self.step_length_m}")
         if self.step_width_m is not None and not (
             math.isfinite(self.step_width_m) and self.step_width_m > 0.0
         ):
             raise ValueError(
-                f"walking.step_width_m must be > 0 (or None = the initial width), "
+                f"controller.walking.step_width_m must be > 0 (or None = the initial width), "
                 f"got {self.step_width_m}"
             )
         if not abs(self.turn_rad) <= self.MAX_TURN_RAD:
             raise ValueError(
-                f"walking.turn_rad must be in [-pi/4, pi/4] (per step), got {self.turn_rad}"
+                f"controller.walking.turn_rad must be in [-pi/4, pi/4] (per step), got {self.turn_rad}"
             )
         for name in (
             "step_duration_s",
@@ -171,14 +182,15 @@ class WalkingPlanConfig:
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"walking.{name} must be > 0 (and finite), got {value}")
-        for name in ("step_height_m", "start_delay_s"):
+                raise ValueError(f"controller.walking.{name} must be > 0 (and finite), got {value}")
+        for name in ("step_height_m", "start_delay_s", "base_kp_per_s2", "base_kd_per_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"walking.{name} must be >= 0 (and finite), got {value}")
+                raise ValueError(f"controller.walking.{name} must be >= 0 (and finite), got {value}")
+        self.swing_foot.validate("controller.walking.swing_foot")
         if self.first_swing_foot not in FEET:
             raise ValueError(
-                f"walking.first_swing_foot must be 'left' or 'right', got {self.first_swing_foot!r}"
+                f"controller.walking.first_swing_foot must be 'left' or 'right', got {self.first_swing_foot!r}"
             )
 
     @property
@@ -245,7 +257,7 @@ def plan_footsteps(config: WalkingPlanConfig, left_sole_xy_yaw, right_sole_xy_ya
     footstep k < steps - 1 lands at ``q_{k+1} + R(psi_{k+1}) [0, +-w/2]`` with yaw psi_{k+1}, the
     last at ``q_{steps-1} + R(psi_{steps-1}) [0, +-w/2]`` (beside the stance foot).
 
-    Raises ValueError naming ``walking.step_width_m`` when it is None and the initial feet are
+    Raises ValueError naming ``controller.walking.step_width_m`` when it is None and the initial feet are
     not side by side with the left foot on the left (initial width <= 0).
     """
     config.validate()
@@ -258,7 +270,7 @@ def plan_footsteps(config: WalkingPlanConfig, left_sole_xy_yaw, right_sole_xy_ya
         width = float((left[:2] - right[:2]) @ lateral)
         if not width > 0.0:
             raise ValueError(
-                f"walking.step_width_m is None (keep the initial width) but the initial width "
+                f"controller.walking.step_width_m is None (keep the initial width) but the initial width "
                 f"is {width} m: the left sole must be to the left of the right one"
             )
     first = FEET.index(config.first_swing_foot)

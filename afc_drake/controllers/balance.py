@@ -59,14 +59,16 @@ from afc_drake.control.com_kinematics import (
     com_relative_to_soles,
 )
 from afc_drake.control.com_reference import ComReference
-from afc_drake.control.compensator import CompensatorConfig, add_compensated_torque
+from afc_drake.control.compensator import CompensatorConfig, TorqueSum, add_compensated_torque
 from afc_drake.control.ekf import EkfConfig, FloatingBaseEkf
 from afc_drake.control.identification import load_fit
 from afc_drake.control.model_adaptation import ModelCorrectedCommand, ModelParameterEstimator
 from afc_drake.control.momentum_observer import PelvisWrenchObserver
 from afc_drake.control.sample_hold import SampleHold
+from afc_drake.control.swing_foot import SwingFootTask
 from afc_drake.control.task_sliding import TaskSlidingVariable
 from afc_drake.control.tsid import TsidTorqueSolver
+from afc_drake.control.walking_reference import WalkingReference
 from afc_drake.controllers.model import make_model_plant
 from afc_drake.description import describe
 from afc_drake.plant.station import initial_positions, joint_selector
@@ -236,6 +238,38 @@ def centroidal_config(controller) -> CentroidalPdConfig:
     return dataclasses.replace(controller.centroidal, distribution=controller.distribution)
 
 
+def add_walking_reference(builder, c, com_and_soles, period_s: float):
+    """The walk (``controller.walking``): `WalkingReference` planned from the model's CoM and
+    soles at the initial pose (world: the EKF's, whose initialization puts the soles where the
+    model has them), its CoM reference straight into the centroidal PD (world frame), its
+    contact schedule into the model, the distribution and the EKF, its swing-foot reference into
+    `SwingFootTask` and on to the centroidal PD and the TSID. Returns ``(the reference block, the
+    TSID torque plus the swinging leg's impedance (S3): the controller's torque)``."""
+    com0, (left, right) = com_and_soles
+    reference = builder.AddNamedSystem("com_reference", WalkingReference(
+        c.walking, left, right, com0, sample_period_s=period_s, sole_height_m=0.0))
+    num_joints = builder.GetSubsystemByName("tsid").get_output_port().size()
+    swing = builder.AddNamedSystem("swing_foot_task", SwingFootTask(num_joints, c.walking.swing_foot))
+    kinematics = builder.GetSubsystemByName("com_kinematics")
+    schedule = reference.GetOutputPort("contact_schedule")
+    builder.Connect(schedule, kinematics.GetInputPort("contact_schedule"))
+    if builder.HasSubsystemNamed("ekf"):
+        builder.Connect(schedule, builder.GetSubsystemByName("ekf").GetInputPort("contact_schedule"))
+    builder.Connect(kinematics.GetOutputPort("kinematics"), swing.GetInputPort("kinematics"))
+    builder.Connect(reference.GetOutputPort("swing_foot_reference"), swing.GetInputPort("swing_foot_reference"))
+    for block in ("tsid", "centroidal_pd"):
+        builder.Connect(swing.GetOutputPort("sole_task_acceleration"),
+                        builder.GetSubsystemByName(block).GetInputPort("sole_task_acceleration"))
+    builder.Connect(reference.GetOutputPort("com_reference"),
+                    builder.GetSubsystemByName("centroidal_pd").GetInputPort("com_reference"))
+    for name in ("contact_schedule", "swing_foot_reference", "swing_foot_index", "dcm_reference", "cop_reference"):
+        builder.ExportOutput(reference.GetOutputPort(name), f"walking_{name}")
+    total = builder.AddNamedSystem("walking_torque", TorqueSum(num_joints))
+    builder.Connect(builder.GetSubsystemByName("tsid").get_output_port(), total.GetInputPort("torque"))
+    builder.Connect(swing.GetOutputPort("swing_joint_torque"), total.GetInputPort("compensation_torque"))
+    return reference, total.get_output_port()
+
+
 def build_balance_controller(scenario):
     """``balance``: the humanoid controller of Fig. 2 as one Diagram (see the module docstring).
 
@@ -275,26 +309,27 @@ def build_balance_controller(scenario):
     kinematics = builder.AddNamedSystem("com_kinematics", CenterOfMassKinematics(
         plant, robot, mass_error=c.mass_error, upper_body_mass_fraction=c.model_error.mass_fraction,
         upper_body_com_offset_m=c.model_error.upper_body_com_offset_m))
-    # The squat starts from the CoM of the controller's own model (with its model errors), as on
-    # a robot: it has no other.
-    com0_rel = kinematics.com_relative_to_soles_at(q0)
-    reference = builder.AddNamedSystem(
-        "com_reference", ComReference(c.reference, initial_com_m=com0_rel, sample_period_s=period_s)
-    )
-    to_world = builder.AddNamedSystem("sole_frame_reference", SoleFrameReference())
-    centroidal = builder.AddNamedSystem("centroidal_pd", CentroidalPd(centroidal_config(c), sole_rectangles_m=robot.sole_rectangles_m))
+    centroidal = builder.AddNamedSystem("centroidal_pd", CentroidalPd(
+        centroidal_config(c), sole_rectangles_m=robot.sole_rectangles_m,
+        base_angular_gains=(c.walking.base_kp_per_s2, c.walking.base_kd_per_s) if c.walking.enabled else None))
     tsid = builder.AddNamedSystem("tsid", TsidTorqueSolver(len(joints), c.tsid))
-
     builder.Connect(state, kinematics.GetInputPort("state_estimate"))
     kin = kinematics.GetOutputPort("kinematics")
-    for system in (to_world, centroidal, tsid):
+    for system in (centroidal, tsid):
         builder.Connect(kin, system.GetInputPort("kinematics"))
-    for source, out, sink, into in (
-        (reference, "com_reference", to_world, "com_reference"),
-        (to_world, "com_reference_world", centroidal, "com_reference"),
-        (centroidal, "desired_wrenches", tsid, "desired_wrenches"),
-    ):
-        builder.Connect(source.GetOutputPort(out), sink.GetInputPort(into))
+    builder.Connect(centroidal.GetOutputPort("desired_wrenches"), tsid.GetInputPort("desired_wrenches"))
+    torque = tsid.GetOutputPort("joint_torque")
+    if c.walking.enabled:
+        reference, torque = add_walking_reference(builder, c, kinematics.com_and_soles_at(q0), period_s)
+    else:
+        # The squat starts from the CoM of the controller's own model (with its model errors), as
+        # on a robot: it has no other. It is relative to the soles (`SoleFrameReference`).
+        reference = builder.AddNamedSystem("com_reference", ComReference(
+            c.reference, initial_com_m=kinematics.com_relative_to_soles_at(q0), sample_period_s=period_s))
+        to_world = builder.AddNamedSystem("sole_frame_reference", SoleFrameReference())
+        builder.Connect(kin, to_world.GetInputPort("kinematics"))
+        builder.Connect(reference.GetOutputPort("com_reference"), to_world.GetInputPort("com_reference"))
+        builder.Connect(to_world.GetOutputPort("com_reference_world"), centroidal.GetInputPort("com_reference"))
 
     # The friction compensator of Sec. III-B on the task-space error: sigma (Eq. (13), scaled)
     # mapped to the joints through the double-support task Jacobian, Eq. (12)-(16); then
@@ -341,7 +376,7 @@ def build_balance_controller(scenario):
     add_compensated_torque(
         builder, joint_names=joints, mode=c.compensator, config=compensator_gains(scenario), period_s=period_s,
         sliding_variable=sliding.GetOutputPort("sliding_variable"), joint_velocity=qdot.get_output_port(),
-        torque=tsid.GetOutputPort("joint_torque"), command_stage=stage,
+        torque=torque, command_stage=stage,
     )
 
     if c.disturbance_observer.enabled:

@@ -1,0 +1,36 @@
+# Walking (issue 18): REEM-C walks 10 footsteps of 0.15 m (0.8 s swing, 0.2 s double support)
+# on the balance controller of Fig. 2, with the contact schedule of the plan: single support in
+# the distribution, a swing-foot task in the TSID, the stance task Jacobian in the sliding
+# variable of the adaptive LuGre compensator (hosm).
+name: walk
+duration: 14.0
+random_seed: 0
+plant:
+  robot: reemc_c
+  friction_scale: 1.0
+  initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
+controller:
+  kind: balance
+  rate_hz: 200.0
+  # ground_truth until the EKF switches its sole states with the contact schedule (issue 18, open).
+  state_source: ground_truth
+  compensator: hosm
+  distribution: qp
+  walking:
+    enabled: true
+    steps: 10
+    step_length_m: 0.15
+    step_duration_s: 0.8
+    double_support_s: 0.2
+    step_height_m: 0.05
+  compensator_gains:
+    gamma_c: 1000.0
+    gamma_s: 100.0
+    gamma_1: 1.0
+    gamma_2: 5.0
+    lambda_: 200.0
+    s_0: 1.0
+    theta_c_max_nm: 15.0
+    theta_s_max: 20.0
+    coulomb_nm: 4.0
+    viscous_nm_s_per_rad: 3.0

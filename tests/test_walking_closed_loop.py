@@ -1,0 +1,66 @@
+"""The walk of diagrams/walk.yaml in closed loop (issue 18), and the walking tasks' wrench.
+
+Physical facts: the robot does not fall, every sole lands within 1 cm of its planned placement,
+the pelvis ends where the plan puts it, the CoM and DCM follow the plan; the task-space wrench
+gives, through the TSID, exactly the accelerations it was computed for.
+"""
+
+import numpy as np
+import pytest
+from stances import bent_knee_stance
+
+from afc_drake.control.centroidal_pd import task_space_wrench, wrench_map
+from afc_drake.control.com_kinematics import compute_task_kinematics
+from afc_drake.control.tsid import solve_tsid, swing_sole_rows
+from afc_drake.controllers.model import make_model_plant
+from afc_drake.scenario import ScenarioError, load_scenario
+from afc_drake.simulation import run
+
+WALK = "diagrams/walk.yaml"
+
+
+@pytest.mark.parametrize("in_contact", [(1.0, 1.0), (1.0, 0.0), (0.0, 1.0), (0.7, 0.3)])
+def test_the_task_wrench_gives_the_task_accelerations_through_the_tsid(in_contact):
+    """task_space_wrench's wrench, split over the soles in contact and handed to the TSID with
+    the swing task, yields the CoM acceleration, the base angular acceleration and the swinging
+    sole's acceleration it was computed for (the stance soles fixed)."""
+    plant = make_model_plant("reemc_c")
+    rng = np.random.default_rng(11)
+    q, v, ctx = bent_knee_stance(plant, rng, joint_sigma_rad=0.05, velocity_sigma=0.5)
+    in_contact = np.array(in_contact)
+    kin = compute_task_kinematics(plant, ctx, np.concatenate([q, v]), "reemc_c", in_contact)
+    X = wrench_map(kin.sole_positions_m, kin.com_position_m)
+    a_com, alpha = rng.normal(0.0, 0.5, 3), rng.normal(0.0, 2.0, 3)
+    tasks = rng.normal(0.0, 2.0, 12)
+    w = task_space_wrench(kin.M, kin.h, kin.J_c, kin.Jcdot_v, kin.J_com, kin.com_bias_acceleration,
+                          in_contact, tasks, a_com, alpha, X)
+    from afc_drake.control.centroidal_pd import distribute_weighted
+    F = distribute_weighted(X, w, in_contact)
+    F_d, Jcdot_v = swing_sole_rows(F, kin.Jcdot_v, tasks, in_contact)
+    sol = solve_tsid(kin.M, kin.h, kin.J_c, Jcdot_v, F_d, kin.qdot_j, 0.0)
+    vdot = np.concatenate([sol.vdot_base, sol.qddot_j])
+    np.testing.assert_allclose(kin.J_com @ vdot + kin.com_bias_acceleration, a_com, atol=1e-7)
+    np.testing.assert_allclose(vdot[0:3], alpha, atol=1e-7)
+    for k in range(2):
+        rows = slice(6 * k, 6 * k + 6)
+        expected = tasks[rows] if in_contact[k] == 0.0 else np.zeros(6)
+        np.testing.assert_allclose(kin.J_c[rows] @ vdot + kin.Jcdot_v[rows], expected, atol=1e-7)
+
+
+def test_walking_and_model_adaptation_together_is_refused():
+    with pytest.raises(ScenarioError, match="controller.model_adaptation.enabled"):
+        load_scenario(WALK, "{controller: {model_adaptation: {enabled: true}}}")
+
+
+@pytest.mark.closed_loop
+def test_reemc_walks_ten_footsteps_onto_its_plan(tmp_path):
+    """Issue 18, item 1 (on the ground-truth state for now): 10 footsteps of 0.15 m, no fall,
+    every sole within 1 cm of its placement, the pelvis within 5 cm of the plan."""
+    m = run(load_scenario(WALK), tmp_path, progress=False)
+    print({k: m[k] for k in ("fell", "steps_taken", "foot_placement_error_max_m", "final_pelvis_error_m",
+                             "com_rmse_m", "dcm_rmse_m", "base_tilt_max_rad")})
+    assert not m["fell"]
+    assert m["footsteps_planned"] == 10 and m["steps_taken"] == 10
+    assert m["foot_placement_error_max_m"] <= 0.01
+    assert m["final_pelvis_error_m"] <= 0.05
+    assert m["com_rmse_m"] <= 0.01 and m["dcm_rmse_m"] <= 0.02
