@@ -64,3 +64,4 @@ def test_reemc_walks_ten_footsteps_onto_its_plan(tmp_path):
     assert m["foot_placement_error_max_m"] <= 0.01
     assert m["final_pelvis_error_m"] <= 0.05
     assert m["com_rmse_m"] <= 0.01 and m["dcm_rmse_m"] <= 0.02
+    assert (tmp_path / "walking.png").stat().st_size > 0 and (tmp_path / "walking.pdf").exists()

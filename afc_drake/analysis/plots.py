@@ -17,6 +17,7 @@ from afc_drake.analysis.figures import (  # noqa: E402
     save_figure,
 )
 from afc_drake.analysis.model_plots import BODY_KEY, plot_model_adaptation  # noqa: E402
+from afc_drake.analysis.walking_plots import WALKING_KEY, plot_walking  # noqa: E402
 from afc_drake.control.compensator import ADAPTIVE_MODES  # noqa: E402
 
 
@@ -68,13 +69,15 @@ PLOTTERS["balance"] = plot_balance
 def plot_run(scenario, log, station, out, *, baseline=None) -> list[Path]:
     """The plots of ``controller.kind``; with a ``baseline`` run (``logging.baseline_compensator``)
     a balance run also gets the six panels of Fig. 5 (``fig5.png``); a run with model adaptation
-    ``model_adaptation.png``. Returns the files written
+    ``model_adaptation.png``, a walk ``walking.png``. Returns the files written
     (each figure as PNG and PDF)."""
     out = Path(out)
     plotter = PLOTTERS.get(scenario.controller.kind)
     written = list(plotter(scenario, log, station, out) if plotter else plot_plant_check(log, station, out))
     if BODY_KEY in log:
         written += plot_model_adaptation(scenario, log, station, out)
+    if WALKING_KEY in log:
+        written += plot_walking(scenario, log, station, out)
     if baseline is not None and scenario.controller.kind == "balance":
         written += plot_fig5(scenario, log, station, out, baseline)
     return written
