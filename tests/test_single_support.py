@@ -169,3 +169,24 @@ def test_the_swing_pd_drives_a_sole_to_its_reference():
     on_reference[11] = 0.5
     acc = swing_sole_acceleration(on_reference, on_reference[0:3], yaw_rotation(0.4), np.zeros(6), config)
     np.testing.assert_allclose(acc, [1.0, 2.0, 3.0, 0.0, 0.0, 0.5], atol=1e-12)
+
+
+def test_the_stacked_sliding_variable_recovers_the_joint_velocity_error_in_single_support(model):
+    """Eq. (13) with the swing-foot rows (S4): a joint-velocity error with the stance sole fixed
+    shows in the CoM/base rows and in the swinging sole's twist; the stacked rows (12 x 12 in
+    single support) give it back per joint, where the CoM and base rows alone cannot (rank 6)."""
+    from afc_drake.control.task_sliding import stacked_sliding_variable
+    kin, _, rng = kinematics(model, 12, np.array([1.0, 0.0]))
+    dq = rng.standard_normal(kin.num_joints)
+    sigma = kin.J_s_bar @ dq
+    sole_sigma = np.zeros(12)
+    sole_sigma[6:12] = kin.J_swing_bar[6:12] @ dq
+    np.testing.assert_allclose(stacked_sliding_variable(kin.J_s_bar, sigma, kin.J_swing_bar, sole_sigma,
+                                                        kin.in_contact), dq, atol=1e-9)
+    # The swinging sole's rows are its twist when only the joints move, the stance sole fixed.
+    J_cb, J_cj = kin.J_c[0:6, :6], kin.J_c[0:6, 6:]
+    v = np.concatenate([-np.linalg.solve(J_cb, J_cj @ dq), dq])
+    np.testing.assert_allclose(kin.J_swing_bar[6:12] @ dq, kin.J_c[6:12] @ v, atol=1e-10)
+    np.testing.assert_array_equal(kin.J_swing_bar[0:6], 0.0)
+    from afc_drake.control.small_linalg import min_norm_solution
+    assert np.abs(min_norm_solution(kin.J_s_bar, sigma, None) - dq).max() > 0.1

@@ -119,6 +119,9 @@ class TaskKinematics:
     com_bias_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
     #: (12,) each sole's twist ``J_c v``, rows as `J_c` (m/s, rad/s).
     sole_twists: np.ndarray = field(default_factory=lambda: np.zeros(6 * NUM_SOLES))
+    #: (12, n) each swinging sole's joint-space Jacobian with the soles in contact fixed (Eq. (13)
+    #: for the swing-foot task, `fixed_sole_task_jacobian` of its rows); zero rows for soles in contact.
+    J_swing_bar: np.ndarray | None = None
     in_contact: np.ndarray = field(default_factory=lambda: np.ones(NUM_SOLES))  # (2,) each sole's load share, 0 swinging .. 1 full contact
 
     @property
@@ -257,6 +260,12 @@ def compute_task_kinematics(
         sole_R[k] = X_WS.rotation().matrix()
 
     J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(plant_context, kV, world, world)
+    J_swing_bar = np.zeros((6 * NUM_SOLES, nv - NUM_BASE_VELOCITIES))
+    for k in range(NUM_SOLES):
+        if in_contact[k] <= 0.0:
+            rows = slice(6 * k, 6 * k + 6)
+            J_swing_bar[rows] = fixed_sole_task_jacobian(np.ascontiguousarray(J_c[rows]), J_c, in_contact,
+                                                         NUM_BASE_VELOCITIES)
     J_s = np.empty((6, nv))
     J_s[0:3], J_s[3:6] = J_com, J_base_angular
     n_base = NUM_BASE_VELOCITIES
@@ -279,6 +288,7 @@ def compute_task_kinematics(
         qdot_j=x[nq + n_base :].copy(),
         com_bias_acceleration=plant.CalcBiasCenterOfMassTranslationalAcceleration(plant_context, kV, world, world),
         sole_twists=J_c @ v,
+        J_swing_bar=J_swing_bar,
         in_contact=in_contact,
     )
 

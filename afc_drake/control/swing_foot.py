@@ -23,6 +23,14 @@ the swinging leg's joints, in physical units that do not shrink with the foot's 
 (``J_S,j``: the sole's Jacobian wrt the joints, world; it reaches the swinging leg's joints
 only), added to the command. Discrete at the controller's rate, so the gains stay below what a
 5 ms sample allows on a foot's inertia (see `SwingFootConfig`).
+
+The adaptive compensator (Eq. (12)-(16)) learns the swinging leg's friction from that leg's own
+error: the sliding variable of the swing-foot task, actual minus desired as in Eq. (13),
+
+    sigma_S = [(v_WS - v_ref) + K_p/K_d (p_WS - p_ref); (w_WS - w_ref) - K_R/K_w Log(R_ref R_WS^T)]   (S4)
+
+is stacked under the CoM and base rows (`task_sliding.TaskSlidingVariable`), with the sole's
+Jacobian at the stance sole fixed.
 """
 
 from dataclasses import dataclass
@@ -97,6 +105,15 @@ def swing_sole_acceleration(reference, p_WS, R_WS, twist_WS, config: SwingFootCo
     return np.concatenate([a, alpha])
 
 
+def swing_sole_sigma(reference, p_WS, R_WS, twist_WS, config: SwingFootConfig) -> np.ndarray:
+    """The swinging sole's sliding variable (S4), actual minus desired like Eq. (13)'s:
+    ``[(v - v_ref) + K_p/K_d (p - p_ref); (w - w_ref) + K_R/K_w (-Log(R_ref R^T))]`` (m/s, rad/s)."""
+    pose, twist = sole_errors(reference, p_WS, R_WS, twist_WS)
+    return -np.concatenate([
+        twist[0:3] + config.kp_position_per_s2 / config.kd_velocity_per_s * pose[0:3],
+        twist[3:6] + config.kp_orientation_per_s2 / config.kd_angular_velocity_per_s * pose[3:6]])
+
+
 def swing_sole_wrench(reference, p_WS, R_WS, twist_WS, config: SwingFootConfig) -> np.ndarray:
     """The impedance wrench ``[f; n]`` (6, world, N and N m about the sole origin) of (S3)."""
     pose, twist = sole_errors(reference, p_WS, R_WS, twist_WS)
@@ -115,6 +132,8 @@ class SwingFootTask(LeafSystem):
         sole_task_acceleration: 12, ``[a^d; alpha^d]`` per sole (`WRENCH_ORDER` rows), zero for
             the soles in contact.
         swing_joint_torque: n, (S3)'s ``tau_sw`` (N m), zero in double support.
+        sole_sliding_sigma: 12, each swinging sole's sliding variable (S4), zero for the soles
+            in contact (m/s and rad/s): the compensator's error for the swinging leg.
     """
 
     def __init__(self, num_joints: int, config: SwingFootConfig | None = None):
@@ -130,6 +149,19 @@ class SwingFootTask(LeafSystem):
         self.DeclareVectorOutputPort(
             "swing_joint_torque", num_joints, self._calc_torque,
             prerequisites_of_calc={self._kinematics.ticket(), self._reference.ticket()})
+        self.DeclareVectorOutputPort(
+            "sole_sliding_sigma", 6 * NUM_SOLES, self._calc_sigma,
+            prerequisites_of_calc={self._kinematics.ticket(), self._reference.ticket()})
+
+    def _calc_sigma(self, context, output: BasicVector) -> None:
+        kin: TaskKinematics = self._kinematics.Eval(context)
+        out = np.zeros(6 * NUM_SOLES)
+        for k in range(NUM_SOLES):
+            if kin.in_contact[k] <= 0.0:
+                rows = slice(6 * k, 6 * k + 6)
+                out[rows] = swing_sole_sigma(self._reference.Eval(context), kin.sole_positions_m[k],
+                                             kin.sole_rotations[k], kin.sole_twists[rows], self._config)
+        output.SetFromVector(out)
 
     def _calc_torque(self, context, output: BasicVector) -> None:
         kin: TaskKinematics = self._kinematics.Eval(context)

@@ -26,15 +26,33 @@ def joint_sliding_variable(J_s_bar: np.ndarray, sigma: np.ndarray, qdot_d: np.nd
     return small_linalg.min_norm_solution(J_s_bar, sigma, qdot_d)
 
 
+def stacked_sliding_variable(J_s_bar, sigma, J_swing_bar, sole_sigma, in_contact) -> np.ndarray:
+    """Eq. (13) for a walk: the CoM and base rows stacked with each swinging sole's (S4)
+    (`swing_foot`), ``s = [J_s_bar; J_S_bar]^# [sigma; sigma_S]``; in double support Eq. (13)."""
+    rows = [J_s_bar]
+    errors = [sigma]
+    for k in range(len(in_contact)):
+        if in_contact[k] <= 0.0:
+            rows.append(J_swing_bar[6 * k:6 * k + 6])
+            errors.append(sole_sigma[6 * k:6 * k + 6])
+    if len(rows) == 1:
+        return min_norm_solution_kernel(J_s_bar, sigma, np.zeros(J_s_bar.shape[1]))
+    return min_norm_solution_kernel(np.vstack(rows), np.concatenate(errors), np.zeros(J_s_bar.shape[1]))
+
+
 class TaskSlidingVariable(LeafSystem):
-    """Inputs ``kinematics`` (TaskKinematics), ``sliding_sigma`` (6); output ``sliding_variable`` (n, rad/s)."""
+    """Inputs ``kinematics`` (TaskKinematics), ``sliding_sigma`` (6) and, walking,
+    ``sole_sliding_sigma`` (12, optional: each swinging sole's (S4), `swing_foot.SwingFootTask`);
+    output ``sliding_variable`` (n, rad/s)."""
 
     def __init__(self, num_joints: int):
         super().__init__()
         kin = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         sigma = self.DeclareVectorInputPort("sliding_sigma", 6)
+        self._sole_sigma = self.DeclareVectorInputPort("sole_sliding_sigma", 12)
         self.DeclareVectorOutputPort(
-            "sliding_variable", num_joints, self._calc, prerequisites_of_calc={kin.ticket(), sigma.ticket()}
+            "sliding_variable", num_joints, self._calc,
+            prerequisites_of_calc={kin.ticket(), sigma.ticket(), self._sole_sigma.ticket()}
         )
         self._zeros = np.zeros(num_joints)  # no null-space term
         min_norm_solution_kernel(np.eye(6, num_joints), np.zeros(6), self._zeros)  # compile now
@@ -42,4 +60,8 @@ class TaskSlidingVariable(LeafSystem):
     def _calc(self, context, output):
         kin: TaskKinematics = self.get_input_port(0).Eval(context)
         sigma = self.get_input_port(1).Eval(context)
+        if self._sole_sigma.HasValue(context) and kin.J_swing_bar is not None:
+            output.SetFromVector(stacked_sliding_variable(kin.J_s_bar, sigma, kin.J_swing_bar,
+                                                          self._sole_sigma.Eval(context), kin.in_contact))
+            return
         output.SetFromVector(min_norm_solution_kernel(kin.J_s_bar, sigma, self._zeros))

@@ -264,6 +264,8 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float):
                     builder.GetSubsystemByName("centroidal_pd").GetInputPort("com_reference"))
     for name in ("contact_schedule", "swing_foot_reference", "swing_foot_index", "dcm_reference", "cop_reference"):
         builder.ExportOutput(reference.GetOutputPort(name), f"walking_{name}")
+    builder.Connect(swing.GetOutputPort("sole_sliding_sigma"),
+                    builder.GetSubsystemByName("task_sliding_variable").GetInputPort("sole_sliding_sigma"))
     total = builder.AddNamedSystem("walking_torque", TorqueSum(num_joints))
     builder.Connect(builder.GetSubsystemByName("tsid").get_output_port(), total.GetInputPort("torque"))
     builder.Connect(swing.GetOutputPort("swing_joint_torque"), total.GetInputPort("compensation_torque"))
@@ -318,6 +320,9 @@ def build_balance_controller(scenario):
     for system in (centroidal, tsid):
         builder.Connect(kin, system.GetInputPort("kinematics"))
     builder.Connect(centroidal.GetOutputPort("desired_wrenches"), tsid.GetInputPort("desired_wrenches"))
+    sliding = builder.AddNamedSystem("task_sliding_variable", TaskSlidingVariable(len(joints)))
+    builder.Connect(kin, sliding.GetInputPort("kinematics"))
+    builder.Connect(centroidal.GetOutputPort("sliding_sigma"), sliding.GetInputPort("sliding_sigma"))
     torque = tsid.GetOutputPort("joint_torque")
     if c.walking.enabled:
         reference, torque = add_walking_reference(builder, c, kinematics.com_and_soles_at(q0), period_s)
@@ -334,9 +339,6 @@ def build_balance_controller(scenario):
     # The friction compensator of Sec. III-B on the task-space error: sigma (Eq. (13), scaled)
     # mapped to the joints through the double-support task Jacobian, Eq. (12)-(16); then
     # tau = tau^d + tau^c + tau^s (Eq. (15); tau^s = -K_P s is inside the compensator's output).
-    sliding = builder.AddNamedSystem("task_sliding_variable", TaskSlidingVariable(len(joints)))
-    builder.Connect(kin, sliding.GetInputPort("kinematics"))
-    builder.Connect(centroidal.GetOutputPort("sliding_sigma"), sliding.GetInputPort("sliding_sigma"))
     qdot = builder.AddNamedSystem("estimated_joint_velocity", MatrixGain(joint_selector(plant, joints, velocities=True)))
     builder.Connect(state, qdot.get_input_port())
     estimator = None
