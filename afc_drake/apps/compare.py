@@ -47,6 +47,9 @@ TABLE_COLUMNS = (
     ("z_rmse_last_period_m", "z RMSE last period [mm]", 1e3),
     ("com_z_rmse_m", "CoM z RMSE [mm]", 1e3),
     ("com_rmse_m", "CoM RMSE [mm]", 1e3),
+    ("dcm_rmse_m", "DCM RMSE [mm]", 1e3),
+    ("foot_placement_error_max_m", "placement max [mm]", 1e3),
+    ("steps_taken", "steps", None),
     ("torque_total_variation_nm_per_s", "torque TV [N m/s]", 1.0),
     ("wall_time_s", "wall time [s]", 1.0),
 )
