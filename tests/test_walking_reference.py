@@ -28,7 +28,9 @@ from afc_drake.control.walking_reference import (
 
 LEFT, RIGHT = (0.0, 0.1, 0.0), (0.0, -0.1, 0.0)
 COM = np.array([0.0, 0.0, 0.8])
-CONFIG = WalkingPlanConfig()  # 10 footsteps of 0.15 m, 0.8 s + 0.2 s, 1 s standing
+# 10 footsteps of 0.15 m, 0.8 s + 0.2 s, 1 s standing; the swing at rest at both ends (the
+# landing speed has its own test).
+CONFIG = WalkingPlanConfig(landing_speed_mps=0.0)
 G = 9.81
 
 
@@ -486,6 +488,8 @@ def kernels(plan, t):
     out = {
         "com_reference": np.r_[c, COM[2], cd, 0.0, cdd, 0.0],
         "contact_schedule": load_shares(t, plan.footsteps, plan.config),
+        "swing_fraction": np.array([swing.phase if swing is not None and swing.foot == foot else np.nan
+                                    for foot in FEET]),
         "dcm_reference": xi,
         "cop_reference": p,
     }
@@ -511,6 +515,7 @@ def test_system_ports_follow_the_kernels_continuously():
         "swing_foot_index": 1,
         "dcm_reference": 2,
         "cop_reference": 2,
+        "swing_fraction": 2,
     }
     builder = DiagramBuilder()
     builder.AddSystem(ref)
@@ -628,3 +633,25 @@ def test_load_shares_hand_the_weight_over_continuously_and_match_the_contacts(pl
     before, after = (load_shares(mid + d, steps, config) for d in (-0.05, 0.05))
     landed = FEET.index(steps[0].foot)
     assert after[landed] > before[landed] and after[1 - landed] < before[1 - landed]
+
+
+def test_the_swing_foot_meets_the_ground_at_the_landing_speed_and_stays_above_it():
+    """With a landing speed v the sole reaches its touch-down pose at the planned time moving
+    down at v (value and the other derivatives as at rest), leaves at rest, and never dips
+    below the ground on the way (finite differences agree with the returned derivatives)."""
+    T, h, v = 0.8, 0.05, 0.1
+    start, end = (0.0, 0.1, 0.0, 0.0), (0.3, 0.1, 0.0, 0.0)
+    pos, vel, acc, *_ = swing_foot_trajectory(T, T, start, end, h, v)
+    np.testing.assert_allclose(pos, [0.3, 0.1, 0.0], atol=1e-15)
+    np.testing.assert_allclose(vel, [0.0, 0.0, -v], atol=1e-12)
+    pos, vel, acc, *_ = swing_foot_trajectory(0.0, T, start, end, h, v)
+    np.testing.assert_allclose(np.r_[pos, vel, acc], np.r_[start[:3], np.zeros(6)], atol=1e-15)
+    t = np.linspace(0.0, T, 801)
+    z = np.array([swing_foot_trajectory(ti, T, start, end, h, v)[0][2] for ti in t])
+    assert np.all(z[1:-1] > 0.0)
+    d = 1e-6
+    for ti in (0.1, 0.4, 0.7, 0.79):
+        lo, hi = (swing_foot_trajectory(ti + s, T, start, end, h, v) for s in (-d, d))
+        now = swing_foot_trajectory(ti, T, start, end, h, v)
+        np.testing.assert_allclose((hi[0] - lo[0]) / (2 * d), now[1], atol=1e-6)
+        np.testing.assert_allclose((hi[1] - lo[1]) / (2 * d), now[2], atol=1e-4)

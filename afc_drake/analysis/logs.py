@@ -55,6 +55,8 @@ CONTROLLER_LOG_UNITS = {
     "model_friction_parameters": "si",
     "model_parameter_std": "si",
     "walking_contact_schedule": "unitless",
+    "walking_planned_contact_schedule": "unitless",
+    "walking_early_touchdown": "unitless",
     "walking_swing_foot_reference": "si",
     "walking_swing_foot_index": "unitless",
     "walking_dcm_reference": "m",
@@ -155,7 +157,10 @@ def column_layout(key: str, width: int, *, joint_names, state_names, error_state
         squared = {"p": "m^2", "v": "(m/s)^2", "theta": "rad^2", "b_a": "(m/s^2)^2", "b_g": "(rad/s)^2"}
         names = list(error_state_names)
         return [f"var_{e}" for e in names], [squared[e.rsplit("_", 1)[0].replace("_left", "").replace("_right", "")] for e in names]
-    if key == "controller_walking_contact_schedule_unitless":  # each sole's load share
+    if key == "controller_walking_early_touchdown_unitless":  # afc_drake.control.contact_schedule
+        return ["left_sole_early_touchdown", "right_sole_early_touchdown"], ["1", "1"]
+    if key in ("controller_walking_contact_schedule_unitless",  # each sole's load share
+               "controller_walking_planned_contact_schedule_unitless"):
         return ["left_sole_load_share", "right_sole_load_share"], ["1", "1"]
     if key == "controller_walking_swing_foot_index_unitless":
         return ["swing_foot_index"], ["1"]

@@ -95,6 +95,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.control.com_reference import septic_blend
+from afc_drake.control.contact_schedule import ContactDetectionConfig
 from afc_drake.control.swing_foot import SwingFootConfig
 
 FEET = ("left", "right")
@@ -108,8 +109,9 @@ SAMPLE_LAYOUT = {
     "swing_foot_index": (23, 1),
     "dcm_reference": (24, 2),
     "cop_reference": (26, 2),
+    "swing_fraction": (28, 2),
 }
-SAMPLE_SIZE = 28
+SAMPLE_SIZE = 30
 
 
 @dataclass
@@ -121,6 +123,8 @@ class WalkingPlanConfig:
     enabled: bool = False
     #: The swing-foot PD (`swing_foot.SwingFootTask`).
     swing_foot: SwingFootConfig = field(default_factory=SwingFootConfig)
+    #: Touch-downs from the estimated sole wrench (`contact_schedule.ContactScheduler`).
+    contact_detection: ContactDetectionConfig = field(default_factory=ContactDetectionConfig)
     #: The base orientation as an angular-acceleration task while walking
     #: (`centroidal_pd.task_space_wrench`): K_p, 1/s^2, and K_d, 1/s.
     base_kp_per_s2: float = 100.0
@@ -142,6 +146,9 @@ class WalkingPlanConfig:
     double_support_s: float = 0.2
     #: Apex of the swing foot above its lift-off / touch-down height, m.
     step_height_m: float = 0.05
+    #: Downward speed at which the swing foot meets the ground, m/s (0 = at rest). 0.1 m/s made
+    #: REEM-C fall at its second footstep (the landing jolts the stance transfer).
+    landing_speed_mps: float = 0.0
     #: Standing time before the first weight shift, s.
     start_delay_s: float = 1.0
     #: Time of the first shift of weight onto the first stance foot, s.
@@ -183,11 +190,12 @@ class WalkingPlanConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"controller.walking.{name} must be > 0 (and finite), got {value}")
-        for name in ("step_height_m", "start_delay_s", "base_kp_per_s2", "base_kd_per_s"):
+        for name in ("step_height_m", "start_delay_s", "base_kp_per_s2", "base_kd_per_s", "landing_speed_mps"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"controller.walking.{name} must be >= 0 (and finite), got {value}")
         self.swing_foot.validate("controller.walking.swing_foot")
+        self.contact_detection.validate("controller.walking.contact_detection")
         if self.first_swing_foot not in FEET:
             raise ValueError(
                 f"controller.walking.first_swing_foot must be 'left' or 'right', got {self.first_swing_foot!r}"
@@ -459,11 +467,17 @@ def dcm_plan(times, points, omega: float, initial_com_xy, terminal_dcm_xy=None) 
     return DcmPlan(times, points, omega, initial_com_xy, terminal_dcm_xy)
 
 
-def swing_foot_trajectory(phase_time_s, duration_s, start_xyz_yaw, end_xyz_yaw, height_m):
+def swing_foot_trajectory(phase_time_s, duration_s, start_xyz_yaw, end_xyz_yaw, height_m, landing_speed_mps=0.0):
     """The swing foot's sole at ``phase_time_s`` after lift-off, for a swing of ``duration_s``
     from ``start_xyz_yaw`` to ``end_xyz_yaw`` (each ``(x, y, z, yaw)``, world, m, rad) with apex
     ``height_m`` (module docstring: `septic_blend` for xy, z and yaw, plus the bump
     ``h 64 tau^3 (1 - tau)^3`` on z). Clamped to the end poses outside [0, duration_s].
+
+    ``landing_speed_mps`` > 0: the sole meets the ground moving down at that speed, so that it
+    touches down at the planned time (a sole that approaches at zero speed hovers within a
+    millimetre of the floor for its last tens of milliseconds, and touches whenever the contact
+    feels it): z gains ``-v T (tau^4 - tau^3)`` (>= 0; zero value, velocity and acceleration at
+    lift-off, ``-v`` at touch-down).
 
     Returns ``(position (3), velocity (3), acceleration (3), yaw, yaw rate, yaw acceleration)``,
     m, m/s, m/s^2, rad, rad/s, rad/s^2.
@@ -483,6 +497,11 @@ def swing_foot_trajectory(phase_time_s, duration_s, start_xyz_yaw, end_xyz_yaw, 
     position[2] += bump[0]
     velocity[2] += bump[1] / duration_s
     acceleration[2] += bump[2] / duration_s**2
+    if landing_speed_mps:
+        v = landing_speed_mps
+        position[2] -= v * duration_s * (tau**4 - tau**3)
+        velocity[2] -= v * (4.0 * tau**3 - 3.0 * tau**2)
+        acceleration[2] -= v / duration_s * (12.0 * tau**2 - 6.0 * tau)
     return (
         position,
         velocity,
@@ -528,8 +547,9 @@ class WalkingPlan:
         return start, end
 
     def sample(self, t: float) -> np.ndarray:
-        """All outputs at time ``t``, in `SAMPLE_LAYOUT` (28 values)."""
+        """All outputs at time ``t``, in `SAMPLE_LAYOUT` (30 values)."""
         out = np.zeros(SAMPLE_SIZE)
+        out[28:30] = np.nan
         c, cd, cdd, xi, p = self.dcm.at(t)
         out[0:9] = np.r_[c, self.initial_com_m[2], cd, 0.0, cdd, 0.0]
         _, _, swing = contact_schedule(t, self.footsteps)
@@ -543,9 +563,11 @@ class WalkingPlan:
                 start,
                 end,
                 self.config.step_height_m,
+                self.config.landing_speed_mps,
             )
             out[11:23] = np.r_[position, velocity, acceleration, yaw, yaw_rate, yaw_acc]
             out[23] = FEET.index(swing.foot)
+            out[28 + FEET.index(swing.foot)] = swing.phase
         else:
             # Double support: the next footstep's foot where it stands (its lift-off pose), or
             # after the last one the last footstep's pose; at rest.
@@ -627,6 +649,8 @@ class WalkingReference(LeafSystem):
         swing_foot_index: 1, 0 left, 1 right, -1 none (double support).
         dcm_reference: 2, the DCM (world xy), m.
         cop_reference: 2, the CoP (world xy), m.
+        swing_fraction: 2, [left, right] elapsed fraction of the sole's planned swing, NaN
+            while it does not swing.
 
     Args:
         config: the walk (None = the defaults).

@@ -60,6 +60,7 @@ from afc_drake.control.com_kinematics import (
 )
 from afc_drake.control.com_reference import ComReference
 from afc_drake.control.compensator import CompensatorConfig, TorqueSum, add_compensated_torque
+from afc_drake.control.contact_schedule import ContactScheduler
 from afc_drake.control.ekf import EkfConfig, FloatingBaseEkf
 from afc_drake.control.identification import load_fit
 from afc_drake.control.model_adaptation import ModelCorrectedCommand, ModelParameterEstimator
@@ -248,10 +249,13 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float):
     com0, (left, right) = com_and_soles
     reference = builder.AddNamedSystem("com_reference", WalkingReference(
         c.walking, left, right, com0, sample_period_s=period_s, sole_height_m=0.0))
+    scheduler = builder.AddNamedSystem("contact_scheduler", ContactScheduler(c.walking.contact_detection, period_s))
+    builder.Connect(reference.GetOutputPort("contact_schedule"), scheduler.GetInputPort("plan_contact_schedule"))
+    builder.Connect(reference.GetOutputPort("swing_fraction"), scheduler.GetInputPort("swing_fraction"))
     num_joints = builder.GetSubsystemByName("tsid").get_output_port().size()
     swing = builder.AddNamedSystem("swing_foot_task", SwingFootTask(num_joints, c.walking.swing_foot))
     kinematics = builder.GetSubsystemByName("com_kinematics")
-    schedule = reference.GetOutputPort("contact_schedule")
+    schedule = scheduler.GetOutputPort("contact_schedule")
     builder.Connect(schedule, kinematics.GetInputPort("contact_schedule"))
     if builder.HasSubsystemNamed("ekf"):
         builder.Connect(schedule, builder.GetSubsystemByName("ekf").GetInputPort("contact_schedule"))
@@ -262,8 +266,11 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float):
                         builder.GetSubsystemByName(block).GetInputPort("sole_task_acceleration"))
     builder.Connect(reference.GetOutputPort("com_reference"),
                     builder.GetSubsystemByName("centroidal_pd").GetInputPort("com_reference"))
-    for name in ("contact_schedule", "swing_foot_reference", "swing_foot_index", "dcm_reference", "cop_reference"):
+    for name in ("swing_foot_reference", "swing_foot_index", "dcm_reference", "cop_reference"):
         builder.ExportOutput(reference.GetOutputPort(name), f"walking_{name}")
+    builder.ExportOutput(reference.GetOutputPort("contact_schedule"), "walking_planned_contact_schedule")
+    builder.ExportOutput(schedule, "walking_contact_schedule")
+    builder.ExportOutput(scheduler.GetOutputPort("early_touchdown"), "walking_early_touchdown")
     builder.Connect(swing.GetOutputPort("sole_sliding_sigma"),
                     builder.GetSubsystemByName("task_sliding_variable").GetInputPort("sole_sliding_sigma"))
     total = builder.AddNamedSystem("walking_torque", TorqueSum(num_joints))
@@ -381,6 +388,17 @@ def build_balance_controller(scenario):
         torque=torque, command_stage=stage,
     )
 
+    if c.walking.enabled and c.walking.contact_detection.enabled and not c.disturbance_observer.enabled:
+        # The sole wrenches the joint torques imply (the momentum observer's F_hat, estimation
+        # only) decide early touch-downs (afc_drake.control.contact_schedule).
+        observer = builder.AddNamedSystem("contact_observer", PelvisWrenchObserver(
+            plant.num_positions(), plant.num_velocities(), len(joints), period_s, c.disturbance_observer))
+        builder.Connect(kin, observer.GetInputPort("kinematics"))
+        builder.Connect(state, observer.GetInputPort("state_estimate"))
+        builder.Connect(builder.GetSubsystemByName("torque_sum").get_output_port(), observer.GetInputPort("joint_torque"))
+        builder.Connect(observer.GetOutputPort("contact_wrenches"),
+                        builder.GetSubsystemByName("contact_scheduler").GetInputPort("estimated_contact_wrenches"))
+        builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches")
     if c.disturbance_observer.enabled:
         # The pelvis-wrench estimate (afc_drake.control.momentum_observer) from the state and the command
         # of the last tick, into the distribution (X F = e^d - F_g - W_ext) and the TSID (h - tau_ext).
