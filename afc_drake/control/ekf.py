@@ -5,7 +5,7 @@
 "State Estimation for a Humanoid Robot" (IROS 2014): the state holds the base, both soles (position
 AND orientation) and the IMU biases; the IMU drives the prediction and the leg forward kinematics
 (sole pose relative to the base, from the encoders) is the measurement. The paper ([13] in
-Sec. II-A) uses such a filter but prints no equations for it, so this docstring numbers them (E1)-(E6)
+Sec. II-A) uses such a filter but prints no equations for it, so this docstring numbers them (E1)-(E7)
 (``docs/equations.md`` restates them) and the functions cite those numbers.
 
 Frames and symbols: W world (z up), B the base (pelvis) body, I the IMU frame (the description's
@@ -38,6 +38,28 @@ local (right) errors: ``R = R_hat Exp(dtheta)`` (`retract`).
     (E6) update (`kalman_update`): ``K = P H^T (H P H^T + N)^-1``, ``x <- x [+] K r``, Joseph form
          ``P <- (I - K H) P (I - K H)^T + K N K^T`` (the small reset Jacobian of the rotation
          errors is neglected, as in Bloesch et al.).
+    (E7) contact switching, per tick, from the schedule ``c_S`` (1 for a load share of at least
+         ``contact_min_load_share``, 0 below it or swinging) and the
+         flag ``a_S`` "sole S anchored" (kept in the state; both 1 after an initialisation in
+         double support):
+           * ``Q`` of (E3) is the one of ``c = (c_L, c_R)`` (the swing random walk for a sole with
+             ``c_S = 0``);
+           * the update (E5), (E6) uses the soles with ``c_S a_S = 1`` only (``N`` of those): a
+             swinging sole's kinematics never enter it;
+           * touch-down (``c_S = 1``, ``a_S = 0``, valid encoders), after the update of the
+             other sole: re-anchor S at the forward kinematics from the updated base,
+             ``p_WS = p_WI + R_WB (p_BS_meas - p_BI)``, ``R_WS = R_WB R_BS_meas``, and replace
+             its rows and columns of P by those of this function of the base error and the
+             kinematic noise n: ``dp_S = dp - R_WB [p_BS_meas - p_BI]x dtheta - R_WB n_p``,
+             ``dtheta_S = R_BS_meas^T dtheta + n_theta``, i.e. with ``J`` that 6 x 6 map of
+             ``(dp, dtheta)``: ``P_SS = J P_bb J^T + diag(s_p^2 I, s_theta^2 I)``, ``P_S* = J P_b*``
+             (``s_p``, ``s_theta`` the kinematic sigmas of (E6)). The touch-down sample is spent
+             on the re-anchor (its residual would be zero, its information counted twice): S
+             enters the update from the next tick; then ``a_S = 1``;
+           * lift-off (``c_S = 0``): ``a_S = 0``; nothing else changes, the sole state is left to
+             its random walk until the next touch-down.
+         A sole swinging at the initialisation is initialised from the kinematics but not
+         anchored (``a_S = 0``), and the level-ground prior uses the soles in contact only.
 
 Observability (standing, both soles in contact): relative base-sole pose and base velocity
 (through the stationary soles) are measured directly; the gyro bias is fully observable (the
@@ -48,7 +70,9 @@ them is the prior that the ground is level: the default initialisation (`initial
 puts both soles flat on z = 0 with a tight orientation covariance, so the tilt stays anchored to
 the soles and the horizontal accelerometer bias converges too. Absolute x, y and yaw are not
 observable (they are conventions of the initialisation: sole midpoint at ``initial_sole_midpoint
-_xy_m``, base yaw ``initial_yaw_rad``).
+_xy_m``, base yaw ``initial_yaw_rad``). In single support the stance sole alone does the same
+(relative pose, velocity, gyro bias, tilt through its orientation); the swinging sole's state is
+unobserved and its covariance grows until the re-anchor of (E7).
 """
 
 import logging
@@ -262,9 +286,17 @@ class EkfConfig:
     initial_yaw_rad: float = 0.0
     initial_base_position_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.85])
     initial_base_rpy_rad: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    #: With a ``contact_schedule``: a sole anchors the filter only while its load share is at
+    #: least this (0 = whenever it is in contact at all). A sole that is being unloaded rolls
+    #: onto its toe before it lifts, and one that has just landed is not yet flat: on REEM-C's
+    #: walk the unloading sole pitched 0.04 rad and rose 6 mm in the last 0.05 s of the
+    #: transfer, and taking it for fixed cost the estimate 12 mm/s of velocity per step.
+    contact_min_load_share: float = 0.25
 
     def validate(self, where: str = "ekf") -> None:
         """Raises ValueError naming the first invalid field."""
+        if not 0.0 <= self.contact_min_load_share < 1.0:
+            raise ValueError(f"{where}.contact_min_load_share must be in [0, 1), got {self.contact_min_load_share}")
         positive = ["rate_hz", "kinematics_position_sigma_m", "kinematics_orientation_sigma_rad",
                     "gyro_range_rad_per_s", "accel_range_m_per_s2"]
         positive += [n for n in self.__dataclass_fields__ if n.startswith("initial_")
@@ -307,7 +339,7 @@ class EkfConfig:
         """Covariance N of the stacked kinematic residual of the soles in contact, Eq. (E6)."""
         per_sole = np.concatenate([np.full(3, self.kinematics_position_sigma_m**2),
                                    np.full(3, self.kinematics_orientation_sigma_rad**2)])
-        return np.diag(np.concatenate([per_sole for c in in_contact if c]))
+        return np.diag(np.concatenate([per_sole for c in in_contact if c] or [np.zeros(0)]))
 
 
 # --------------------------------------------------------------------------------------------
@@ -590,15 +622,69 @@ def filter_step(xv, P, omega_I, f_I, dt, R_BI, gravity_W, Q, p_meas, R_meas, p_B
     return xv, P
 
 
-def initial_state_from_legs(sole_poses_B, X_BI, config: EkfConfig) -> EkfNominal:
-    """Initial nominal state with both soles flat on level ground at z = 0.
+@kernel
+def _touch_down(xv, P, p_meas, R_meas, p_BI, landing, var_p, var_theta):
+    """(E7): re-anchors each sole ``k`` with ``landing[k]`` at the forward kinematics ``p_meas[k]``,
+    ``R_meas[k]`` from the current base, with the covariance of that function of the base error
+    and the kinematic noise (variances ``var_p``, ``var_theta``). Returns new arrays."""
+    out = xv.copy()
+    P = P.copy()
+    R_WB = _rotation(xv, _X_R)
+    for k in range(2):
+        if landing[k]:
+            x0, e0 = _X_SOLE[k], _E_SOLE[k]
+            r_B = p_meas[k] - p_BI
+            out[x0:x0 + 3] = xv[0:3] + R_WB @ r_B
+            out[x0 + 3:x0 + 12] = (R_WB @ R_meas[k]).ravel()
+            # dp_S = dp + Jp dtheta - R_WB n_p, dtheta_S = Jt dtheta + n_theta.
+            Jp = -(R_WB @ skew(r_B))
+            Jt = R_meas[k].T.copy()
+            P_theta = P[6:9, :].copy()
+            M = np.empty((6, 27))  # J P_b*: the new sole's covariance with every error state
+            M[0:3, :] = P[0:3, :] + Jp @ P_theta
+            M[3:6, :] = Jt @ P_theta
+            M_theta = M[:, 6:9].copy()
+            P_SS = np.empty((6, 6))  # J P_bb J^T
+            P_SS[:, 0:3] = M[:, 0:3] + M_theta @ Jp.T.copy()
+            P_SS[:, 3:6] = M_theta @ Jt.T.copy()
+            for i in range(3):
+                P_SS[i, i] += var_p
+                P_SS[3 + i, 3 + i] += var_theta
+            P[e0:e0 + 6, :] = M
+            P[:, e0:e0 + 6] = M.T
+            P[e0:e0 + 6, e0:e0 + 6] = 0.5 * (P_SS + P_SS.T)
+    return out, P
 
-    The base tilt makes the mean sole normal (from the leg kinematics) vertical; the base yaw is
-    ``config.initial_yaw_rad``; the base position puts the sole midpoint at
-    ``(initial_sole_midpoint_xy_m, 0)``. Velocity zero, biases from the config.
+
+def reanchor_soles(x: EkfNominal, P: np.ndarray, sole_poses_B, p_BI: np.ndarray, landing,
+                   config: EkfConfig) -> tuple[EkfNominal, np.ndarray]:
+    """Touch-down re-anchor of the soles flagged in ``landing``, Eq. (E7).
+
+    ``sole_poses_B[k] = (p_BS, R_BS)`` from the forward kinematics of the encoder readings; the
+    base estimate in ``x`` is kept. Returns the new state and covariance.
+    """
+    p_meas = floats([p for p, _ in sole_poses_B])
+    R_meas = floats([R for _, R in sole_poses_B])
+    xv, P_new = _touch_down(pack_nominal(x), floats(P), p_meas, R_meas, floats(p_BI),
+                            _contact_flags(landing), config.kinematics_position_sigma_m**2,
+                            config.kinematics_orientation_sigma_rad**2)
+    return unpack_nominal(xv), P_new
+
+
+def initial_state_from_legs(sole_poses_B, X_BI, config: EkfConfig,
+                            in_contact=(True, True)) -> EkfNominal:
+    """Initial nominal state with the soles in contact flat on level ground at z = 0.
+
+    The base tilt makes the mean normal of the soles in contact (from the leg kinematics)
+    vertical; the base yaw is ``config.initial_yaw_rad``; the base position puts their midpoint
+    (the one sole's origin in single support) at ``(initial_sole_midpoint_xy_m, 0)``. A swinging
+    sole is where the kinematics put it. Velocity zero, biases from the config.
     """
     R_BI, p_BI = X_BI
-    n_B = sum(R_BS[:, 2] for _, R_BS in sole_poses_B)
+    ground = [pose for pose, c in zip(sole_poses_B, in_contact) if c]
+    if not ground:
+        raise ValueError("initial_state_from_legs: at least one sole must be in contact")
+    n_B = sum(R_BS[:, 2] for _, R_BS in ground)
     n_B = n_B / np.linalg.norm(n_B)
     # Minimal rotation R0 with R0 n_B = e_z, then a yaw about world z to the configured heading.
     axis = np.cross(n_B, [0.0, 0.0, 1.0])
@@ -606,7 +692,7 @@ def initial_state_from_legs(sole_poses_B, X_BI, config: EkfConfig) -> EkfNominal
     R0 = so3_exp(axis / np.linalg.norm(axis) * angle) if np.linalg.norm(axis) > 1e-12 else np.eye(3)
     yaw0 = np.arctan2(R0[1, 0], R0[0, 0])
     R_WB = so3_exp(np.array([0.0, 0.0, config.initial_yaw_rad - yaw0])) @ R0
-    mid_B = sum(p for p, _ in sole_poses_B) / len(sole_poses_B)
+    mid_B = sum(p for p, _ in ground) / len(ground)
     xy = config.initial_sole_midpoint_xy_m
     p_WB = np.array([xy[0], xy[1], 0.0]) - R_WB @ mid_B
     return _state_from_base_pose(R_WB, p_WB, sole_poses_B, p_BI, config)
@@ -678,10 +764,18 @@ class FloatingBaseEkf(LeafSystem):
     """EKF block of Fig. 2: the controller chain's one discrete block, at ``config.rate_hz``.
 
     Each tick (period ``1 / rate_hz``): validate the samples, predict with the IMU over one
-    period (Eq. (E1)-(E3)), update with the forward kinematics of both soles (Eq. (E4)-(E6)). The
-    outputs are computed from the discrete state only (a clean sample-and-hold of the tick).
-    Both soles are taken to be in contact (double support); the math takes a per-sole contact
-    flag, so an input port for it can be added without touching the filter.
+    period (Eq. (E1)-(E3)), update with the forward kinematics of the anchored soles in contact
+    (Eq. (E4)-(E6)), re-anchor a sole that has just touched down (Eq. (E7)). The outputs are
+    computed from the discrete state only (a clean sample-and-hold of the tick).
+
+    Contact schedule: the optional ``contact_schedule`` input says which soles are in contact;
+    unconnected, both are (double support), with results identical to a schedule held at [1, 1].
+    The four ``Q`` and ``N`` of the contact combinations are computed at construction. The
+    schedule is not a sensor but a plan (the walking reference): a value other than exactly 0.0
+    or 1.0 (NaN, inf, 0.5, ...) or a schedule with both soles swinging is a bug upstream, and
+    raises a ValueError naming the port, the value and the time rather than being guessed at:
+    taking a swinging sole for a stance sole is the one mistake that corrupts the estimate (its
+    motion is read as base motion), and a flight phase is outside what this filter models.
 
     Invalid samples (non-finite, or beyond the gyro / accelerometer range) are rejected for that
     tick: a bad IMU sample is replaced by the last valid one (the filter keeps predicting), bad
@@ -696,6 +790,10 @@ class FloatingBaseEkf(LeafSystem):
         joint_velocity: 12 (rad/s).
         imu_angular_velocity: 3 (rad/s), in the IMU frame.
         imu_linear_acceleration: 3 (m/s^2), specific force ``a - g`` in the IMU frame.
+        contact_schedule (optional): 2, [left, right] load shares in [0, 1] (the walking
+            controller's `contact_schedule`): a sole at ``config.contact_min_load_share`` or
+            more (and above 0) anchors the filter, one below it is treated as swinging;
+            unconnected = [1, 1].
     Output ports:
         state_estimate: 37, ``[quat_wxyz(4), p_WB(3), q_j(12), w_WB(3), v_WB(3), qdot_j(12)]``
             (Drake's ordering; base twist in world).
@@ -733,17 +831,23 @@ class FloatingBaseEkf(LeafSystem):
         self._default_q = plant.GetDefaultPositions().copy()
         self._n = len(robot.joint_names)
         self._dt = 1.0 / config.rate_hz
-        self._in_contact = (True,) * NUM_SOLES
-        self._contact = _contact_flags(self._in_contact)
         self._no_poses = (np.zeros((NUM_SOLES, 3)), np.tile(np.eye(3), (NUM_SOLES, 1, 1)))
-        self._Q = process_noise(config, self._dt, self._in_contact)
-        self._N = config.measurement_covariance(self._in_contact)
+        # Per contact combination, indexed by the bit mask 2 c_L + c_R (Eq. (E7)): the flags, the
+        # process noise and the measurement covariance of the soles they select. Mask 0 (no sole)
+        # only ever selects "no update".
+        self._combos = tuple((bool(m & 2), bool(m & 1)) for m in range(4))
+        self._flags = tuple(_contact_flags(c) for c in self._combos)
+        self._Q = tuple(process_noise(config, self._dt, c) for c in self._combos)
+        self._N = tuple(config.measurement_covariance(c) for c in self._combos)
+        self._kinematics_var = (config.kinematics_position_sigma_m**2,
+                                config.kinematics_orientation_sigma_rad**2)
         n = self._n
 
         self._q_port = self.DeclareVectorInputPort("joint_position", n)
         self._v_port = self.DeclareVectorInputPort("joint_velocity", n)
         self._gyro_port = self.DeclareVectorInputPort("imu_angular_velocity", 3)
         self._accel_port = self.DeclareVectorInputPort("imu_linear_acceleration", 3)
+        self._schedule_port = self.DeclareVectorInputPort("contact_schedule", NUM_SOLES)
 
         # Default state: identity pose, the at-rest IMU reading, not initialised.
         x0 = _state_from_base_pose(np.eye(3), np.zeros(3), [(np.zeros(3), np.eye(3))] * NUM_SOLES,
@@ -755,8 +859,9 @@ class FloatingBaseEkf(LeafSystem):
         self._sample_group = self.DeclareDiscreteState(
             np.concatenate([np.zeros(2 * n + 3), rest_f_I])
         )
-        # [initialised (0/1), rejected tick count].
-        self._status_group = self.DeclareDiscreteState(2)
+        # [initialised (0/1), rejected tick count, the bit mask 2 a_L + a_R of the anchored
+        # soles (Eq. (E7), set at the initialisation)].
+        self._status_group = self.DeclareDiscreteState(np.array([0.0, 0.0, 3.0]))
 
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
         # Offset 0, on the same time grid as every other block of the controller (sample holds,
@@ -774,7 +879,16 @@ class FloatingBaseEkf(LeafSystem):
                                      prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("rejected_sample_count", 1, self._calc_rejected,
                                      prerequisites_of_calc=xd)
-        warm_up(self, 2 * self._dt)  # the kernels of a tick, compiled now, not in the first tick
+        # The kernels of a tick, compiled now, not in the first tick. `warm_up` feeds zeros to
+        # every input, an invalid schedule: it runs in double support; the touch-down kernel,
+        # which no such tick reaches, is called once on scratch arrays of a tick's types.
+        self._warming_up = True
+        try:
+            warm_up(self, 2 * self._dt)
+        finally:
+            self._warming_up = False
+        _touch_down(pack_nominal(x0), config.initial_covariance(), *self._no_poses, self._X_BI[1],
+                    self._flags[3], *self._kinematics_var)
 
     @property
     def config(self) -> EkfConfig:
@@ -825,13 +939,39 @@ class FloatingBaseEkf(LeafSystem):
             return  # t = 0: the initialization event has estimated this instant
         self._on_tick(context, discrete_state)
 
+    def _contact_mask(self, context) -> int:
+        """The schedule as the bit mask ``2 c_L + c_R`` (3 if unconnected); raises on a bad one."""
+        if self._warming_up or not self._schedule_port.HasValue(context):
+            return 3
+        c = self._schedule_port.Eval(context)
+        left, right = c[0], c[1]
+        if not (0.0 <= left <= 1.0 and 0.0 <= right <= 1.0):
+            raise ValueError(
+                f"FloatingBaseEkf: input port 'contact_schedule' must hold a load share in [0, 1] "
+                f"per sole [left, right] (0.0 swinging), got [{left}, {right}] at t = "
+                f"{context.get_time():.4f} s")
+        if left == 0.0 and right == 0.0:
+            raise ValueError(
+                f"FloatingBaseEkf: input port 'contact_schedule' is [0.0, 0.0] at t = "
+                f"{context.get_time():.4f} s: at least one sole must be in contact (no flight "
+                f"phases)")
+        # A sole at a share below contact_min_load_share is not an anchor: swinging, as far as the
+        # filter is concerned (but never both: the more loaded one stays).
+        floor = self._config.contact_min_load_share
+        anchor_left, anchor_right = left > 0.0 and left >= floor, right > 0.0 and right >= floor
+        if not (anchor_left or anchor_right):
+            anchor_left, anchor_right = left >= right, right > left
+        return 2 * int(anchor_left) + int(anchor_right)
+
     def _on_tick(self, context, discrete_state):
         cfg, n = self._config, self._n
+        contact = self._contact_mask(context)
         q_j = self._q_port.Eval(context)
         v_j = self._v_port.Eval(context)
         omega_I = self._gyro_port.Eval(context)
         f_I = self._accel_port.Eval(context)
         status = context.get_discrete_state(self._status_group).value().copy()
+        anchored = int(status[2])
         sample = context.get_discrete_state(self._sample_group).value().copy()
         xv = context.get_discrete_state(self._nominal_group).value()  # packed (`pack_nominal`)
         P = context.get_discrete_state(self._cov_group).value().reshape(ERROR_DIM, ERROR_DIM)
@@ -850,21 +990,31 @@ class FloatingBaseEkf(LeafSystem):
             if encoders_ok:
                 poses = self.sole_poses_in_base(q_j)
                 if cfg.initialization == "leg_kinematics":
-                    x = initial_state_from_legs(poses, self._X_BI, cfg)
+                    x = initial_state_from_legs(poses, self._X_BI, cfg, self._combos[contact])
                 else:
                     x = initial_state_from_base_pose(poses, self._X_BI, cfg)
                 xv = pack_nominal(x)
                 P = cfg.initial_covariance()
                 status[0] = 1.0
+                anchored = contact
         else:
+            # (E7): measure the anchored soles in contact; re-anchor those just touched down.
+            measured, landing = contact & anchored, contact & ~anchored
             p_meas, R_meas = self._sole_pose_arrays(q_j) if encoders_ok else self._no_poses
             xv, P = filter_step(xv, P, sample[2 * n:2 * n + 3], sample[2 * n + 3:], self._dt,
-                                self._X_BI[0], self._gravity_W, self._Q, p_meas, R_meas,
-                                self._X_BI[1], self._contact, self._N, encoders_ok)
+                                self._X_BI[0], self._gravity_W, self._Q[contact], p_meas, R_meas,
+                                self._X_BI[1], self._flags[measured], self._N[measured],
+                                encoders_ok and measured != 0)
+            if landing and encoders_ok:  # else retried at the next tick with valid encoders
+                xv, P = _touch_down(xv, P, p_meas, R_meas, self._X_BI[1], self._flags[landing],
+                                    *self._kinematics_var)
+                measured |= landing
+            anchored = measured
 
         discrete_state.get_mutable_vector(self._nominal_group).SetFromVector(xv)
         discrete_state.get_mutable_vector(self._cov_group).SetFromVector(P.ravel())
         discrete_state.get_mutable_vector(self._sample_group).SetFromVector(sample)
+        status[2] = anchored
         discrete_state.get_mutable_vector(self._status_group).SetFromVector(status)
 
     @staticmethod
