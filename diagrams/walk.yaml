@@ -12,8 +12,7 @@ plant:
 controller:
   kind: balance
   rate_hz: 200.0
-  # ground_truth until the EKF switches its sole states with the contact schedule (issue 18, open).
-  state_source: ground_truth
+  state_source: ekf
   compensator: hosm
   distribution: qp
   walking:
@@ -31,6 +30,9 @@ controller:
     lambda_: 200.0
     s_0: 1.0
     theta_c_max_nm: 15.0
-    theta_s_max: 20.0
+    # The squat's 20 let theta_s run to its bound, and theta_s |qdot| of the ankle of a sole that
+    # is being unloaded (it turns fast as the heel lifts) reached 60-80 N m and rolled the
+    # stance sole at lift-off; 8 is the top of the robot's viscous range (3-8 N m s/rad).
+    theta_s_max: 8.0
     coulomb_nm: 4.0
     viscous_nm_s_per_rad: 3.0

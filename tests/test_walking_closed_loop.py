@@ -52,16 +52,33 @@ def test_walking_and_model_adaptation_together_is_refused():
         load_scenario(WALK, "{controller: {model_adaptation: {enabled: true}}}")
 
 
-@pytest.mark.closed_loop
-def test_reemc_walks_ten_footsteps_onto_its_plan(tmp_path):
-    """Issue 18, item 1 (on the ground-truth state for now): 10 footsteps of 0.15 m, no fall,
-    every sole within 1 cm of its placement, the pelvis within 5 cm of the plan."""
-    m = run(load_scenario(WALK), tmp_path, progress=False)
-    print({k: m[k] for k in ("fell", "steps_taken", "foot_placement_error_max_m", "final_pelvis_error_m",
-                             "com_rmse_m", "dcm_rmse_m", "base_tilt_max_rad")})
+KEYS = ("fell", "steps_taken", "foot_placement_error_max_m", "final_pelvis_error_m", "com_rmse_m", "dcm_rmse_m",
+        "base_tilt_max_rad", "ekf_base_position_error_max_m", "ekf_tilt_error_max_rad")
+
+
+def assert_walked_onto_the_plan(m, footsteps):
+    """Issue 18, items 1 and 4: no fall, every footstep within 1 cm of its placement, the pelvis
+    within 5 cm of the plan; the EKF's base within 2 cm of the truth and its tilt within 5 mrad
+    throughout (world frame: the plan's is the estimator's, so its drift counts)."""
+    print({k: m[k] for k in KEYS})
     assert not m["fell"]
-    assert m["footsteps_planned"] == 10 and m["steps_taken"] == 10
+    assert m["footsteps_planned"] == footsteps and m["steps_taken"] == footsteps
     assert m["foot_placement_error_max_m"] <= 0.01
     assert m["final_pelvis_error_m"] <= 0.05
     assert m["com_rmse_m"] <= 0.01 and m["dcm_rmse_m"] <= 0.02
+    assert m["ekf_base_position_error_max_m"] <= 0.02 and m["ekf_tilt_error_max_rad"] <= 0.005
+
+
+@pytest.mark.closed_loop
+def test_reemc_walks_ten_footsteps_onto_its_plan_on_the_ekf(tmp_path):
+    """10 footsteps of 0.15 m on the EKF with hosm (diagrams/walk.yaml as shipped)."""
+    scenario = load_scenario(WALK)
+    assert scenario.controller.state_source == "ekf"
+    assert_walked_onto_the_plan(run(scenario, tmp_path, progress=False), 10)
     assert (tmp_path / "walking.png").stat().st_size > 0 and (tmp_path / "walking.pdf").exists()
+
+
+@pytest.mark.closed_loop
+def test_reemc_walks_twenty_footsteps_in_place_on_the_ekf(tmp_path):
+    scenario = load_scenario(WALK, "{duration: 24.0, controller: {walking: {steps: 20, step_length_m: 0.0}}}")
+    assert_walked_onto_the_plan(run(scenario, tmp_path, progress=False), 20)

@@ -168,6 +168,11 @@ def humanoid_metrics(scenario, log, station) -> dict:
     walking = getattr(getattr(scenario.controller, "walking", None), "enabled", False)
     if walking and ref_key in log:
         m.update(walking_metrics(plant, soles, t, X, log, fell))
+        if est_key in log and getattr(scenario.controller, "state_source", None) == "ekf":
+            est = np.asarray(log[est_key])
+            m["ekf_base_position_error_max_m"] = float(np.max(np.linalg.norm(est[:, 4:7] - X[:, 4:7], axis=1)))
+            m["ekf_tilt_error_max_rad"] = float(max(
+                tilt_angle_rad(quat_to_rotation(a[:4]), quat_to_rotation(b[:4])) for a, b in zip(est, X)))
         m["foot_slip_max_m"] = None  # the feet move on purpose: foot_placement_error_max_m instead
     elif ref_key in log:
         err = com_rel - np.asarray(log[ref_key])[:, :3]
