@@ -93,6 +93,38 @@ def test_talos_squat_through_the_lcm_station_matches_the_direct_run():
         "plant: {robot: talos, initial: {hip_pitch_rad: -0.411354, knee_rad: 0.859395}}"))
 
 
+def test_the_walk_through_the_lcm_station_matches_the_direct_run():
+    """Issue 18, item 5: the walk (EKF, hosm, the contact schedule inside the controller) over
+    LCM in lock-step against the direct run. Measured: the two states agree to ~1e-8 (the
+    rounding difference the squat shows too, cause not found) until the first sole unloads
+    (1.3 s); from there the contact events of a walk amplify it (a corner that lifts one step
+    earlier), to 0.15 mrad of joint angle at 1.4 s and 0.9 mm of base position at 4 s, 5 mm at
+    6 s. So: equal to 1e-6 before the first unloading, and after it the same walk (no fall,
+    the same tilt, the base within 1 cm)."""
+    scenario = load_scenario(ROOT / "diagrams/walk.yaml", "{duration: 6.0, lcm: {url: 'memq://', lockstep: true}}")
+    direct = dataclasses.replace(scenario, lcm=None)
+    log, wall, _, station, _ = simulate(direct, progress=False)
+    direct_metrics = metrics_mod.compute(direct, log, wall, station)
+    _, lcm_log, over_lcm = run_in_process(scenario)
+    t = np.asarray(log["time_s"])
+    assert np.array_equal(t, np.asarray(lcm_log["time_s"]))
+    x_direct, x_lcm = np.asarray(log["ground_truth_state_si"]), np.asarray(lcm_log["ground_truth_state_si"])
+    before = t < 1.2
+    early = np.abs(x_lcm[before] - x_direct[before]).max()
+    base = np.linalg.norm(x_lcm[:, 4:7] - x_direct[:, 4:7], axis=1).max()
+    travelled = np.linalg.norm(x_direct[-1, 4:6] - x_direct[0, 4:6])
+    print(f"walk over LCM: states within {early:.1e} before 1.2 s; base within {base * 1e3:.2f} mm over "
+          f"{travelled * 1e3:.0f} mm travelled; tilt max {direct_metrics['base_tilt_max_rad']:.5f} / "
+          f"{over_lcm['base_tilt_max_rad']:.5f} rad")
+    assert not direct_metrics["fell"] and not over_lcm["fell"]
+    assert early <= 1e-6
+    assert travelled > 0.3 and base <= 0.01
+    assert over_lcm["base_tilt_max_rad"] == pytest.approx(direct_metrics["base_tilt_max_rad"], rel=0.02)
+    lcm = over_lcm["lcm"]
+    assert lcm["accepted_count"] == lcm["ticks"] == 1200
+    assert sum(lcm["rejected"].values()) == lcm["damping"] == lcm["damping_tick_count"] == 0
+
+
 #: LCM and direct runs are the same simulation (lock-step, same time grid). Measured: equal to
 #: the last digit with ``compensator: none``; with hosm com_z_rmse_m 1.8e-5 relative,
 #: com_z_max_abs_error_m 4e-7, base_tilt_max_rad 7e-8, min_foot_normal_force_n 1.6e-5 (why hosm

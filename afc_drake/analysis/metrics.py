@@ -166,14 +166,17 @@ def humanoid_metrics(scenario, log, station) -> dict:
         m.update(ekf_metrics(plant, robot, X, log[est_key]))
     ref_key = "controller_com_reference_si"
     walking = getattr(getattr(scenario.controller, "walking", None), "enabled", False)
-    if walking and ref_key in log:
-        m.update(walking_metrics(plant, soles, t, X, log, fell))
+    if walking:
+        # The feet move on purpose: foot_placement_error_max_m instead of foot_slip_max_m. The
+        # walking keys need the plan in the log (a robot's own log over LCM does not have it).
+        m["foot_slip_max_m"] = None
+        if all(key in log for key in WALKING_LOG_KEYS):
+            m.update(walking_metrics(plant, soles, t, X, log, fell))
         if est_key in log and getattr(scenario.controller, "state_source", None) == "ekf":
             est = np.asarray(log[est_key])
             m["ekf_base_position_error_max_m"] = float(np.max(np.linalg.norm(est[:, 4:7] - X[:, 4:7], axis=1)))
             m["ekf_tilt_error_max_rad"] = float(max(
                 tilt_angle_rad(quat_to_rotation(a[:4]), quat_to_rotation(b[:4])) for a, b in zip(est, X)))
-        m["foot_slip_max_m"] = None  # the feet move on purpose: foot_placement_error_max_m instead
     elif ref_key in log:
         err = com_rel - np.asarray(log[ref_key])[:, :3]
         m["com_z_rmse_m"] = rmse(err[:, 2])
@@ -186,6 +189,10 @@ def humanoid_metrics(scenario, log, station) -> dict:
     return m
 
 
+#: The controller's logged plan that the walking keys are computed from.
+WALKING_LOG_KEYS = ("controller_com_reference_si", "controller_walking_dcm_reference_m",
+                    "controller_walking_swing_foot_index_unitless", "controller_walking_swing_foot_reference_si",
+                    "controller_walking_planned_contact_schedule_unitless")
 #: A footstep counts as taken when its sole lands within this of its planned placement (m).
 FOOTSTEP_TAKEN_WITHIN_M = 0.02
 
@@ -227,7 +234,10 @@ def walking_metrics(plant, soles, t, X, log, fell: bool) -> dict:
         plant.SetPositions(context, X[after, :nq])
         errors.append(float(np.linalg.norm(soles[foot].CalcPoseInWorld(context).translation()[:2] - planned)))
     pelvis_plan = X[0, 4:6] + ref[-1, 0:2] - ref[0, 0:2]
+    feet_error = com_error_relative_to_the_feet(plant, soles, t, X, log, com)
     return {
+        "com_rmse_feet_m": rmse(np.linalg.norm(feet_error, axis=1)),
+        "dcm_rmse_feet_m": rmse(np.linalg.norm(feet_error[:, 0:2] + (com_velocity[:, 0:2] / omega - lead), axis=1)),
         "com_z_rmse_m": rmse(err[:, 2]),
         "com_rmse_m": rmse(np.linalg.norm(err, axis=1)),
         "com_z_max_abs_error_m": float(np.max(np.abs(err[:, 2]))),
@@ -238,6 +248,35 @@ def walking_metrics(plant, soles, t, X, log, fell: bool) -> dict:
         "foot_placement_error_max_m": max(errors) if errors else None,
         "final_pelvis_error_m": float(np.linalg.norm(X[-1, 4:6] - pelvis_plan)),
     }
+
+
+def com_error_relative_to_the_feet(plant, soles, t, X, log, com) -> np.ndarray:
+    """The CoM error of a walk relative to the soles that stand (T x 3, m): the true CoM minus
+    the true midpoint of the soles in contact, against the planned CoM minus the planned
+    placements of the same soles (z: against the plan's height). The estimator's drift of
+    absolute x, y and yaw (unobservable) cancels; what remains is how well the robot tracks its
+    plan over its own feet, the walking counterpart of the squat's error relative to the feet."""
+    context = plant.CreateDefaultContext()
+    nq = plant.num_positions()
+    ref = np.asarray(log["controller_com_reference_si"])
+    share = np.asarray(log["controller_walking_planned_contact_schedule_unitless"])
+    index = np.asarray(log["controller_walking_swing_foot_index_unitless"])[:, 0]
+    swing = np.asarray(log["controller_walking_swing_foot_reference_si"])
+    true_feet = np.zeros((len(t), 2, 2))
+    for k in range(len(t)):
+        plant.SetPositions(context, X[k, :nq])
+        true_feet[k] = [sole.CalcPoseInWorld(context).translation()[:2] for sole in soles]
+    planned = np.repeat(true_feet[0:1], len(t), axis=0)  # the plan starts from the feet as they stand
+    for k in np.flatnonzero((index[:-1] >= 0) & (index[1:] < 0)):  # each touch-down: the new placement
+        planned[k + 1:, int(index[k])] = swing[k, 0:2]
+    standing = share > 0.0
+    weight = standing / np.maximum(standing.sum(axis=1, keepdims=True), 1)
+    true_mid = np.einsum("tf,tfx->tx", weight, true_feet)
+    plan_mid = np.einsum("tf,tfx->tx", weight, planned)
+    error = np.zeros((len(t), 3))
+    error[:, 0:2] = (com[:, 0:2] - true_mid) - (ref[:, 0:2] - plan_mid)
+    error[:, 2] = com[:, 2] - ref[:, 2]
+    return error
 
 
 def true_end_effector_positions(plant, robot, log) -> np.ndarray:

@@ -48,6 +48,8 @@ TABLE_COLUMNS = (
     ("com_z_rmse_m", "CoM z RMSE [mm]", 1e3),
     ("com_rmse_m", "CoM RMSE [mm]", 1e3),
     ("dcm_rmse_m", "DCM RMSE [mm]", 1e3),
+    ("com_rmse_feet_m", "CoM RMSE over the feet [mm]", 1e3),
+    ("dcm_rmse_feet_m", "DCM RMSE over the feet [mm]", 1e3),
     ("foot_placement_error_max_m", "placement max [mm]", 1e3),
     ("steps_taken", "steps", None),
     ("torque_total_variation_nm_per_s", "torque TV [N m/s]", 1.0),
