@@ -118,7 +118,7 @@ def test_a_failed_solve_falls_back_to_the_pseudoinverse_and_says_so():
 def test_default_configuration_and_ports():
     system = CentroidalPd(sole_rectangles_m=REEMC.sole_rectangles_m)
     inputs = [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
-    assert inputs == ["kinematics", "com_reference", "orientation_reference", "external_wrench"]
+    assert inputs == ["kinematics", "com_reference", "orientation_reference", "external_wrench", "sole_task_acceleration"]
     outputs = {system.get_output_port(i).get_name(): system.get_output_port(i).size()
                for i in range(system.num_output_ports())}
     assert outputs == {"desired_wrenches": 12, "task_error": 6, "sliding_sigma": 6, "constraint_status": 3}
