@@ -276,3 +276,42 @@ def test_lateral_push_of_15_ns_is_survived_with_the_qp():
     # The push did move the robot: the pelvis went sideways by more than a millimetre.
     base_y = np.asarray(log["ground_truth_state_si"])[:, 5]
     assert np.ptp(base_y) > 1e-3
+
+
+def test_a_restarted_controller_starts_its_squat_from_its_own_model():
+    """start_from_measured_pose (a controller that joins a running robot) uses the controller's
+    model with its model errors, as a fresh start does, not the error-free model; a walk refuses
+    to be joined."""
+    from pydrake.systems.analysis import Simulator
+
+    from afc_drake.controllers.balance import build_balance_controller, start_from_measured_pose
+    from afc_drake.plant.station import initial_positions
+
+    scenario = squat("{controller: {state_source: ground_truth, model_error: {mass_fraction: -0.15, "
+                     "upper_body_com_offset_m: [0.03, 0.0, 0.0]}}}")
+    controller = build_balance_controller(scenario)
+    plant = make_model_plant("reemc_c")
+    q0 = initial_positions(plant, scenario, REEMC.joint_names)
+    x0 = np.concatenate([q0, np.zeros(plant.num_velocities())])
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, q0)
+    joints = [plant.GetJointByName(name).get_angle(plant_context) for name in REEMC.joint_names]
+    simulator = Simulator(controller)
+    controller.GetInputPort("ground_truth_state").FixValue(simulator.get_mutable_context(), x0)
+    simulator.Initialize()
+    reference = controller.GetSubsystemByName("com_reference")
+    kinematics = controller.GetSubsystemByName("com_kinematics")
+    fresh = kinematics.com_relative_to_soles_at(q0)
+    context = simulator.get_mutable_context()
+    reference.GetMyMutableContextFromRoot(context).SetDiscreteState(np.zeros(12))
+    start_from_measured_pose(controller, "reemc_c", context, joints)
+    started = reference.GetMyContextFromRoot(context).get_discrete_state_vector().get_value()[0:3]
+    np.testing.assert_allclose(started, fresh, atol=1e-9)
+    error_free = initial_com_relative_to_soles(plant, "reemc_c", q0)
+    assert np.linalg.norm(error_free - fresh) > 0.005  # the model errors move the CoM (m)
+    walk = build_balance_controller(load_scenario("diagrams/walk.yaml", "{controller: {state_source: ground_truth}}"))
+    walk_sim = Simulator(walk)
+    walk.GetInputPort("ground_truth_state").FixValue(walk_sim.get_mutable_context(), x0)
+    walk_sim.Initialize()
+    with pytest.raises(ValueError, match="cannot join"):
+        start_from_measured_pose(walk, "reemc_c", walk_sim.get_mutable_context(), joints)

@@ -350,6 +350,7 @@ class CenterOfMassKinematics(LeafSystem):
                                            com + np.asarray(upper_body_com_offset_m, dtype=float)])
         self._set_upper_body(self._upper_body)
         self._handles = ModelHandles.of(plant, robot)
+        self._joint_names = tuple(robot.joint_names)
 
         nx = plant.num_positions() + plant.num_velocities()
         self._state_port = self.DeclareVectorInputPort("state_estimate", nx)
@@ -385,6 +386,23 @@ class CenterOfMassKinematics(LeafSystem):
         ``q``, with the model as built (its model errors, no estimate)."""
         self._set_upper_body(self._upper_body)
         return com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)[0]
+
+    def com_relative_to_soles_at_joints(self, joint_positions_rad) -> np.ndarray:
+        """The model's CoM minus the midpoint of its sole frames, in the left sole's axes (the
+        world's when the feet stand flat on level ground, whatever the base pose), with the
+        robot's joints at ``joint_positions_rad`` (the description's order) and the model as
+        built (its model errors, no estimate)."""
+        joint_positions_rad = np.asarray(joint_positions_rad, dtype=float)
+        if joint_positions_rad.shape != (len(self._joint_names),) or not np.isfinite(joint_positions_rad).all():
+            raise ValueError(f"joint positions must be {len(self._joint_names)} finite angles (rad), "
+                             f"got {joint_positions_rad}")
+        self._plant.SetPositions(self._plant_context, self._plant.GetDefaultPositions())
+        for name, angle in zip(self._joint_names, joint_positions_rad):
+            self._plant.GetJointByName(name).set_angle(self._plant_context, float(angle))
+        q = self._plant.GetPositions(self._plant_context)
+        self._set_upper_body(self._upper_body)
+        relative, soles = com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)
+        return soles[0].rotation().matrix().T @ relative
 
     def com_and_soles_at(self, q: np.ndarray) -> tuple[np.ndarray, list]:
         """``(the model's CoM (world, m), its sole frames' poses)`` at positions ``q``, with the

@@ -141,24 +141,20 @@ def initial_com_relative_to_soles(plant, robot, q: np.ndarray, *, in_left_sole_a
     return soles[0].rotation().matrix().T @ rel if in_left_sole_axes else rel
 
 
-def com_relative_to_soles_at_joints(plant, robot, joint_positions_rad) -> np.ndarray:
-    """:func:`initial_com_relative_to_soles` in the left sole's axes at the given positions of
-    the robot's joints (the base pose does not matter)."""
-    context = plant.CreateDefaultContext()
-    for name, q in zip(describe(robot).joint_names, joint_positions_rad):
-        plant.GetJointByName(name).set_angle(context, float(q))
-    return initial_com_relative_to_soles(plant, robot, plant.GetPositions(context), in_left_sole_axes=True)
-
-
 def start_from_measured_pose(controller, robot, context, joint_positions_rad) -> None:
     """For a balance controller that joins a robot already running (a restarted controller):
     its CoM reference starts from the CoM of the measured joint positions, not from the
-    scenario's initial pose. ``controller``: the diagram of :func:`build_balance_controller` for
-    ``robot`` (a description or its name);
-    ``context``: the root context of the diagram that holds it, initialized."""
+    scenario's initial pose, computed on the controller's own model (its model errors, as at a
+    fresh start). ``controller``: the diagram of :func:`build_balance_controller` for ``robot``
+    (a description or its name); ``context``: the root context of the diagram that holds it,
+    initialized. A walk cannot be joined: its plan is laid from where the feet stood at its
+    start (ValueError)."""
     reference = controller.GetSubsystemByName("com_reference")
-    plant = make_model_plant(robot)
-    com0 = com_relative_to_soles_at_joints(plant, robot, joint_positions_rad)
+    if not hasattr(reference, "restart_from"):
+        raise ValueError("a walking controller (controller.walking.enabled) cannot join a robot that is "
+                         "already running: its footstep plan starts from the feet at the start; restart "
+                         "the robot standing")
+    com0 = controller.GetSubsystemByName("com_kinematics").com_relative_to_soles_at_joints(joint_positions_rad)
     reference.restart_from(reference.GetMyMutableContextFromRoot(context), com0)
 
 
