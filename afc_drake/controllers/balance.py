@@ -25,6 +25,15 @@ the scenario's initial stance, relative to the sole midpoint. `SoleFrameReferenc
 estimated sole midpoint to it before the centroidal PD, so the controller tracks the CoM relative
 to its feet, the quantity a proprioceptive estimator observes (absolute x, y and yaw are not).
 
+Walking (``controller.walking.enabled``, :func:`add_walking_reference`) replaces the squat
+reference: `WalkingReference` plans in the estimator's world frame from the model's initial
+stance; its load shares go through `ContactScheduler` to the kinematics (stance `J_s_bar`), the
+EKF ((E7)) and, inside `TaskKinematics`, to the distribution (load-weighted Eq. (7)); its
+swing-foot reference to `SwingFootTask`, whose sole acceleration is a row of the TSID's Eq. (2b)
+and a task of the centroidal PD's task wrench, whose impedance joins the torque and whose
+sliding variable joins Eq. (13) (docs/equations.md, "Walking"). ``com_reference`` is then in
+world, and the walk exports ``walking_*`` (schedule, swing reference, DCM, CoP).
+
 Exported outputs (logged by ``afc_drake.simulation`` as ``controller_<name>``):
     joint_torque (12, N m): the command, tau^d + tau^c + tau^s of Eq. (15).
     compensation_torque_nm (12): tau^c + tau^s of the friction compensator.
@@ -239,7 +248,8 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float):
     """The walk (``controller.walking``): `WalkingReference` planned from the model's CoM and
     soles at the initial pose (world: the EKF's, whose initialization puts the soles where the
     model has them), its CoM reference straight into the centroidal PD (world frame), its
-    contact schedule into the model, the distribution and the EKF, its swing-foot reference into
+    contact schedule through `ContactScheduler` into the model, the distribution and the EKF,
+    its swing-foot reference into
     `SwingFootTask` and on to the centroidal PD and the TSID. Returns ``(the reference block, the
     TSID torque plus the swinging leg's impedance (S3): the controller's torque)``."""
     com0, (left, right) = com_and_soles
