@@ -171,7 +171,7 @@ def humanoid_metrics(scenario, log, station) -> dict:
         # walking keys need the plan in the log (a robot's own log over LCM does not have it).
         m["foot_slip_max_m"] = None
         if all(key in log for key in WALKING_LOG_KEYS):
-            m.update(walking_metrics(plant, soles, t, X, log, fell))
+            m.update(walking_metrics(plant, t, X, log, fell, sole_xy))
         if est_key in log and getattr(scenario.controller, "state_source", None) == "ekf":
             est = np.asarray(log[est_key])
             m["ekf_base_position_error_max_m"] = float(np.max(np.linalg.norm(est[:, 4:7] - X[:, 4:7], axis=1)))
@@ -197,52 +197,68 @@ WALKING_LOG_KEYS = ("controller_com_reference_si", "controller_walking_dcm_refer
 FOOTSTEP_TAKEN_WITHIN_M = 0.02
 
 
-def walking_metrics(plant, soles, t, X, log, fell: bool) -> dict:
-    """The walk's keys, from the true state ``X`` and the logged plan (the reference is in world).
-
-    ``com_*``: the true CoM against the planned one (world). ``dcm_rmse_m``: the true DCM
-    ``xi = c + cdot / omega`` (xy) against the plan's, omega read off the plan itself (its DCM
-    and CoM satisfy ``xi = c + cdot / omega`` exactly). Footsteps are read from the logged
-    swing-foot reference (its end pose at each touch-down is the planned placement);
-    ``foot_placement_error_max_m``: the worst horizontal distance between a planned placement
-    and where that sole stood 0.1 s after its touch-down; ``steps_taken``: the footsteps within
-    `FOOTSTEP_TAKEN_WITHIN_M`; ``final_pelvis_error_m``: the pelvis's final xy against the plan
-    (its initial offset from the CoM carried to the planned final CoM).
-    """
+def true_com_and_velocity(plant, X) -> tuple[np.ndarray, np.ndarray]:
+    """The true CoM position and velocity (T x 3 each, world, m and m/s) of the states ``X``."""
     context = plant.CreateDefaultContext()
-    nq = plant.num_positions()
-    ref = np.asarray(log["controller_com_reference_si"])
-    com = np.zeros((len(t), 3))
-    com_velocity = np.zeros((len(t), 3))
-    for k in range(len(t)):
-        plant.SetPositionsAndVelocities(context, X[k])
+    com, com_velocity = np.zeros((len(X), 3)), np.zeros((len(X), 3))
+    for k, x in enumerate(X):
+        plant.SetPositionsAndVelocities(context, x)
         com[k] = plant.CalcCenterOfMassPositionInWorld(context)
         com_velocity[k] = plant.CalcCenterOfMassTranslationalVelocityInWorld(context)
+    return com, com_velocity
+
+
+def plan_omega(log) -> tuple[float, np.ndarray]:
+    """``(omega (1/s), the plan's DCM lead xi - c (T x 2, m))``, omega read off the logged plan
+    itself (its DCM and CoM satisfy ``xi = c + cdot / omega`` exactly)."""
+    ref = np.asarray(log["controller_com_reference_si"])
+    lead = np.asarray(log["controller_walking_dcm_reference_m"]) - ref[:, 0:2]
+    denominator = np.sum(ref[:, 3:5] * lead)
+    return (float(np.sum(ref[:, 3:5] ** 2) / denominator) if denominator > 0 else np.inf), lead
+
+
+def swing_ends(log) -> np.ndarray:
+    """The log samples that end a swing (the last with the swing-foot index >= 0): there the
+    logged swing-foot reference is the footstep's planned placement."""
+    index = np.asarray(log["controller_walking_swing_foot_index_unitless"])[:, 0]
+    return np.flatnonzero((index[:-1] >= 0) & (index[1:] < 0))
+
+
+def walking_metrics(plant, t, X, log, fell: bool, sole_xy) -> dict:
+    """The walk's keys, from the true state ``X`` (with its soles' xy ``sole_xy``, T x 2 x 2)
+    and the logged plan (the reference is in world).
+
+    ``com_*``: the true CoM against the planned one (world). ``dcm_rmse_m``: the true DCM
+    ``xi = c + cdot / omega`` (xy) against the plan's (`plan_omega`). Footsteps are read from the
+    logged swing-foot reference (`swing_ends`); ``foot_placement_error_max_m``: the worst
+    horizontal distance between a planned placement and where that sole stood 0.1 s after its
+    touch-down; ``steps_taken``: the footsteps within `FOOTSTEP_TAKEN_WITHIN_M`;
+    ``final_pelvis_error_m``: the pelvis's final xy against the plan (its initial offset from the
+    CoM carried to the planned final CoM).
+    """
+    ref = np.asarray(log["controller_com_reference_si"])
+    com, com_velocity = true_com_and_velocity(plant, X)
     err = com - ref[:, 0:3]
-    dcm_ref = np.asarray(log["controller_walking_dcm_reference_m"])
-    lead = dcm_ref - ref[:, 0:2]
-    omega = float(np.sum(ref[:, 3:5] ** 2) / np.sum(ref[:, 3:5] * lead)) if np.sum(ref[:, 3:5] * lead) > 0 else np.inf
+    omega, lead = plan_omega(log)
     dcm = com[:, 0:2] + com_velocity[:, 0:2] / omega
     index = np.asarray(log["controller_walking_swing_foot_index_unitless"])[:, 0]
     swing_ref = np.asarray(log["controller_walking_swing_foot_reference_si"])
+    ends = swing_ends(log)
     errors = []
-    for k in np.flatnonzero((index[:-1] >= 0) & (index[1:] < 0)):  # the last sample of each swing
-        foot, planned = int(index[k]), swing_ref[k, 0:2]
+    for k in ends:
         after = np.searchsorted(t, t[k] + 0.1)
-        if after >= len(t):
-            continue
-        plant.SetPositions(context, X[after, :nq])
-        errors.append(float(np.linalg.norm(soles[foot].CalcPoseInWorld(context).translation()[:2] - planned)))
+        if after < len(t):
+            errors.append(float(np.linalg.norm(sole_xy[after, int(index[k])] - swing_ref[k, 0:2])))
     pelvis_plan = X[0, 4:6] + ref[-1, 0:2] - ref[0, 0:2]
-    feet_error = com_error_relative_to_the_feet(plant, soles, t, X, log, com)
+    feet_error = com_error_relative_to_the_feet(sole_xy, log, com)
     return {
         "com_rmse_feet_m": rmse(np.linalg.norm(feet_error, axis=1)),
         "dcm_rmse_feet_m": rmse(np.linalg.norm(feet_error[:, 0:2] + (com_velocity[:, 0:2] / omega - lead), axis=1)),
         "com_z_rmse_m": rmse(err[:, 2]),
         "com_rmse_m": rmse(np.linalg.norm(err, axis=1)),
         "com_z_max_abs_error_m": float(np.max(np.abs(err[:, 2]))),
-        "dcm_rmse_m": rmse(np.linalg.norm(dcm - dcm_ref, axis=1)),
-        "footsteps_planned": int(np.sum((index[:-1] >= 0) & (index[1:] < 0))),
+        "dcm_rmse_m": rmse(np.linalg.norm(dcm - np.asarray(log["controller_walking_dcm_reference_m"]), axis=1)),
+        "footsteps_planned": int(ends.size),
         "steps_taken": int(np.sum(np.asarray(errors) <= FOOTSTEP_TAKEN_WITHIN_M)) if not fell else
         int(np.argmax(np.asarray(errors + [np.inf]) > FOOTSTEP_TAKEN_WITHIN_M)),
         "foot_placement_error_max_m": max(errors) if errors else None,
@@ -250,30 +266,25 @@ def walking_metrics(plant, soles, t, X, log, fell: bool) -> dict:
     }
 
 
-def com_error_relative_to_the_feet(plant, soles, t, X, log, com) -> np.ndarray:
+def com_error_relative_to_the_feet(sole_xy, log, com) -> np.ndarray:
     """The CoM error of a walk relative to the soles that stand (T x 3, m): the true CoM minus
-    the true midpoint of the soles in contact, against the planned CoM minus the planned
-    placements of the same soles (z: against the plan's height). The estimator's drift of
-    absolute x, y and yaw (unobservable) cancels; what remains is how well the robot tracks its
-    plan over its own feet, the walking counterpart of the squat's error relative to the feet."""
-    context = plant.CreateDefaultContext()
-    nq = plant.num_positions()
+    the true midpoint of the soles in contact (``sole_xy``, T x 2 x 2), against the planned CoM
+    minus the planned placements of the same soles (z: against the plan's height). The
+    estimator's drift of absolute x, y and yaw (unobservable) cancels; what remains is how well
+    the robot tracks its plan over its own feet, the walking counterpart of the squat's error
+    relative to the feet."""
     ref = np.asarray(log["controller_com_reference_si"])
     share = np.asarray(log["controller_walking_planned_contact_schedule_unitless"])
     index = np.asarray(log["controller_walking_swing_foot_index_unitless"])[:, 0]
     swing = np.asarray(log["controller_walking_swing_foot_reference_si"])
-    true_feet = np.zeros((len(t), 2, 2))
-    for k in range(len(t)):
-        plant.SetPositions(context, X[k, :nq])
-        true_feet[k] = [sole.CalcPoseInWorld(context).translation()[:2] for sole in soles]
-    planned = np.repeat(true_feet[0:1], len(t), axis=0)  # the plan starts from the feet as they stand
-    for k in np.flatnonzero((index[:-1] >= 0) & (index[1:] < 0)):  # each touch-down: the new placement
+    planned = np.repeat(sole_xy[0:1], len(sole_xy), axis=0)  # the plan starts from the feet as they stand
+    for k in swing_ends(log):  # each touch-down: the new placement
         planned[k + 1:, int(index[k])] = swing[k, 0:2]
     standing = share > 0.0
     weight = standing / np.maximum(standing.sum(axis=1, keepdims=True), 1)
-    true_mid = np.einsum("tf,tfx->tx", weight, true_feet)
+    true_mid = np.einsum("tf,tfx->tx", weight, sole_xy)
     plan_mid = np.einsum("tf,tfx->tx", weight, planned)
-    error = np.zeros((len(t), 3))
+    error = np.zeros((len(sole_xy), 3))
     error[:, 0:2] = (com[:, 0:2] - true_mid) - (ref[:, 0:2] - plan_mid)
     error[:, 2] = com[:, 2] - ref[:, 2]
     return error

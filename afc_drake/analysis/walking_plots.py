@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
 from afc_drake.analysis.figures import joint_label, legend_outside, paper_figure, save_figure  # noqa: E402
+from afc_drake.analysis.metrics import plan_omega, swing_ends, true_com_and_velocity  # noqa: E402
 
 #: The log key whose presence means the run walked.
 WALKING_KEY = "controller_walking_swing_foot_index_unitless"
@@ -46,23 +47,14 @@ def plot_walking(scenario, log, station, out: Path) -> list[Path]:
     dcm_ref = np.asarray(log["controller_walking_dcm_reference_m"])
     index = np.asarray(log[WALKING_KEY])[:, 0]
     swing = np.asarray(log["controller_walking_swing_foot_reference_si"])
-    com = np.zeros((len(t), 3))
-    com_velocity = np.zeros((len(t), 3))
-    for k in range(len(t)):
-        plant.SetPositionsAndVelocities(context, X[k])
-        com[k] = plant.CalcCenterOfMassPositionInWorld(context)
-        com_velocity[k] = plant.CalcCenterOfMassTranslationalVelocityInWorld(context)
-    lead = dcm_ref - ref[:, 0:2]
-    denominator = np.sum(ref[:, 3:5] * lead)
-    omega = float(np.sum(ref[:, 3:5] ** 2) / denominator) if denominator > 0 else np.inf
-    dcm = com[:, 0:2] + com_velocity[:, 0:2] / omega
+    com, com_velocity = true_com_and_velocity(plant, X)
+    dcm = com[:, 0:2] + com_velocity[:, 0:2] / plan_omega(log)[0]
 
     fig, axes = plt.subplots(4, 1, figsize=(10, 11), layout="constrained",
                              gridspec_kw={"height_ratios": [1.3, 1, 1, 1]})
     top = axes[0]
     placements, errors = [], []
-    ends = np.flatnonzero((index[:-1] >= 0) & (index[1:] < 0))
-    for k in ends:
+    for k in swing_ends(log):
         foot = int(index[k])
         after = min(np.searchsorted(t, t[k] + 0.1), len(t) - 1)
         plant.SetPositions(context, X[after, :plant.num_positions()])
