@@ -41,6 +41,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
 from afc_drake.control.ekf import so3_log
+from afc_drake.yaml_schema import check_numbers
 
 #: Size of a swing-foot reference: position (3), velocity (3), acceleration (3) of the sole
 #: origin (world, m, m/s, m/s^2), yaw, yaw rate, yaw acceleration (rad, rad/s, rad/s^2).
@@ -68,12 +69,10 @@ class SwingFootConfig:
     rotational_damping_nms_per_rad: float = 2.0
 
     def validate(self, where: str = "walking.swing_foot") -> None:
-        for name in ("kp_position_per_s2", "kd_velocity_per_s", "kp_orientation_per_s2", "kd_angular_velocity_per_s",
-                     "stiffness_n_per_m", "damping_ns_per_m", "rotational_stiffness_nm_per_rad",
-                     "rotational_damping_nms_per_rad"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{where}.{name} must be finite and >= 0, got {value}")
+        check_numbers(self, where, non_negative=(
+            "kp_position_per_s2", "kd_velocity_per_s", "kp_orientation_per_s2", "kd_angular_velocity_per_s",
+            "stiffness_n_per_m", "damping_ns_per_m", "rotational_stiffness_nm_per_rad",
+            "rotational_damping_nms_per_rad"))
 
 
 def yaw_rotation(yaw_rad: float) -> np.ndarray:
