@@ -37,10 +37,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
 from afc_drake.control.ekf import so3_log
+from afc_drake.control.system_ports import declare_field_outputs
 from afc_drake.yaml_schema import check_numbers
 
 #: Size of a swing-foot reference: position (3), velocity (3), acceleration (3) of the sole
@@ -97,28 +98,61 @@ def swing_sole_acceleration(reference, p_WS, R_WS, twist_WS, config: SwingFootCo
     ``twist_WS``: its ``[v; w]`` (world).
     """
     reference = np.asarray(reference, dtype=float)
-    pose, twist = sole_errors(reference, p_WS, R_WS, twist_WS)
+    return _acceleration(reference, *sole_errors(reference, p_WS, R_WS, twist_WS), config)
+
+
+def swing_sole_sigma(reference, p_WS, R_WS, twist_WS, config: SwingFootConfig) -> np.ndarray:
+    """The swinging sole's sliding variable (S4), actual minus desired like Eq. (13)'s:
+    ``[(v - v_ref) + K_p/K_d (p - p_ref); (w - w_ref) + K_R/K_w (-Log(R_ref R^T))]`` (m/s, rad/s)."""
+    return _sigma(*sole_errors(reference, p_WS, R_WS, twist_WS), config)
+
+
+def swing_sole_wrench(reference, p_WS, R_WS, twist_WS, config: SwingFootConfig) -> np.ndarray:
+    """The impedance wrench ``[f; n]`` (6, world, N and N m about the sole origin) of (S3)."""
+    return _wrench(*sole_errors(reference, p_WS, R_WS, twist_WS), config)
+
+
+def _acceleration(reference, pose, twist, config: SwingFootConfig) -> np.ndarray:
     a = reference[6:9] + config.kp_position_per_s2 * pose[0:3] + config.kd_velocity_per_s * twist[0:3]
     alpha = (np.array([0.0, 0.0, reference[11]]) + config.kp_orientation_per_s2 * pose[3:6]
              + config.kd_angular_velocity_per_s * twist[3:6])
     return np.concatenate([a, alpha])
 
 
-def swing_sole_sigma(reference, p_WS, R_WS, twist_WS, config: SwingFootConfig) -> np.ndarray:
-    """The swinging sole's sliding variable (S4), actual minus desired like Eq. (13)'s:
-    ``[(v - v_ref) + K_p/K_d (p - p_ref); (w - w_ref) + K_R/K_w (-Log(R_ref R^T))]`` (m/s, rad/s)."""
-    pose, twist = sole_errors(reference, p_WS, R_WS, twist_WS)
+def _sigma(pose, twist, config: SwingFootConfig) -> np.ndarray:
     return -np.concatenate([
         twist[0:3] + config.kp_position_per_s2 / config.kd_velocity_per_s * pose[0:3],
         twist[3:6] + config.kp_orientation_per_s2 / config.kd_angular_velocity_per_s * pose[3:6]])
 
 
-def swing_sole_wrench(reference, p_WS, R_WS, twist_WS, config: SwingFootConfig) -> np.ndarray:
-    """The impedance wrench ``[f; n]`` (6, world, N and N m about the sole origin) of (S3)."""
-    pose, twist = sole_errors(reference, p_WS, R_WS, twist_WS)
+def _wrench(pose, twist, config: SwingFootConfig) -> np.ndarray:
     return np.concatenate([
         config.stiffness_n_per_m * pose[0:3] + config.damping_ns_per_m * twist[0:3],
         config.rotational_stiffness_nm_per_rad * pose[3:6] + config.rotational_damping_nms_per_rad * twist[3:6]])
+
+
+@dataclass(frozen=True)
+class SwingFootResult:
+    """Everything `SwingFootTask` outputs at one tick."""
+
+    acceleration: np.ndarray  # (12,) (S1)/(S2) per sole, zero in contact
+    joint_torque: np.ndarray  # (n,) (S3)
+    sigma: np.ndarray  # (12,) (S4) per sole, zero in contact
+
+
+def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig) -> SwingFootResult:
+    """(S1)-(S4) for every sole that swings in ``kin`` (its pose and twist errors once each)."""
+    reference = np.asarray(reference, dtype=float)
+    acceleration, sigma = np.zeros(6 * NUM_SOLES), np.zeros(6 * NUM_SOLES)
+    tau = np.zeros(kin.num_joints)
+    for k in range(NUM_SOLES):
+        if kin.in_contact[k] <= 0.0:
+            rows = slice(6 * k, 6 * k + 6)
+            pose, twist = sole_errors(reference, kin.sole_positions_m[k], kin.sole_rotations[k], kin.sole_twists[rows])
+            acceleration[rows] = _acceleration(reference, pose, twist, config)
+            sigma[rows] = _sigma(pose, twist, config)
+            tau += kin.J_c[rows, NUM_BASE_VELOCITIES:].T @ _wrench(pose, twist, config)
+    return SwingFootResult(acceleration, tau, sigma)
 
 
 class SwingFootTask(LeafSystem):
@@ -137,48 +171,19 @@ class SwingFootTask(LeafSystem):
 
     def __init__(self, num_joints: int, config: SwingFootConfig | None = None):
         super().__init__()
-        self._n = num_joints
         self._config = config if config is not None else SwingFootConfig()
         self._config.validate()
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._reference = self.DeclareVectorInputPort("swing_foot_reference", SWING_REFERENCE_SIZE)
-        self.DeclareVectorOutputPort(
-            "sole_task_acceleration", 6 * NUM_SOLES, self._calc,
+        model = AbstractValue.Make(SwingFootResult(np.zeros(6 * NUM_SOLES), np.zeros(num_joints), np.zeros(6 * NUM_SOLES)))
+        result = self.DeclareCacheEntry(
+            "swing-foot task", ValueProducer(allocate=model.Clone, calc=self._calc_result),
             prerequisites_of_calc={self._kinematics.ticket(), self._reference.ticket()})
-        self.DeclareVectorOutputPort(
-            "swing_joint_torque", num_joints, self._calc_torque,
-            prerequisites_of_calc={self._kinematics.ticket(), self._reference.ticket()})
-        self.DeclareVectorOutputPort(
-            "sole_sliding_sigma", 6 * NUM_SOLES, self._calc_sigma,
-            prerequisites_of_calc={self._kinematics.ticket(), self._reference.ticket()})
+        declare_field_outputs(self, result, (
+            ("sole_task_acceleration", 6 * NUM_SOLES, "acceleration"),
+            ("swing_joint_torque", num_joints, "joint_torque"),
+            ("sole_sliding_sigma", 6 * NUM_SOLES, "sigma"),
+        ))
 
-    def _calc_sigma(self, context, output: BasicVector) -> None:
-        kin: TaskKinematics = self._kinematics.Eval(context)
-        out = np.zeros(6 * NUM_SOLES)
-        for k in range(NUM_SOLES):
-            if kin.in_contact[k] <= 0.0:
-                rows = slice(6 * k, 6 * k + 6)
-                out[rows] = swing_sole_sigma(self._reference.Eval(context), kin.sole_positions_m[k],
-                                             kin.sole_rotations[k], kin.sole_twists[rows], self._config)
-        output.SetFromVector(out)
-
-    def _calc_torque(self, context, output: BasicVector) -> None:
-        kin: TaskKinematics = self._kinematics.Eval(context)
-        tau = np.zeros(self._n)
-        for k in range(NUM_SOLES):
-            if kin.in_contact[k] <= 0.0:
-                rows = slice(6 * k, 6 * k + 6)
-                tau += kin.J_c[rows, NUM_BASE_VELOCITIES:].T @ swing_sole_wrench(
-                    self._reference.Eval(context), kin.sole_positions_m[k], kin.sole_rotations[k],
-                    kin.sole_twists[rows], self._config)
-        output.SetFromVector(tau)
-
-    def _calc(self, context, output: BasicVector) -> None:
-        kin: TaskKinematics = self._kinematics.Eval(context)
-        out = np.zeros(6 * NUM_SOLES)
-        for k in range(NUM_SOLES):
-            if kin.in_contact[k] <= 0.0:
-                out[6 * k:6 * k + 6] = swing_sole_acceleration(
-                    self._reference.Eval(context), kin.sole_positions_m[k], kin.sole_rotations[k],
-                    kin.sole_twists[6 * k:6 * k + 6], self._config)
-        output.SetFromVector(out)
+    def _calc_result(self, context, value: AbstractValue) -> None:
+        value.set_value(swing_foot_task(self._kinematics.Eval(context), self._reference.Eval(context), self._config))
