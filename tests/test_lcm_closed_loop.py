@@ -248,6 +248,7 @@ def test_two_processes_run_the_squat_lock_step(tmp_path, squat_runs):
 REAL_TIME_ROUNDS = 3
 
 
+@pytest.mark.realtime
 def test_two_processes_run_the_squat_in_real_time(tmp_path, squat_runs):
     """Issue 15, item 1: real time, udpm ttl=0; the figures of both sides' metrics.json.
 
@@ -298,6 +299,7 @@ def check_one_real_time_squat(tmp_path, direct):
             "logged": len(commands) / ctrl["commands_sent"]}
 
 
+@pytest.mark.realtime
 def test_the_controller_killed_and_restarted_in_real_time_regains_control(tmp_path):
     """Issue 15, item 2: SIGKILL mid-squat, a new controller process at once: the robot holds
     (damping mode) until the new session's first command, which it obeys at its next tick."""
@@ -323,6 +325,7 @@ def test_the_controller_killed_and_restarted_in_real_time_regains_control(tmp_pa
     assert_drives_got_finite_currents_within_limits(tmp_path)
 
 
+@pytest.mark.realtime
 def test_a_second_controller_started_mid_run_is_refused_and_the_first_keeps_control(tmp_path):
     result, metrics, log_path, name = run_processes(
         tmp_path, "diagrams/squat_lcm.yaml", "{duration: 6.0, lcm: {lockstep: false}}",
