@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from imu_truth import exact_imu
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -76,17 +77,9 @@ class Trajectory:
 
     def sample(self, t, h=1e-3):
         """Truth at t: (q_j, qdot_j, R_WB, p_WB, w_WB_W, v_WB, omega_I, f_I) (exact IMU)."""
-        R_BI, p_BI = self.X_BI
-        X = [self.base_pose(t + k * h) for k in (-1, 0, 1)]
-        R = [x.rotation().matrix() for x in X]
-        p_I = [x.translation() + r @ p_BI for x, r in zip(X, R)]
-        a_WI = (p_I[2] - 2 * p_I[1] + p_I[0]) / h**2
-        w_B = E.so3_log(R[0].T @ R[2]) / (2 * h)
-        f_I = (R[1] @ R_BI).T @ (a_WI - np.array([0.0, 0.0, -9.81]))
-        v_WB = (X[2].translation() - X[0].translation()) / (2 * h)
+        m = exact_imu(self.base_pose, t, self.X_BI, h)
         qdot_j = (self.joints(t + h) - self.joints(t - h)) / (2 * h)
-        return (self.joints(t), qdot_j, R[1], X[1].translation(), R[1] @ w_B, v_WB,
-                R_BI.T @ w_B, f_I)
+        return self.joints(t), qdot_j, m.R_WB, m.p_WB, m.w_WB_W, m.v_WB, m.omega_I, m.f_I
 
 
 class Harness:

@@ -15,6 +15,7 @@ stance (left) sole, and the tilt (absolute x, y and yaw are conventions of the i
 
 import numpy as np
 import pytest
+from imu_truth import exact_imu
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable
 from test_ekf import ACCEL_SIGMA, DT, GYRO_SIGMA, Harness
@@ -25,7 +26,7 @@ from afc_drake.description import describe
 from afc_drake.models import standing_positions
 
 REEMC = describe("reemc_c")
-G_W = np.array([0.0, 0.0, -9.81])
+
 
 #: The step (s, m): the right sole swings on (T_LIFT, T_LAND] (the walking reference's convention).
 T_LIFT, T_LAND, T_END = 0.6, 1.4, 2.2
@@ -123,16 +124,10 @@ class StepTrajectory:
 
     def sample(self, t, h=1e-3):
         """Truth at t: encoders, exact IMU, base pose and both sole poses (world)."""
-        R_BI, p_BI = self.X_BI
-        X = [self.base_pose(t + k * h) for k in (-1, 0, 1)]
-        R = [x.rotation().matrix() for x in X]
-        p_I = [x.translation() + r @ p_BI for x, r in zip(X, R)]
-        a_WI = (p_I[2] - 2 * p_I[1] + p_I[0]) / h**2
-        w_B = E.so3_log(R[0].T @ R[2]) / (2 * h)
+        m = exact_imu(self.base_pose, t, self.X_BI, h)
         q_minus, q_plus = self.joints(t - h), self.joints(t + h)
-        q_j = self.joints(t)
-        return dict(q_j=q_j, qdot_j=(q_plus - q_minus) / (2 * h), omega_I=R_BI.T @ w_B,
-                    f_I=(R[1] @ R_BI).T @ (a_WI - G_W), R_WB=R[1], p_WB=X[1].translation(),
+        return dict(q_j=self.joints(t), qdot_j=(q_plus - q_minus) / (2 * h), omega_I=m.omega_I,
+                    f_I=m.f_I, R_WB=m.R_WB, p_WB=m.p_WB,
                     p_WL=self.X_WL.translation(), p_WR=self.right_sole_pose(t).translation())
 
 
