@@ -329,15 +329,16 @@ def contact_schedule(t: float, footsteps) -> tuple:
     return True, True, None
 
 
-def load_shares(t: float, footsteps, config) -> np.ndarray:
+def load_shares(t: float, footsteps, config, schedule=None) -> np.ndarray:
     """Each sole's load share ``[left, right]`` at time ``t`` (the balance blocks'
     ``contact_schedule``): 0.0 while it swings, 1.0 while it stands alone or both stand still,
     and through each double support a linear hand-over that follows the CoP: the sole that has
     just landed goes 0 -> 1 while the one about to lift goes 1 -> 0 (the first shift only
     unloads the first swing foot, the last only loads the last footstep's). The shares are
-    continuous, so the distributed wrenches are too (`centroidal_pd.distribute_weighted`)."""
+    continuous, so the distributed wrenches are too (`centroidal_pd.distribute_weighted`).
+    ``schedule``: `contact_schedule` at ``t`` if the caller has it already (None: computed)."""
     shares = np.ones(2)
-    left, right, swing = contact_schedule(t, footsteps)
+    _, _, swing = contact_schedule(t, footsteps) if schedule is None else schedule
     if swing is not None:
         shares[FEET.index(swing.foot)] = 0.0
         return shares
@@ -552,8 +553,9 @@ class WalkingPlan:
         out[28:30] = np.nan
         c, cd, cdd, xi, p = self.dcm.at(t)
         out[0:9] = np.r_[c, self.initial_com_m[2], cd, 0.0, cdd, 0.0]
-        _, _, swing = contact_schedule(t, self.footsteps)
-        out[9:11] = load_shares(t, self.footsteps, self.config)
+        schedule = contact_schedule(t, self.footsteps)
+        swing = schedule[2]
+        out[9:11] = load_shares(t, self.footsteps, self.config, schedule)
         if swing is not None:
             step = self.footsteps[swing.index]
             start, end = self.swing_endpoints(swing.index)
