@@ -18,8 +18,9 @@ Usage: ``python scripts/push_recovery.py [--max-impulse 40] [--resolution 0.5] [
 prints a table and writes ``runs/push_recovery.json``. ``--set`` merges YAML over the scenario,
 e.g. ``--set "{controller: {centroidal: {cop_region: corners, min_corner_force_n: 25}}}"`` (the
 QP keeps every sole corner loaded), with ``kp_com_horizontal_n_per_m: 774, kd_com_horizontal_ns_per_m:
-464.4`` added (a soft horizontal CoM, 3 rad/s, that gives way under the push: the settings of
-tests/test_balance_closed_loop.py's push test), or ``--set "{controller: {disturbance_observer: {enabled:
+464.4`` added (a soft horizontal CoM, 3 rad/s, that gives way under the push) and
+``regularization: 0.01`` (a saturated split that stays off the light sole's limits: the settings
+of tests/test_balance_closed_loop.py's push test, 31.9 N s with the feet flat), or ``--set "{controller: {disturbance_observer: {enabled:
 true, time_constant_s: 0.002}}}"`` (the pelvis-wrench estimate in the distribution and the TSID).
 """
 

@@ -228,11 +228,12 @@ def test_nominal_friction_without_compensation_balances_but_tracks_worse(frictio
 
 
 #: The push settings of the QP: a soft horizontal CoM (3 rad/s, zeta 0.9: K_PC = m w^2,
-#: K_DC = 2 zeta m w for m = 86 kg; the vertical, the squat's, stays at 15 rad/s) and every sole
-#: corner loaded with at least 25 N (cop_region corners). See scripts/push_recovery.py.
+#: K_DC = 2 zeta m w for m = 86 kg; the vertical, the squat's, stays at 15 rad/s), every sole
+#: corner loaded with at least 25 N (cop_region: corners) and an internal wrench that costs
+#: something (regularization 0.01, not 1e-5). See scripts/push_recovery.py.
 PUSH_QP_SETTINGS = (
     "{controller: {centroidal: {kp_com_horizontal_n_per_m: 774.0, kd_com_horizontal_ns_per_m: 464.4, "
-    "cop_region: corners, min_corner_force_n: 25.0}}}"
+    "cop_region: corners, min_corner_force_n: 25.0, regularization: 0.01}}}"
 )
 
 
@@ -249,33 +250,38 @@ def push_scenario(impulse_ns: float, distribution: str, settings: str = ""):
 
 
 @pytest.mark.closed_loop
-def test_lateral_push_of_15_ns_is_survived_with_the_qp():
-    """Survived with the feet flat: no fall, every sole corner on the ground the whole run and
-    no sole moving (``min_active_contacts == 8``, ``foot_slip_max_m <= 0.001``), with the QP's
-    push settings (`PUSH_QP_SETTINGS`).
+def test_lateral_push_of_30_ns_is_survived_with_the_feet_flat():
+    """Issue 18, item 3 (standing, without stepping), on the frictionless plant and the true
+    state: no fall, every sole corner on the ground the whole run and no sole moving
+    (``min_active_contacts == 8``, ``foot_slip_max_m <= 0.001``), with `PUSH_QP_SETTINGS`.
 
-    150 N for 0.1 s at the pelvis is 96 % of the force that would tip a rigid body of this
-    stance about the outer edge of the loaded sole (m g 0.155 m / 0.834 m = 157 N), and keeping
-    all 8 corners loaded allows less (~110-117 N m of roll moment against 126 N m). The
-    controller does not estimate the push; with the stiff CoM (15 rad/s) it answers with its own
-    large lateral ground force against the CoM motion and a sole rolls onto its edge. With the
-    soft horizontal CoM the CoM gives way (~2 cm) and comes back, the lateral ground force stays
-    inside what the loaded corners carry, and the soles stay flat.
+    300 N for 0.1 s at the pelvis would tip a rigid body of this stance about the outer edge of
+    the loaded sole (m g 0.155 m / 0.834 m = 157 N); complete force control (Eq. (2)) keeps the
+    sole wrenches at the QP's and lets the push accelerate the CoM instead, and the soft horizontal
+    CoM lets it go (the base moves ~7 cm sideways and comes back). The QP then asks for more than
+    the corners can carry for ~0.5 s: with the default regularization (1e-5) the internal wrench
+    is nearly free, and the saturated solution spends the unloaded sole's friction to the last
+    newton (|f_y| = mu f_z at 100 N); that sole slips on the compliant contact and the robot falls
+    from 21 N s on (planted: 25 and 30 N s fall with 1e-5). With 0.01 the light sole keeps a margin,
+    and the largest push with the feet flat is 31.9 N s (scripts/push_recovery.py).
     """
-    m, log, station = run_metrics(push_scenario(15.0, "qp", PUSH_QP_SETTINGS))
+    m, log, station = run_metrics(push_scenario(30.0, "qp", PUSH_QP_SETTINGS))
     assert not m["fell"]
     assert m["min_active_contacts"] == 8  # every sole corner in contact throughout
     assert m["foot_slip_max_m"] <= 0.001
     t = np.asarray(log["time_s"])
     forces = np.asarray(log["sole_contact_forces_n"])
     after = t >= 2.0
-    assert np.all(forces[after, 6] == 8)  # every sole corner back on the ground
     weight = station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * 9.81
     np.testing.assert_allclose(forces[after][:, [2, 5]].sum(axis=1), weight, rtol=0.02)
-    assert m["base_tilt_max_rad"] <= 0.01
-    # The push did move the robot: the pelvis went sideways by more than a millimetre.
+    # The hip strategy: the QP trades the base-orientation moment for the lateral force, and the
+    # base rolls by a few degrees, not more.
+    assert m["base_tilt_max_rad"] <= 0.1
+    # The push did move the robot: the pelvis went sideways by centimetres, and is coming back.
     base_y = np.asarray(log["ground_truth_state_si"])[:, 5]
-    assert np.ptp(base_y) > 1e-3
+    assert base_y.max() > 0.03 and base_y[-1] < 0.7 * base_y.max()
+    # The loaded sole took the push: at the peak it carries most of the weight.
+    assert forces[:, 2].max() > 0.8 * weight
 
 
 def test_a_restarted_controller_starts_its_squat_from_its_own_model():

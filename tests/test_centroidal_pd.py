@@ -256,6 +256,37 @@ def test_soft_horizontal_com_delivers_the_push_recovery_wrench_with_every_corner
     assert wrench[2] == pytest.approx(m * G, rel=1e-4)  # vertical balance: m g
 
 
+def test_a_costly_internal_wrench_keeps_the_saturated_split_off_the_light_soles_limits(standing):
+    """Past what the corners can carry (a 139 N lateral request: the soft CoM's answer ~0.15 s
+    after a 30 N s push), the QP with the default regularization (1e-5) delivers the most it can:
+    the whole weight but the corners' minimum onto one sole and the other sole's tangential force
+    at its friction bound, where a compliant contact slips. With 0.01 (the push settings) it
+    stops short: the light sole keeps ~230 N and half its friction, the lateral force comes
+    within 15 % and the rest of the shortfall is a roll moment, which the body takes as a roll."""
+    m = standing.mass_kg
+    X = wrench_map(standing.sole_positions_m, standing.com_position_m)
+    R = standing.sole_rotations
+    target = np.array([0.0, -139.0, 0.0, 0.0, 0.0, 0.0]) - gravity_wrench(m)
+    split = {}
+    for rho in (1e-5, 1e-2):
+        config = CentroidalPdConfig(distribution="qp", cop_region="corners", min_corner_force_n=25.0,
+                                    regularization=rho)
+        F, ok = ContactWrenchQp(config, REEMC.sole_rectangles_m).solve(X, target, R)
+        assert ok
+        margins = constraint_margins(config, REEMC.sole_rectangles_m, R, F)
+        assert min(margins) >= -1e-4  # every limit holds
+        light = int(np.argmin(F[[2, 8]]))
+        friction_use = np.abs(F[6 * light:6 * light + 2]).max() / (config.friction_coefficient * F[6 * light + 2])
+        split[rho] = (F[6 * light + 2], friction_use, X @ F)
+    f_z, use, _ = split[1e-5]
+    assert f_z == pytest.approx(4 * 25.0, abs=0.5) and use == pytest.approx(1.0, abs=1e-3)
+    f_z, use, delivered = split[1e-2]
+    assert f_z > 200.0 and use < 0.6
+    assert delivered[1] == pytest.approx(-139.0, rel=0.15)
+    assert delivered[2] == pytest.approx(m * G, rel=5e-3)  # the weight is carried (1.3 N over)
+    assert delivered[3] < -10.0  # the rest of the shortfall: a roll moment
+
+
 def roll_moment_request(standing, roll_moment_nm):
     """A large roll-moment request about the CoM, as a lateral push would cause."""
     X = wrench_map(standing.sole_positions_m, standing.com_position_m)

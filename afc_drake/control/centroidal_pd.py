@@ -86,7 +86,10 @@ class CentroidalPdConfig:
     #: QP only: weights of the residual rows [Pdot (3); Ldot (3)] of ||X F - (e^d - F_g)||^2.
     wrench_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
     #: QP only: weight of the internal wrench ||z||^2 (relative to the residual weights); picks
-    #: the least-norm split among those that deliver the same wrench (`ContactWrenchQp`).
+    #: the least-norm split among those that deliver the same wrench (`ContactWrenchQp`). When a
+    #: limit binds it is also the price of the internal wrench against the shortfall: 1e-5 lets
+    #: the split sit on the unloaded sole's friction and corner bounds, 0.01 (the push settings)
+    #: stops short of them and leaves part of the moment undelivered (docs/equations.md, (7)).
     regularization: float = 1e-5
     #: QP only: ``clarabel`` (interior point: ~1 ms per solve here, steady) or ``osqp``.
     qp_solver: str = "clarabel"
