@@ -23,7 +23,12 @@ from afc_drake.control.centroidal_pd import (
     wrench_map,
 )
 from afc_drake.control.com_kinematics import compute_task_kinematics, paper_to_drake_order
-from afc_drake.control.swing_foot import SwingFootConfig, swing_sole_acceleration, yaw_rotation
+from afc_drake.control.swing_foot import (
+    SwingFootConfig,
+    swing_foot_task,
+    swing_sole_acceleration,
+    yaw_rotation,
+)
 from afc_drake.control.tsid import solve_tsid, swing_sole_rows
 from afc_drake.controllers.model import make_model_plant
 from afc_drake.description import describe
@@ -190,3 +195,41 @@ def test_the_stacked_sliding_variable_recovers_the_joint_velocity_error_in_singl
     np.testing.assert_array_equal(kin.J_swing_bar[0:6], 0.0)
     from afc_drake.control.small_linalg import min_norm_solution
     assert np.abs(min_norm_solution(kin.J_s_bar, sigma, None) - dq).max() > 0.1
+
+
+def test_the_double_support_hold_pulls_only_the_lighter_sole_towards_its_plan(model):
+    """(S5): in double support the lighter sole, below ``hold_below_share``, gets the impedance
+    (S3) towards its planned pose at rest: a sole 3 mm up and 13 mm inwards of its placement
+    is pulled down and outwards through its own leg's joints only (the other leg's torque is
+    zero); on its placement it gets nothing, nor once both soles carry the threshold, nor with
+    the hold off."""
+    config = SwingFootConfig()
+
+    def standing(shares):
+        q, v, ctx = bent_knee_stance(model, np.random.default_rng(0), joint_sigma_rad=0.0, velocity_sigma=0.0)
+        return compute_task_kinematics(model, ctx, np.concatenate([q, v]), "reemc_c", np.array(shares))
+
+    kin, light = standing([1.0, 0.2]), 1
+    J = kin.J_c[6 * light:6 * light + 6, 6:]
+    on_plan = np.zeros(12)
+    on_plan[0:3] = kin.sole_positions_m[light]
+    np.testing.assert_allclose(swing_foot_task(kin, on_plan, config).joint_torque, 0.0, atol=1e-9)
+    reference = on_plan.copy()
+    reference[0:3] += [0.0, -0.013, -0.003]  # the right sole's placement: outwards and on the ground
+    tau = swing_foot_task(kin, reference, config).joint_torque
+    other_leg = np.flatnonzero(np.all(J == 0.0, axis=0))
+    assert len(other_leg) >= 6 and np.all(tau[other_leg] == 0.0)
+    # The force on the sole these torques stand for (least squares on its leg's Jacobian): the
+    # impedance's, towards the plan.
+    force = np.linalg.lstsq(J.T, tau, rcond=None)[0][0:3]
+    np.testing.assert_allclose(force, config.stiffness_n_per_m * np.array([0.0, -0.013, -0.003]), atol=1e-6)
+    # Off: both at or above the threshold, or the hold disabled.
+    np.testing.assert_array_equal(swing_foot_task(standing([1.0, 0.5]), reference, config).joint_torque, 0.0)
+    off = SwingFootConfig(hold_below_share=0.0)
+    np.testing.assert_array_equal(swing_foot_task(kin, reference, off).joint_torque, 0.0)
+
+
+def test_the_hold_share_must_be_a_share():
+    for bad, message in ((1.5, "in \\[0, 1\\]"), (-0.1, ">= 0"), (float("nan"), "finite")):
+        with pytest.raises(ValueError, match=f"walking.swing_foot.hold_below_share must be {message}"):
+            SwingFootConfig(hold_below_share=bad).validate()

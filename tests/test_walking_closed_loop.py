@@ -70,9 +70,13 @@ def assert_walked_onto_the_plan(m, footsteps):
 
 
 @pytest.mark.closed_loop
-def test_reemc_walks_ten_footsteps_onto_its_plan_on_the_ekf(tmp_path):
-    """10 footsteps of 0.15 m on the EKF with hosm (diagrams/walk.yaml as shipped)."""
-    scenario = load_scenario(WALK)
+@pytest.mark.parametrize("seed", [0, 3])
+def test_reemc_walks_ten_footsteps_onto_its_plan_on_the_ekf(tmp_path, seed):
+    """10 footsteps of 0.15 m on the EKF with hosm (diagrams/walk.yaml as shipped), on two noise
+    seeds. Seed 3 is the one whose last footstep, without the double-support hold (S5), ended
+    its swing 2.5 mm above the ground and drifted 13 mm inwards before it landed (placement max
+    12.9 mm)."""
+    scenario = load_scenario(WALK, f"{{random_seed: {seed}}}")
     assert scenario.controller.state_source == "ekf"
     assert_walked_onto_the_plan(run(scenario, tmp_path, progress=False), 10)
     assert (tmp_path / "walking.png").stat().st_size > 0 and (tmp_path / "walking.pdf").exists()

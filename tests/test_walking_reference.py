@@ -655,3 +655,23 @@ def test_the_swing_foot_meets_the_ground_at_the_landing_speed_and_stays_above_it
         now = swing_foot_trajectory(ti, T, start, end, h, v)
         np.testing.assert_allclose((hi[0] - lo[0]) / (2 * d), now[1], atol=1e-6)
         np.testing.assert_allclose((hi[1] - lo[1]) / (2 * d), now[2], atol=1e-4)
+
+
+def test_the_double_support_reference_is_the_lighter_soles_planned_pose(plan):
+    """In double support the swing-foot reference names the sole the task may hold (S5): the
+    footstep that has just landed, at its placement and at rest, while it carries less than half
+    the weight; then the next footstep's foot where it stands (its lift-off pose)."""
+    ref = WalkingReference(CONFIG, LEFT, RIGHT, COM, gravity_mps2=G)
+    steps = ref.plan.footsteps
+    for k in (0, 4):
+        landed, following = steps[k], steps[k + 1]
+        ds = following.liftoff_time_s - landed.touchdown_time_s
+        for fraction, expected in ((0.1, ref.plan.swing_endpoints(k)[1]), (0.4, ref.plan.swing_endpoints(k)[1]),
+                                   (0.6, ref.plan.swing_endpoints(k + 1)[0]), (0.9, ref.plan.swing_endpoints(k + 1)[0])):
+            out = ref.plan.sample(landed.touchdown_time_s + fraction * ds)
+            share = out[9 + FEET.index(landed.foot)]
+            assert (share < 0.5) == (fraction < 0.5)
+            np.testing.assert_allclose(out[11:14], expected[:3], atol=1e-12)
+            assert out[20] == pytest.approx(expected[3])
+            np.testing.assert_array_equal(out[14:20], 0.0)  # at rest
+            assert out[23] == -1.0  # double support

@@ -24,6 +24,18 @@ the swinging leg's joints, in physical units that do not shrink with the foot's 
 only), added to the command. Discrete at the controller's rate, so the gains stay below what a
 5 ms sample allows on a foot's inertia (see `SwingFootConfig`).
 
+In double support a sole the plan has put down may still hover: the swing tracks a few
+millimetres high, the touch-down is planned, not detected, and the TSID's contact rows
+(zero acceleration, the small wrench of its load share) hold such a sole at whatever velocity it
+has, so it drifts until it lands (13 mm inwards on one footstep). So the lighter sole keeps the
+impedance (S3) towards its planned pose, at rest (the reference's double-support value: the
+footstep that has just landed at its placement, later the next swing foot where it stands),
+while its load share is below ``hold_below_share``:
+
+    tau_hold = J_S,j^T [K_f (p_ref - p_WS) - D_f v_WS; K_n Log(R_ref R_WS^T) - D_n w_WS]    (S5)
+
+On the ground where it was planned its errors are ~0 and so is tau_hold.
+
 The adaptive compensator (Eq. (12)-(16)) learns the swinging leg's friction from that leg's own
 error: the sliding variable of the swing-foot task, actual minus desired as in Eq. (13),
 
@@ -68,12 +80,18 @@ class SwingFootConfig:
     #: kg m^2 sampled at 200 Hz: D_n dt / I < 1 and sqrt(K_n / I) dt < 0.5).
     rotational_stiffness_nm_per_rad: float = 100.0
     rotational_damping_nms_per_rad: float = 2.0
+    #: (S5) In double support, the lighter sole gets the (S3) impedance towards its planned pose
+    #: while its load share is below this (0 = never): a sole the plan calls down while it still
+    #: hovers a few millimetres up comes down where it was planned instead of drifting.
+    hold_below_share: float = 0.5
 
     def validate(self, where: str = "walking.swing_foot") -> None:
         check_numbers(self, where, non_negative=(
             "kp_position_per_s2", "kd_velocity_per_s", "kp_orientation_per_s2", "kd_angular_velocity_per_s",
             "stiffness_n_per_m", "damping_ns_per_m", "rotational_stiffness_nm_per_rad",
-            "rotational_damping_nms_per_rad"))
+            "rotational_damping_nms_per_rad", "hold_below_share"))
+        if not self.hold_below_share <= 1.0:
+            raise ValueError(f"{where}.hold_below_share must be in [0, 1] (a load share), got {self.hold_below_share}")
 
 
 def yaw_rotation(yaw_rad: float) -> np.ndarray:
@@ -141,7 +159,8 @@ class SwingFootResult:
 
 
 def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig) -> SwingFootResult:
-    """(S1)-(S4) for every sole that swings in ``kin`` (its pose and twist errors once each)."""
+    """(S1)-(S4) for every sole that swings in ``kin`` (its pose and twist errors once each), and
+    (S5) for the lighter sole in double support."""
     reference = np.asarray(reference, dtype=float)
     acceleration, sigma = np.zeros(6 * NUM_SOLES), np.zeros(6 * NUM_SOLES)
     tau = np.zeros(kin.num_joints)
@@ -152,6 +171,11 @@ def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig) -> 
             acceleration[rows] = _acceleration(reference, pose, twist, config)
             sigma[rows] = _sigma(pose, twist, config)
             tau += kin.J_c[rows, NUM_BASE_VELOCITIES:].T @ _wrench(pose, twist, config)
+    k = int(np.argmin(kin.in_contact))
+    if np.all(kin.in_contact > 0.0) and kin.in_contact[k] < config.hold_below_share:  # (S5)
+        rows = slice(6 * k, 6 * k + 6)
+        pose, twist = sole_errors(reference, kin.sole_positions_m[k], kin.sole_rotations[k], kin.sole_twists[rows])
+        tau += kin.J_c[rows, NUM_BASE_VELOCITIES:].T @ _wrench(pose, twist, config)
     return SwingFootResult(acceleration, tau, sigma)
 
 
@@ -164,7 +188,8 @@ class SwingFootTask(LeafSystem):
     Output ports:
         sole_task_acceleration: 12, ``[a^d; alpha^d]`` per sole (`WRENCH_ORDER` rows), zero for
             the soles in contact.
-        swing_joint_torque: n, (S3)'s ``tau_sw`` (N m), zero in double support.
+        swing_joint_torque: n, (S3)'s ``tau_sw`` (N m); in double support (S5)'s hold of the
+            lighter sole (zero once both carry ``hold_below_share`` or more).
         sole_sliding_sigma: 12, each swinging sole's sliding variable (S4), zero for the soles
             in contact (m/s and rad/s): the compensator's error for the swinging leg.
     """

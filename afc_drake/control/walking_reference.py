@@ -571,12 +571,17 @@ class WalkingPlan:
             out[23] = FEET.index(swing.foot)
             out[28 + FEET.index(swing.foot)] = swing.phase
         else:
-            # Double support: the next footstep's foot where it stands (its lift-off pose), or
-            # after the last one the last footstep's pose; at rest.
+            # Double support: the lighter sole's planned pose, at rest (the swing-foot task's
+            # hold, (S5)): the footstep that has just landed at its placement until it carries
+            # half the weight, then the next footstep's foot where it stands (its lift-off
+            # pose); after the last footstep, the last placement.
             upcoming = [k for k, s in enumerate(self.footsteps) if s.liftoff_time_s > t]
+            landed = [k for k, s in enumerate(self.footsteps) if s.touchdown_time_s <= t]
             k = upcoming[0] if upcoming else len(self.footsteps) - 1
             start, end = self.swing_endpoints(k)
             pose = start if upcoming else end
+            if landed and out[9 + FEET.index(self.footsteps[landed[-1]].foot)] < 0.5:
+                pose = self.swing_endpoints(landed[-1])[1]
             out[11:14] = pose[:3]
             out[20] = pose[3]
             out[23] = -1.0
