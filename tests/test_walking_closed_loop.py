@@ -69,17 +69,48 @@ def assert_walked_onto_the_plan(m, footsteps):
     assert m["ekf_base_position_error_max_m"] <= 0.02 and m["ekf_tilt_error_max_rad"] <= 0.005
 
 
+@pytest.fixture(scope="module")
+def walks(tmp_path_factory):
+    """``walk(seed, compensator) -> (metrics, out folder)`` of diagrams/walk.yaml, each run once
+    per module (the forward walk on seed 0 with hosm serves two tests)."""
+    done = {}
+
+    def walk(seed, compensator="hosm"):
+        if (seed, compensator) not in done:
+            out = tmp_path_factory.mktemp(f"walk_{seed}_{compensator}")
+            scenario = load_scenario(WALK, f"{{random_seed: {seed}, controller: {{compensator: {compensator}}}}}")
+            assert scenario.controller.state_source == "ekf"
+            done[seed, compensator] = run(scenario, out, progress=False), out
+        return done[seed, compensator]
+
+    return walk
+
+
 @pytest.mark.closed_loop
 @pytest.mark.parametrize("seed", [0, 3])
-def test_reemc_walks_ten_footsteps_onto_its_plan_on_the_ekf(tmp_path, seed):
+def test_reemc_walks_ten_footsteps_onto_its_plan_on_the_ekf(walks, seed):
     """10 footsteps of 0.15 m on the EKF with hosm (diagrams/walk.yaml as shipped), on two noise
     seeds. Seed 3 is the one whose last footstep, without the double-support hold (S5), ended
     its swing 2.5 mm above the ground and drifted 13 mm inwards before it landed (placement max
     12.9 mm)."""
-    scenario = load_scenario(WALK, f"{{random_seed: {seed}}}")
-    assert scenario.controller.state_source == "ekf"
-    assert_walked_onto_the_plan(run(scenario, tmp_path, progress=False), 10)
-    assert (tmp_path / "walking.png").stat().st_size > 0 and (tmp_path / "walking.pdf").exists()
+    m, out = walks(seed)
+    assert_walked_onto_the_plan(m, 10)
+    assert (out / "walking.png").stat().st_size > 0 and (out / "walking.pdf").exists()
+
+
+@pytest.mark.closed_loop
+def test_hosm_halves_the_com_error_over_the_feet_of_the_uncompensated_walk(walks):
+    """Issue 18, item 2, on the EKF: both walk the 10 footsteps; hosm's CoM error relative to the
+    soles that stand (the estimator's unobservable drift of x, y and yaw cancels) is at most half
+    of the uncompensated one's (0.46x: 1.52 against 3.32 mm), and so is its vertical CoM error."""
+    hosm, _ = walks(0)
+    none, _ = walks(0, "none")
+    assert not hosm["fell"] and not none["fell"] and none["steps_taken"] == hosm["steps_taken"] == 10
+    print(f"CoM RMSE over the feet: none {none['com_rmse_feet_m']:.3e} m, hosm {hosm['com_rmse_feet_m']:.3e} m; "
+          f"in world {none['com_rmse_m']:.3e} / {hosm['com_rmse_m']:.3e} m; z {none['com_z_rmse_m']:.3e} / "
+          f"{hosm['com_z_rmse_m']:.3e} m")
+    assert hosm["com_rmse_feet_m"] <= 0.5 * none["com_rmse_feet_m"]
+    assert hosm["com_z_rmse_m"] <= 0.5 * none["com_z_rmse_m"]
 
 
 @pytest.mark.closed_loop
