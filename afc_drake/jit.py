@@ -23,7 +23,6 @@ compiled are exactly those its ticks use.
 
 import logging
 import time
-from pathlib import Path
 
 import numba
 import numpy as np
@@ -44,16 +43,20 @@ def kernel(function):
 
 
 def uncached_kernels() -> list[str]:
-    """Names of the imported kernels that have no compiled version on disk yet (or an older one
-    than their source): what the next diagram build will compile. Empty with NUMBA_DISABLE_JIT."""
+    """Names of the imported kernels that have no compiled version on disk yet (or one of a
+    different source): what the next diagram build will compile. Empty with NUMBA_DISABLE_JIT.
+
+    Asks numba's own index (``_load_index``: empty when there is none or when its stamp, a hash
+    of the source file's contents, does not match), not the files' times: a checkout that
+    rewrites a module unchanged gives it a newer time, and numba rightly keeps its cache."""
     missing = []
     for dispatcher in _KERNELS:
         try:  # numba's cache bookkeeping; a numba without it just gets no announcement
-            index = Path(dispatcher._cache._cache_file._index_path)
-            source = Path(dispatcher.py_func.__code__.co_filename)
+            cache_file = dispatcher._cache._cache_file
+            fresh = bool(cache_file._load_index())
         except AttributeError:
             continue
-        if not index.exists() or index.stat().st_mtime < source.stat().st_mtime:
+        if not fresh:
             missing.append(dispatcher.py_func.__qualname__)
     return missing
 

@@ -124,6 +124,11 @@ def test_uncached_kernels_sees_a_kernel_before_its_first_compile(tmp_path, monke
     assert "first run on this machine: compiling 1 of 1 kernels" in caplog.text
     assert afc_test_kernel_module.twice(1.5) == 3.0  # compiled and cached now
     assert jit.uncached_kernels() == []
+    # A checkout that rewrites the module unchanged (newer time, same text): numba keeps its
+    # cache, and so the notice says nothing.
+    later = module.stat().st_mtime + 100.0
+    os.utime(module, (later, later))
+    assert jit.uncached_kernels() == []
     caplog.clear()
     with caplog.at_level(logging.INFO, logger="afc_drake.jit"):
         jit.announce_compilation()
