@@ -237,15 +237,15 @@ PUSH_QP_SETTINGS = (
 )
 
 
-def push_scenario(impulse_ns: float, distribution: str, settings: str = ""):
+def push_scenario(impulse_ns: float, distribution: str, *settings: str):
     """Standing (no squat), frictionless plant, ground truth: a 0.1 s lateral (+y) push at 1 s;
-    ``settings`` is YAML merged last."""
+    ``settings`` are YAML texts merged last, in order."""
     return load_scenario(SQUAT, [
         NO_COMPENSATION,
         "{duration: 2.5, plant: {friction_scale: 0.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
         f"impulse_ns: [0.0, {impulse_ns}, 0.0]}}]}}, controller: {{state_source: ground_truth, "
         f"distribution: {distribution}, reference: {{cycles: 0}}}}}}",
-        settings,
+        *settings,
     ])
 
 
@@ -282,6 +282,33 @@ def test_lateral_push_of_30_ns_is_survived_with_the_feet_flat():
     assert base_y.max() > 0.03 and base_y[-1] < 0.7 * base_y.max()
     # The loaded sole took the push: at the peak it carries most of the weight.
     assert forces[:, 2].max() > 0.8 * weight
+
+
+@pytest.mark.closed_loop
+def test_on_the_whole_stack_the_30_ns_push_is_survived_when_hosm_does_not_learn_it_as_friction():
+    """The same push on the LuGre plant with hosm on the EKF. Eq. (14b) reads the push's error
+    (|s| 0.2-0.4 rad/s against <= 0.13 through the squat) as friction: theta_c climbs to its
+    bound within 80 ms, the compensation grows to twice the friction and the robot falls. With
+    ``adaptation_error_limit_rad_per_s: 0.15`` the estimates adapt only while the error is one
+    friction can leave (theta_c max 8.5 N m, not 15) and the robot stays up (a few sole corners
+    lift for a moment, as without compensation: feet flat on the whole stack needs the friction
+    cancelled better than that; the oracle compensator does it)."""
+    whole_stack = ("{plant: {friction_scale: 1.0}, controller: {state_source: ekf, compensator: hosm, "
+                   "compensator_gains: {adaptation_error_limit_rad_per_s: %s}}}")
+    limited, log, _ = run_metrics(push_scenario(30.0, "qp", PUSH_QP_SETTINGS, whole_stack % 0.15))
+    free, free_log, _ = run_metrics(push_scenario(30.0, "qp", PUSH_QP_SETTINGS, whole_stack % 0.0))
+    theta_c = np.asarray(log["controller_theta_hat_si"])[:, :12]
+    free_theta_c = np.asarray(free_log["controller_theta_hat_si"])[:, :12]
+    t = np.asarray(log["time_s"])
+    during = (t > 1.0) & (t < 1.3)
+    print(f"limited: fell {limited['fell']}, contacts min {limited['min_active_contacts']}, slip "
+          f"{limited['foot_slip_max_m']:.4f} m, theta_c max {theta_c[during].max():.2f} N m; without the limit: "
+          f"fell {free['fell']}, theta_c max {free_theta_c[during].max():.2f} N m")
+    assert free["fell"] and free_theta_c[during].max() >= 15.0 - 1e-9  # at its bound
+    assert not limited["fell"] and limited["foot_slip_max_m"] <= 0.01
+    assert theta_c[during].max() < 10.0  # a third below the bound the free adaptation hit
+    base_y = np.asarray(log["ground_truth_state_si"])[:, 5]
+    assert base_y.max() > 0.03 and base_y[-1] < 0.7 * base_y.max()
 
 
 def test_a_restarted_controller_starts_its_squat_from_its_own_model():

@@ -55,6 +55,21 @@ def test_an_error_exactly_at_the_dead_zone_adapts():
     np.testing.assert_array_equal(theta[3:], np.ones(3))  # |qdot| = 0: theta_s does not move
 
 
+def test_errors_above_the_limit_do_not_adapt_and_a_zero_limit_is_no_limit():
+    """``error_limit``: joints with ``|s|`` above it keep their theta (an error friction cannot
+    leave, a push), those at or below it adapt by Eq. (14b); 0 leaves every joint adapting."""
+    s = np.array([0.3, -0.3, 0.15, 0.05])
+    u, qdot = -np.sign(s), np.full(4, 0.5)
+    step = dict(period_s=0.005, gain=np.full(8, 100.0), theta_min=np.zeros(8), theta_max=np.full(8, 10.0))
+    limited = projected_adaptation_step(np.ones(8), u, qdot, s, error_limit=0.15, **step)
+    free = projected_adaptation_step(np.ones(8), u, qdot, s, **step)
+    grown = 1.0 + 0.005 * 100.0 * np.abs(s)
+    np.testing.assert_allclose(limited[:4], [1.0, 1.0, grown[2], grown[3]], rtol=1e-15)
+    np.testing.assert_allclose(limited[4:], [1.0, 1.0, 1.0 + 0.5 * (grown[2] - 1.0), 1.0 + 0.5 * (grown[3] - 1.0)],
+                               rtol=1e-15)
+    np.testing.assert_allclose(free[:4], grown, rtol=1e-15)
+
+
 @pytest.mark.parametrize("changes", [
     {"theta_c_min_nm": 4.0, "theta_c_max_nm": 4.0, "theta_c0_nm": 4.0},  # theta_c held fixed
     {"theta_s_min": 2.0, "theta_s_max": 2.0, "theta_s0": 2.0},

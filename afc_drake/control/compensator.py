@@ -77,6 +77,12 @@ class CompensatorConfig:
     theta_s0_by_joint: dict[str, float] = field(default_factory=dict)
     #: No adaptation of joint i while |s_i| is below this (rad/s); 0 disables the dead zone.
     adaptation_dead_zone_rad_per_s: float = 0.0
+    #: No adaptation of joint i while |s_i| is above this (rad/s); 0 = no limit (the paper's).
+    #: Friction leaves an error of bounded size (|s| <= ~0.13 rad/s through the squat); a push
+    #: leaves a larger one, and Eq. (14b) at its gain would read it as friction: theta_c went from
+    #: 2.6 to its bound 15 N m within 80 ms of a 30 N s push and the compensation, 2x the friction,
+    #: rolled the soles. Adaptation resumes once the error is back within the limit.
+    adaptation_error_limit_rad_per_s: float = 0.0
     #: ``coulomb_viscous`` mode: fixed Coulomb torque (N m), all joints, and overrides.
     coulomb_nm: float = 0.0
     coulomb_nm_by_joint: dict[str, float] = field(default_factory=dict)
@@ -96,6 +102,7 @@ class CompensatorConfig:
             "theta_c_min_nm",
             "theta_s_min",
             "adaptation_dead_zone_rad_per_s",
+            "adaptation_error_limit_rad_per_s",
             "coulomb_nm",
             "viscous_nm_s_per_rad",
         )
@@ -214,23 +221,27 @@ def projected_adaptation_step(
     theta_min: np.ndarray,
     theta_max: np.ndarray,
     dead_zone: float = 0.0,
+    error_limit: float = 0.0,
 ) -> np.ndarray:
     """One period of Eq. (14b), ``thetadot_hat = -Gamma Y_f^T s``, projected onto the bounds.
 
     ``Y_f^T s = [u_i s_i; |qdot_i| u_i s_i]``; ``gain``, ``theta_min``, ``theta_max`` are
     2n-vectors ordered like ``theta`` (the diagonal of Gamma first). Joints with
-    ``|s_i| < dead_zone`` do not adapt. Forward Euler, then clipping onto the box (the
-    projection of a box constraint).
+    ``|s_i| < dead_zone`` do not adapt, nor (``error_limit`` > 0) those with ``|s_i| >
+    error_limit``. Forward Euler, then clipping onto the box (the projection of a box
+    constraint).
     """
     return _projected_adaptation_step(floats(theta), floats(u), floats(qdot), floats(s),
                                       period_s, floats(gain), floats(theta_min),
-                                      floats(theta_max), dead_zone)
+                                      floats(theta_max), dead_zone, error_limit)
 
 
 @kernel
 def _projected_adaptation_step(theta, u, qdot, s, period_s, gain, theta_min, theta_max,
-                               dead_zone):
-    u_s = u * np.where(np.abs(s) < dead_zone, 0.0, s)
+                               dead_zone, error_limit):
+    magnitude = np.abs(s)
+    frozen = (magnitude < dead_zone) | ((error_limit > 0.0) & (magnitude > error_limit))
+    u_s = u * np.where(frozen, 0.0, s)
     y_f_transpose_s = np.concatenate((u_s, np.abs(qdot) * u_s))
     theta_next = theta - period_s * gain * y_f_transpose_s
     return np.minimum(np.maximum(theta_next, theta_min), theta_max)
@@ -418,7 +429,8 @@ class AdaptiveLuGreCompensator(LeafSystem):
         else:
             u = first_order_direction(s)
         theta = _projected_adaptation_step(theta, u, qdot, s, h, self._gain, self._theta_min,
-                                           self._theta_max, c.adaptation_dead_zone_rad_per_s)
+                                           self._theta_max, c.adaptation_dead_zone_rad_per_s,
+                                           c.adaptation_error_limit_rad_per_s)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             np.concatenate([theta, u_2])
         )
