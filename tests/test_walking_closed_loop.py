@@ -117,3 +117,12 @@ def test_hosm_halves_the_com_error_over_the_feet_of_the_uncompensated_walk(walks
 def test_reemc_walks_twenty_footsteps_in_place_on_the_ekf(tmp_path):
     scenario = load_scenario(WALK, "{duration: 24.0, controller: {walking: {steps: 20, step_length_m: 0.0}}}")
     assert_walked_onto_the_plan(run(scenario, tmp_path, progress=False), 20)
+
+
+@pytest.mark.closed_loop
+def test_talos_walks_ten_footsteps_onto_its_plan_on_the_ekf(tmp_path):
+    """diagrams/talos_walk.yaml: TALOS from its description alone, walk.yaml's plan and
+    controller, fixed Coulomb + viscous compensation (hosm falls there: see the scenario)."""
+    scenario = load_scenario("diagrams/talos_walk.yaml")
+    assert scenario.plant.robot == "talos" and scenario.controller.state_source == "ekf"
+    assert_walked_onto_the_plan(run(scenario, tmp_path, progress=False), 10)
