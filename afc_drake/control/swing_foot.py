@@ -164,18 +164,22 @@ def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig) -> 
     reference = np.asarray(reference, dtype=float)
     acceleration, sigma = np.zeros(6 * NUM_SOLES), np.zeros(6 * NUM_SOLES)
     tau = np.zeros(kin.num_joints)
-    for k in range(NUM_SOLES):
-        if kin.in_contact[k] <= 0.0:
-            rows = slice(6 * k, 6 * k + 6)
-            pose, twist = sole_errors(reference, kin.sole_positions_m[k], kin.sole_rotations[k], kin.sole_twists[rows])
-            acceleration[rows] = _acceleration(reference, pose, twist, config)
-            sigma[rows] = _sigma(pose, twist, config)
-            tau += kin.J_c[rows, NUM_BASE_VELOCITIES:].T @ _wrench(pose, twist, config)
-    k = int(np.argmin(kin.in_contact))
-    if np.all(kin.in_contact > 0.0) and kin.in_contact[k] < config.hold_below_share:  # (S5)
+
+    def impedance(k):
+        """Sole ``k``'s rows, its pose and twist errors, and adds its (S3) torque to ``tau``."""
         rows = slice(6 * k, 6 * k + 6)
         pose, twist = sole_errors(reference, kin.sole_positions_m[k], kin.sole_rotations[k], kin.sole_twists[rows])
-        tau += kin.J_c[rows, NUM_BASE_VELOCITIES:].T @ _wrench(pose, twist, config)
+        tau[:] += kin.J_c[rows, NUM_BASE_VELOCITIES:].T @ _wrench(pose, twist, config)
+        return rows, pose, twist
+
+    for k in range(NUM_SOLES):
+        if kin.in_contact[k] <= 0.0:
+            rows, pose, twist = impedance(k)
+            acceleration[rows] = _acceleration(reference, pose, twist, config)
+            sigma[rows] = _sigma(pose, twist, config)
+    lighter = int(np.argmin(kin.in_contact))
+    if np.all(kin.in_contact > 0.0) and kin.in_contact[lighter] < config.hold_below_share:  # (S5)
+        impedance(lighter)
     return SwingFootResult(acceleration, tau, sigma)
 
 
