@@ -250,6 +250,36 @@ def push_scenario(impulse_ns: float, distribution: str, *settings: str):
 
 
 @pytest.mark.closed_loop
+def test_lateral_push_of_15_ns_is_survived_with_the_qp():
+    """Survived with the feet flat: no fall, every sole corner on the ground the whole run and
+    no sole moving (``min_active_contacts == 8``, ``foot_slip_max_m <= 0.001``), with the soft
+    horizontal CoM and the corners of `PUSH_QP_SETTINGS` but the default regularization (1e-5).
+
+    150 N for 0.1 s at the pelvis is 96 % of the force that would tip a rigid body of this
+    stance about the outer edge of the loaded sole (m g 0.155 m / 0.834 m = 157 N), and keeping
+    all 8 corners loaded allows less (~110-117 N m of roll moment against 126 N m). The
+    controller does not estimate the push; with the stiff CoM (15 rad/s) it answers with its own
+    large lateral ground force against the CoM motion and a sole rolls onto its edge. With the
+    soft horizontal CoM the CoM gives way (~2 cm) and comes back, the lateral ground force stays
+    inside what the loaded corners carry, and the soles stay flat.
+    """
+    m, log, station = run_metrics(push_scenario(15.0, "qp", PUSH_QP_SETTINGS, "{controller: {centroidal: {regularization: 1.0e-5}}}"))
+    assert not m["fell"]
+    assert m["min_active_contacts"] == 8  # every sole corner in contact throughout
+    assert m["foot_slip_max_m"] <= 0.001
+    t = np.asarray(log["time_s"])
+    forces = np.asarray(log["sole_contact_forces_n"])
+    after = t >= 2.0
+    assert np.all(forces[after, 6] == 8)  # every sole corner back on the ground
+    weight = station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * 9.81
+    np.testing.assert_allclose(forces[after][:, [2, 5]].sum(axis=1), weight, rtol=0.02)
+    assert m["base_tilt_max_rad"] <= 0.01
+    # The push did move the robot: the pelvis went sideways by more than a millimetre.
+    base_y = np.asarray(log["ground_truth_state_si"])[:, 5]
+    assert np.ptp(base_y) > 1e-3
+
+
+@pytest.mark.closed_loop
 def test_lateral_push_of_30_ns_is_survived_with_the_feet_flat():
     """Issue 18, item 3 (standing, without stepping), on the frictionless plant and the true
     state: no fall, every sole corner on the ground the whole run and no sole moving
