@@ -346,6 +346,9 @@ def validate(s: Scenario) -> None:
         c.compensator_gains.validate(joints, where="controller.compensator_gains")
     except ValueError as e:
         raise ScenarioError(str(e)) from None
+    _require(not c.compensator_gains.implicit_direction or c.kind == "balance",
+             "controller.compensator_gains.implicit_direction",
+             f"needs each joint's mobility from the humanoid's model (controller.kind: balance), got kind {c.kind!r}")
     if c.kind == "balance":
         _validate_balance(c, joints)
     if c.friction_fit:

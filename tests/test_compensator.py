@@ -23,7 +23,9 @@ from afc_drake.control.compensator import (
     first_order_direction,
     friction_bound_torque,
     friction_regressor,
+    implicit_sliding_prediction,
     projected_adaptation_step,
+    super_twisting_direction,
     super_twisting_step,
 )
 
@@ -431,3 +433,90 @@ def test_tracking_error_shrinks_as_theta_adapts():
     # Without compensation there is nothing to learn: the error does not shrink.
     assert rms_over(errors_none, 6.0, 8.0) > 0.9 * rms_over(errors_none, 0.0, 2.0)
     assert theta[0] > 0.5 * COULOMB_NM
+
+
+# --- The implicit direction (compensator_gains.implicit_direction) --------------------------
+
+def test_implicit_prediction_solves_its_equation_and_is_the_explicit_law_without_mobility():
+    rng = np.random.default_rng(5)
+    s = rng.normal(0.0, 1.0, 200) * 10.0 ** rng.uniform(-4, 0.5, 200)
+    g = 10.0 ** rng.uniform(-3, 1, 200)
+    gamma_1, s_0, lambda_ = 1.0, 1.0, 200.0
+    s_plus = implicit_sliding_prediction(s, g, gamma_1, s_0, lambda_)
+    u_1 = super_twisting_direction(s_plus, np.zeros_like(s), gamma_1, s_0, lambda_)
+    np.testing.assert_allclose(s_plus, s + g * u_1, atol=1e-9)  # s+ = s + g u_1(s+)
+    assert (np.sign(s_plus) == np.sign(s)).all() and (np.abs(s_plus) <= np.abs(s)).all()
+    np.testing.assert_array_equal(implicit_sliding_prediction(s, np.zeros_like(s), gamma_1, s_0, lambda_), s)
+
+
+def implicit_config(**changes):
+    settings = dict(gamma_c=1000.0, gamma_2=5.0, lambda_=200.0, implicit_direction=True, implicit_response_factor=1.0)
+    return CompensatorConfig(**(settings | changes))
+
+
+def test_on_a_heavy_joint_the_implicit_direction_is_the_papers():
+    """A joint that one sample of theta_c hardly moves (a stance leg: the body) gets Eq. (16)."""
+    explicit = Harness("hosm", dataclasses.replace(implicit_config(), implicit_direction=False))
+    implicit = Harness("hosm", implicit_config())
+    implicit.system.GetInputPort("joint_mobility").FixValue(implicit.context, np.full(2, 1e-9))
+    for s in ([0.05, -0.2], [0.01, 0.3], [-0.02, 0.0]):
+        a, b = explicit.tick(s, [0.1, -0.1]), implicit.tick(s, [0.1, -0.1])
+        np.testing.assert_allclose(b["compensation_torque"], a["compensation_torque"], atol=1e-5)
+
+
+def test_the_implicit_direction_needs_the_joint_mobility():
+    harness = Harness("hosm", implicit_config())
+    with pytest.raises(RuntimeError, match="joint_mobility"):
+        harness.outputs()
+    with pytest.raises(ValueError, match=r"compensator\.implicit_response_factor"):
+        AdaptiveLuGreCompensator(JOINTS, "hosm", implicit_config(implicit_response_factor=0.0), PERIOD_S)
+
+
+FOOT_INERTIA_KG_M2, FOOT_COULOMB_NM = 0.02, 2.0  # an ankle with a foot, swinging
+
+
+def track_on_a_light_joint(mode, config=None):
+    """``(late tracking RMS (rad), torque total variation (N m/s), largest |torque| (N m))`` of a
+    PD that a 5 ms sample allows on a swinging foot (K_d dt / I = 0.5) plus the compensator,
+    tracking a 0.3 rad, 2 s sine for 4 s against Coulomb friction (integrated as in
+    `track_sine`)."""
+    harness = Harness(mode, config, joints=("j",))
+    if config is not None and config.implicit_direction:
+        harness.system.GetInputPort("joint_mobility").FixValue(harness.context, [1.0 / FOOT_INERTIA_KG_M2])
+    kp, kd, dt = 20.0, 2.0, 0.0002
+    w = 2 * np.pi / REF_PERIOD_S
+    q = v = 0.0
+    errors, torques = [], []
+    for k in range(int(4.0 / PERIOD_S)):
+        t = k * PERIOD_S
+        q_d, v_d, a_d = AMPLITUDE_RAD * np.sin(w * t), AMPLITUDE_RAD * w * np.cos(w * t), -AMPLITUDE_RAD * w * w * np.sin(w * t)
+        s = (v - v_d) + kp / kd * (q - q_d)
+        tau = FOOT_INERTIA_KG_M2 * a_d - kp * (q - q_d) - kd * (v - v_d) + harness.tick([s], [v])["compensation_torque"][0]
+        for _ in range(round(PERIOD_S / dt)):
+            v_free = v + dt / FOOT_INERTIA_KG_M2 * tau
+            stick = dt / FOOT_INERTIA_KG_M2 * FOOT_COULOMB_NM
+            v = 0.0 if abs(v_free) <= stick else v_free - np.sign(v_free) * stick
+            q += dt * v
+        errors.append(q - q_d)
+        torques.append(tau)
+    late = np.array(errors[len(errors) // 2:])
+    return float(np.sqrt(np.mean(late**2))), float(np.abs(np.diff(torques)).sum() / 4.0), float(np.max(np.abs(torques)))
+
+
+def test_on_a_light_joint_the_explicit_law_chatters_and_the_implicit_one_compensates():
+    """One sample of theta_c (up to 15 N m) reverses a foot's ankle (I = 0.02 kg m^2): Eq. (16)
+    explicit at 200 Hz chatters from bound to bound (with theta_s it diverges; here theta_s is
+    held at 0 to keep it finite). Evaluated at the s it leads to, the direction compensates the
+    friction without the chatter."""
+    none_rms, _, _ = track_on_a_light_joint("none")
+    explicit = dataclasses.replace(implicit_config(theta_s_max=0.0), implicit_direction=False)
+    explicit_rms, explicit_tv, explicit_peak = track_on_a_light_joint("hosm", explicit)
+    implicit_rms, implicit_tv, implicit_peak = track_on_a_light_joint("hosm", implicit_config(theta_s_max=0.0))
+    print(f"late RMS: none {none_rms:.4f}, explicit {explicit_rms:.4f}, implicit {implicit_rms:.4f} rad; "
+          f"torque TV explicit {explicit_tv:.0f}, implicit {implicit_tv:.1f} N m/s; peaks {explicit_peak:.1f} / "
+          f"{implicit_peak:.1f} N m")
+    assert explicit_peak > CompensatorConfig().theta_c_max_nm and implicit_peak < 0.3 * explicit_peak
+    assert implicit_tv < 0.01 * explicit_tv
+    assert implicit_rms < 0.2 * explicit_rms and implicit_rms < 0.1 * none_rms
+    _, _, with_viscous_peak = track_on_a_light_joint("hosm", implicit_config())
+    assert with_viscous_peak < 10.0  # the implicit law stays bounded with theta_s adapting too

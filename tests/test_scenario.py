@@ -46,6 +46,10 @@ def test_shipped_scenarios_load(path):
          "controller.excitation.min_speed_radps"),
         ("{plant: {hung: true}, controller: {kind: identification, excitation: {reversal_exclusion_s: 1.5}}}",
          "controller.excitation.reversal_exclusion_s"),
+        ("{plant: {hung: true}, controller: {kind: identification, compensator_gains: {implicit_direction: true}}}",
+         "controller.compensator_gains.implicit_direction"),
+        ("controller: {compensator_gains: {implicit_response_factor: 0.0}}",
+         "controller.compensator_gains.implicit_response_factor"),
     ],
 )
 def test_bad_scenario_names_the_key(text, key):

@@ -122,7 +122,19 @@ def test_reemc_walks_twenty_footsteps_in_place_on_the_ekf(tmp_path):
 @pytest.mark.closed_loop
 def test_talos_walks_ten_footsteps_onto_its_plan_on_the_ekf(tmp_path):
     """diagrams/talos_walk.yaml: TALOS from its description alone, walk.yaml's plan and
-    controller, fixed Coulomb + viscous compensation (hosm falls there: see the scenario)."""
+    controller, hosm with its direction evaluated implicitly (docs/equations.md, Eq. (16))."""
     scenario = load_scenario("diagrams/talos_walk.yaml")
     assert scenario.plant.robot == "talos" and scenario.controller.state_source == "ekf"
+    assert scenario.controller.compensator == "hosm" and scenario.controller.compensator_gains.implicit_direction
     assert_walked_onto_the_plan(run(scenario, tmp_path, progress=False), 10)
+
+
+@pytest.mark.closed_loop
+def test_talos_falls_at_its_first_single_support_with_the_explicit_direction(tmp_path):
+    """The same walk with the paper's explicit Eq. (16): one sample of theta_c reverses the
+    swinging foot's ankle, the direction chatters and TALOS falls before 3.5 s."""
+    scenario = load_scenario("diagrams/talos_walk.yaml",
+                             "{duration: 3.5, controller: {compensator_gains: {implicit_direction: false}}}")
+    m = run(scenario, tmp_path, progress=False)
+    print({k: m[k] for k in ("fell", "steps_taken", "base_tilt_max_rad")})
+    assert m["fell"]

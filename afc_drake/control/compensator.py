@@ -83,6 +83,17 @@ class CompensatorConfig:
     #: 2.6 to its bound 15 N m within 80 ms of a 30 N s push and the compensation, 2x the friction,
     #: rolled the soles. Adaptation resumes once the error is back within the limit.
     adaptation_error_limit_rad_per_s: float = 0.0
+    #: Evaluate the direction's proportional part, Eq. (16b), at the sliding variable it leads to
+    #: (implicit, backward Euler) instead of the current one: ``s+ = s + h b (theta_c + theta_s
+    #: |qdot|) k u_1(s+)``, ``b`` each joint's mobility (1/(kg m^2), from the controller's model)
+    #: and ``k`` = `implicit_response_factor`. Where ``h b theta`` is small (a stance leg carries
+    #: the body) it is the paper's law; on a light swinging foot, where one sample of ``theta_c``
+    #: reverses the joint, it stops the period-2 chatter of the explicit law. Needs the
+    #: ``joint_mobility`` input (the balance controller connects it).
+    implicit_direction: bool = False
+    #: ``k`` above (>= 1 predicts a faster response than the joint alone: a softer correction,
+    #: room for the other feedback on the same joint).
+    implicit_response_factor: float = 2.0
     #: ``coulomb_viscous`` mode: fixed Coulomb torque (N m), all joints, and overrides.
     coulomb_nm: float = 0.0
     coulomb_nm_by_joint: dict[str, float] = field(default_factory=dict)
@@ -94,7 +105,8 @@ class CompensatorConfig:
 
     def validate(self, joint_names: Sequence[str] = (), *, where: str = "compensator") -> None:
         """Raises ValueError naming the offending field (prefixed by ``where``)."""
-        positive = ("gamma_1", "gamma_2", "lambda_", "s_0", "coulomb_velocity_band_rad_per_s")
+        positive = ("gamma_1", "gamma_2", "lambda_", "s_0", "coulomb_velocity_band_rad_per_s",
+                    "implicit_response_factor")
         non_negative = (
             "gamma_c",
             "gamma_s",
@@ -163,6 +175,29 @@ def super_twisting_direction(s, u_2, gamma_1, s_0, lambda_):
     """Eq. (16): ``u = u_1 + u_2``, ``u_1 = -gamma_1 sqrt(min(|s|, s_0)) tanh(lambda s)``
     (``s``, ``u_2`` float arrays)."""
     return -gamma_1 * np.sqrt(np.minimum(np.abs(s), s_0)) * np.tanh(lambda_ * s) + u_2
+
+
+@kernel
+def implicit_sliding_prediction(s, g, gamma_1, s_0, lambda_):
+    """The sliding variable ``s+`` that the proportional part of Eq. (16b) leads to in one
+    sample, solved implicitly: ``s+ = s + g u_1(s+)``, ``u_1(x) = -gamma_1 sqrt(min(|x|, s_0))
+    tanh(lambda x)``, with ``g`` (rad/s per unit of ``u``, >= 0) the change one sample of full
+    direction makes. ``x - s - g u_1(x)`` increases with ``x``, so the root is unique, between 0
+    and ``s``; bisection to 1e-12 of ``|s|``. ``g = 0``: ``s`` (the explicit law). The implicit
+    discretization of sliding modes: Acary and Brogliato, Systems & Control Letters 59 (2010);
+    for super-twisting, Brogliato, Polyakov and Efimov, IEEE TAC 65 (2020)."""
+    out = np.empty_like(s)
+    for i in range(s.size):
+        lo, hi = 0.0, abs(s[i])
+        if g[i] > 0.0 and hi > 0.0:
+            for _ in range(42):
+                x = 0.5 * (lo + hi)
+                if x + g[i] * gamma_1 * np.sqrt(min(x, s_0)) * np.tanh(lambda_ * x) > abs(s[i]):
+                    hi = x
+                else:
+                    lo = x
+        out[i] = np.sign(s[i]) * hi
+    return out
 
 
 def super_twisting_step(
@@ -270,6 +305,8 @@ class AdaptiveLuGreCompensator(LeafSystem):
     Input ports:
       - ``sliding_variable`` (n, rad/s): ``s`` of Eq. (13), actual minus desired, per joint.
       - ``joint_velocity`` (n, rad/s): measured ``qdot``.
+      - ``joint_mobility`` (n, 1/(kg m^2)): each joint's velocity change per unit torque
+        impulse (`task_sliding.joint_mobility`); read only with ``implicit_direction``.
       - ``true_friction_torque`` (n, N m): the plant's ground-truth LuGre torque ``tau^f``.
         Read only in ``oracle`` mode; connect it only for that comparison mode (a robot has
         no such signal). Other modes neither read it nor feed it through.
@@ -335,22 +372,25 @@ class AdaptiveLuGreCompensator(LeafSystem):
         self._s_port = self.DeclareVectorInputPort("sliding_variable", n)
         self._qdot_port = self.DeclareVectorInputPort("joint_velocity", n)
         self._tau_f_port = self.DeclareVectorInputPort("true_friction_torque", n)
+        self._mobility_port = self.DeclareVectorInputPort("joint_mobility", n)
         self._state_index = self.DeclareDiscreteState(np.concatenate([theta_0, np.zeros(n)]))
 
         xd = self.xd_ticket()
         s = self.input_port_ticket(self._s_port.get_index())
         qdot = self.input_port_ticket(self._qdot_port.get_index())
         tau_f = self.input_port_ticket(self._tau_f_port.get_index())
+        implicit = {self.input_port_ticket(self._mobility_port.get_index()), qdot} \
+            if config.implicit_direction and mode == "hosm" else set()
         torque_prerequisites = {
             "none": {self.nothing_ticket()},
             "coulomb_viscous": {qdot},
             "first_order": {xd, s, qdot},
-            "hosm": {xd, s, qdot},
+            "hosm": {xd, s, qdot} | implicit,
             "oracle": {tau_f},
         }[mode]
         u_prerequisites = {
             "first_order": {s},
-            "hosm": {xd, s},
+            "hosm": {xd, s} | implicit,
         }.get(mode, {self.nothing_ticket()})
         self.DeclareVectorOutputPort(
             "compensation_torque", n, self._calc_torque, prerequisites_of_calc=torque_prerequisites
@@ -374,6 +414,20 @@ class AdaptiveLuGreCompensator(LeafSystem):
     def _state(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         x = context.get_discrete_state(self._state_index).get_value()
         return x[: 2 * self._n], x[2 * self._n :]
+
+    def _direction_input(self, context: Context, s: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """The ``s`` that ``hosm``'s direction is evaluated at: ``s`` itself, or with
+        ``implicit_direction`` the ``s+`` of `implicit_sliding_prediction`."""
+        c = self._config
+        if not (c.implicit_direction and self._mode == "hosm"):
+            return s
+        if not self._mobility_port.HasValue(context):
+            raise RuntimeError("compensator_gains.implicit_direction needs the compensator's joint_mobility "
+                               "input connected (the balance controller does; no other controller has it)")
+        n = self._n
+        g = (self._period_s * c.implicit_response_factor * np.maximum(self._mobility_port.Eval(context), 0.0)
+             * (theta[:n] + theta[n:] * np.abs(self._qdot_port.Eval(context))))
+        return implicit_sliding_prediction(floats(s), floats(g), c.gamma_1, c.s_0, c.lambda_)
 
     def _direction(self, s: np.ndarray, u_2: np.ndarray) -> np.ndarray:
         """``u`` at the current sample: Eq. (16) for ``hosm``, ``-sign(s)`` for ``first_order``."""
@@ -403,7 +457,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
             s = self._s_port.Eval(context)
             qdot = self._qdot_port.Eval(context)
             theta, u_2 = self._state(context)
-            tau_c = _friction_bound_torque(self._direction(s, u_2), qdot, theta)
+            tau_c = _friction_bound_torque(self._direction(self._direction_input(context, s, theta), u_2), qdot, theta)
             tau_s = -self._config.k_p * s  # Eq. (15)
             output.SetFromVector(tau_c + tau_s)
 
@@ -414,8 +468,8 @@ class AdaptiveLuGreCompensator(LeafSystem):
         if self._mode not in ADAPTIVE_MODES:
             output.SetFromVector(np.zeros(self._n))
             return
-        s = self._s_port.Eval(context)
-        output.SetFromVector(self._direction(s, self._state(context)[1]))
+        theta, u_2 = self._state(context)
+        output.SetFromVector(self._direction(self._direction_input(context, self._s_port.Eval(context), theta), u_2))
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         """Eq. (14b) and, for ``hosm``, the ``u_2`` integration of Eq. (16), one period."""
@@ -425,7 +479,8 @@ class AdaptiveLuGreCompensator(LeafSystem):
         qdot = self._qdot_port.Eval(context)
         theta, u_2 = self._state(context)
         if self._mode == "hosm":
-            u, u_2 = _super_twisting_step(s, u_2, h, c.gamma_1, c.gamma_2, c.s_0, c.lambda_)
+            s_direction = self._direction_input(context, s, theta)
+            u, u_2 = _super_twisting_step(s_direction, u_2, h, c.gamma_1, c.gamma_2, c.s_0, c.lambda_)
         else:
             u = first_order_direction(s)
         theta = _projected_adaptation_step(theta, u, qdot, s, h, self._gain, self._theta_min,
@@ -457,7 +512,7 @@ class TorqueSum(LeafSystem):
 
 
 def add_compensated_torque(builder, *, joint_names, mode: str, config: CompensatorConfig, period_s: float,
-                           sliding_variable, joint_velocity, torque, command_stage=None) -> None:
+                           sliding_variable, joint_velocity, torque, command_stage=None, joint_mobility=None) -> None:
     """Adds the compensator to a controller diagram and exports its command, Eq. (15).
 
     ``tau = torque + tau^c + tau^s``: ``torque`` is the controller's own torque (the TSID tau^d
@@ -468,6 +523,8 @@ def add_compensated_torque(builder, *, joint_names, mode: str, config: Compensat
     ``compensation_torque_nm``, ``theta_hat``, ``u`` and ``sliding_variable_radps``.
     ``command_stage``: optional ``f(builder, port) -> port`` applied to the sum before it is
     exported (the model adaptation's torque-factor correction and friction feed-forward).
+    ``joint_mobility``: the output port of each joint's mobility (`task_sliding.joint_mobility`),
+    which ``config.implicit_direction`` needs (ValueError without it).
     """
     from afc_drake.control.sample_hold import add_sampled_inputs  # noqa: PLC0415
 
@@ -477,6 +534,11 @@ def add_compensated_torque(builder, *, joint_names, mode: str, config: Compensat
     )
     builder.Connect(sliding_variable, compensator.GetInputPort("sliding_variable"))
     builder.Connect(joint_velocity, compensator.GetInputPort("joint_velocity"))
+    if config.implicit_direction and mode == "hosm":
+        if joint_mobility is None:
+            raise ValueError("controller.compensator_gains.implicit_direction needs each joint's mobility from the "
+                             "controller's model; only controller.kind: balance provides it")
+        builder.Connect(joint_mobility, compensator.GetInputPort("joint_mobility"))
     if mode == "oracle":
         truth = add_sampled_inputs(builder, ["ground_truth_friction_torque"], [n], period_s)
         builder.Connect(truth["ground_truth_friction_torque"], compensator.GetInputPort("true_friction_torque"))

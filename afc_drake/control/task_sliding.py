@@ -40,10 +40,30 @@ def stacked_sliding_variable(J_s_bar, sigma, J_swing_bar, sole_sigma, in_contact
     return min_norm_solution_kernel(np.vstack(rows), np.concatenate(errors), np.zeros(J_s_bar.shape[1]))
 
 
+def joint_mobility(M: np.ndarray, J_c: np.ndarray, in_contact: np.ndarray, n_base: int = 6) -> np.ndarray:
+    """Each joint's velocity change per unit torque impulse at that joint alone, 1/(kg m^2)
+    (rad/s per N m s), with the soles in contact (``in_contact > 0``) held still:
+
+    ``b_i = [M^-1 - M^-1 J^T (J M^-1 J^T)^-1 J M^-1]_ii`` over the joint rows (n), ``J`` the rows
+    of `J_c` (12 x nv) of the soles in contact (none in contact: ``M^-1``). It is the inverse of
+    the inertia the joint feels: large on a swinging foot's ankle (the foot alone), small on a
+    stance leg (the whole body). `AdaptiveLuGreCompensator`'s implicit direction reads it.
+    """
+    M_inv = np.linalg.inv(M)
+    rows = [r for k in range(len(in_contact)) if in_contact[k] > 0.0 for r in range(6 * k, 6 * k + 6)]
+    mobility = M_inv
+    if rows:
+        J = J_c[rows]
+        JM = J @ M_inv
+        mobility = M_inv - JM.T @ np.linalg.solve(JM @ J.T, JM)
+    return np.diag(mobility)[n_base:].copy()
+
+
 class TaskSlidingVariable(LeafSystem):
     """Inputs ``kinematics`` (TaskKinematics), ``sliding_sigma`` (6) and, walking,
     ``sole_sliding_sigma`` (12, optional: each swinging sole's (S4), `swing_foot.SwingFootTask`);
-    output ``sliding_variable`` (n, rad/s)."""
+    outputs ``sliding_variable`` (n, rad/s) and ``joint_mobility`` (n, 1/(kg m^2): `joint_mobility`
+    at the schedule's contacts, for the compensator's implicit direction)."""
 
     def __init__(self, num_joints: int):
         super().__init__()
@@ -54,6 +74,8 @@ class TaskSlidingVariable(LeafSystem):
             "sliding_variable", num_joints, self._calc,
             prerequisites_of_calc={kin.ticket(), sigma.ticket(), self._sole_sigma.ticket()}
         )
+        self.DeclareVectorOutputPort("joint_mobility", num_joints, self._calc_mobility,
+                                     prerequisites_of_calc={kin.ticket()})
         self._zeros = np.zeros(num_joints)  # no null-space term
         min_norm_solution_kernel(np.eye(6, num_joints), np.zeros(6), self._zeros)  # compile now
 
@@ -65,3 +87,7 @@ class TaskSlidingVariable(LeafSystem):
                                                           self._sole_sigma.Eval(context), kin.in_contact))
             return
         output.SetFromVector(min_norm_solution_kernel(kin.J_s_bar, sigma, self._zeros))
+
+    def _calc_mobility(self, context, output):
+        kin: TaskKinematics = self.get_input_port(0).Eval(context)
+        output.SetFromVector(joint_mobility(kin.M, kin.J_c, kin.in_contact))

@@ -391,7 +391,7 @@ def build_balance_controller(scenario):
     add_compensated_torque(
         builder, joint_names=joints, mode=c.compensator, config=compensator_gains(scenario), period_s=period_s,
         sliding_variable=sliding.GetOutputPort("sliding_variable"), joint_velocity=qdot.get_output_port(),
-        torque=torque, command_stage=stage,
+        torque=torque, command_stage=stage, joint_mobility=sliding.GetOutputPort("joint_mobility"),
     )
 
     if c.walking.enabled and c.walking.contact_detection.enabled and not c.disturbance_observer.enabled:
