@@ -125,3 +125,29 @@ def test_closed_loop_estimate_of_a_lateral_push():
     during = (t >= 1.015) & (t < 1.1)
     np.testing.assert_allclose(w[during, 1], 80.0, rtol=0.01)
     assert np.abs(w[t < 1.0]).max() < 2.0
+
+
+@pytest.mark.closed_loop
+def test_on_the_lugre_plant_the_observer_counts_the_compensation_as_the_friction():
+    """The same push on the plant with LuGre joint friction, compensated by the oracle: the
+    observer reads the torque before the compensation, which stands for the friction the joints
+    lose, so the estimate stays within 5 % during the push (77.5-83.3 N) and below 10 N before it
+    (6.2 N). Fed the whole command it blamed the friction on the pelvis: 108 N during the push,
+    up to 615 N standing."""
+    from afc_drake.scenario import load_scenario  # noqa: PLC0415
+    from afc_drake.simulation import simulate  # noqa: PLC0415
+
+    scenario = load_scenario(
+        "diagrams/squat.yaml",
+        "{duration: 1.3, plant: {friction_scale: 1.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
+        "impulse_ns: [0.0, 8.0, 0.0]}]}, controller: {state_source: ground_truth, "
+        "distribution: qp, compensator: oracle, reference: {cycles: 0}, "
+        "centroidal: {cop_region: corners, min_corner_force_n: 25.0}, "
+        "disturbance_observer: {enabled: true, time_constant_s: 0.002}}}",
+    )
+    log, *_ = simulate(scenario, progress=False)
+    t = np.asarray(log["time_s"])
+    w = np.asarray(log["controller_estimated_pelvis_wrench_si"])
+    during = (t >= 1.015) & (t < 1.1)
+    np.testing.assert_allclose(w[during, 1], 80.0, rtol=0.05)
+    assert np.abs(w[(t >= 0.025) & (t < 1.0)]).max() < 10.0  # after the first ticks' settling

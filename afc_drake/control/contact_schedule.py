@@ -34,9 +34,10 @@ class ContactDetectionConfig:
     """``controller.walking.contact_detection``: (C1)."""
 
     #: Declare touch-downs from the estimated sole wrench (false: the plan alone). Off by default:
-    #: on REEM-C's walk the estimate of a swinging sole's normal force wanders by +-250 N (the
-    #: compensator's theta_c at its bounds is torque the observer blames on the soles), and any
-    #: threshold low enough to see a landing fires in mid-swing.
+    #: on REEM-C's walk a sole touches 35-85 ms before the plan with 30-140 N, and the estimate
+    #: of a swinging sole's normal force has a standard deviation of 65-85 N (the friction the
+    #: compensation misses, which the observer blames on the soles), so any threshold low enough
+    #: to see a landing fires in mid-swing.
     enabled: bool = False
     #: Estimated normal force (world z) above which a swinging sole has landed, N.
     touchdown_force_n: float = 60.0

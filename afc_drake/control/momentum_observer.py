@@ -17,8 +17,9 @@ controller period `dt` the floating-base dynamics (1a), with an unknown generali
     r = M_bar (v_k - v_{k-1}) / dt + h_bar - S^T tau_{k-1} = J_c^T F + tau_ext,
 
 with `M_bar`, `h_bar` the averages at the two samples (this is exactly the change of the
-generalized momentum `M v` less `Mdot v`, midpoint rule) and `tau_{k-1}` the command the drives
-held over the period. The residual has 6 + n rows and the unknowns `F` (12) and `tau_ext`; the
+generalized momentum `M v` less `Mdot v`, midpoint rule) and `tau_{k-1}` the joint torque held
+over the period: the command less its friction compensation, which stands for the friction the
+joints lose (the balance controller connects its TSID torque). The residual has 6 + n rows and the unknowns `F` (12) and `tau_ext`; the
 observer assumes the disturbance is a wrench on the base body (the pelvis and trunk, which is
 where a humanoid gets pushed), so `tau_ext = [n_B; f_B; 0]` (Drake's base velocity order,
 moment about the base origin) and the joint rows hold the soles alone:
@@ -34,7 +35,7 @@ The estimate is handed to the centroidal PD, as the wrench about the CoM
 (`h - tau_ext` in Eq. (2)), so that the sole wrenches that result are `F^d` again.
 
 Limits, by construction: whatever the joint rows do not explain by the soles is blamed on them,
-so unmodelled joint torques (friction without compensation, drive gain errors, a wrong mass)
+so unmodelled joint torques (friction the compensation misses, drive gain errors, a wrong mass)
 bias `F_hat` and, through `J_cb^T F_hat`, the base wrench. It is off by default
 (``controller.disturbance_observer.enabled``) and meant for the push of issue 4.
 """
@@ -202,7 +203,9 @@ class PelvisWrenchObserver(LeafSystem):
     Input ports:
         kinematics: abstract `TaskKinematics` at the current sample.
         state_estimate: nq + nv, ``[q; v]`` the kinematics were computed at (Drake ordering).
-        joint_torque: n, the controller's command (read at each tick only, for the next one:
+        joint_torque: n, the controller's joint torque before the friction compensation (the
+            balance controller's TSID torque; the compensation stands for the joints' friction)
+            (read at each tick only, for the next one:
             no direct feedthrough, so the loop through the TSID is not algebraic).
     Output ports (from the current sample and the last tick's state):
         com_wrench: 6, estimated external wrench about the CoM, ``[f; n]``, world, N and N m.

@@ -394,6 +394,12 @@ def build_balance_controller(scenario):
         torque=torque, command_stage=stage, joint_mobility=sliding.GetOutputPort("joint_mobility"),
     )
 
+    # Both observers read the torque the controller wants at the joints, before the compensation:
+    # the joints get the command less their friction, and the compensation is the controller's
+    # estimate of that friction (exact for the oracle), so the residual holds the compensation's
+    # error instead of all the friction (REEM-C's walk, a swinging sole's estimated normal force,
+    # standard deviation: 4-7 N instead of 210 N with the oracle, 65-74 N instead of 186 N with
+    # fixed Coulomb + viscous, 81-85 N instead of 215 N with hosm).
     if c.walking.enabled and c.walking.contact_detection.enabled and not c.disturbance_observer.enabled:
         # The sole wrenches the joint torques imply (the momentum observer's F_hat, estimation
         # only) decide early touch-downs (afc_drake.control.contact_schedule).
@@ -401,7 +407,7 @@ def build_balance_controller(scenario):
             plant.num_positions(), plant.num_velocities(), len(joints), period_s, c.disturbance_observer))
         builder.Connect(kin, observer.GetInputPort("kinematics"))
         builder.Connect(state, observer.GetInputPort("state_estimate"))
-        builder.Connect(builder.GetSubsystemByName("torque_sum").get_output_port(), observer.GetInputPort("joint_torque"))
+        builder.Connect(torque, observer.GetInputPort("joint_torque"))
         builder.Connect(observer.GetOutputPort("contact_wrenches"),
                         builder.GetSubsystemByName("contact_scheduler").GetInputPort("estimated_contact_wrenches"))
         builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches")
@@ -412,8 +418,7 @@ def build_balance_controller(scenario):
             plant.num_positions(), plant.num_velocities(), len(joints), period_s, c.disturbance_observer))
         builder.Connect(kin, observer.GetInputPort("kinematics"))
         builder.Connect(state, observer.GetInputPort("state_estimate"))
-        builder.Connect(builder.GetSubsystemByName("torque_sum").get_output_port(),
-                        observer.GetInputPort("joint_torque"))
+        builder.Connect(torque, observer.GetInputPort("joint_torque"))
         if c.disturbance_observer.to_distribution:
             builder.Connect(observer.GetOutputPort("com_wrench"), centroidal.GetInputPort("external_wrench"))
         if c.disturbance_observer.to_tsid:
