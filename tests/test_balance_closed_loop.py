@@ -249,6 +249,20 @@ def push_scenario(impulse_ns: float, distribution: str, *settings: str):
     ])
 
 
+def assert_survived_with_the_feet_flat(m, log, station):
+    """No fall, every sole corner in contact throughout and no sole moving
+    (``min_active_contacts == 8``, ``foot_slip_max_m <= 0.001``), and from 2 s on the soles
+    carry the weight (2 %). Returns ``(sole forces (log), t >= 2 s, weight (N))``."""
+    assert not m["fell"]
+    assert m["min_active_contacts"] == 8  # every sole corner in contact throughout
+    assert m["foot_slip_max_m"] <= 0.001
+    forces = np.asarray(log["sole_contact_forces_n"])
+    after = np.asarray(log["time_s"]) >= 2.0
+    weight = station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * 9.81
+    np.testing.assert_allclose(forces[after][:, [2, 5]].sum(axis=1), weight, rtol=0.02)
+    return forces, after, weight
+
+
 @pytest.mark.closed_loop
 def test_lateral_push_of_15_ns_is_survived_with_the_qp():
     """Survived with the feet flat: no fall, every sole corner on the ground the whole run and
@@ -264,15 +278,8 @@ def test_lateral_push_of_15_ns_is_survived_with_the_qp():
     inside what the loaded corners carry, and the soles stay flat.
     """
     m, log, station = run_metrics(push_scenario(15.0, "qp", PUSH_QP_SETTINGS, "{controller: {centroidal: {regularization: 1.0e-5}}}"))
-    assert not m["fell"]
-    assert m["min_active_contacts"] == 8  # every sole corner in contact throughout
-    assert m["foot_slip_max_m"] <= 0.001
-    t = np.asarray(log["time_s"])
-    forces = np.asarray(log["sole_contact_forces_n"])
-    after = t >= 2.0
+    forces, after, _ = assert_survived_with_the_feet_flat(m, log, station)
     assert np.all(forces[after, 6] == 8)  # every sole corner back on the ground
-    weight = station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * 9.81
-    np.testing.assert_allclose(forces[after][:, [2, 5]].sum(axis=1), weight, rtol=0.02)
     assert m["base_tilt_max_rad"] <= 0.01
     # The push did move the robot: the pelvis went sideways by more than a millimetre.
     base_y = np.asarray(log["ground_truth_state_si"])[:, 5]
@@ -296,14 +303,7 @@ def test_lateral_push_of_30_ns_is_survived_with_the_feet_flat():
     and the largest push with the feet flat is 31.9 N s (scripts/push_recovery.py).
     """
     m, log, station = run_metrics(push_scenario(30.0, "qp", PUSH_QP_SETTINGS))
-    assert not m["fell"]
-    assert m["min_active_contacts"] == 8  # every sole corner in contact throughout
-    assert m["foot_slip_max_m"] <= 0.001
-    t = np.asarray(log["time_s"])
-    forces = np.asarray(log["sole_contact_forces_n"])
-    after = t >= 2.0
-    weight = station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * 9.81
-    np.testing.assert_allclose(forces[after][:, [2, 5]].sum(axis=1), weight, rtol=0.02)
+    forces, _, weight = assert_survived_with_the_feet_flat(m, log, station)
     # The hip strategy: the QP trades the base-orientation moment for the lateral force, and the
     # base rolls by a few degrees, not more.
     assert m["base_tilt_max_rad"] <= 0.1

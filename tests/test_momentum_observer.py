@@ -101,26 +101,31 @@ def test_config_validation_names_field():
         DisturbanceObserverConfig(time_constant_s=0.0).validate()
 
 
+def estimated_push(friction_scale: float, compensator: str):
+    """``(t, w, log)``: the pelvis-wrench estimate (6, `[f; n]`) of an 80 N lateral push (+y,
+    0.1 s at 1 s) on the standing robot, the QP keeping every sole corner loaded, the true state."""
+    from afc_drake.scenario import load_scenario  # noqa: PLC0415
+    from afc_drake.simulation import simulate  # noqa: PLC0415
+
+    scenario = load_scenario(
+        "diagrams/squat.yaml",
+        f"{{duration: 1.3, plant: {{friction_scale: {friction_scale}, pushes: [{{start_s: 1.0, duration_s: 0.1, "
+        "impulse_ns: [0.0, 8.0, 0.0]}]}, controller: {state_source: ground_truth, "
+        f"distribution: qp, compensator: {compensator}, reference: {{cycles: 0}}, "
+        "centroidal: {cop_region: corners, min_corner_force_n: 25.0}, "
+        "disturbance_observer: {enabled: true, time_constant_s: 0.002}}}",
+    )
+    log, *_ = simulate(scenario, progress=False)
+    return np.asarray(log["time_s"]), np.asarray(log["controller_estimated_pelvis_wrench_si"]), log
+
+
 @pytest.mark.closed_loop
 def test_closed_loop_estimate_of_a_lateral_push():
     """A lateral push on the pelvis (80 N along +y for 0.1 s, standing, the QP keeping every sole
     corner loaded), estimated from the controller's state input and its own torque command only:
     within 1 % from the third tick of the push to its end, below 2 N while the robot stands
     unpushed. The soles stay flat throughout (the split assumes both are fixed)."""
-    from afc_drake.scenario import load_scenario  # noqa: PLC0415
-    from afc_drake.simulation import simulate  # noqa: PLC0415
-
-    scenario = load_scenario(
-        "diagrams/squat.yaml",
-        "{duration: 1.3, plant: {friction_scale: 0.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
-        "impulse_ns: [0.0, 8.0, 0.0]}]}, controller: {state_source: ground_truth, "
-        "distribution: qp, compensator: none, reference: {cycles: 0}, "
-        "centroidal: {cop_region: corners, min_corner_force_n: 25.0}, "
-        "disturbance_observer: {enabled: true, time_constant_s: 0.002}}}",
-    )
-    log, *_ = simulate(scenario, progress=False)
-    t = np.asarray(log["time_s"])
-    w = np.asarray(log["controller_estimated_pelvis_wrench_si"])
+    t, w, log = estimated_push(0.0, "none")
     assert np.all(np.asarray(log["sole_contact_forces_n"])[t > 0.0, 6] == 8)
     during = (t >= 1.015) & (t < 1.1)
     np.testing.assert_allclose(w[during, 1], 80.0, rtol=0.01)
@@ -134,20 +139,7 @@ def test_on_the_lugre_plant_the_observer_counts_the_compensation_as_the_friction
     lose, so the estimate stays within 5 % during the push (77.5-83.3 N) and below 10 N before it
     (6.2 N). Fed the whole command it blamed the friction on the pelvis: 108 N during the push,
     up to 615 N standing."""
-    from afc_drake.scenario import load_scenario  # noqa: PLC0415
-    from afc_drake.simulation import simulate  # noqa: PLC0415
-
-    scenario = load_scenario(
-        "diagrams/squat.yaml",
-        "{duration: 1.3, plant: {friction_scale: 1.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
-        "impulse_ns: [0.0, 8.0, 0.0]}]}, controller: {state_source: ground_truth, "
-        "distribution: qp, compensator: oracle, reference: {cycles: 0}, "
-        "centroidal: {cop_region: corners, min_corner_force_n: 25.0}, "
-        "disturbance_observer: {enabled: true, time_constant_s: 0.002}}}",
-    )
-    log, *_ = simulate(scenario, progress=False)
-    t = np.asarray(log["time_s"])
-    w = np.asarray(log["controller_estimated_pelvis_wrench_si"])
+    t, w, _ = estimated_push(1.0, "oracle")
     during = (t >= 1.015) & (t < 1.1)
     np.testing.assert_allclose(w[during, 1], 80.0, rtol=0.05)
     assert np.abs(w[(t >= 0.025) & (t < 1.0)]).max() < 10.0  # after the first ticks' settling

@@ -25,7 +25,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiscreteValues,
+    LeafSystem,
+    ValueProducer,
+)
 
 from afc_drake.jit import floats, kernel, warm_up
 from afc_drake.yaml_schema import check_numbers
@@ -379,8 +386,17 @@ class AdaptiveLuGreCompensator(LeafSystem):
         s = self.input_port_ticket(self._s_port.get_index())
         qdot = self.input_port_ticket(self._qdot_port.get_index())
         tau_f = self.input_port_ticket(self._tau_f_port.get_index())
-        implicit = {self.input_port_ticket(self._mobility_port.get_index()), qdot} \
-            if config.implicit_direction and mode == "hosm" else set()
+        implicit = set()
+        self._implicit = None
+        if config.implicit_direction and mode == "hosm":
+            # s+ once per tick: the torque, u and the update all read it.
+            implicit = {self.input_port_ticket(self._mobility_port.get_index()), qdot, s, xd}
+            self._implicit = self.DeclareCacheEntry(
+                "implicit_sliding_variable",
+                ValueProducer(allocate=AbstractValue.Make(np.zeros(n)).Clone, calc=self._calc_implicit),
+                prerequisites_of_calc=implicit,
+            ).cache_index()
+            implicit = {self.cache_entry_ticket(self._implicit)}
         torque_prerequisites = {
             "none": {self.nothing_ticket()},
             "coulomb_viscous": {qdot},
@@ -415,19 +431,23 @@ class AdaptiveLuGreCompensator(LeafSystem):
         x = context.get_discrete_state(self._state_index).get_value()
         return x[: 2 * self._n], x[2 * self._n :]
 
-    def _direction_input(self, context: Context, s: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    def _direction_input(self, context: Context) -> np.ndarray:
         """The ``s`` that ``hosm``'s direction is evaluated at: ``s`` itself, or with
-        ``implicit_direction`` the ``s+`` of `implicit_sliding_prediction`."""
-        c = self._config
-        if not (c.implicit_direction and self._mode == "hosm"):
-            return s
+        ``implicit_direction`` the ``s+`` of `implicit_sliding_prediction` (cached per tick)."""
+        if self._implicit is None:
+            return self._s_port.Eval(context)
+        return self.get_cache_entry(self._implicit).Eval(context)
+
+    def _calc_implicit(self, context: Context, value: AbstractValue) -> None:
         if not self._mobility_port.HasValue(context):
             raise RuntimeError("compensator_gains.implicit_direction needs the compensator's joint_mobility "
                                "input connected (the balance controller does; no other controller has it)")
-        n = self._n
+        c, n = self._config, self._n
+        theta = self._state(context)[0]
         g = (self._period_s * c.implicit_response_factor * np.maximum(self._mobility_port.Eval(context), 0.0)
              * (theta[:n] + theta[n:] * np.abs(self._qdot_port.Eval(context))))
-        return implicit_sliding_prediction(floats(s), floats(g), c.gamma_1, c.s_0, c.lambda_)
+        value.set_value(implicit_sliding_prediction(floats(self._s_port.Eval(context)), floats(g),
+                                                    c.gamma_1, c.s_0, c.lambda_))
 
     def _direction(self, s: np.ndarray, u_2: np.ndarray) -> np.ndarray:
         """``u`` at the current sample: Eq. (16) for ``hosm``, ``-sign(s)`` for ``first_order``."""
@@ -457,7 +477,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
             s = self._s_port.Eval(context)
             qdot = self._qdot_port.Eval(context)
             theta, u_2 = self._state(context)
-            tau_c = _friction_bound_torque(self._direction(self._direction_input(context, s, theta), u_2), qdot, theta)
+            tau_c = _friction_bound_torque(self._direction(self._direction_input(context), u_2), qdot, theta)
             tau_s = -self._config.k_p * s  # Eq. (15)
             output.SetFromVector(tau_c + tau_s)
 
@@ -468,8 +488,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
         if self._mode not in ADAPTIVE_MODES:
             output.SetFromVector(np.zeros(self._n))
             return
-        theta, u_2 = self._state(context)
-        output.SetFromVector(self._direction(self._direction_input(context, self._s_port.Eval(context), theta), u_2))
+        output.SetFromVector(self._direction(self._direction_input(context), self._state(context)[1]))
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         """Eq. (14b) and, for ``hosm``, the ``u_2`` integration of Eq. (16), one period."""
@@ -479,8 +498,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
         qdot = self._qdot_port.Eval(context)
         theta, u_2 = self._state(context)
         if self._mode == "hosm":
-            s_direction = self._direction_input(context, s, theta)
-            u, u_2 = _super_twisting_step(s_direction, u_2, h, c.gamma_1, c.gamma_2, c.s_0, c.lambda_)
+            u, u_2 = _super_twisting_step(self._direction_input(context), u_2, h, c.gamma_1, c.gamma_2, c.s_0, c.lambda_)
         else:
             u = first_order_direction(s)
         theta = _projected_adaptation_step(theta, u, qdot, s, h, self._gain, self._theta_min,

@@ -19,8 +19,8 @@ controller period `dt` the floating-base dynamics (1a), with an unknown generali
 with `M_bar`, `h_bar` the averages at the two samples (this is exactly the change of the
 generalized momentum `M v` less `Mdot v`, midpoint rule) and `tau_{k-1}` the joint torque held
 over the period: the command less its friction compensation, which stands for the friction the
-joints lose (the balance controller connects its TSID torque). The residual has 6 + n rows and the unknowns `F` (12) and `tau_ext`; the
-observer assumes the disturbance is a wrench on the base body (the pelvis and trunk, which is
+joints lose (the balance controller connects its TSID torque). The residual has 6 + n rows and
+the unknowns `F` (12) and `tau_ext`; the observer assumes the disturbance is a wrench on the base body (the pelvis and trunk, which is
 where a humanoid gets pushed), so `tau_ext = [n_B; f_B; 0]` (Drake's base velocity order,
 moment about the base origin) and the joint rows hold the soles alone:
 
