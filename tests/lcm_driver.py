@@ -56,8 +56,10 @@ def main(plan_path, result_path) -> int:
             pass
 
     watcher.subscribe(plan["status_channel"], on_status)
-    # The watcher (this process) and the logger keep off the controller's core: they are
-    # observers, not part of the loop. (A niced logger starved and lost messages.)
+    # The watcher (this process) keeps off the controller's core: it is an observer, not part of
+    # the loop. The logger runs where the scheduler finds room: pinned to the robot's core beside a
+    # simulation that takes all of it on a slow day, it starved and lost 2-6 % of the commands
+    # (CI, 2026-12-17; and a niced logger lost messages too).
     all_cpus = os.sched_getaffinity(0)
 
     def child_cpus():  # the programs start on every CPU; their --cpu pins them
@@ -69,7 +71,8 @@ def main(plan_path, result_path) -> int:
     if plan.get("logger"):
         logger = subprocess.Popen([str(BIN / "lcm-logger"), f"--lcm-url={plan['url']}", "--quiet",
                                    "--force", plan["logger"]], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                  start_new_session=True)  # its own group: the signal reaches the binary
+                                  start_new_session=True,  # its own group: the signal reaches the binary
+                                  preexec_fn=child_cpus)
         time.sleep(0.5)  # let it subscribe before the first message
 
     def cpu_args(key):
