@@ -240,3 +240,22 @@ def test_base_rows_equal_drakes_base_jacobian_and_pose(plant):
         wxyz = base.EvalPoseInWorld(ctx).rotation().ToQuaternion().wxyz()
         np.testing.assert_allclose(kin.base_quaternion_wxyz, wxyz, atol=1e-14)
         assert kin.base_quaternion_wxyz[0] >= 0.0
+
+
+def test_upper_body_anchor_is_drakes_com_with_the_upper_body_changed(plant):
+    """`UpperBodyAnchor.com_m` at a pose equals Drake's CoM (relative to the soles) of the model
+    whose base body has that mass and CoM: the other bodies' share is the pose's, not a guess."""
+    q, _ = random_state(plant, 3)
+    fk = CenterOfMassKinematics(plant, REEMC, upper_body_mass_fraction=-0.15, upper_body_com_offset_m=[0.03, 0, 0])
+    anchor = fk.upper_body_anchor_at(q)
+    m, p = fk.upper_body()
+    np.testing.assert_allclose(anchor.com_m(np.r_[m, p]), fk.com_relative_to_soles_at(q), atol=1e-12)
+    np.testing.assert_allclose(anchor.shift_m(np.r_[m, p]), 0.0, atol=1e-15)
+    other = np.r_[1.2 * m, p + [-0.02, 0.01, 0.05]]
+    context = plant.CreateDefaultContext()
+    base = plant.GetBodyByName(REEMC.base_body)
+    ck.set_body_mass_and_com(base, context, other[0], other[1:4])
+    expected = ck.com_relative_to_soles(plant, context, [plant.GetFrameByName(f) for f in REEMC.sole_frames], q)[0]
+    np.testing.assert_allclose(anchor.com_m(other), expected, atol=1e-12)
+    # A heavier upper body than the one built lifts the CoM at a standing pose (it sits above the legs).
+    assert np.linalg.norm(anchor.shift_m(other)) > 1e-3

@@ -134,3 +134,42 @@ def test_config_loads_from_yaml():
 
     config = yaml_load_typed(schema=ComReferenceConfig, data="{depth_m: 0.05, cycles: 2}")
     assert (config.depth_m, config.cycles, config.period_s) == (0.05, 2, 4.0)
+
+
+class _Anchor:
+    """An anchor whose CoM is the upper body's mass on z (m per kg) and its CoM x on x."""
+
+    built_upper_body = np.array([50.0, 0.0, 0.0, 0.0])
+
+    def com_m(self, upper_body):
+        return np.array([upper_body[1], 0.0, 1e-3 * upper_body[0]])
+
+    def shift_m(self, upper_body):
+        return self.com_m(upper_body) - self.com_m(self.built_upper_body)
+
+
+def test_an_anchored_reference_moves_with_the_model_s_upper_body():
+    """With an anchor, the initial CoM follows the model's CoM at the initial pose as the model
+    adaptation re-estimates the upper body (the squat stays relative to where the robot stood);
+    unconnected, it does not move."""
+    period = 0.005
+    builder = DiagramBuilder()
+    ref = builder.AddSystem(ComReference(CONFIG, initial_com_m=[0.0, 0.0, 0.8], sample_period_s=period,
+                                         anchor=_Anchor()))
+    body = builder.AddSystem(ConstantVectorSource(_Anchor.built_upper_body))
+    builder.Connect(body.get_output_port(), ref.GetInputPort("upper_body_parameters"))
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    ctx = ref.GetMyContextFromRoot(simulator.get_context())
+    np.testing.assert_allclose(ref.get_output_port().Eval(ctx)[0:3], [0.0, 0.0, 0.8], atol=1e-12)
+    body_ctx = body.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    body.get_mutable_source_value(body_ctx).SetFromVector([55.0, 0.01, 0.0, 0.0])
+    t = CONFIG.start_delay_s + 0.5 * CONFIG.period_s
+    simulator.AdvanceTo(t)
+    expected = squat_offset(np.floor(t / period + 1e-9) * period, CONFIG)[0:3] + [0.01, 0.0, 0.8 + 5e-3]
+    np.testing.assert_allclose(ref.get_output_port().Eval(ctx)[0:3], expected, atol=1e-12)
+    # Unconnected: the plain reference.
+    plain = ComReference(CONFIG, initial_com_m=[0.0, 0.0, 0.8], anchor=_Anchor())
+    context = plain.CreateDefaultContext()
+    context.SetTime(t)
+    np.testing.assert_allclose(plain.get_output_port().Eval(context)[0:3], squat_offset(t, CONFIG)[0:3] + [0, 0, 0.8])

@@ -489,3 +489,25 @@ def test_compute_for_the_humanoid(station, stance, ticks):
     assert m["foot_slip_max_m"] == pytest.approx(0.05, abs=1e-9)
     assert m["com_z_max_abs_error_m"] == pytest.approx(0.03, rel=1e-6)
     assert m["ekf_velocity_rmse_mps"] == 0.0 and m["ekf_tilt_rmse_rad"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_squat_displacement_error_ignores_where_the_robot_stood_and_counts_what_moved_it():
+    """A true CoM that follows the profile from wherever it stands has no displacement error (its
+    CoM z RMSE against an anchor 2 cm off is those 2 cm); a drift of 3 mm over the run is 3 mm at
+    the end, whatever the start; the profile is read at the tick each sample holds."""
+    from afc_drake.control.com_reference import ComReferenceConfig, squat_offset
+
+    reference = ComReferenceConfig(depth_m=0.08, period_s=4.0, cycles=1, start_delay_s=0.5)
+    tick = 0.005
+    t = np.arange(0.0, 4.5, 0.001)
+    held = np.floor(t / tick + 1e-9) * tick
+    profile = np.array([squat_offset(tk, reference)[0:3] for tk in held])
+    stood = np.array([0.01, -0.02, 0.78])
+    follows = stood + profile
+    np.testing.assert_allclose(metrics.squat_displacement_error(t, follows, reference, tick), 0.0, atol=1e-15)
+    drift = np.outer(t / t[-1], [0.0, 0.0, -0.003])
+    error = metrics.squat_displacement_error(t, follows + drift, reference, tick)
+    np.testing.assert_allclose(error, drift, atol=1e-15)
+    # Read at the continuous time instead of the held tick, the profile would not cancel.
+    unheld = stood + np.array([squat_offset(tk, reference)[0:3] for tk in t])
+    assert np.abs(metrics.squat_displacement_error(t, unheld, reference, tick)).max() > 1e-5

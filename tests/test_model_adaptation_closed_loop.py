@@ -1,7 +1,8 @@
 """The model adaptation in the closed loop of the squat (EKF, hosm), against the simulation truth.
 
 - With the controller's upper body 15 % light and its CoM 3 cm forward, and every drive 20 % weak,
-  the squat finds the CoM and the weight-over-factor ratio and removes most of the CoM error;
+  the squat finds the CoM and the weight-over-factor ratio and, by its third cycle, tracks the
+  squat within 1.5x the right model (the CoM's displacement from where it stood);
   the hung robot's identification separates the factors, and the squat seeded with them the mass.
 - With the model right and only the friction adapted, the identified friction is the plant's
   (Coulomb level, viscous slope) and the tracking is today's.
@@ -82,12 +83,12 @@ def test_the_squat_finds_the_upper_body_s_cog_and_the_weight_over_factor_ratio(w
     assert max(m["model_torque_factor_final"][j] for j in m["model_torque_factor_loaded_joints"]) < 0.9
 
 
-def test_the_hung_robot_separates_the_factors_and_then_the_squat_the_mass(tmp_path):
+def test_the_hung_robot_separates_the_factors_and_then_the_squat_the_mass(tmp_path, paper):
     """The motion that separates them: on the hung robot (``afc-identify``) the joint rows hold no
     upper body, so each drive's factor shows against its own links' weight; the squat, seeded with
     those factors (``torque_factors_from_fit``), then finds the upper body's mass. Measured: the
-    factors of the well-determined joints 2.5-5.5 % low (the friction model's error), the mass
-    -3.1 % at the end of the second cycle (from -15 %)."""
+    factors of the well-determined joints 1-5.5 % low (the friction model's error), the mass
+    -2.7 % at the end of the second cycle (from -15 %), the factors within 2.3 %."""
     from afc_drake.apps.identify import identify_main as identify  # noqa: PLC0415
 
     assert identify(["identification", "--scenario-text", "{plant: {actuator: {torque_factor_error: -0.2}}}",
@@ -105,27 +106,43 @@ def test_the_hung_robot_separates_the_factors_and_then_the_squat_the_mass(tmp_pa
     m = model_adaptation_metrics(scenario, log, station, at_time_s=END_OF_SECOND_CYCLE_S)
     print({k: m[k] for k in ("model_upper_body_mass_error_fraction", "model_upper_body_com_error_m",
                              "model_torque_factor_error_max", "model_mass_over_factor_error_fraction")},
-          "CoM z RMSE per cycle", np.round(1e3 * np.asarray(metrics["com_z_rmse_per_cycle_m"]), 3), "mm")
-    assert abs(m["model_upper_body_mass_error_fraction"]) <= 0.04
+          "CoM z RMSE per cycle", np.round(1e3 * np.asarray(metrics["com_z_rmse_per_cycle_m"]), 3), "mm;",
+          "displacement per cycle", np.round(1e3 * np.asarray(metrics["com_z_displacement_rmse_per_cycle_m"]), 3), "mm")
+    assert abs(m["model_upper_body_mass_error_fraction"]) <= 0.03
     assert np.abs(m["model_upper_body_com_error_m"][0:2]).max() <= 0.01
-    assert m["model_torque_factor_error_max"] <= 0.06
+    assert m["model_torque_factor_error_max"] <= 0.05
     assert abs(m["model_mass_over_factor_error_fraction"]) <= 0.03
+    # With the split known, the last cycle tracks the squat as the right model does.
+    assert metrics["com_z_displacement_rmse_per_cycle_m"][-1] <= 1.5 * paper[3]["com_z_displacement_rmse_m"]
 
 
-def test_the_adaptation_removes_most_of_the_com_error_of_a_wrong_model(wrong_model, wrong_model_unadapted):
-    """The light upper body puts the model's CoM ~18 mm below the robot's: without adaptation the
-    squat tracks 18 mm off every cycle; with it, the error shrinks cycle by cycle. What is left is
-    the upper body's mass error (1 % of it moves the model's CoM ~1.2 mm), which the squat cannot
-    take below the split it cannot identify."""
-    adapted, unadapted = wrong_model[3], wrong_model_unadapted[3]
+def test_the_adaptation_removes_the_com_error_of_a_wrong_model(wrong_model, wrong_model_unadapted, paper):
+    """The light upper body puts the model's CoM ~18 mm below the robot's, and the weak drives
+    leave the model's weight 30 % short.
+
+    What the squat asks, the CoM's displacement from where the robot stood
+    (``com_z_displacement_rmse_m``): without adaptation 2.8 mm; with it, by the third cycle within
+    1.5x the right model's whole run (measured 0.30 against 0.24 mm). The reference follows the
+    model's CoM at the initial pose as the upper body is re-estimated (`UpperBodyAnchor`): without
+    that, learning the mass would lower the robot by the ~13 mm the model's CoM moves.
+
+    Against the model's own CoM (``com_z_rmse_m``) 18 mm stay 18 mm without adaptation and shrink
+    to ~7 mm with it: the upper body's mass error left (1 % of it moves the model's CoM ~1.2 mm),
+    which the squat cannot take below the split it cannot identify (docs/equations.md)."""
+    adapted, unadapted, right = wrong_model[3], wrong_model_unadapted[3], paper[3]
+    moved = np.asarray(adapted["com_z_displacement_rmse_per_cycle_m"])
     per_cycle = np.asarray(adapted["com_z_rmse_per_cycle_m"])
-    print("per cycle, adapted", np.round(1e3 * per_cycle, 3),
-          "unadapted", np.round(1e3 * np.asarray(unadapted["com_z_rmse_per_cycle_m"]), 3), "mm; whole run",
-          round(1e3 * adapted["com_z_rmse_m"], 3), "against", round(1e3 * unadapted["com_z_rmse_m"], 3), "mm")
+    print("displacement per cycle, adapted", np.round(1e3 * moved, 3), "unadapted",
+          np.round(1e3 * np.asarray(unadapted["com_z_displacement_rmse_per_cycle_m"]), 3), "mm; whole run",
+          round(1e3 * adapted["com_z_displacement_rmse_m"], 3), "against", round(1e3 * unadapted["com_z_displacement_rmse_m"], 3),
+          "and the right model's", round(1e3 * right["com_z_displacement_rmse_m"], 3), "mm;",
+          "against the model's CoM per cycle, adapted", np.round(1e3 * per_cycle, 3),
+          "unadapted", np.round(1e3 * np.asarray(unadapted["com_z_rmse_per_cycle_m"]), 3), "mm")
     assert not adapted["fell"] and not unadapted["fell"]
+    assert moved[-1] <= 1.5 * right["com_z_displacement_rmse_m"]
+    assert adapted["com_z_displacement_rmse_m"] <= 0.25 * unadapted["com_z_displacement_rmse_m"]
     assert per_cycle[-1] <= 0.5 * unadapted["com_z_rmse_per_cycle_m"][-1]
     assert per_cycle[-1] < per_cycle[0]
-    assert adapted["com_z_rmse_m"] <= 0.75 * unadapted["com_z_rmse_m"]
 
 
 def test_the_identified_friction_is_the_plants_and_the_tracking_todays(friction_only, paper):
@@ -142,7 +159,8 @@ def test_the_identified_friction_is_the_plants_and_the_tracking_todays(friction_
     print("theta_c / stiction", np.round(theta_c / truth["stiction_nm"][joints], 3),
           "/ coulomb", np.round(theta_c / truth["coulomb_nm"][joints], 3),
           "theta_s / viscous", np.round(theta_s / truth["viscous_nms_per_rad"][joints], 3),
-          "CoM z RMSE", round(1e3 * metrics["com_z_rmse_m"], 4), "mm against", round(1e3 * paper[3]["com_z_rmse_m"], 4))
+          "CoM z RMSE", round(1e3 * metrics["com_z_rmse_m"], 4), "mm against", round(1e3 * paper[3]["com_z_rmse_m"], 4),
+          "; displacement", round(1e3 * metrics["com_z_displacement_rmse_m"], 4), "mm")
     assert np.all(np.abs(theta_c / truth["stiction_nm"][joints] - 1.0) <= 0.25)
     assert np.all(np.abs(theta_c / truth["coulomb_nm"][joints] - 1.0) <= 0.15)
     assert np.all(np.abs(theta_s / truth["viscous_nms_per_rad"][joints] - 1.0) <= 0.40)
@@ -160,7 +178,8 @@ def test_the_identified_friction_follows_friction_that_heats_up():
     before = np.asarray(log["controller_model_friction_parameters_si"])[np.searchsorted(log["time_s"], 6.9)][joints]
     print("theta_c before", np.round(before, 2), "after", np.round(theta_c, 2), "new coulomb",
           np.round(truth["coulomb_nm"][joints], 2), "CoM z RMSE per cycle",
-          np.round(1e3 * np.asarray(metrics["com_z_rmse_per_cycle_m"]), 3), "mm")
+          np.round(1e3 * np.asarray(metrics["com_z_rmse_per_cycle_m"]), 3), "mm; displacement per cycle",
+          np.round(1e3 * np.asarray(metrics["com_z_displacement_rmse_per_cycle_m"]), 3), "mm")
     assert not metrics["fell"]
     assert np.all(np.abs(theta_c / truth["coulomb_nm"][joints] - 1.0) <= 0.25)
     assert np.all(theta_c > 1.2 * before)  # it followed, rather than starting there

@@ -2,7 +2,8 @@
 
 Keys (architecture.md): all runs ``scenario``, ``sim_time_s``, ``wall_time_s``, ``realtime_factor``,
 ``controller_tick_p50_ms``, ``controller_tick_p99_ms``; humanoid ``fell``, ``com_z_rmse_m``,
-``com_rmse_m``, ``com_z_max_abs_error_m``, ``com_z_rmse_per_cycle_m`` (each squat cycle), ``base_tilt_max_rad``, ``min_foot_normal_force_n``,
+``com_rmse_m``, ``com_z_max_abs_error_m``, ``com_z_rmse_per_cycle_m`` (each squat cycle),
+``com_z_displacement_rmse_m``, ``com_z_displacement_rmse_per_cycle_m``, ``base_tilt_max_rad``, ``min_foot_normal_force_n``,
 ``foot_slip_max_m``, ``ekf_position_rmse_m``, ``ekf_velocity_rmse_mps``, ``ekf_tilt_rmse_rad``,
 ``theta_final``, ``torque_total_variation_nm_per_s``; arm ``z_rmse_m``, ``z_rmse_per_period_m``,
 ``theta_final``. Humanoid positions are relative to the midpoint of the soles (yaw and absolute
@@ -13,6 +14,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 
 from afc_drake.analysis.tick_timing import time_controller_ticks
+from afc_drake.control.com_reference import squat_offset
 from afc_drake.control.ekf import quat_to_rotation, tilt_angle_rad
 from afc_drake.description import describe
 
@@ -186,7 +188,25 @@ def humanoid_metrics(scenario, log, station) -> dict:
         if reference is not None and reference.cycles > 0:
             m["com_z_rmse_per_cycle_m"] = rmse_per_period(t, err[:, 2], reference.period_s, reference.start_delay_s)[
                 : reference.cycles]
+        if reference is not None:
+            moved = squat_displacement_error(t, com_rel, reference, 1.0 / scenario.controller.rate_hz)
+            m["com_z_displacement_rmse_m"] = rmse(moved[:, 2])
+            if reference.cycles > 0:
+                m["com_z_displacement_rmse_per_cycle_m"] = rmse_per_period(
+                    t, moved[:, 2], reference.period_s, reference.start_delay_s)[: reference.cycles]
     return m
+
+
+def squat_displacement_error(t, com_rel, reference, tick_s: float) -> np.ndarray:
+    """The true CoM's displacement from where it stood at the first sample against the squat
+    profile's (T x 3, m): the squat is defined relative to where the robot stands, so an error of
+    the controller's model that only offsets its idea of the CoM (the upper body's mass split,
+    which no proprioceptive measurement of the squat separates from a common torque factor) is
+    not in it, and a change of that idea that moves the robot is. The profile is read at the
+    controller tick that each sample holds (``tick_s``)."""
+    held = np.floor(np.asarray(t) / tick_s + 1e-9) * tick_s
+    commanded = np.array([squat_offset(tk, reference)[0:3] for tk in held])
+    return com_rel - com_rel[0] - commanded
 
 
 #: The controller's logged plan that the walking keys are computed from.

@@ -8,6 +8,7 @@ SUMMARY_ROWS = (
     ("realtime_factor", "real-time factor", 1.0, "x"),
     ("fell", "fell", None, ""),
     ("com_z_rmse_m", "CoM z RMSE", 1e3, "mm"),
+    ("com_z_displacement_rmse_m", "CoM z displacement RMSE", 1e3, "mm"),
     ("com_rmse_m", "CoM RMSE", 1e3, "mm"),
     ("com_z_max_abs_error_m", "CoM z max abs error", 1e3, "mm"),
     ("base_tilt_max_rad", "base tilt max", 1e3, "mrad"),

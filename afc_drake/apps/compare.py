@@ -46,6 +46,7 @@ TABLE_COLUMNS = (
     ("z_rmse_first_period_m", "z RMSE 1st period [mm]", 1e3),
     ("z_rmse_last_period_m", "z RMSE last period [mm]", 1e3),
     ("com_z_rmse_m", "CoM z RMSE [mm]", 1e3),
+    ("com_z_displacement_rmse_m", "CoM z displacement RMSE [mm]", 1e3),
     ("com_rmse_m", "CoM RMSE [mm]", 1e3),
     ("dcm_rmse_m", "DCM RMSE [mm]", 1e3),
     ("com_rmse_feet_m", "CoM RMSE over the feet [mm]", 1e3),

@@ -177,6 +177,38 @@ def com_relative_to_soles(plant, plant_context, sole_frames, q) -> tuple[np.ndar
 
 
 @dataclass(frozen=True)
+class UpperBodyAnchor:
+    """The model's CoM at one pose (relative to the soles' midpoint, world axes) as a function
+    of its upper body (the base body) alone: the other bodies are where that pose puts them, so
+
+        c(m, p) = (s + m (p_B + R_B p)) / (M_rest + m)
+
+    with ``s`` their first moment and ``M_rest`` their mass, ``p_B``, ``R_B`` the base's pose and
+    ``p`` its CoM in its own frame. The squat reference is this CoM plus the profile: when the
+    model adaptation re-estimates the upper body, the robot stays where it stood instead of
+    moving by the change of its own model (`ComReference`'s ``upper_body_parameters``).
+    """
+
+    rest_mass_kg: float
+    rest_first_moment_kgm: np.ndarray
+    base_position_m: np.ndarray
+    base_rotation: np.ndarray
+    #: The upper body the model was built with, ``[m; p]`` (kg, m).
+    built_upper_body: np.ndarray
+
+    def com_m(self, upper_body) -> np.ndarray:
+        """``c(m, p)`` for ``upper_body = [m; p]`` (kg; m, base frame)."""
+        m, p = float(upper_body[0]), np.asarray(upper_body[1:4], dtype=float)
+        return (self.rest_first_moment_kgm + m * (self.base_position_m + self.base_rotation @ p)) / (
+            self.rest_mass_kg + m)
+
+    def shift_m(self, upper_body) -> np.ndarray:
+        """How far the CoM at this pose moves from the built model's when its upper body is
+        ``upper_body`` (m)."""
+        return self.com_m(upper_body) - self.com_m(self.built_upper_body)
+
+
+@dataclass(frozen=True)
 class ModelHandles:
     """The frames of ``plant`` that `compute_task_kinematics` reads, looked up once."""
 
@@ -403,6 +435,22 @@ class CenterOfMassKinematics(LeafSystem):
         self._set_upper_body(self._upper_body)
         relative, soles = com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)
         return soles[0].rotation().matrix().T @ relative
+
+    def upper_body_anchor_at(self, q: np.ndarray) -> UpperBodyAnchor:
+        """The model's CoM relative to its soles at positions ``q`` as a function of its upper body
+        (`UpperBodyAnchor`), from the model as built."""
+        self._set_upper_body(self._upper_body)
+        relative, soles = com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)
+        midpoint = np.mean([X.translation() for X in soles], axis=0)
+        X_WB = self._handles.base_frame.CalcPoseInWorld(self._plant_context)
+        m, p = self._upper_body[0], self._upper_body[1:4]
+        base_position = X_WB.translation() - midpoint
+        total = self._plant.CalcTotalMass(self._plant_context)
+        return UpperBodyAnchor(
+            rest_mass_kg=float(total - m),
+            rest_first_moment_kgm=total * relative - m * (base_position + X_WB.rotation().matrix() @ p),
+            base_position_m=base_position, base_rotation=X_WB.rotation().matrix(),
+            built_upper_body=self._upper_body.copy())
 
     def com_and_soles_at(self, q: np.ndarray) -> tuple[np.ndarray, list]:
         """``(the model's CoM (world, m), its sole frames' poses)`` at positions ``q``, with the

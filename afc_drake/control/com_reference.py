@@ -88,19 +88,27 @@ class ComReference(LeafSystem):
 
     Output ports:
         com_reference: 9, CoM position, velocity, acceleration (world), m, m/s, m/s^2.
-    Input ports (only when no ``initial_com_m`` is given):
-        com_position_m: 3, the measured CoM; latched once, at initialization, as the initial CoM.
+    Input ports:
+        com_position_m (only when no ``initial_com_m`` is given): 3, the measured CoM; latched
+            once, at initialization, as the initial CoM.
+        upper_body_parameters (only with an ``anchor``): 4, the model's upper body ``[m; p]``
+            (kg; m, base frame) from the model adaptation: the initial CoM moves by the change of
+            the model's CoM at the anchor's pose (`UpperBodyAnchor.shift_m`), so that re-estimating
+            the model does not move the robot. Unconnected: no shift.
 
     Args:
         config: the squat profile.
         initial_com_m: the initial CoM (3, world); None = latch it from `com_position_m`.
+        anchor: the model's CoM at the initial pose as a function of its upper body
+            (`com_kinematics.UpperBodyAnchor`); None = the initial CoM is fixed.
         sample_period_s: None = the output follows time continuously (it then changes at every
             plant step and makes every downstream block recompute at the plant rate); a period
             (the controller's, e.g. 1 / 200 Hz) = the reference is evaluated at each sample time
             ``k * sample_period_s`` and held until the next, without delay.
 
     The initial CoM (and the held sample) are discrete state, so the output depends on time and
-    state only (no direct feedthrough).
+    state only (no direct feedthrough), except for ``upper_body_parameters`` when the output
+    follows time continuously.
     """
 
     def __init__(
@@ -109,6 +117,7 @@ class ComReference(LeafSystem):
         initial_com_m=None,
         *,
         sample_period_s: float | None = None,
+        anchor=None,
     ):
         super().__init__()
         self._config = config if config is not None else ComReferenceConfig()
@@ -121,6 +130,8 @@ class ComReference(LeafSystem):
         else:
             initial = np.zeros(3)
             self._com_port = self.DeclareVectorInputPort("com_position_m", 3)
+        self._anchor = anchor
+        self._body_port = None if anchor is None else self.DeclareVectorInputPort("upper_body_parameters", 4)
         if sample_period_s is not None and not sample_period_s > 0.0:
             raise ValueError(f"sample_period_s must be > 0 or None, got {sample_period_s}")
         # State: [initial CoM (3); held reference sample (9)].
@@ -130,21 +141,25 @@ class ComReference(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         if sample_period_s is None:
             calc, prerequisites = self._calc_continuous, {self.time_ticket(), self.xd_ticket()}
+            if self._body_port is not None:
+                prerequisites.add(self._body_port.ticket())
         else:
             self.DeclarePeriodicDiscreteUpdateEvent(sample_period_s, 0.0, self._sample)
             calc, prerequisites = self._calc_held, {self.xd_ticket()}
         self.DeclareVectorOutputPort("com_reference", 9, calc, prerequisites_of_calc=prerequisites)
 
-    def _reference(self, t: float, initial: np.ndarray) -> np.ndarray:
+    def _reference(self, t: float, initial: np.ndarray, context=None) -> np.ndarray:
         ref = squat_offset(t, self._config)
         ref[0:3] += initial
+        if context is not None and self._body_port is not None and self._body_port.HasValue(context):
+            ref[0:3] += self._anchor.shift_m(self._body_port.Eval(context))
         return ref
 
     def _initialize(self, context, discrete_state) -> None:
         x = context.get_discrete_state(self._state).get_value()
         initial = self._com_port.Eval(context) if self._com_port is not None else x[0:3]
         discrete_state.set_value(
-            self._state, np.concatenate([initial, self._reference(context.get_time(), initial)])
+            self._state, np.concatenate([initial, self._reference(context.get_time(), initial, context)])
         )
 
     def restart_from(self, context, initial_com_m) -> None:
@@ -157,12 +172,12 @@ class ComReference(LeafSystem):
     def _sample(self, context, discrete_state) -> None:
         initial = context.get_discrete_state(self._state).get_value()[0:3]
         discrete_state.set_value(
-            self._state, np.concatenate([initial, self._reference(context.get_time(), initial)])
+            self._state, np.concatenate([initial, self._reference(context.get_time(), initial, context)])
         )
 
     def _calc_continuous(self, context, output: BasicVector) -> None:
         initial = context.get_discrete_state(self._state).get_value()[0:3]
-        output.SetFromVector(self._reference(context.get_time(), initial))
+        output.SetFromVector(self._reference(context.get_time(), initial, context))
 
     def _calc_held(self, context, output: BasicVector) -> None:
         output.SetFromVector(context.get_discrete_state(self._state).get_value()[3:12])

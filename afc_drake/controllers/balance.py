@@ -342,8 +342,12 @@ def build_balance_controller(scenario):
     else:
         # The squat starts from the CoM of the controller's own model (with its model errors), as
         # on a robot: it has no other. It is relative to the soles (`SoleFrameReference`).
+        # With the model adaptation, the start is the model's CoM at the initial pose with its
+        # current upper body: re-estimating the model does not move the robot (UpperBodyAnchor).
+        anchor = kinematics.upper_body_anchor_at(q0) if c.model_adaptation.enabled else None
         reference = builder.AddNamedSystem("com_reference", ComReference(
-            c.reference, initial_com_m=kinematics.com_relative_to_soles_at(q0), sample_period_s=period_s))
+            c.reference, initial_com_m=kinematics.com_relative_to_soles_at(q0), sample_period_s=period_s,
+            anchor=anchor))
         to_world = builder.AddNamedSystem("sole_frame_reference", SoleFrameReference())
         builder.Connect(kin, to_world.GetInputPort("kinematics"))
         builder.Connect(reference.GetOutputPort("com_reference"), to_world.GetInputPort("com_reference"))
@@ -368,8 +372,9 @@ def build_balance_controller(scenario):
         builder.Connect(kin, estimator.GetInputPort("kinematics"))
         builder.Connect(state, estimator.GetInputPort("state_estimate"))
         if c.model_adaptation.apply_to_controller:
-            builder.Connect(estimator.GetOutputPort("upper_body_parameters"),
-                            kinematics.GetInputPort("upper_body_parameters"))
+            for system in (kinematics, reference):
+                builder.Connect(estimator.GetOutputPort("upper_body_parameters"),
+                                system.GetInputPort("upper_body_parameters"))
         for name, unit in (("upper_body_parameters", ""), ("torque_factors", ""), ("friction_parameters", ""),
                            ("parameter_std", ""), ("friction_feedforward", "_nm")):
             builder.ExportOutput(estimator.GetOutputPort(name), f"model_{name}{unit}")
