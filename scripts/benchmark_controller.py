@@ -30,6 +30,7 @@ from benchmark_plant import bare_plant, timed_run  # scripts/, beside this file
 from pydrake.systems.analysis import Simulator
 
 from afc_drake.analysis.logs import STATION_LOG_UNITS, log_key
+from afc_drake.apps.common import _load
 from afc_drake.controllers.build import build_controller
 from afc_drake.realtime import frozen_heap
 from afc_drake.scenario import load_scenario
@@ -113,8 +114,10 @@ def loop_without_loggers_rtf(scenario, sim_time: float) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenario", nargs="?", default=str(ROOT / "diagrams" / "squat.yaml"))
-    parser.add_argument("--scenario-text", default="")
+    parser.add_argument("scenario", nargs="?", default="squat",
+                        help="a scenario file, or the name of a shipped one (default: squat)")
+    parser.add_argument("--scenario-text", action="append", default=[],
+                        help="YAML merged over the file (repeatable; later ones win)")
     parser.add_argument("--ticks", type=int, default=600, help="controller ticks to replay")
     parser.add_argument("--rounds", type=int, default=3,
                         help="rounds of (closed loop, loop without loggers, tick replay); the "
@@ -126,7 +129,7 @@ def main() -> None:
                              "block) in each round, beside the closed loop, and report closed loop / bare plant")
     parser.add_argument("--out", default="runs/benchmark_controller.json")
     args = parser.parse_args()
-    scenario = load_scenario(args.scenario, args.scenario_text)
+    scenario = _load(args)
     c = scenario.controller
     result = {
         "scenario": scenario.name,
