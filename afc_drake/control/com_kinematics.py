@@ -196,16 +196,19 @@ class UpperBodyAnchor:
     #: The upper body the model was built with, ``[m; p]`` (kg, m).
     built_upper_body: np.ndarray
 
+    def __post_init__(self):
+        object.__setattr__(self, "_built_com_m", self.com_m(self.built_upper_body))
+
     def com_m(self, upper_body) -> np.ndarray:
         """``c(m, p)`` for ``upper_body = [m; p]`` (kg; m, base frame)."""
-        m, p = float(upper_body[0]), np.asarray(upper_body[1:4], dtype=float)
-        return (self.rest_first_moment_kgm + m * (self.base_position_m + self.base_rotation @ p)) / (
+        m = float(upper_body[0])
+        return (self.rest_first_moment_kgm + m * (self.base_position_m + self.base_rotation @ upper_body[1:4])) / (
             self.rest_mass_kg + m)
 
     def shift_m(self, upper_body) -> np.ndarray:
         """How far the CoM at this pose moves from the built model's when its upper body is
         ``upper_body`` (m)."""
-        return self.com_m(upper_body) - self.com_m(self.built_upper_body)
+        return self.com_m(upper_body) - self._built_com_m
 
 
 @dataclass(frozen=True)
