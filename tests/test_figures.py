@@ -254,3 +254,34 @@ def test_torque_velocity_map_pdf_and_legend_outside(tmp_path, drawn):
     (legend,) = fig.legends
     box = legend.get_window_extent(renderer)
     assert not any(box.overlaps(ax.get_window_extent(renderer)) for ax in fig.axes if ax.lines)
+
+
+def test_model_adaptation_figure_shows_both_com_errors(tmp_path, humanoid, drawn):
+    """``model_adaptation.png``: six panels, the last with the CoM height error two ways, in mm:
+    the true CoM's displacement from where it stood against the squat profile (here the robot
+    stays put, its CoM over the soles, while the profile goes 8 cm down in 2 s: the error ends at
+    +80 mm) and the true CoM against the model's reference (here 1 mm sin(3t) below it)."""
+    from afc_drake.analysis import model_plots
+    from afc_drake.analysis.metrics import relative_to_soles
+
+    station, q0 = humanoid
+    log = humanoid_log(station, q0)
+    n = len(station.joint_names)
+    log[model_plots.BODY_KEY] = np.tile([40.0, 0.0, 0.0, 0.1], (len(T), 1))
+    log["controller_model_torque_factors_unitless"] = np.ones((len(T), n))
+    log["controller_model_friction_parameters_si"] = np.ones((len(T), 2 * n))
+    scenario = squat()
+    scenario.controller.reference.start_delay_s = 0.0  # the log (2 s) is the first half cycle
+    written = model_plots.plot_model_adaptation(scenario, log, station, tmp_path)
+    assert {p.name for p in written} == {"model_adaptation.png", "model_adaptation.pdf"}
+    check_saved(written)
+    (fig,) = drawn
+    check_layout(fig)
+    panel = fig.axes[5]
+    assert panel.get_ylabel() == "CoM z error [mm]"
+    moved, against = (line.get_ydata() for line in panel.get_lines()[:2])
+    com = relative_to_soles(station.plant, "reemc_c", log["ground_truth_state_si"])[1]
+    np.testing.assert_allclose(com - com[0], 0.0, atol=1e-12)  # a rigid descent: the soles go down too
+    assert moved[-1] == pytest.approx(1e3 * scenario.controller.reference.depth_m, abs=1e-6)
+    assert moved[len(T) // 2] == pytest.approx(0.5 * moved[-1], rel=1e-3)  # the blend's middle
+    np.testing.assert_allclose(against, -np.sin(3 * T), atol=1e-9)

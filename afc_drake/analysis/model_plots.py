@@ -2,8 +2,10 @@
 
 Written for a balance run with ``controller.model_adaptation.enabled``: (a) the upper body's mass,
 (b) its CoM (base frame, x and y), (c) the torque factors of the left leg's joints, (d) the Coulomb
-level theta_c and (e) the viscous slope theta_s of the left leg's joints that slide. Dashed: the
-plant's truth (`metrics.model_truth`: its upper body, true-over-nominal factors, the LuGre
+level theta_c and (e) the viscous slope theta_s of the left leg's joints that slide, (f) the CoM
+height error two ways: the true CoM's displacement from where it stood against the squat's (what
+the squat asks) and the true CoM against the model's reference (which also holds the model's CoM
+error). Dashed: the plant's truth (`metrics.model_truth`: its upper body, true-over-nominal factors, the LuGre
 Coulomb torque alpha_0 and viscous sigma_2, with ``plant.friction_change`` after its time).
 """
 
@@ -16,7 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from afc_drake.analysis.figures import joint_label, legend_outside, paper_figure, save_figure  # noqa: E402
-from afc_drake.analysis.metrics import model_truth  # noqa: E402
+from afc_drake.analysis.metrics import model_truth, relative_to_soles, squat_displacement_error  # noqa: E402
 
 #: The log key whose presence means the run adapted its model.
 BODY_KEY = "controller_model_upper_body_parameters_si"
@@ -47,7 +49,7 @@ def plot_model_adaptation(scenario, log, station, out: Path) -> list[Path]:
     left = [joints.index(j) for j in robot.legs.left]
     moving = [i for i in left if np.mean(np.abs(np.asarray(log["joint_velocity_radps"])[:, i]) > 0.05) > 0.1]
 
-    fig, axes = plt.subplots(5, 1, figsize=(10, 12), sharex=True, layout="constrained")
+    fig, axes = plt.subplots(6, 1, figsize=(10, 14), sharex=True, layout="constrained")
     axes[0].plot(t, body[:, 0], color="C0", label="estimate")
     axes[0].plot(t, truth["mass_kg"][:, 0], "k--", lw=1, label="truth")
     axes[0].set_ylabel("upper body mass [kg]")
@@ -77,6 +79,15 @@ def plot_model_adaptation(scenario, log, station, out: Path) -> list[Path]:
     if moving:
         legend_outside(axes[3])
         legend_outside(axes[4])
+    com_rel = relative_to_soles(station.plant, robot, log["ground_truth_state_si"])[1]
+    moved = squat_displacement_error(t, com_rel, scenario.controller.reference, 1.0 / scenario.controller.rate_hz)
+    axes[5].plot(t, 1e3 * moved[:, 2], color="C0", label="displacement from where it stood")
+    axes[5].plot(t, 1e3 * (com_rel[:, 2] - np.asarray(log["controller_com_reference_si"])[:, 2]), color="C1",
+                 label="against the model's reference")
+    axes[5].axhline(0.0, color="k", lw=0.5)
+    axes[5].set_ylabel("CoM z error [mm]")
+    axes[5].set_title("(f) CoM height error", loc="left")
+    legend_outside(axes[5])
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"{scenario.name}: model adaptation (estimates as the controller uses them)")
     return save_figure(fig, Path(out) / "model_adaptation.png")
