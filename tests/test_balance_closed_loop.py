@@ -341,17 +341,19 @@ def test_on_the_whole_stack_the_30_ns_push_is_survived_when_hosm_does_not_learn_
     assert base_y.max() > 0.03 and base_y[-1] < 0.7 * base_y.max()
 
 
-def test_a_restarted_controller_starts_its_squat_from_its_own_model():
+@pytest.mark.parametrize("adaptation", ["", ", model_adaptation: {enabled: true}"], ids=["fixed_model", "adapted_model"])
+def test_a_restarted_controller_starts_its_squat_from_its_own_model(adaptation):
     """start_from_measured_pose (a controller that joins a running robot) uses the controller's
-    model with its model errors, as a fresh start does, not the error-free model; a walk refuses
-    to be joined."""
+    model with its model errors, as a fresh start does, not the error-free model; with the model
+    adaptation on, the reference (anchored to the model's upper body) starts there too, the
+    estimator at its prior; a walk refuses to be joined."""
     from pydrake.systems.analysis import Simulator
 
     from afc_drake.controllers.balance import build_balance_controller, start_from_measured_pose
     from afc_drake.plant.station import initial_positions
 
     scenario = squat("{controller: {state_source: ground_truth, model_error: {mass_fraction: -0.15, "
-                     "upper_body_com_offset_m: [0.03, 0.0, 0.0]}}}")
+                     f"upper_body_com_offset_m: [0.03, 0.0, 0.0]}}{adaptation}}}}}")
     controller = build_balance_controller(scenario)
     plant = make_model_plant("reemc_c")
     q0 = initial_positions(plant, scenario, REEMC.joint_names)
@@ -370,6 +372,9 @@ def test_a_restarted_controller_starts_its_squat_from_its_own_model():
     start_from_measured_pose(controller, "reemc_c", context, joints)
     started = reference.GetMyContextFromRoot(context).get_discrete_state_vector().get_value()[0:3]
     np.testing.assert_allclose(started, fresh, atol=1e-9)
+    simulator.AdvanceTo(context.get_time() + 0.01)  # the held reference: profile + start (+ anchor shift)
+    held = reference.get_output_port().Eval(reference.GetMyContextFromRoot(context))[0:3]
+    np.testing.assert_allclose(held, fresh, atol=1e-9)  # held still before its start delay
     error_free = initial_com_relative_to_soles(plant, "reemc_c", q0)
     assert np.linalg.norm(error_free - fresh) > 0.005  # the model errors move the CoM (m)
     walk = build_balance_controller(load_scenario("diagrams/walk.yaml", "{controller: {state_source: ground_truth}}"))
