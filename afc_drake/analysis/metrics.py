@@ -185,15 +185,12 @@ def humanoid_metrics(scenario, log, station) -> dict:
         m["com_rmse_m"] = rmse(np.linalg.norm(err, axis=1))
         m["com_z_max_abs_error_m"] = float(np.max(np.abs(err[:, 2])))
         reference = getattr(scenario.controller, "reference", None)
-        if reference is not None and reference.cycles > 0:
-            m["com_z_rmse_per_cycle_m"] = rmse_per_period(t, err[:, 2], reference.period_s, reference.start_delay_s)[
-                : reference.cycles]
         if reference is not None:
             moved = squat_displacement_error(t, com_rel, reference, 1.0 / scenario.controller.rate_hz)
             m["com_z_displacement_rmse_m"] = rmse(moved[:, 2])
             if reference.cycles > 0:
-                m["com_z_displacement_rmse_per_cycle_m"] = rmse_per_period(
-                    t, moved[:, 2], reference.period_s, reference.start_delay_s)[: reference.cycles]
+                for key, e in (("com_z_rmse_per_cycle_m", err), ("com_z_displacement_rmse_per_cycle_m", moved)):
+                    m[key] = rmse_per_period(t, e[:, 2], reference.period_s, reference.start_delay_s)[: reference.cycles]
     return m
 
 

@@ -20,6 +20,7 @@ velocity, world frame), so `J_c^T F` is the generalized force of the sole wrench
 """
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -196,9 +197,6 @@ class UpperBodyAnchor:
     #: The upper body the model was built with, ``[m; p]`` (kg, m).
     built_upper_body: np.ndarray
 
-    def __post_init__(self):
-        object.__setattr__(self, "_built_com_m", self.com_m(self.built_upper_body))
-
     def com_m(self, upper_body) -> np.ndarray:
         """``c(m, p)`` for ``upper_body = [m; p]`` (kg; m, base frame)."""
         m = float(upper_body[0])
@@ -208,7 +206,12 @@ class UpperBodyAnchor:
     def shift_m(self, upper_body) -> np.ndarray:
         """How far the CoM at this pose moves from the built model's when its upper body is
         ``upper_body`` (m)."""
-        return self.com_m(upper_body) - self._built_com_m
+        return self.com_m(upper_body) - self.built_com_m
+
+    @cached_property
+    def built_com_m(self) -> np.ndarray:
+        """``c`` of the built model's upper body (computed once, not every tick)."""
+        return self.com_m(self.built_upper_body)
 
 
 @dataclass(frozen=True)

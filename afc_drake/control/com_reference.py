@@ -151,10 +151,8 @@ class ComReference(LeafSystem):
     def _reference(self, t: float, initial: np.ndarray, context=None) -> np.ndarray:
         ref = squat_offset(t, self._config)
         ref[0:3] += initial
-        if context is not None and self._body_port is not None:
-            body = self._body_port.Eval(context) if self._body_port.HasValue(context) else None
-            if body is not None:
-                ref[0:3] += self._anchor.shift_m(body)
+        if context is not None and self._body_port is not None and self._body_port.HasValue(context):
+            ref[0:3] += self._anchor.shift_m(self._body_port.Eval(context))
         return ref
 
     def _initialize(self, context, discrete_state) -> None:

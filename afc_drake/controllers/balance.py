@@ -344,7 +344,8 @@ def build_balance_controller(scenario):
         # on a robot: it has no other. It is relative to the soles (`SoleFrameReference`).
         # With the model adaptation, the start is the model's CoM at the initial pose with its
         # current upper body: re-estimating the model does not move the robot (UpperBodyAnchor).
-        anchor = kinematics.upper_body_anchor_at(q0) if c.model_adaptation.enabled else None
+        adapted = c.model_adaptation.enabled and c.model_adaptation.apply_to_controller
+        anchor = kinematics.upper_body_anchor_at(q0) if adapted else None
         reference = builder.AddNamedSystem("com_reference", ComReference(
             c.reference, initial_com_m=kinematics.com_relative_to_soles_at(q0), sample_period_s=period_s,
             anchor=anchor))
