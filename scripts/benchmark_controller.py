@@ -12,11 +12,15 @@
    kinematics, centroidal PD, TSID). Reported: p50 / p99 / max of the whole tick, of the
    discrete update alone (EKF, or the ground-truth hold) and of the output chain alone.
 
+3. With ``--versus YAML``: the same replay into two controllers (the scenario's, and the
+   scenario with YAML merged over it), one tick of each in turn, and the ratio of their tick CPU
+   percentiles: what the difference costs, independent of the machine's speed at the hour.
+
 The machine's load average is printed before and after: on a shared machine, the numbers are
 only as good as the share of a core the benchmark got.
 
 Usage: ``python scripts/benchmark_controller.py [SCENARIO.yaml] [--scenario-text YAML]
-[--ticks 600] [--rounds 3] [--baseline] [--bare-plant]``; writes ``runs/benchmark_controller.json`` (``--out``).
+[--ticks 600] [--rounds 3] [--baseline] [--bare-plant] [--versus YAML]``; writes ``runs/benchmark_controller.json`` (``--out``).
 """
 
 import argparse
@@ -49,46 +53,47 @@ def percentiles_ms(seconds) -> dict:
     }
 
 
-def _replay(simulator, context, torque, fix, period: float, n: int) -> list:
-    """Ticks 1..n: (start, start CPU, after the update, end, end CPU) of each, in seconds."""
-    stamps = []
-    for k in range(1, n + 1):
-        t_k = k * period
-        fix(t_k)
+class _Replay:
+    """A fresh copy of the scenario's controller, fed ``log``'s station measurements tick by tick
+    and advanced by its own ``Simulator``; `tick` times one tick."""
+
+    def __init__(self, scenario, log):
+        controller = build_controller(scenario)
+        self.period = 1.0 / scenario.controller.rate_hz
+        self._times = np.asarray(log["time_s"])
+        self._inputs = []
+        for i in range(controller.num_input_ports()):
+            port = controller.get_input_port(i)
+            data = np.asarray(log[log_key(port.get_name(), STATION_LOG_UNITS.get(port.get_name(), ""))])
+            self._inputs.append((port, data))
+        self._simulator = Simulator(controller)
+        self._context = self._simulator.get_mutable_context()
+        self._fix(0.0)
+        self._simulator.Initialize()
+        self._torque = controller.GetOutputPort("joint_torque")
+        self._torque.Eval(self._context)
+        #: Ticks the log covers.
+        self.num_ticks = int(self._times[-1] / self.period) - 1
+
+    def _fix(self, t_s: float) -> None:
+        """The latest logged sample at ``t_s`` on every input."""
+        k = int(np.searchsorted(self._times, t_s - 1e-9))
+        for port, data in self._inputs:
+            port.FixValue(self._context, data[k])
+
+    def tick(self, k: int) -> tuple:
+        """Tick ``k``: (start, start CPU, after the update, end, end CPU), in seconds."""
+        t_k = k * self.period
+        self._fix(t_k)
         start, start_cpu = time.perf_counter(), time.thread_time()
-        simulator.AdvanceTo(t_k + 0.5 * period)  # handles the events at t_k
+        self._simulator.AdvanceTo(t_k + 0.5 * self.period)  # handles the events at t_k
         mid = time.perf_counter()
-        torque.Eval(context)
-        stamps.append((start, start_cpu, mid, time.perf_counter(), time.thread_time()))
-    return stamps
+        self._torque.Eval(self._context)
+        return start, start_cpu, mid, time.perf_counter(), time.thread_time()
 
 
-def time_ticks(scenario, log, max_ticks: int) -> dict:
-    """Replays ``log``'s measurements into a fresh controller, one tick at a time (see above)."""
-    controller = build_controller(scenario)
-    period = 1.0 / scenario.controller.rate_hz
-    times = np.asarray(log["time_s"])
-    inputs = []
-    for i in range(controller.num_input_ports()):
-        port = controller.get_input_port(i)
-        data = np.asarray(log[log_key(port.get_name(), STATION_LOG_UNITS.get(port.get_name(), ""))])
-        inputs.append((port, data))
-    simulator = Simulator(controller)
-    context = simulator.get_mutable_context()
-
-    def fix(t_s):  # the latest logged sample at t_s
-        k = int(np.searchsorted(times, t_s - 1e-9))
-        for port, data in inputs:
-            port.FixValue(context, data[k])
-
-    fix(0.0)
-    simulator.Initialize()
-    torque = controller.GetOutputPort("joint_torque")
-    torque.Eval(context)
+def _tick_figures(ticks) -> dict:
     update, chain, whole, whole_cpu = [], [], [], []
-    n = min(max_ticks, int(times[-1] / period) - 1)
-    with frozen_heap():  # as the loops the controller runs in do (simulate, the LCM bridge)
-        ticks = _replay(simulator, context, torque, fix, period, n)
     for start, start_cpu, mid, end, end_cpu in ticks:
         whole_cpu.append(end_cpu - start_cpu)
         update.append(mid - start)
@@ -102,6 +107,31 @@ def time_ticks(scenario, log, max_ticks: int) -> dict:
         # the cores (the wall-clock figures above include it on a loaded machine).
         "whole_tick_cpu": percentiles_ms(whole_cpu),
     }
+
+
+def time_ticks(scenario, log, max_ticks: int) -> dict:
+    """Replays ``log``'s measurements into a fresh controller, one tick at a time (see above)."""
+    replay = _Replay(scenario, log)
+    with frozen_heap():  # as the loops the controller runs in do (simulate, the LCM bridge)
+        ticks = [replay.tick(k) for k in range(1, min(max_ticks, replay.num_ticks) + 1)]
+    return _tick_figures(ticks)
+
+
+def time_ticks_versus(scenario, other, log, max_ticks: int) -> dict:
+    """`time_ticks` of two controllers (``scenario``'s and ``other``'s) on the same measurements,
+    their ticks interleaved (one of each, in turn), so that both meet the same machine: the
+    ratio of their figures is what the difference between them costs, whatever the machine's
+    speed at the hour (a shared machine drifts by up to 2x; tick by tick both drift alike)."""
+    first, second = _Replay(scenario, log), _Replay(other, log)
+    a, b = [], []
+    with frozen_heap():
+        for k in range(1, min(max_ticks, first.num_ticks, second.num_ticks) + 1):
+            a.append(first.tick(k))
+            b.append(second.tick(k))
+    result = {"this": _tick_figures(a), "versus": _tick_figures(b)}
+    result["ratio"] = {key: result["this"]["whole_tick_cpu"][key] / result["versus"]["whole_tick_cpu"][key]
+                       for key in ("p50_ms", "p99_ms", "max_ms")}
+    return result
 
 
 def loop_without_loggers_rtf(scenario, sim_time: float) -> float:
@@ -127,9 +157,17 @@ def main() -> None:
     parser.add_argument("--bare-plant", action="store_true",
                         help="also time the scenario's robot as a bare Drake plant (Drake's joint PD, no Python "
                              "block) in each round, beside the closed loop, and report closed loop / bare plant")
+    parser.add_argument("--versus", metavar="YAML", action="append", default=[],
+                        help="also replay, in each round, the controller of the scenario with this YAML "
+                             "merged over it, its ticks interleaved with the first's on the same "
+                             "measurements, and report the ratio of their tick CPU times (repeatable: "
+                             "merged in order). Example: --scenario-text \"{controller: {model_adaptation: "
+                             "{enabled: true}}}\" --versus \"{controller: {model_adaptation: {enabled: false}}}\"")
     parser.add_argument("--out", default="runs/benchmark_controller.json")
     args = parser.parse_args()
     scenario = _load(args)
+    other = _load(argparse.Namespace(scenario=args.scenario, scenario_text=args.scenario_text + args.versus)) \
+        if args.versus else None
     c = scenario.controller
     result = {
         "scenario": scenario.name,
@@ -149,6 +187,8 @@ def main() -> None:
             "closed_loop_without_loggers_realtime_factor_cpu": loop_without_loggers_rtf(scenario, sim_time),
             "tick": time_ticks(scenario, log, args.ticks),
         }
+        if other is not None:
+            round_result["versus"] = time_ticks_versus(scenario, other, log, args.ticks)
         if args.bare_plant:
             bare = load_scenario(ROOT / "diagrams" / "humanoid_stand_check.yaml",
                                  f"{{duration: 4.0, plant: {{robot: {scenario.plant.robot}}}}}")
@@ -163,6 +203,13 @@ def main() -> None:
               f"(without loggers, CPU time: "
               f"{round_result['closed_loop_without_loggers_realtime_factor_cpu']:.2f}x); "
               f"tick CPU p50 {tick['p50_ms']:.3f} ms, p99 {tick['p99_ms']:.3f} ms", flush=True)
+        if other is not None:
+            versus = round_result["versus"]
+            print(f"round {k}: interleaved with --versus: tick CPU p50 {versus['this']['whole_tick_cpu']['p50_ms']:.3f} "
+                  f"against {versus['versus']['whole_tick_cpu']['p50_ms']:.3f} ms, p99 "
+                  f"{versus['this']['whole_tick_cpu']['p99_ms']:.3f} against "
+                  f"{versus['versus']['whole_tick_cpu']['p99_ms']:.3f} ms; ratio p50 {versus['ratio']['p50_ms']:.3f}, "
+                  f"p99 {versus['ratio']['p99_ms']:.3f}", flush=True)
         if args.bare_plant:
             print(f"round {k}: bare Drake plant of {scenario.plant.robot} {round_result['bare_plant_realtime_factor']:.2f}x "
                   f"real time; closed loop / bare plant {round_result['closed_loop_over_bare_plant']:.2f}", flush=True)
@@ -195,6 +242,12 @@ def main() -> None:
     if args.bare_plant:
         result["median"]["closed_loop_over_bare_plant"] = float(np.median([r["closed_loop_over_bare_plant"] for r in rounds]))
         print(f"median closed loop / bare plant: {result['median']['closed_loop_over_bare_plant']:.2f}")
+    if other is not None:
+        result["median"]["versus_ratio"] = {key: float(np.median([r["versus"]["ratio"][key] for r in rounds]))
+                                            for key in ("p50_ms", "p99_ms", "max_ms")}
+        ratio = result["median"]["versus_ratio"]
+        print(f"median of {len(rounds)} rounds, this controller over --versus's (interleaved ticks): "
+              f"p50 {ratio['p50_ms']:.3f}, p99 {ratio['p99_ms']:.3f}")
     result["load_average_after"] = os.getloadavg()
     median = result["median"]
     print(f"median of {len(rounds)} rounds: closed loop {median['closed_loop_realtime_factor']:.2f}x "

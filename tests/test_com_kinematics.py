@@ -259,3 +259,57 @@ def test_upper_body_anchor_is_drakes_com_with_the_upper_body_changed(plant):
     np.testing.assert_allclose(anchor.com_m(other), expected, atol=1e-12)
     # A heavier upper body than the one built lifts the CoM at a standing pose (it sits above the legs).
     assert np.linalg.norm(anchor.shift_m(other)) > 1e-3
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_a_changed_upper_body_gives_drakes_model_with_that_body(plant, seed):
+    """The kinematics with an estimated upper body (`UpperBodyChange`, applied to the evaluated
+    terms in closed form) equal Drake's on a context whose base body has that mass, CoM and
+    (mass-scaled) inertia: M, h (gyroscopic and gravity terms: the base tilted and spinning),
+    the total mass, the CoM, its Jacobian and bias acceleration, and Eq. (13)'s `J_s_bar`."""
+    q, v = random_state(plant, seed)
+    v[0:3] = [0.7, -1.1, 0.4]  # a spinning base: w x I w and w x (w x c) are not small
+    x = np.concatenate([q, v])
+    built_context = plant.CreateDefaultContext()
+    base = plant.GetBodyByName(REEMC.base_body)
+    built = np.r_[ck.body_mass_and_com(base, built_context)]
+    unit = ck.central_unit_inertia(base, built_context)
+    new = np.r_[1.3 * built[0], built[1:4] + [0.04, -0.02, 0.06]]
+    truth_context = plant.CreateDefaultContext()
+    ck.set_body_mass_and_com(base, truth_context, new[0], new[1:4])
+    expected = ck.compute_task_kinematics(plant, truth_context, x, REEMC)
+    got = ck.compute_task_kinematics(plant, built_context, x, REEMC, upper_body=ck.UpperBodyChange(
+        built, new, unit.CopyToFullMatrix3()))
+    for name in ("M", "h", "com_position_m", "com_velocity_mps", "J_com", "com_bias_acceleration", "J_s_bar"):
+        np.testing.assert_allclose(getattr(got, name), getattr(expected, name), rtol=1e-10, atol=1e-10,
+                                   err_msg=name)
+    assert got.mass_kg == pytest.approx(expected.mass_kg, rel=1e-14)
+    # The change is not negligible (the comparison above would pass trivially otherwise).
+    unchanged = ck.compute_task_kinematics(plant, built_context, x, REEMC)
+    assert np.abs(unchanged.h[0:6] - expected.h[0:6]).max() > 10.0
+    assert np.linalg.norm(unchanged.com_position_m - expected.com_position_m) > 5e-3
+
+
+def test_the_block_evaluates_the_estimated_upper_body_without_changing_its_model(plant):
+    """`CenterOfMassKinematics` with its ``upper_body_parameters`` input: the estimated body's
+    kinematics (as Drake gives them), and its model as built for everything else (the anchor,
+    the CoM at a pose); a non-finite or non-positive body is refused by name."""
+    fk = CenterOfMassKinematics(plant, REEMC)
+    context = fk.CreateDefaultContext()
+    q, v = random_state(plant, 2)
+    fk.get_input_port(0).FixValue(context, np.concatenate([q, v]))
+    m, p = fk.upper_body()
+    before = fk.com_relative_to_soles_at(q)
+    new = np.r_[0.8 * m, p + [0.02, 0.0, 0.0]]
+    fk.GetInputPort("upper_body_parameters").FixValue(context, new)
+    got = fk.GetOutputPort("kinematics").Eval(context)
+    truth_context = plant.CreateDefaultContext()
+    ck.set_body_mass_and_com(plant.GetBodyByName(REEMC.base_body), truth_context, new[0], new[1:4])
+    expected = ck.compute_task_kinematics(plant, truth_context, np.concatenate([q, v]), REEMC)
+    np.testing.assert_allclose(got.M, expected.M, atol=1e-10)
+    np.testing.assert_allclose(got.com_position_m, expected.com_position_m, atol=1e-12)
+    np.testing.assert_allclose(fk.com_relative_to_soles_at(q), before, atol=1e-15)
+    for bad in ([0.0, 0.0, 0.0, 0.0], [m, np.nan, 0.0, 0.0]):
+        fk.GetInputPort("upper_body_parameters").FixValue(context, np.array(bad))
+        with pytest.raises(ValueError, match="upper_body_parameters"):
+            fk.GetOutputPort("kinematics").Eval(context)

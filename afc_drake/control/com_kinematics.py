@@ -28,8 +28,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, SpatialInertia
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from afc_drake.control.small_linalg import quat_to_rotation_kernel, skew
 from afc_drake.description import RobotDescription, describe
-from afc_drake.jit import kernel
+from afc_drake.jit import floats, kernel
 
 #: Order of the 6 rows of one sole's wrench (and twist) everywhere in the balance controller.
 WRENCH_ORDER = ("fx", "fy", "fz", "nx", "ny", "nz")
@@ -168,6 +169,88 @@ def set_body_mass_and_com(body, plant_context, mass_kg: float, com_m, unit_inert
         float(mass_kg), np.asarray(com_m, dtype=float), G * float(mass_kg)))
 
 
+@kernel
+def _cross(a, b):
+    out = np.empty(3)
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out
+
+
+@kernel
+def base_body_share(R_WB, w_WB, gravity_W, mass_kg, com_B, unit_inertia_B):
+    """The floating-base body's own share of the model's terms, for the mass ``mass_kg``, the
+    CoM ``com_B`` (base frame) and the rotational inertia ``mass_kg * unit_inertia_B`` about the
+    CoM, at the base orientation ``R_WB`` and angular velocity ``w_WB`` (world). With
+    ``c = R_WB com_B`` and ``I = m R G R^T``, in Drake's ``[w; v_Bo]`` base coordinates:
+
+    - the mass matrix's base block, ``[[I - m [c]x^2, m [c]x], [-m [c]x, m 1]]`` (its spatial
+      inertia about Bo, world);
+    - the base rows of ``h = C v - tau_g``, ``f = m (w x (w x c) - g)``, ``n = w x I w + c x f``
+      (Newton-Euler about the CoM, moved to Bo);
+    - ``m`` times its CoM Jacobian's base columns, ``m [-[c]x, 1]``; ``m`` times its CoM bias
+      acceleration, ``m w x (w x c)``; its first moment about Bo, ``m c``.
+
+    The base body is the root of the tree, in no joint's subtree: it enters the base block of
+    ``M`` and the base rows of ``h`` only. Returns ``(M_bb, h_b, m J_cm_b, m a_cm_bias, m c)``."""
+    # Written out: at 3 x 3, BLAS calls and temporaries cost more than the arithmetic.
+    c = np.zeros(3)
+    for i in range(3):
+        for k in range(3):
+            c[i] += R_WB[i, k] * com_B[k]
+    C = skew(c)
+    RG = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                RG[i, j] += R_WB[i, k] * unit_inertia_B[k, j]
+    M_bb = np.zeros((6, 6))
+    J_m = np.zeros((3, 6))
+    Iw = np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            inertia_ij = 0.0
+            for k in range(3):
+                inertia_ij += RG[i, k] * R_WB[j, k]
+            M_bb[i, j] = mass_kg * (inertia_ij - (C[i, 0] * C[0, j] + C[i, 1] * C[1, j] + C[i, 2] * C[2, j]))
+            M_bb[i, 3 + j] = mass_kg * C[i, j]
+            M_bb[3 + i, j] = -mass_kg * C[i, j]
+            J_m[i, j] = -mass_kg * C[i, j]
+            Iw[i] += mass_kg * inertia_ij * w_WB[j]
+        M_bb[3 + i, 3 + i] = mass_kg
+        J_m[i, 3 + i] = mass_kg
+    bias = _cross(w_WB, _cross(w_WB, c))
+    h_b = np.zeros(6)
+    for i in range(3):
+        h_b[3 + i] = mass_kg * (bias[i] - gravity_W[i])
+    h_b[0:3] = _cross(w_WB, Iw) + _cross(c, h_b[3:6])
+    return M_bb, h_b, J_m, mass_kg * bias, mass_kg * c
+
+
+@kernel
+def change_upper_body(M, h, mass_kg, com_position_m, J_com, com_bias, p_WBo, R_WB, w_WB, gravity_W,
+                      built, new, unit_inertia_B):
+    """The model's ``(M, h, total mass, CoM, J_com, Jdot_com v)``, evaluated with its base body
+    as ``built`` (``[m; p_BoBcm]``, kg and m in the base frame), re-evaluated with the base body
+    ``new`` instead: each term is linear in the body's inertia, so the new one is the old one
+    plus the difference of the two bodies' `base_body_share` (exact, no approximation). The
+    rotational inertia about the CoM scales with the mass (its shape ``unit_inertia_B`` kept), as
+    `set_body_mass_and_com` sets it."""
+    M_0, h_0, J_0, a_0, s_0 = base_body_share(R_WB, w_WB, gravity_W, built[0], built[1:4].copy(), unit_inertia_B)
+    M_1, h_1, J_1, a_1, s_1 = base_body_share(R_WB, w_WB, gravity_W, new[0], new[1:4].copy(), unit_inertia_B)
+    M = M.copy()
+    h = h.copy()
+    M[0:6, 0:6] += M_1 - M_0
+    h[0:6] += h_1 - h_0
+    mass = mass_kg + new[0] - built[0]
+    com = (mass_kg * com_position_m + s_1 - s_0 + (new[0] - built[0]) * p_WBo) / mass
+    J = J_com * (mass_kg / mass)
+    J[:, 0:6] += (J_1 - J_0) / mass
+    bias = (mass_kg * com_bias + a_1 - a_0) / mass
+    return M, h, mass, com, J, bias
+
+
 def com_relative_to_soles(plant, plant_context, sole_frames, q) -> tuple[np.ndarray, list]:
     """``(CoM minus the midpoint of the sole frames' origins, world axes, m; the sole frames'
     poses)`` of ``plant`` at positions ``q`` (set in ``plant_context``)."""
@@ -175,6 +258,17 @@ def com_relative_to_soles(plant, plant_context, sole_frames, q) -> tuple[np.ndar
     soles = [frame.CalcPoseInWorld(plant_context) for frame in sole_frames]
     midpoint = np.mean([X.translation() for X in soles], axis=0)
     return plant.CalcCenterOfMassPositionInWorld(plant_context) - midpoint, soles
+
+
+@kernel
+def _anchor_com(rest_first_moment, rest_mass, p_B, R_B, upper_body):
+    """`UpperBodyAnchor.com_m`: ``(s + m (p_B + R_B p)) / (M_rest + m)``."""
+    m = upper_body[0]
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = (rest_first_moment[i] + m * (p_B[i] + R_B[i, 0] * upper_body[1] + R_B[i, 1] * upper_body[2]
+                                              + R_B[i, 2] * upper_body[3])) / (rest_mass + m)
+    return out
 
 
 @dataclass(frozen=True)
@@ -199,9 +293,8 @@ class UpperBodyAnchor:
 
     def com_m(self, upper_body) -> np.ndarray:
         """``c(m, p)`` for ``upper_body = [m; p]`` (kg; m, base frame)."""
-        m = float(upper_body[0])
-        return (self.rest_first_moment_kgm + m * (self.base_position_m + self.base_rotation @ upper_body[1:4])) / (
-            self.rest_mass_kg + m)
+        return _anchor_com(self.rest_first_moment_kgm, float(self.rest_mass_kg), self.base_position_m,
+                           self.base_rotation, floats(upper_body))
 
     def shift_m(self, upper_body) -> np.ndarray:
         """How far the CoM at this pose moves from the built model's when its upper body is
@@ -215,12 +308,26 @@ class UpperBodyAnchor:
 
 
 @dataclass(frozen=True)
+class UpperBodyChange:
+    """The model's base body as its plant context holds it (``built``) and as the model is to be
+    evaluated (``new``), each ``[m (kg); p_BoBcm (3, m, base frame)]``, with the body's rotational
+    inertia about its CoM per kg (``unit_inertia``, 3 x 3, base frame), the same for both
+    (`compute_task_kinematics`'s ``upper_body``)."""
+
+    built: np.ndarray
+    new: np.ndarray
+    unit_inertia: np.ndarray
+
+
+@dataclass(frozen=True)
 class ModelHandles:
     """The frames of ``plant`` that `compute_task_kinematics` reads, looked up once."""
 
     base_frame: object
     sole_frames: tuple
     world_frame: object
+    #: The plant's gravity (world, m/s^2).
+    gravity_W: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
 
     @staticmethod
     def of(plant: MultibodyPlant, robot: "str | RobotDescription") -> "ModelHandles":
@@ -230,6 +337,7 @@ class ModelHandles:
             base_frame=plant.GetBodyByName(d.base_body).body_frame(),
             sole_frames=tuple(plant.GetFrameByName(name) for name in d.sole_frames),
             world_frame=plant.world_frame(),
+            gravity_W=np.array(plant.gravity_field().gravity_vector(), dtype=float),
         )
 
 
@@ -239,10 +347,15 @@ _ORIGIN.flags.writeable = False
 
 def compute_task_kinematics(
     plant: MultibodyPlant, plant_context, x: np.ndarray, handles: "ModelHandles | RobotDescription | str",
-    in_contact: np.ndarray = DOUBLE_SUPPORT,
+    in_contact: np.ndarray = DOUBLE_SUPPORT, upper_body: "UpperBodyChange | None" = None,
 ) -> TaskKinematics:
     """Evaluates the `TaskKinematics` of ``plant`` at the state ``x = [q; v]`` (Drake ordering),
     with the soles flagged in ``in_contact`` (NUM_SOLES, 1.0 = in contact) fixed in `J_s_bar`.
+
+    ``upper_body``: the model's base body is evaluated as `UpperBodyChange.new` instead of the
+    one ``plant_context`` holds (`UpperBodyChange.built`; `change_upper_body`), without touching
+    the context: resetting a body's inertia invalidates the context's caches, which cost ~50 us a
+    tick to recompute.
 
     The base quaternion in ``x`` is normalised first (an estimator's quaternion need not be).
     ``handles``: `ModelHandles.of(plant, robot)` (a system keeps its own, to skip the frame
@@ -298,6 +411,16 @@ def compute_task_kinematics(
         sole_R[k] = X_WS.rotation().matrix()
 
     J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(plant_context, kV, world, world)
+    M = plant.CalcMassMatrix(plant_context)
+    h = plant.CalcBiasTerm(plant_context) - plant.CalcGravityGeneralizedForces(plant_context)
+    mass_kg = plant.CalcTotalMass(plant_context)
+    com_position = plant.CalcCenterOfMassPositionInWorld(plant_context)
+    com_bias = plant.CalcBiasCenterOfMassTranslationalAcceleration(plant_context, kV, world, world)
+    if upper_body is not None:
+        # The floating base's q is [quaternion; p_WBo].
+        M, h, mass_kg, com_position, J_com, com_bias = change_upper_body(
+            M, h, float(mass_kg), com_position, J_com, com_bias, q[4:7].copy(), quat_to_rotation_kernel(q[0:4].copy()),
+            v[0:3].copy(), handles.gravity_W, upper_body.built, upper_body.new, upper_body.unit_inertia)
     J_swing_bar = np.zeros((6 * NUM_SOLES, nv - NUM_BASE_VELOCITIES))
     for k in range(NUM_SOLES):
         if in_contact[k] <= 0.0:
@@ -308,8 +431,8 @@ def compute_task_kinematics(
     J_s[0:3], J_s[3:6] = J_com, J_base_angular
     n_base = NUM_BASE_VELOCITIES
     return TaskKinematics(
-        mass_kg=float(plant.CalcTotalMass(plant_context)),
-        com_position_m=plant.CalcCenterOfMassPositionInWorld(plant_context),
+        mass_kg=float(mass_kg),
+        com_position_m=com_position,
         com_velocity_mps=J_com @ v,
         base_quaternion_wxyz=base_quaternion,
         base_angular_velocity_rps=v[0:3].copy(),
@@ -319,12 +442,12 @@ def compute_task_kinematics(
         Jcdot_v=Jcdot_v,
         sole_positions_m=sole_p,
         sole_rotations=sole_R,
-        M=np.ascontiguousarray(plant.CalcMassMatrix(plant_context)),  # C order, as the kernels
-        h=plant.CalcBiasTerm(plant_context) - plant.CalcGravityGeneralizedForces(plant_context),
+        M=np.ascontiguousarray(M),  # C order, as the kernels
+        h=h,
         J_s_bar=fixed_sole_task_jacobian(J_s, J_c, in_contact, n_base),
         q_j=q[7:],
         qdot_j=x[nq + n_base :].copy(),
-        com_bias_acceleration=plant.CalcBiasCenterOfMassTranslationalAcceleration(plant_context, kV, world, world),
+        com_bias_acceleration=com_bias,
         sole_twists=J_c @ v,
         J_swing_bar=J_swing_bar,
         in_contact=in_contact,
@@ -379,14 +502,17 @@ class CenterOfMassKinematics(LeafSystem):
         scale_body_masses(plant, self._plant_context, 1.0 + mass_error)
         if not upper_body_mass_fraction > -1.0:
             raise ValueError(f"upper_body_mass_fraction must be > -1, got {upper_body_mass_fraction}")
-        self._base = base
         #: The base body's rotational inertia about its CoM per kg (its shape, kept as its mass changes).
-        self._unit_inertia = central_unit_inertia(base, self._plant_context)
+        unit_inertia = central_unit_inertia(base, self._plant_context)
+        self._unit_inertia = np.ascontiguousarray(unit_inertia.CopyToFullMatrix3())
         m, com = body_mass_and_com(base, self._plant_context)
-        #: The upper body as the model starts (and stays, without adaptation): [m; p_BoBcm].
+        #: The upper body as the model is built (and stays, without adaptation): [m; p_BoBcm].
+        #: The scratch context keeps it; an estimated upper body (the ``upper_body_parameters``
+        #: input) is applied to the evaluated terms (`change_upper_body`), not to the context.
         self._upper_body = np.concatenate([[m * (1.0 + upper_body_mass_fraction)],
                                            com + np.asarray(upper_body_com_offset_m, dtype=float)])
-        self._set_upper_body(self._upper_body)
+        self._upper_body.flags.writeable = False
+        set_body_mass_and_com(base, self._plant_context, self._upper_body[0], self._upper_body[1:4], unit_inertia)
         self._handles = ModelHandles.of(plant, robot)
         self._joint_names = tuple(robot.joint_names)
 
@@ -422,7 +548,6 @@ class CenterOfMassKinematics(LeafSystem):
     def com_relative_to_soles_at(self, q: np.ndarray) -> np.ndarray:
         """The model's CoM minus the midpoint of its sole frames (world axes, m) at positions
         ``q``, with the model as built (its model errors, no estimate)."""
-        self._set_upper_body(self._upper_body)
         return com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)[0]
 
     def com_relative_to_soles_at_joints(self, joint_positions_rad) -> np.ndarray:
@@ -438,14 +563,12 @@ class CenterOfMassKinematics(LeafSystem):
         for name, angle in zip(self._joint_names, joint_positions_rad):
             self._plant.GetJointByName(name).set_angle(self._plant_context, float(angle))
         q = self._plant.GetPositions(self._plant_context)
-        self._set_upper_body(self._upper_body)
         relative, soles = com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)
         return soles[0].rotation().matrix().T @ relative
 
     def upper_body_anchor_at(self, q: np.ndarray) -> UpperBodyAnchor:
         """The model's CoM relative to its soles at positions ``q`` as a function of its upper body
         (`UpperBodyAnchor`), from the model as built."""
-        self._set_upper_body(self._upper_body)
         relative, soles = com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)
         midpoint = np.mean([X.translation() for X in soles], axis=0)
         X_WB = self._handles.base_frame.CalcPoseInWorld(self._plant_context)
@@ -454,33 +577,27 @@ class CenterOfMassKinematics(LeafSystem):
         total = self._plant.CalcTotalMass(self._plant_context)
         return UpperBodyAnchor(
             rest_mass_kg=float(total - m),
-            rest_first_moment_kgm=total * relative - m * (base_position + X_WB.rotation().matrix() @ p),
-            base_position_m=base_position, base_rotation=X_WB.rotation().matrix(),
+            rest_first_moment_kgm=floats(total * relative - m * (base_position + X_WB.rotation().matrix() @ p)),
+            base_position_m=floats(base_position), base_rotation=floats(X_WB.rotation().matrix()),
             built_upper_body=self._upper_body.copy())
 
     def com_and_soles_at(self, q: np.ndarray) -> tuple[np.ndarray, list]:
         """``(the model's CoM (world, m), its sole frames' poses)`` at positions ``q``, with the
         model as built (its model errors, no estimate)."""
-        self._set_upper_body(self._upper_body)
         relative, soles = com_relative_to_soles(self._plant, self._plant_context, self._handles.sole_frames, q)
         return relative + np.mean([X.translation() for X in soles], axis=0), soles
 
-    def _set_upper_body(self, body: np.ndarray) -> None:
-        """The model's base body at ``[m; p_BoBcm]`` (in the scratch context)."""
-        set_body_mass_and_com(self._base, self._plant_context, body[0], body[1:4], self._unit_inertia)
-        self._applied_upper_body = np.array(body, dtype=float)
-
     def _calc_kinematics(self, context, output: AbstractValue) -> None:
         x = self._state_port.Eval(context)
+        upper_body = None
         if self._body_port.HasValue(context):
             body = self._body_port.Eval(context)
-            # Below 1 g and 0.01 mm the model is the same model (the estimate creeps every tick;
-            # resetting the body's inertia costs ~30 us of a tick).
-            change = np.abs(body - self._applied_upper_body)
-            if change[0] > 1e-3 or change[1:4].max() > 1e-5:
-                self._set_upper_body(body)
+            if not (body.shape == (4,) and np.isfinite(body).all() and body[0] > 0.0):
+                raise ValueError(f"upper_body_parameters must be a mass > 0 (kg) and a finite CoM (m), got {body}")
+            upper_body = UpperBodyChange(self._upper_body, floats(body), self._unit_inertia)
         in_contact = self._contact_port.Eval(context) if self._contact_port.HasValue(context) else DOUBLE_SUPPORT
-        output.set_value(compute_task_kinematics(self._plant, self._plant_context, x, self._handles, in_contact))
+        output.set_value(compute_task_kinematics(self._plant, self._plant_context, x, self._handles, in_contact,
+                                                 upper_body))
 
     def _calc_com_position(self, context, output: BasicVector) -> None:
         output.SetFromVector(self._kinematics_port.Eval(context).com_position_m)

@@ -84,7 +84,7 @@ from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake.control.small_linalg import skew
+from afc_drake.control.small_linalg import quat_to_rotation, skew  # noqa: F401 (quat_to_rotation: re-exported)
 from afc_drake.description import RobotDescription, describe
 from afc_drake.jit import floats, kernel, warm_up
 
@@ -155,19 +155,6 @@ def _so3_right_jacobian(phi):
 
 
 @kernel
-def _quat_to_rotation(q):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    s = 2.0 / (w * w + x * x + y * y + z * z)
-    return np.array(
-        [
-            [1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
-            [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
-            [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)],
-        ]
-    )
-
-
-@kernel
 def _rotation_to_quat(R):
     r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
     r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
@@ -218,11 +205,6 @@ def so3_log(R) -> np.ndarray:
 def so3_right_jacobian(phi) -> np.ndarray:
     """Right Jacobian ``J_r``: ``Exp(phi + d) ~= Exp(phi) Exp(J_r(phi) d)``."""
     return _so3_right_jacobian(floats(phi))
-
-
-def quat_to_rotation(q) -> np.ndarray:
-    """Rotation matrix of the quaternion ``q = [w, x, y, z]`` (normalised first)."""
-    return _quat_to_rotation(floats(q))
 
 
 def rotation_to_quat(R) -> np.ndarray:

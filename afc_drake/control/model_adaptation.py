@@ -42,7 +42,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
-from afc_drake.control.ekf import _quat_to_rotation
+from afc_drake.control.small_linalg import quat_to_rotation_kernel, skew
 from afc_drake.jit import floats, kernel
 from afc_drake.yaml_schema import check_numbers
 
@@ -192,15 +192,6 @@ class ModelAdaptationConfig:
 
 
 @kernel
-def skew(w):
-    """``[w]x``: the cross-product matrix of a 3-vector."""
-    S = np.zeros((3, 3))
-    S[0, 1], S[0, 2], S[1, 2] = -w[2], w[1], -w[0]
-    S[1, 0], S[2, 0], S[2, 1] = w[2], -w[1], w[0]
-    return S
-
-
-@kernel
 def upper_body_regressor(R_WB, a_WBo, alpha_WB, w_WB):
     """The base rows (Drake's ``[torque about Bo; force]``, world) of the base body's own
     Newton-Euler wrench, as a 6 x 4 matrix on ``[m; h_B]`` (``h_B = m p_BoBcm`` in the base frame;
@@ -318,8 +309,12 @@ def _estimate_step(phi_r, P, Y_f, z_f, T, W, still_variance, R_diag, Q, P_max, l
 def friction_feedforward_torque(theta_c, theta_s, qdot, band):
     """The identified friction, ``theta_c tanh(qdot / b) + theta_s qdot`` (N m, along the motion:
     the torque the joint loses and the command adds back)."""
-    qdot = np.asarray(qdot, dtype=float)
-    return np.asarray(theta_c) * np.tanh(qdot / band) + np.asarray(theta_s) * qdot
+    return _friction_feedforward(floats(theta_c), floats(theta_s), floats(qdot), float(band))
+
+
+@kernel
+def _friction_feedforward(theta_c, theta_s, qdot, band):
+    return theta_c * np.tanh(qdot / band) + theta_s * qdot
 
 
 def body_parameters_to_mass_and_com(parameters) -> tuple[float, np.ndarray]:
@@ -519,8 +514,9 @@ class ModelParameterEstimator(LeafSystem):
         return context.get_discrete_state(self._state_index).get_value()[self._slices["applied"]]
 
     def _calc_body(self, context, output: BasicVector) -> None:
-        m, com = body_parameters_to_mass_and_com(self._phi(context)[0:4])
-        output.SetFromVector(np.concatenate([[m], com]))
+        body = self._phi(context)[0:4].copy()
+        body[1:4] /= body[0]  # [m; h_B] -> [m; p_BoBcm], as `body_parameters_to_mass_and_com`
+        output.SetFromVector(body)
 
     def _calc_factors(self, context, output: BasicVector) -> None:
         output.SetFromVector(self._phi(context)[self._layout.kappa])
@@ -579,7 +575,7 @@ def _estimator_tick(x0, o, M, h, J_c, v, tau, qdot_j, quat_WB, w_WB, now, c, T, 
     if x[ready] > 0.0:
         vdot = (v - x[vprev:vprev + v.size]) / c[0]
         kappa = x[phi + 4:phi + 4 + n].copy()
-        Y, z, W = base_row_regression(M, h, J_c, vdot, tau, qdot_j, _quat_to_rotation(quat_WB), w_WB,
+        Y, z, W = base_row_regression(M, h, J_c, vdot, tau, qdot_j, quat_to_rotation_kernel(quat_WB), w_WB,
                                       x[applied:applied + 4].copy(), sliding, kappa)
         Y_f, z_f = _low_pass(x[Yk:Yk + 6 * p].copy().reshape(6, p), x[zk:zk + 6].copy(), Y, z, c[1])
         x[Yk:Yk + 6 * p] = Y_f.ravel()

@@ -1,7 +1,7 @@
 """Linear algebra on the controller's small matrices (6 to 27 rows), at a fraction of the cost.
 
 The per-tick math runs in compiled kernels (`afc_drake.jit`), which call LAPACK directly:
-`min_norm_solution_kernel` and `skew` serve them. `solve` is for the math that stays in Python
+`min_norm_solution_kernel`, `skew` and `quat_to_rotation_kernel` serve them. `solve` is for the math that stays in Python
 (the disturbance observer): for matrices this small ``numpy.linalg.solve`` spends ~90 % of its
 ~25 us in its Python wrapper (argument checks, an error-state context, the gufunc dispatch);
 Eigen's LU inverse through ``pydrake.math.inv`` costs ~6 us, and the product with the
@@ -20,6 +20,25 @@ from afc_drake.jit import floats, kernel
 def skew(w):
     """The cross-product matrix ``[w]x`` of a 3-vector array (``skew(w) @ u == cross(w, u)``)."""
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def quat_to_rotation(q) -> np.ndarray:
+    """Rotation matrix of the quaternion ``q = [w, x, y, z]`` (normalised first)."""
+    return quat_to_rotation_kernel(floats(q))
+
+
+@kernel
+def quat_to_rotation_kernel(q):
+    """`quat_to_rotation` of a float64 array, for other kernels."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    return np.array(
+        [
+            [1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+            [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
+            [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)],
+        ]
+    )
 
 
 def solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
