@@ -15,6 +15,8 @@
 3. With ``--versus YAML``: the same replay into two controllers (the scenario's, and the
    scenario with YAML merged over it), one tick of each in turn, and the ratio of their tick CPU
    percentiles: what the difference costs, independent of the machine's speed at the hour.
+   (Their own figures are above the plain replay's: the two controllers take turns in the
+   caches. Read the ratio.)
 
 The machine's load average is printed before and after: on a shared machine, the numbers are
 only as good as the share of a core the benchmark got.
