@@ -317,12 +317,6 @@ def _friction_feedforward(theta_c, theta_s, qdot, band):
     return theta_c * np.tanh(qdot / band) + theta_s * qdot
 
 
-def body_parameters_to_mass_and_com(parameters) -> tuple[float, np.ndarray]:
-    """``[m; h_B]`` -> ``(m, p_BoBcm)`` (kg, m in the base frame)."""
-    parameters = np.asarray(parameters, dtype=float)
-    return float(parameters[0]), parameters[1:4] / parameters[0]
-
-
 @dataclass(frozen=True)
 class ParameterLayout:
     """Where each group sits in ``phi`` for ``n`` joints: ``[m; h_B (3); kappa (n); theta_c (n); theta_s (n)]``."""
@@ -515,7 +509,7 @@ class ModelParameterEstimator(LeafSystem):
 
     def _calc_body(self, context, output: BasicVector) -> None:
         body = self._phi(context)[0:4].copy()
-        body[1:4] /= body[0]  # [m; h_B] -> [m; p_BoBcm], as `body_parameters_to_mass_and_com`
+        body[1:4] /= body[0]  # [m; h_B] -> [m; p_BoBcm] (kg, m in the base frame)
         output.SetFromVector(body)
 
     def _calc_factors(self, context, output: BasicVector) -> None:
