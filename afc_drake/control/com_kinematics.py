@@ -28,7 +28,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, SpatialInertia
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from afc_drake.control.small_linalg import quat_to_rotation_kernel, skew
+from afc_drake.control.small_linalg import cross3, quat_to_rotation_kernel, skew
 from afc_drake.description import RobotDescription, describe
 from afc_drake.jit import floats, kernel
 
@@ -170,15 +170,6 @@ def set_body_mass_and_com(body, plant_context, mass_kg: float, com_m, unit_inert
 
 
 @kernel
-def _cross(a, b):
-    out = np.empty(3)
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
-
-
-@kernel
 def base_body_share(R_WB, w_WB, gravity_W, mass_kg, com_B, unit_inertia_B):
     """The floating-base body's own share of the model's terms, for the mass ``mass_kg``, the
     CoM ``com_B`` (base frame) and the rotational inertia ``mass_kg * unit_inertia_B`` about the
@@ -220,11 +211,11 @@ def base_body_share(R_WB, w_WB, gravity_W, mass_kg, com_B, unit_inertia_B):
             Iw[i] += mass_kg * inertia_ij * w_WB[j]
         M_bb[3 + i, 3 + i] = mass_kg
         J_m[i, 3 + i] = mass_kg
-    bias = _cross(w_WB, _cross(w_WB, c))
+    bias = cross3(w_WB, cross3(w_WB, c))
     h_b = np.zeros(6)
     for i in range(3):
         h_b[3 + i] = mass_kg * (bias[i] - gravity_W[i])
-    h_b[0:3] = _cross(w_WB, Iw) + _cross(c, h_b[3:6])
+    h_b[0:3] = cross3(w_WB, Iw) + cross3(c, h_b[3:6])
     return M_bb, h_b, J_m, mass_kg * bias, mass_kg * c
 
 

@@ -84,7 +84,7 @@ from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake.control.small_linalg import quat_to_rotation, skew  # noqa: F401 (quat_to_rotation: re-exported)
+from afc_drake.control.small_linalg import cross3, quat_to_rotation, skew  # noqa: F401 (quat_to_rotation: re-exported)
 from afc_drake.description import RobotDescription, describe
 from afc_drake.jit import floats, kernel, warm_up
 
@@ -115,12 +115,6 @@ INITIALIZATIONS = ("leg_kinematics", "given")
 # Rotation helpers (pure). Kernels (`afc_drake.jit`) for the filter's compiled tick, each with a
 # plain-Python entry point that takes any array-like.
 # --------------------------------------------------------------------------------------------
-
-
-@kernel
-def _cross3(a, b):
-    """``a x b`` of two 3-vectors."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 @kernel
@@ -716,7 +710,7 @@ def _state_estimate(xv, sample, R_BI, p_BI):
     out[4:7] = xv[0:3] - r_W
     out[7:7 + n] = sample[:n]
     out[7 + n:10 + n] = w_W
-    out[10 + n:13 + n] = xv[3:6] - _cross3(w_W, r_W)
+    out[10 + n:13 + n] = xv[3:6] - cross3(w_W, r_W)
     out[13 + n:] = sample[n:2 * n]
     return out
 

@@ -1,7 +1,7 @@
 """Linear algebra on the controller's small matrices (6 to 27 rows), at a fraction of the cost.
 
 The per-tick math runs in compiled kernels (`afc_drake.jit`), which call LAPACK directly:
-`min_norm_solution_kernel`, `skew` and `quat_to_rotation_kernel` serve them. `solve` is for the math that stays in Python
+`min_norm_solution_kernel`, `skew`, `cross3` and `quat_to_rotation_kernel` serve them. `solve` is for the math that stays in Python
 (the disturbance observer): for matrices this small ``numpy.linalg.solve`` spends ~90 % of its
 ~25 us in its Python wrapper (argument checks, an error-state context, the gufunc dispatch);
 Eigen's LU inverse through ``pydrake.math.inv`` costs ~6 us, and the product with the
@@ -20,6 +20,12 @@ from afc_drake.jit import floats, kernel
 def skew(w):
     """The cross-product matrix ``[w]x`` of a 3-vector array (``skew(w) @ u == cross(w, u)``)."""
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+@kernel
+def cross3(a, b):
+    """``a x b`` of two 3-vectors, for kernels (``np.cross`` is not written out for them)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def quat_to_rotation(q) -> np.ndarray:
