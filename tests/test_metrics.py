@@ -511,3 +511,48 @@ def test_the_squat_displacement_error_ignores_where_the_robot_stood_and_counts_w
     # Read at the continuous time instead of the held tick, the profile would not cancel.
     unheld = stood + np.array([squat_offset(tk, reference)[0:3] for tk in t])
     assert np.abs(metrics.squat_displacement_error(t, unheld, reference, tick)).max() > 1e-5
+
+
+def test_the_upper_body_share_of_the_displacement_is_the_model_s_com_against_drake(plant, stance):
+    """`upper_body_displacement_error` against Drake with the base body really given the model's
+    mass and CoM: the true CoM's displacement less the model's, on a motion that lowers the pelvis
+    and bends the knees (the squat), the model's upper body changing along it. A model whose upper
+    body is the plant's has none; a light one, whose CoM moves less than the robot's, gives a
+    negative share that grows with the depth."""
+    from afc_drake.control.com_kinematics import body_mass_and_com, set_body_mass_and_com
+
+    q0 = stance[0]
+    base = plant.GetBodyByName(REEMC.base_body)
+    mass, com = body_mass_and_com(base, plant.CreateDefaultContext())
+    knees = [plant.GetJointByName(REEMC.leg_joint(side, "knee")).position_start() for side in ("left", "right")]
+    hips = [plant.GetJointByName(REEMC.leg_joint(side, "hip_pitch")).position_start() for side in ("left", "right")]
+    depth = np.linspace(0.0, 1.0, 6)
+    X = []
+    for s in depth:
+        q = q0.copy()
+        q[4:7] += [0.01 * s, 0.0, -0.08 * s]
+        q[knees] += 0.4 * s
+        q[hips] -= 0.2 * s
+        X.append(np.concatenate([q, np.zeros(plant.num_velocities())]))
+    X = np.array(X)
+    light = np.column_stack([mass * (0.85 + 0.05 * depth), np.tile(com + [0.03, -0.01, 0.02], (len(depth), 1))])
+
+    def drake_share(upper_body):
+        truth, model = plant.CreateDefaultContext(), plant.CreateDefaultContext()
+        out = []
+        for x, (m, *c) in zip(X, upper_body):
+            set_body_mass_and_com(base, model, m, np.array(c))
+            z = []
+            for ctx in (truth, model):
+                plant.SetPositions(ctx, X[0, :plant.num_positions()])
+                z0 = plant.CalcCenterOfMassPositionInWorld(ctx)[2]
+                plant.SetPositions(ctx, x[:plant.num_positions()])
+                z.append(plant.CalcCenterOfMassPositionInWorld(ctx)[2] - z0)
+            out.append(z[0] - z[1])
+        return np.array(out)
+
+    share = metrics.upper_body_displacement_error(plant, REEMC.base_body, X, light)
+    np.testing.assert_allclose(share, drake_share(light), atol=1e-12)
+    assert share[0] == 0.0 and np.all(np.diff(share) < 0.0) and share[-1] < -5e-4
+    right = np.tile(np.concatenate([[mass], com]), (len(depth), 1))
+    np.testing.assert_allclose(metrics.upper_body_displacement_error(plant, REEMC.base_body, X, right), 0.0, atol=1e-12)

@@ -107,13 +107,38 @@ def test_the_hung_robot_separates_the_factors_and_then_the_squat_the_mass(tmp_pa
     print({k: m[k] for k in ("model_upper_body_mass_error_fraction", "model_upper_body_com_error_m",
                              "model_torque_factor_error_max", "model_mass_over_factor_error_fraction")},
           "CoM z RMSE per cycle", np.round(1e3 * np.asarray(metrics["com_z_rmse_per_cycle_m"]), 3), "mm;",
-          "displacement per cycle", np.round(1e3 * np.asarray(metrics["com_z_displacement_rmse_per_cycle_m"]), 3), "mm")
+          "displacement per cycle", np.round(1e3 * np.asarray(metrics["com_z_displacement_rmse_per_cycle_m"]), 3), "mm;",
+          "of it the upper body's share", np.round(1e3 * np.asarray(metrics["com_z_displacement_from_upper_body_rmse_per_cycle_m"]), 3),
+          "and tracking", np.round(1e3 * np.asarray(metrics["com_z_displacement_tracking_rmse_per_cycle_m"]), 3), "mm")
     assert abs(m["model_upper_body_mass_error_fraction"]) <= 0.03
     assert np.abs(m["model_upper_body_com_error_m"][0:2]).max() <= 0.01
     assert m["model_torque_factor_error_max"] <= 0.05
     assert abs(m["model_mass_over_factor_error_fraction"]) <= 0.03
     # With the split known, the last cycle tracks the squat as the right model does.
     assert metrics["com_z_displacement_rmse_per_cycle_m"][-1] <= 1.5 * paper[3]["com_z_displacement_rmse_m"]
+
+
+def test_what_the_wrong_model_squat_still_misses_is_its_upper_body_not_its_tracking(wrong_model, paper):
+    """The displacement error of the adapted wrong-model squat, split (``metrics``): the share
+    its upper body leaves (the true CoM's displacement less the model's for the same motion: a
+    light upper body puts less of the mass where the squat moves most) and its tracking of its own
+    CoM. The tracking is within 1.5x the right model's displacement error from the first cycle on
+    (measured 0.25 / 0.31 / 0.26 mm against 0.24): the weak drives and the light body's missing
+    weight are learned within the first cycle. The upper body's share is the bulk of the first
+    cycle (0.84 mm: the mass still the model's through the first descent) and shrinks as the mass
+    is learned (0.38 mm in the second), to what the unidentified split of weight over factor
+    leaves (docs/equations.md, "The first cycle")."""
+    adapted, right = wrong_model[3], paper[3]
+    share = np.asarray(adapted["com_z_displacement_from_upper_body_rmse_per_cycle_m"])
+    tracking = np.asarray(adapted["com_z_displacement_tracking_rmse_per_cycle_m"])
+    print("displacement per cycle", np.round(1e3 * np.asarray(adapted["com_z_displacement_rmse_per_cycle_m"]), 3),
+          "mm: upper body's share", np.round(1e3 * share, 3), "tracking", np.round(1e3 * tracking, 3),
+          "(whole run", round(1e3 * adapted["com_z_displacement_tracking_rmse_m"], 3), "); the right model's",
+          round(1e3 * right["com_z_displacement_rmse_m"], 3), "mm")
+    assert np.all(tracking <= 1.5 * right["com_z_displacement_rmse_m"])
+    assert adapted["com_z_displacement_tracking_rmse_m"] <= 1.5 * right["com_z_displacement_rmse_m"]
+    assert share[0] > 2.0 * tracking[0]
+    assert share[1] < 0.6 * share[0]
 
 
 def test_the_adaptation_removes_the_com_error_of_a_wrong_model(wrong_model, wrong_model_unadapted, paper):

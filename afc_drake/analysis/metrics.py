@@ -3,7 +3,9 @@
 Keys (architecture.md): all runs ``scenario``, ``sim_time_s``, ``wall_time_s``, ``realtime_factor``,
 ``controller_tick_p50_ms``, ``controller_tick_p99_ms``; humanoid ``fell``, ``com_z_rmse_m``,
 ``com_rmse_m``, ``com_z_max_abs_error_m``, ``com_z_rmse_per_cycle_m`` (each squat cycle),
-``com_z_displacement_rmse_m``, ``com_z_displacement_rmse_per_cycle_m``, ``base_tilt_max_rad``, ``min_foot_normal_force_n``,
+``com_z_displacement_rmse_m``, ``com_z_displacement_rmse_per_cycle_m`` (with the model adaptation also
+split into ``com_z_displacement_from_upper_body_rmse_m`` and ``com_z_displacement_tracking_rmse_m``,
+each per cycle too), ``base_tilt_max_rad``, ``min_foot_normal_force_n``,
 ``foot_slip_max_m``, ``ekf_position_rmse_m``, ``ekf_velocity_rmse_mps``, ``ekf_tilt_rmse_rad``,
 ``theta_final``, ``torque_total_variation_nm_per_s``; arm ``z_rmse_m``, ``z_rmse_per_period_m``,
 ``theta_final``. Humanoid positions are relative to the midpoint of the soles (yaw and absolute
@@ -188,10 +190,59 @@ def humanoid_metrics(scenario, log, station) -> dict:
         if reference is not None:
             moved = squat_displacement_error(t, com_rel, reference, 1.0 / scenario.controller.rate_hz)
             m["com_z_displacement_rmse_m"] = rmse(moved[:, 2])
+            split = {}
+            if "controller_model_upper_body_parameters_si" in log:
+                geometry = upper_body_displacement_error(plant, robot.base_body, X, log["controller_model_upper_body_parameters_si"])
+                split = {"com_z_displacement_from_upper_body_rmse_m": geometry,
+                         "com_z_displacement_tracking_rmse_m": moved[:, 2] - geometry}
+                m.update({key: rmse(e) for key, e in split.items()})
             if reference.cycles > 0:
-                for key, e in (("com_z_rmse_per_cycle_m", err), ("com_z_displacement_rmse_per_cycle_m", moved)):
-                    m[key] = rmse_per_period(t, e[:, 2], reference.period_s, reference.start_delay_s)[: reference.cycles]
+                per_cycle = {"com_z_rmse_m": err[:, 2], "com_z_displacement_rmse_m": moved[:, 2], **split}
+                for key, e in per_cycle.items():
+                    m[key.replace("_rmse_m", "_rmse_per_cycle_m")] = rmse_per_period(
+                        t, e, reference.period_s, reference.start_delay_s)[: reference.cycles]
     return m
+
+
+def upper_body_displacement_error(plant, base_body: str, X, upper_body) -> np.ndarray:
+    """The true CoM's z displacement from the first sample less the controller model's, for the
+    robot's true motion ``X`` (T x (nq + nv)), the model being the plant with its base body's mass
+    and CoM those the controller held at each sample (``upper_body``, T x 4: ``[m (kg); p_BoBcm (3,
+    m, base frame)]``, the model adaptation's log), both displacements from the first sample's
+    pose (T, m).
+
+    The squat moves the upper body and the legs by different amounts (the feet not at all), so a
+    model whose upper body is light puts less of the robot's mass where it moves most: tracking
+    its own CoM's displacement exactly, the robot's CoM moves further. This is the share of
+    ``com_z_displacement_rmse_m`` that the model's upper body leaves; the rest
+    (``com_z_displacement_tracking_rmse_m``) is how well the controller tracked its own CoM."""
+    from afc_drake.control.com_kinematics import body_mass_and_com  # noqa: PLC0415
+
+    context = plant.CreateDefaultContext()
+    body = plant.GetBodyByName(base_body)
+    true_mass, true_com = body_mass_and_com(body, context)
+    total = float(plant.CalcTotalMass(context))
+    X, upper_body = np.asarray(X), np.asarray(upper_body)
+    nq = plant.num_positions()
+    z_true, z_model = np.zeros(len(X)), np.zeros(len(X))
+    for k, x in enumerate(X):
+        plant.SetPositions(context, x[:nq])
+        com = plant.CalcCenterOfMassPositionInWorld(context)
+        pose = body.EvalPoseInWorld(context)
+        m_hat, com_hat = upper_body[k, 0], upper_body[k, 1:4]
+        # The model's first moment: the true one with the base body's share swapped.
+        first_moment = total * com - true_mass * (pose @ true_com) + m_hat * (pose @ com_hat)
+        z_true[k] = com[2]
+        z_model[k] = first_moment[2] / (total - true_mass + m_hat)
+    # Both from the first sample's pose, the model's at each sample's upper body (the reference
+    # stays where the robot stood: `UpperBodyAnchor`).
+    plant.SetPositions(context, X[0, :nq])
+    com0 = plant.CalcCenterOfMassPositionInWorld(context)
+    pose0 = body.EvalPoseInWorld(context)
+    rest0 = total * com0[2] - true_mass * (pose0 @ true_com)[2]
+    z_model0 = (rest0 + upper_body[:, 0] * np.array([(pose0 @ c)[2] for c in upper_body[:, 1:4]])) / (
+        total - true_mass + upper_body[:, 0])
+    return (z_true - com0[2]) - (z_model - z_model0)
 
 
 def squat_displacement_error(t, com_rel, reference, tick_s: float) -> np.ndarray:
