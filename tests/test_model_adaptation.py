@@ -19,6 +19,7 @@ from afc_drake.control.model_adaptation import (
     ModelAdaptationConfig,
     ModelErrorConfig,
     ParameterLayout,
+    _motion_step,
     base_row_regression,
     consistent_body_parameters,
     kalman_parameter_update,
@@ -264,3 +265,24 @@ def test_a_joint_that_never_moves_learns_its_factor_from_those_that_do():
     assert k0 == pytest.approx(0.8, abs=1e-4)
     assert k1 == pytest.approx(1.0 - 0.2 * 0.15**2 / (0.15**2 + 0.05**2), abs=1e-3)
     assert P1[L.kappa.start + 1, L.kappa.start + 1] < P0[L.kappa.start + 1, L.kappa.start + 1]
+
+
+def test_a_sliding_joint_slowing_to_reverse_stops_the_updates_and_a_resting_joint_that_dithers_does_not():
+    """The motion classes of `_motion_step` (still below 0.02 rad/s, sliding above 0.05): a joint
+    that slides and slows into the band between is reversing (its friction is neither Coulomb nor
+    static: no update); a joint at rest whose velocity wanders into the band (noise, or a
+    feed-forward that rocks it) stays at rest, its friction static, and does not stop the
+    others' updates; crossing a threshold changes the class (the hold-off starts)."""
+    still, slide = 0.02, 0.05
+    sliding, unsettled = _motion_step(np.array([0.03, 0.03]), np.array([1.0, 0.0]), still, slide)
+    np.testing.assert_array_equal(sliding, [1.0, 0.0])
+    assert unsettled
+    sliding, unsettled = _motion_step(np.array([0.0, 0.04]), np.array([0.0, 0.0]), still, slide)
+    np.testing.assert_array_equal(sliding, [0.0, 0.0])
+    assert not unsettled
+    sliding, unsettled = _motion_step(np.array([0.0, -0.06]), np.array([0.0, 0.0]), still, slide)
+    np.testing.assert_array_equal(sliding, [0.0, 1.0])
+    assert unsettled
+    sliding, unsettled = _motion_step(np.array([0.0, 0.01]), np.array([0.0, 1.0]), still, slide)
+    np.testing.assert_array_equal(sliding, [0.0, 0.0])
+    assert unsettled

@@ -87,9 +87,10 @@ class ModelAdaptationConfig:
     #: Width b of the smooth sign tanh(qdot / b) of the friction feed-forward, rad/s.
     coulomb_velocity_band_rad_per_s: float = 0.02
     #: A joint slides above this speed (its friction is Coulomb and viscous) and is at rest below
-    #: ``still_velocity_rad_per_s`` (its friction static, unknown); in between it reverses, and its
-    #: friction is neither: no update while any joint is there, nor for ``hold_off_s`` after any
-    #: joint changed between the two (rad/s, rad/s, s).
+    #: ``still_velocity_rad_per_s`` (its friction static, unknown); a sliding joint slowed in between
+    #: reverses, and its friction is neither: no update while any joint is there, nor for
+    #: ``hold_off_s`` after any joint changed between the two (rad/s, rad/s, s). A joint at rest
+    #: in between still rests.
     sliding_velocity_rad_per_s: float = 0.05
     still_velocity_rad_per_s: float = 0.02
     hold_off_s: float = 0.5
@@ -261,11 +262,13 @@ def kalman_parameter_update(phi, P, Y, z, R, Q_diag, P_max_diag, lo, hi):
 @kernel
 def _motion_step(qdot, sliding_before, still_below, sliding_above):
     """Each joint's motion class, 1.0 where it slides (``|qdot| >= sliding_above``), 0.0 where it
-    rests (``< still_below``) and, in between, what it was; and whether any joint is reversing
-    (in between) or changed class (one tick)."""
+    rests (``< still_below``) and, in between, what it was; and whether any joint is reversing (a
+    sliding joint slowed into the band between) or changed class (one tick). A joint at rest
+    whose velocity wanders into the band without reaching ``sliding_above`` (estimate noise, or a
+    friction feed-forward that rocks it) still rests: its friction is static, not a reversal's."""
     speed = np.abs(qdot)
     sliding = np.where(speed >= sliding_above, 1.0, np.where(speed < still_below, 0.0, sliding_before))
-    reversing = np.any((speed >= still_below) & (speed < sliding_above))
+    reversing = np.any((speed >= still_below) & (speed < sliding_above) & (sliding_before > 0.5))
     return sliding, reversing or np.any(sliding != sliding_before)
 
 
