@@ -4,9 +4,9 @@ quantisation and the per-run random bias of every sensor, alone and in the stati
 import numpy as np
 import pytest
 
-from afc_drake.plant.sensors import NoiseConfig, SensorNoise
+from afc_drake.plant.sensors import NoiseConfig, SampleMean, SensorNoise
 from afc_drake.plant.station import make_simulated_station
-from afc_drake.scenario import load_scenario
+from afc_drake.scenario import ScenarioError, load_scenario
 
 PERIOD_S = 1e-3
 
@@ -123,3 +123,64 @@ def test_station_gyro_bias_is_the_runs_own_and_its_readings_carry_it():
     np.testing.assert_array_equal(again.sensors["imu_angular_velocity"].bias, bias)
     other = make_simulated_station(load_scenario(None, "random_seed: 1\nplant: {robot: reemc_c}"))
     assert np.all(np.abs(other.sensors["imu_angular_velocity"].bias - bias) > 1e-8)
+
+
+# --- The accelerometer's mean over a tick -----------------------------------------------------
+
+
+def tick_readings(values, sample_period_s=1e-3, output_period_s=5e-3):
+    """`SampleMean` fed ``values[k]`` at sample ``k`` (a time-driven source), read where a
+    controller reads it: at each output instant, before that instant's events (as a
+    ``SampleHold`` of the controller sees it)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+    values = np.asarray(values, dtype=float)
+
+    class Samples(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort("y", values.shape[1], lambda c, o: o.SetFromVector(
+                values[int(round(c.get_time() / sample_period_s))]), prerequisites_of_calc={self.time_ticket()})
+
+    builder = DiagramBuilder()
+    source = builder.AddSystem(Samples())
+    mean = builder.AddSystem(SampleMean(values.shape[1], sample_period_s, output_period_s))
+    builder.Connect(source.get_output_port(), mean.get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = mean.GetMyContextFromRoot(simulator.get_mutable_context())
+    per = int(round(output_period_s / sample_period_s))
+    out = []
+    for k in range((len(values) - 1) // per + 1):
+        simulator.AdvanceTo(k * output_period_s)
+        out.append(mean.get_output_port().Eval(context).copy())
+    return np.array(out)
+
+
+def test_the_tick_mean_is_the_mean_of_the_tick_s_samples_and_sees_what_falls_between_ticks():
+    """Read every 5 ms, the mean of the 1 ms samples after the last reading up to this one (the
+    one at the reading itself without delay): a ramp reads the mean of its five samples; a
+    1 ms jolt between two readings is in the next one at a fifth of its size, where the latest
+    sample would miss it."""
+    k = np.arange(31)
+    ramp = np.column_stack([k, k**2, np.ones_like(k)]).astype(float)
+    read = tick_readings(ramp)
+    np.testing.assert_allclose(read[0], ramp[0])
+    for i in range(1, len(read)):
+        np.testing.assert_allclose(read[i], ramp[5 * i - 4:5 * i + 1].mean(axis=0), rtol=1e-12)
+    jolt = np.zeros((31, 1))
+    jolt[12] = 5.0
+    np.testing.assert_allclose(tick_readings(jolt)[:, 0], [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    assert jolt[::5].max() == 0.0  # the latest sample at each reading never sees it
+
+
+def test_the_tick_mean_needs_whole_samples_per_tick():
+    with pytest.raises(ValueError, match="whole multiple"):
+        SampleMean(3, 1e-3, 2.5e-3)
+    with pytest.raises(ScenarioError, match="plant.imu.rate_hz"):
+        load_scenario(None, "plant: {robot: reemc_c, imu: {rate_hz: 1000.0, accelerometer_mean_over_tick: true}}\n"
+                            "controller: {rate_hz: 300.0}")
+    station = make_simulated_station(load_scenario(None, "plant: {robot: reemc_c, imu: {accelerometer_mean_over_tick: true}}"))
+    names = [s.get_name() for s in station.diagram.GetSystems()]
+    assert "imu_linear_acceleration_mean" in names and "imu_angular_velocity_mean" not in names
