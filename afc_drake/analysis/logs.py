@@ -57,6 +57,7 @@ CONTROLLER_LOG_UNITS = {
     "walking_contact_schedule": "unitless",
     "walking_planned_contact_schedule": "unitless",
     "walking_early_touchdown": "unitless",
+    "walking_late_touchdown": "unitless",
     "walking_swing_foot_reference": "si",
     "walking_swing_foot_index": "unitless",
     "walking_dcm_reference": "m",
@@ -159,6 +160,8 @@ def column_layout(key: str, width: int, *, joint_names, state_names, error_state
         return [f"var_{e}" for e in names], [squared[e.rsplit("_", 1)[0].replace("_left", "").replace("_right", "")] for e in names]
     if key == "controller_walking_early_touchdown_unitless":  # afc_drake.control.contact_schedule
         return ["left_sole_early_touchdown", "right_sole_early_touchdown"], ["1", "1"]
+    if key == "controller_walking_late_touchdown_unitless":  # held swinging past the plan, (C2)
+        return ["left_sole_held", "right_sole_held"], ["1", "1"]
     if key in ("controller_walking_contact_schedule_unitless",  # each sole's load share
                "controller_walking_planned_contact_schedule_unitless"):
         return ["left_sole_load_share", "right_sole_load_share"], ["1", "1"]

@@ -18,6 +18,22 @@ Rule (C1), per sole, each tick:
   the load until the plan's transfer takes it to 1;
 - the latch clears when the plan itself has the sole in contact again.
 
+Rule (C2), with ``late_hold_s`` > 0: a sole the plan puts down is **held** swinging (load share
+0) until its estimated normal force shows the landing, for at most ``late_hold_s`` after the
+planned touch-down. A swing that tracks a few millimetres high lands late; without the hold the
+plan would fix a sole that still hovers (the TSID's contact rows, the distribution's load, the
+EKF's sole state), and the robot would lean on a foot that is not yet down. The walking reference
+keeps the sole descending at ``walking.landing_speed_mps`` below the ground for as long
+(`walking_reference.WalkingPlan.sample`), so that it lands moving and the landing shows in the
+estimate at once (a sole that approaches at rest touches with tens of N, under the estimate's
+noise).
+
+The force both rules compare with ``touchdown_force_n`` is the estimate's rise over its own
+recent swing value when ``baseline_time_constant_s`` > 0 (``f_z - b``, ``b`` a first-order
+low-pass of ``f_z`` over the ticks before, while the sole swings): on a swinging sole the estimate
+carries a slowly varying offset of the leg's unmodelled friction (tens of N), which a landing's
+jump stands out from, and an absolute threshold above that offset would wait for more load.
+
 The plan's lift-off is kept as planned: an unloaded sole lifts when it is told to.
 """
 
@@ -45,10 +61,20 @@ class ContactDetectionConfig:
     earliest_touchdown_fraction: float = 0.6
     #: Load share of a sole that landed before its planned touch-down.
     early_share: float = 0.02
+    #: (C2) Hold a sole the plan puts down swinging until the estimate shows its landing, for at
+    #: most this long after the planned touch-down, s (0: the plan's touch-down).
+    late_hold_s: float = 0.0
+    #: Compare the estimate's rise over a low-pass of its swing values with this time constant,
+    #: s (0: the estimate itself).
+    baseline_time_constant_s: float = 0.0
 
     def validate(self, where: str = "controller.walking.contact_detection") -> None:
         if not (np.isfinite(self.touchdown_force_n) and self.touchdown_force_n > 0.0):
             raise ValueError(f"{where}.touchdown_force_n must be > 0, got {self.touchdown_force_n}")
+        for name in ("late_hold_s", "baseline_time_constant_s"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{where}.{name} must be >= 0 (and finite), got {value}")
         if not 0.0 <= self.earliest_touchdown_fraction <= 1.0:
             raise ValueError(f"{where}.earliest_touchdown_fraction must be in [0, 1], "
                              f"got {self.earliest_touchdown_fraction}")
@@ -59,7 +85,8 @@ class ContactDetectionConfig:
 def detect_touchdown(plan_share, swing_fraction, normal_force_n, landed, config: ContactDetectionConfig):
     """(C1) for one tick: ``(shares, landed)`` from the plan's shares (NUM_SOLES), each sole's
     elapsed fraction of its planned swing (NaN where it does not swing), the estimated normal
-    forces (N) and the latches of the last tick."""
+    forces (N; their rise over the swing baseline when there is one) and the latches of the last
+    tick."""
     shares = np.array(plan_share, dtype=float)
     landed = np.array(landed, dtype=bool)
     for k in range(NUM_SOLES):
@@ -74,8 +101,74 @@ def detect_touchdown(plan_share, swing_fraction, normal_force_n, landed, config:
     return shares, landed
 
 
+@dataclass
+class ScheduleState:
+    """What `schedule_step` carries from tick to tick, per sole (NUM_SOLES each)."""
+
+    #: (C1) landed before the plan's touch-down.
+    landed: np.ndarray
+    #: (C2) the time of the planned touch-down while the sole is held swinging, else NaN (s).
+    held_since_s: np.ndarray
+    #: The low-pass of the estimated normal force over the swing (N).
+    baseline_n: np.ndarray
+    #: The plan's shares of the last tick.
+    plan_before: np.ndarray
+
+    @staticmethod
+    def initial() -> "ScheduleState":
+        return ScheduleState(np.zeros(NUM_SOLES, bool), np.full(NUM_SOLES, np.nan), np.zeros(NUM_SOLES),
+                             np.ones(NUM_SOLES))
+
+    def to_vector(self) -> np.ndarray:
+        return np.concatenate([self.landed.astype(float), self.held_since_s, self.baseline_n, self.plan_before])
+
+    @staticmethod
+    def from_vector(x) -> "ScheduleState":
+        x = np.asarray(x, dtype=float)
+        n = NUM_SOLES
+        return ScheduleState(x[0:n] > 0.5, x[n:2 * n].copy(), x[2 * n:3 * n].copy(), x[3 * n:4 * n].copy())
+
+
+def schedule_step(t_s: float, plan_share, swing_fraction, normal_force_n, state: ScheduleState,
+                  config: ContactDetectionConfig, period_s: float) -> ScheduleState:
+    """(C1) and (C2) at the tick ``t_s``: the next `ScheduleState` from the plan's shares, the
+    swing fractions (NaN where the plan does not swing) and the estimated normal forces (N)."""
+    plan = np.asarray(plan_share, dtype=float)
+    force = np.asarray(normal_force_n, dtype=float)
+    tau = config.baseline_time_constant_s
+    rise = force - state.baseline_n if tau > 0.0 else force
+    _, landed = detect_touchdown(plan, swing_fraction, rise, state.landed, config)
+    held = state.held_since_s.copy()
+    for k in range(NUM_SOLES):
+        if plan[k] <= 0.0 or config.late_hold_s <= 0.0:
+            held[k] = np.nan
+            continue
+        touchdown = state.plan_before[k] <= 0.0  # the plan puts the sole down at this tick
+        if touchdown and not state.landed[k]:
+            held[k] = t_s
+        if np.isfinite(held[k]) and (rise[k] > config.touchdown_force_n or t_s - held[k] >= config.late_hold_s):
+            held[k] = np.nan  # landed (or waited long enough): the plan's share from now on
+    baseline = state.baseline_n.copy()
+    if tau > 0.0:
+        swinging = (plan <= 0.0) | np.isfinite(held)
+        blend = 1.0 - np.exp(-period_s / tau)
+        baseline = np.where(swinging, baseline + blend * (force - baseline), force)
+    return ScheduleState(landed, held, baseline, plan.copy())
+
+
+def scheduled_shares(plan_share, state: ScheduleState, config: ContactDetectionConfig) -> np.ndarray:
+    """The shares the controller uses: the plan's, a (C1) early landing at ``early_share``, a
+    (C2) held sole at 0."""
+    shares = np.array(plan_share, dtype=float)
+    early = state.landed & (shares <= 0.0)
+    shares[early] = config.early_share
+    shares[np.isfinite(state.held_since_s) & (shares > 0.0)] = 0.0
+    return shares
+
+
 class ContactScheduler(LeafSystem):
-    """The schedule the controller uses: the plan's load shares with (C1)'s early touch-downs.
+    """The schedule the controller uses: the plan's load shares with (C1)'s early touch-downs
+    and (C2)'s late ones.
 
     Input ports:
         plan_contact_schedule: 2, the plan's load shares [left, right].
@@ -84,41 +177,45 @@ class ContactScheduler(LeafSystem):
             sole, world, N and N m). Unconnected: the plan alone.
     Output ports:
         contact_schedule: 2, the load shares the controller uses: the plan's, with each latched
-            sole at least at ``early_share`` (no delay on the plan).
+            sole at least at ``early_share`` and each held one at 0 (no delay on the plan).
         early_touchdown: 2, 1.0 for a sole latched by (C1).
+        late_touchdown: 2, 1.0 for a sole held swinging by (C2).
 
-    Discrete state: the latches (2), updated at ``period_s`` from the inputs of the tick.
+    Discrete state: `ScheduleState` (8), updated at ``period_s`` from the inputs of the tick.
     """
 
     def __init__(self, config: ContactDetectionConfig, period_s: float):
         super().__init__()
         config.validate()
-        self._config = config
+        self._config, self._period = config, float(period_s)
         self._plan = self.DeclareVectorInputPort("plan_contact_schedule", NUM_SOLES)
         self._fraction = self.DeclareVectorInputPort("swing_fraction", NUM_SOLES)
         self._wrenches = self.DeclareVectorInputPort("estimated_contact_wrenches", 6 * NUM_SOLES)
-        self._state = self.DeclareDiscreteState(NUM_SOLES)
+        self._state = self.DeclareDiscreteState(ScheduleState.initial().to_vector())
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         xd = {self.xd_ticket()}
         self.DeclareVectorOutputPort("contact_schedule", NUM_SOLES, self._calc_schedule,
                                      prerequisites_of_calc={self._plan.ticket(), self.xd_ticket()})
         self.DeclareVectorOutputPort(
             "early_touchdown", NUM_SOLES,
-            lambda context, out: out.SetFromVector(context.get_discrete_state(self._state).get_value()),
+            lambda context, out: out.SetFromVector(self._schedule_state(context).landed.astype(float)),
+            prerequisites_of_calc=xd)
+        self.DeclareVectorOutputPort(
+            "late_touchdown", NUM_SOLES,
+            lambda context, out: out.SetFromVector(np.isfinite(self._schedule_state(context).held_since_s).astype(float)),
             prerequisites_of_calc=xd)
 
+    def _schedule_state(self, context) -> ScheduleState:
+        return ScheduleState.from_vector(context.get_discrete_state(self._state).get_value())
+
     def _calc_schedule(self, context, output: BasicVector) -> None:
-        shares = np.array(self._plan.Eval(context), dtype=float)
-        landed = context.get_discrete_state(self._state).get_value() > 0.5
-        early = landed & (shares <= 0.0)
-        shares[early] = self._config.early_share
-        output.SetFromVector(shares)
+        output.SetFromVector(scheduled_shares(self._plan.Eval(context), self._schedule_state(context), self._config))
 
     def _update(self, context, discrete_state) -> None:
         if not self._config.enabled or not self._wrenches.HasValue(context):
             return
-        landed = context.get_discrete_state(self._state).get_value() > 0.5
         forces = self._wrenches.Eval(context)[2::6]
         fraction = np.nan_to_num(self._fraction.Eval(context), nan=-1.0)
-        _, landed = detect_touchdown(self._plan.Eval(context), fraction, forces, landed, self._config)
-        discrete_state.set_value(self._state, landed.astype(float))
+        state = schedule_step(context.get_time(), self._plan.Eval(context), fraction, forces,
+                              self._schedule_state(context), self._config, self._period)
+        discrete_state.set_value(self._state, state.to_vector())

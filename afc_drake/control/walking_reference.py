@@ -585,6 +585,14 @@ class WalkingPlan:
             out[11:14] = pose[:3]
             out[20] = pose[3]
             out[23] = -1.0
+            v, hold = self.config.landing_speed_mps, self.config.contact_detection.late_hold_s
+            if landed and hold > 0.0 and v > 0.0 and self.config.contact_detection.enabled:
+                # (C2): a sole that has not yet landed is held swinging for up to `late_hold_s`;
+                # it keeps descending at the landing speed meanwhile, below its planned height.
+                late = t - self.footsteps[landed[-1]].touchdown_time_s
+                if late < hold and pose is not None and np.array_equal(pose, self.swing_endpoints(landed[-1])[1]):
+                    out[13] -= v * late
+                    out[16] = -v
         out[24:26] = xi
         out[26:28] = p
         return out

@@ -277,6 +277,7 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float):
     builder.ExportOutput(reference.GetOutputPort("contact_schedule"), "walking_planned_contact_schedule")
     builder.ExportOutput(schedule, "walking_contact_schedule")
     builder.ExportOutput(scheduler.GetOutputPort("early_touchdown"), "walking_early_touchdown")
+    builder.ExportOutput(scheduler.GetOutputPort("late_touchdown"), "walking_late_touchdown")
     builder.Connect(swing.GetOutputPort("sole_sliding_sigma"),
                     builder.GetSubsystemByName("task_sliding_variable").GetInputPort("sole_sliding_sigma"))
     total = builder.AddNamedSystem("walking_torque", TorqueSum(num_joints))
