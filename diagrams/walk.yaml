@@ -23,16 +23,18 @@ controller:
     double_support_s: 0.2
     step_height_m: 0.05
     # Touch-downs decided from the estimated sole wrench (docs/equations.md (C1), (C2)): the
-    # sole meets the ground moving down at 0.15 m/s at the planned time, a sole that has not
-    # landed by then is held swinging (and descending) for up to 60 ms, and a landing is the
-    # estimated normal force rising 200 N above its swing value (the swing's noise: 60-100 N).
+    # sole meets the ground moving down at 0.15 m/s at the planned time; a sole that has not
+    # landed by then is held swinging (and descending) for up to 60 ms; a landing is the
+    # estimated normal force rising 100 N above its swing value (its noise: 60-100 N) while the
+    # sole is within 3 mm of the other's height.
     landing_speed_mps: 0.15
     contact_detection:
       enabled: true
-      touchdown_force_n: 200.0
+      touchdown_force_n: 100.0
       earliest_touchdown_fraction: 0.85
       baseline_time_constant_s: 0.05
       late_hold_s: 0.06
+      touchdown_height_m: 0.003
   compensator_gains:
     gamma_c: 1000.0
     gamma_s: 100.0

@@ -675,3 +675,28 @@ def test_the_double_support_reference_is_the_lighter_soles_planned_pose(plan):
             assert out[20] == pytest.approx(expected[3])
             np.testing.assert_array_equal(out[14:20], 0.0)  # at rest
             assert out[23] == -1.0  # double support
+
+
+def test_a_sole_held_past_its_touchdown_keeps_descending_at_the_landing_speed():
+    """(C2): with a landing speed and a hold, the double-support reference of the sole that has
+    just been put down keeps going down at that speed below its placement for ``late_hold_s``
+    (a sole that tracked high lands moving, and its landing shows), then rests at the placement;
+    without the hold it rests there from the touch-down."""
+    from afc_drake.control.contact_schedule import ContactDetectionConfig
+
+    hold = ContactDetectionConfig(enabled=True, late_hold_s=0.06)
+    held = plan_walk(WalkingPlanConfig(landing_speed_mps=0.15, contact_detection=hold), LEFT, RIGHT, COM, gravity_mps2=G)
+    plain = plan_walk(WalkingPlanConfig(landing_speed_mps=0.15), LEFT, RIGHT, COM, gravity_mps2=G)
+    step = held.footsteps[2]
+    placement_z = held.swing_endpoints(2)[1][2]
+    start, _ = SAMPLE_LAYOUT["swing_foot_reference"]
+    for late, z, vz in ((0.02, placement_z - 0.15 * 0.02, -0.15), (0.05, placement_z - 0.15 * 0.05, -0.15),
+                        (0.07, placement_z, 0.0)):
+        out = held.sample(step.touchdown_time_s + late)
+        assert out[start + 2] == pytest.approx(z, abs=1e-12) and out[start + 5] == pytest.approx(vz, abs=1e-12)
+        np.testing.assert_allclose(out[start:start + 2], [step.x_m, step.y_m], atol=1e-12)
+        rest = plain.sample(step.touchdown_time_s + late)
+        assert rest[start + 2] == pytest.approx(placement_z, abs=1e-12) and rest[start + 5] == 0.0
+    # Just before the touch-down both are the swing itself, moving down at the landing speed.
+    before = held.sample(step.touchdown_time_s - 1e-6)
+    assert before[start + 5] == pytest.approx(-0.15, abs=1e-3)

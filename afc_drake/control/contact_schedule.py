@@ -40,6 +40,7 @@ The plan's lift-off is kept as planned: an unloaded sole lifts when it is told t
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.control.com_kinematics import NUM_SOLES
@@ -67,10 +68,16 @@ class ContactDetectionConfig:
     #: Compare the estimate's rise over a low-pass of its swing values with this time constant,
     #: s (0: the estimate itself).
     baseline_time_constant_s: float = 0.0
+    #: Accept a landing only while the sole is at most this high above the other sole (the
+    #: controller model's kinematics at the estimate: the legs' joint angles, whatever the base's
+    #: drift), m (inf: no such gate).
+    touchdown_height_m: float = float("inf")
 
     def validate(self, where: str = "controller.walking.contact_detection") -> None:
         if not (np.isfinite(self.touchdown_force_n) and self.touchdown_force_n > 0.0):
             raise ValueError(f"{where}.touchdown_force_n must be > 0, got {self.touchdown_force_n}")
+        if not (self.touchdown_height_m > 0.0):
+            raise ValueError(f"{where}.touchdown_height_m must be > 0 (m; inf: no gate), got {self.touchdown_height_m}")
         for name in ("late_hold_s", "baseline_time_constant_s"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
@@ -130,13 +137,16 @@ class ScheduleState:
 
 
 def schedule_step(t_s: float, plan_share, swing_fraction, normal_force_n, state: ScheduleState,
-                  config: ContactDetectionConfig, period_s: float) -> ScheduleState:
+                  config: ContactDetectionConfig, period_s: float, sole_height_m=None) -> ScheduleState:
     """(C1) and (C2) at the tick ``t_s``: the next `ScheduleState` from the plan's shares, the
-    swing fractions (NaN where the plan does not swing) and the estimated normal forces (N)."""
+    swing fractions (NaN where the plan does not swing), the estimated normal forces (N) and,
+    for ``touchdown_height_m``, each sole's height above the other (m)."""
     plan = np.asarray(plan_share, dtype=float)
     force = np.asarray(normal_force_n, dtype=float)
     tau = config.baseline_time_constant_s
     rise = force - state.baseline_n if tau > 0.0 else force
+    if sole_height_m is not None:  # a sole still high in the air has not landed, whatever the estimate says
+        rise = np.where(np.asarray(sole_height_m, dtype=float) <= config.touchdown_height_m, rise, -np.inf)
     _, landed = detect_touchdown(plan, swing_fraction, rise, state.landed, config)
     held = state.held_since_s.copy()
     for k in range(NUM_SOLES):
@@ -146,7 +156,7 @@ def schedule_step(t_s: float, plan_share, swing_fraction, normal_force_n, state:
         touchdown = state.plan_before[k] <= 0.0  # the plan puts the sole down at this tick
         if touchdown and not state.landed[k]:
             held[k] = t_s
-        if np.isfinite(held[k]) and (rise[k] > config.touchdown_force_n or t_s - held[k] >= config.late_hold_s):
+        if np.isfinite(held[k]) and (rise[k] > config.touchdown_force_n or t_s - held[k] >= config.late_hold_s - 1e-9):
             held[k] = np.nan  # landed (or waited long enough): the plan's share from now on
     baseline = state.baseline_n.copy()
     if tau > 0.0:
@@ -175,6 +185,8 @@ class ContactScheduler(LeafSystem):
         swing_fraction: 2, each sole's elapsed fraction of its planned swing (NaN when not swinging).
         estimated_contact_wrenches: 12, the momentum observer's ``F_hat`` (`WRENCH_ORDER` per
             sole, world, N and N m). Unconnected: the plan alone.
+        kinematics (optional): abstract `TaskKinematics`, for ``touchdown_height_m`` (read in the
+            update only: the schedule does not feed through from it).
     Output ports:
         contact_schedule: 2, the load shares the controller uses: the plan's, with each latched
             sole at least at ``early_share`` and each held one at 0 (no delay on the plan).
@@ -191,6 +203,7 @@ class ContactScheduler(LeafSystem):
         self._plan = self.DeclareVectorInputPort("plan_contact_schedule", NUM_SOLES)
         self._fraction = self.DeclareVectorInputPort("swing_fraction", NUM_SOLES)
         self._wrenches = self.DeclareVectorInputPort("estimated_contact_wrenches", 6 * NUM_SOLES)
+        self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._state = self.DeclareDiscreteState(ScheduleState.initial().to_vector())
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         xd = {self.xd_ticket()}
@@ -216,6 +229,10 @@ class ContactScheduler(LeafSystem):
             return
         forces = self._wrenches.Eval(context)[2::6]
         fraction = np.nan_to_num(self._fraction.Eval(context), nan=-1.0)
+        height = None
+        if self._kinematics.HasValue(context):
+            z = self._kinematics.Eval(context).sole_positions_m[:, 2]
+            height = z - z[::-1]  # each sole above the other
         state = schedule_step(context.get_time(), self._plan.Eval(context), fraction, forces,
-                              self._schedule_state(context), self._config, self._period)
+                              self._schedule_state(context), self._config, self._period, height)
         discrete_state.set_value(self._state, state.to_vector())

@@ -415,8 +415,9 @@ def build_balance_controller(scenario):
         builder.Connect(kin, observer.GetInputPort("kinematics"))
         builder.Connect(state, observer.GetInputPort("state_estimate"))
         builder.Connect(torque, observer.GetInputPort("joint_torque"))
-        builder.Connect(observer.GetOutputPort("contact_wrenches"),
-                        builder.GetSubsystemByName("contact_scheduler").GetInputPort("estimated_contact_wrenches"))
+        scheduler = builder.GetSubsystemByName("contact_scheduler")
+        builder.Connect(observer.GetOutputPort("contact_wrenches"), scheduler.GetInputPort("estimated_contact_wrenches"))
+        builder.Connect(kin, scheduler.GetInputPort("kinematics"))
         builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches")
     if c.disturbance_observer.enabled:
         # The pelvis-wrench estimate (afc_drake.control.momentum_observer) from the state and the command
