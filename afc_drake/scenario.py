@@ -67,6 +67,10 @@ class ImuConfig:
     """The pelvis IMU (gyroscope rad/s, accelerometer m/s^2, both in the IMU frame)."""
 
     rate_hz: float = 1000.0
+    #: Each reading is the mean of the IMU's samples since the controller's last tick (the IMU's
+    #: decimation filter), not the latest sample: a point sample of an impact aliases
+    #: (`afc_drake.plant.sensors.SampleMean`). False: the latest sample.
+    average_over_tick: bool = True
     gyro: NoiseConfig = field(default_factory=lambda: NoiseConfig(sigma=2e-4, bias_sigma=5e-4))
     accelerometer: NoiseConfig = field(
         default_factory=lambda: NoiseConfig(sigma=1.7e-2, bias_sigma=0.05)
@@ -324,6 +328,12 @@ def validate(s: Scenario) -> None:
     except ValueError as e:
         raise ScenarioError(str(e)) from None
     _require(p.imu.rate_hz > 0, "plant.imu.rate_hz", f"must be > 0, got {p.imu.rate_hz}")
+    rate_hz = s.controller.rate_hz
+    if p.imu.average_over_tick and rate_hz > 0 and p.imu.rate_hz > 0:
+        per_tick = p.imu.rate_hz / rate_hz
+        _require(abs(per_tick - round(per_tick)) < 1e-6 and per_tick >= 1.0 - 1e-9, "plant.imu.rate_hz",
+                 f"must be a whole multiple of controller.rate_hz ({rate_hz:g} Hz) to average over a tick "
+                 f"(plant.imu.average_over_tick), got {p.imu.rate_hz:g}")
     for j in p.initial.joint_positions_rad:
         _require(j in joints, f"plant.initial.joint_positions_rad.{j}", f"unknown joint; joints are {list(joints)}")
     for i, push in enumerate(p.pushes):

@@ -96,3 +96,49 @@ class SensorNoise(LeafSystem):
             white = self._no_white
         c = self._config
         output.SetFromVector(corrupt(signal, self._bias, c.sigma, white, c.quantum))
+
+
+class SampleMean(LeafSystem):
+    """The mean of a sensor's samples over each output period: what an IMU read at a lower rate
+    than it samples delivers (its decimation filter; integrated as delta-velocity and
+    delta-angle it is the same mean).
+
+    Input ``sampled`` (n), sampled every ``sample_period_s``; output ``mean`` (n): at a time ``t``
+    the mean of the samples after the last output instant (a multiple of ``output_period_s``) up
+    to and including the one at ``t``, with that one taken from the input directly (no delay).
+    Read at the multiples of ``output_period_s`` (a controller's ticks) it is the mean of the
+    ``output_period_s / sample_period_s`` samples of the tick. A point sample instead aliases
+    what is faster than the reader: a foot's impact lasts a few ms, and one 1 ms sample of five
+    taken as the tick's acceleration left REEM-C's estimated vertical velocity 14 mm/s off.
+
+    Discrete state ``[sum (n); count]``, updated every ``sample_period_s``.
+    """
+
+    def __init__(self, size: int, sample_period_s: float, output_period_s: float, name: str = "sample_mean"):
+        super().__init__()
+        self.set_name(name)
+        ratio = output_period_s / sample_period_s
+        if not (np.isfinite(ratio) and ratio >= 1.0 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
+            raise ValueError(f"{name}: the output period ({output_period_s} s) must be a whole multiple of the "
+                             f"sample period ({sample_period_s} s)")
+        self._n, self._per_output = size, int(round(ratio))
+        self._sample_period = float(sample_period_s)
+        self._input = self.DeclareVectorInputPort("sampled", size)
+        self._state = self.DeclareDiscreteState(size + 1)
+        self.DeclareVectorOutputPort("mean", size, self._calc,
+                                     prerequisites_of_calc={self._input.ticket(), self.xd_ticket()})
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period_s, 0.0, self._accumulate)
+
+    def _calc(self, context, output) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        output.SetFromVector((x[:self._n] + self._input.Eval(context)) / (x[self._n] + 1.0))
+
+    def _accumulate(self, context, discrete_state) -> None:
+        k = int(round(context.get_time() / self._sample_period))
+        x = discrete_state.get_mutable_vector(self._state)
+        if k % self._per_output == 0:
+            # This sample closes an output period (its mean was read at this instant): restart.
+            x.SetFromVector(np.zeros(self._n + 1))
+        else:
+            v = context.get_discrete_state(self._state).get_value()
+            x.SetFromVector(np.concatenate([v[:self._n] + self._input.Eval(context), [v[self._n] + 1.0]]))

@@ -34,7 +34,7 @@ from pydrake.systems.sensors import Accelerometer, Gyroscope
 from afc_drake import models
 from afc_drake.plant.drives import ActuatorModel
 from afc_drake.plant.lugre import LuGreJointFriction
-from afc_drake.plant.sensors import SensorNoise
+from afc_drake.plant.sensors import SampleMean, SensorNoise
 from afc_drake.scenario import PushConfig, Scenario, joint_friction, robot_description
 
 GRAVITY_MPS2 = 9.81
@@ -250,7 +250,12 @@ def make_simulated_station(scenario: Scenario, *, command: str = "torque", meshc
         ):
             sensor = builder.AddSystem(SensorNoise(3, noise, seed=seed, stream=stream, period_s=imu_dt, name=name))
             builder.Connect(src.get_output_port(0), sensor.get_input_port())
-            builder.ExportOutput(sensor.get_output_port(), name)
+            reading = sensor.get_output_port()
+            if p.imu.average_over_tick and name == "imu_linear_acceleration":
+                mean = builder.AddSystem(SampleMean(3, imu_dt, 1.0 / scenario.controller.rate_hz, name=f"{name}_mean"))
+                builder.Connect(reading, mean.get_input_port())
+                reading = mean.get_output_port()
+            builder.ExportOutput(reading, name)
             sensors[name] = sensor
 
     builder.ExportOutput(actuator.GetOutputPort("motor_current"), "motor_current")
