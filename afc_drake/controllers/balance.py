@@ -277,6 +277,7 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float):
     builder.ExportOutput(reference.GetOutputPort("contact_schedule"), "walking_planned_contact_schedule")
     builder.ExportOutput(schedule, "walking_contact_schedule")
     builder.ExportOutput(scheduler.GetOutputPort("early_touchdown"), "walking_early_touchdown")
+    builder.ExportOutput(scheduler.GetOutputPort("late_touchdown"), "walking_late_touchdown")
     builder.Connect(swing.GetOutputPort("sole_sliding_sigma"),
                     builder.GetSubsystemByName("task_sliding_variable").GetInputPort("sole_sliding_sigma"))
     total = builder.AddNamedSystem("walking_torque", TorqueSum(num_joints))
@@ -414,8 +415,9 @@ def build_balance_controller(scenario):
         builder.Connect(kin, observer.GetInputPort("kinematics"))
         builder.Connect(state, observer.GetInputPort("state_estimate"))
         builder.Connect(torque, observer.GetInputPort("joint_torque"))
-        builder.Connect(observer.GetOutputPort("contact_wrenches"),
-                        builder.GetSubsystemByName("contact_scheduler").GetInputPort("estimated_contact_wrenches"))
+        scheduler = builder.GetSubsystemByName("contact_scheduler")
+        builder.Connect(observer.GetOutputPort("contact_wrenches"), scheduler.GetInputPort("estimated_contact_wrenches"))
+        builder.Connect(kin, scheduler.GetInputPort("kinematics"))
         builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches")
     if c.disturbance_observer.enabled:
         # The pelvis-wrench estimate (afc_drake.control.momentum_observer) from the state and the command
