@@ -1,7 +1,7 @@
 # Walking (issue 18): REEM-C walks 10 footsteps of 0.15 m (0.8 s swing, 0.2 s double support)
-# on the balance controller of Fig. 2, with the contact schedule of the plan: single support in
-# the distribution, a swing-foot task in the TSID, the stance task Jacobian in the sliding
-# variable of the adaptive LuGre compensator (hosm).
+# on the balance controller of Fig. 2, with the contact schedule of the plan corrected by the
+# estimated sole wrenches: single support in the distribution, a swing-foot task in the TSID, the
+# stance task Jacobian in the sliding variable of the adaptive LuGre compensator (hosm).
 name: walk
 duration: 14.0
 random_seed: 0
@@ -9,6 +9,10 @@ plant:
   robot: reemc_c
   friction_scale: 1.0
   initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
+  # The soles land moving (below): the accelerometer read as its latest 1 kHz sample misses the
+  # few ms of each impact and leaves the EKF's vertical velocity ~14 mm/s off; read as the mean
+  # of the tick's samples (an IMU's decimation filter) it does not.
+  imu: {accelerometer_mean_over_tick: true}
 controller:
   kind: balance
   rate_hz: 200.0
@@ -25,16 +29,21 @@ controller:
     # Touch-downs decided from the estimated sole wrench (docs/equations.md (C1), (C2)): the
     # sole meets the ground moving down at 0.15 m/s at the planned time; a sole that has not
     # landed by then is held swinging (and descending) for up to 60 ms; a landing is the
-    # estimated normal force rising 100 N above its swing value (its noise: 60-100 N) while the
+    # estimated normal force rising 70 N above its swing value (its noise: 60-100 N) while the
     # sole is within 3 mm of the other's height.
     landing_speed_mps: 0.15
     contact_detection:
       enabled: true
-      touchdown_force_n: 100.0
+      touchdown_force_n: 70.0
       earliest_touchdown_fraction: 0.85
       baseline_time_constant_s: 0.05
       late_hold_s: 0.06
       touchdown_height_m: 0.003
+  ekf:
+    # A sole that is being unloaded rises out of the ground and rolls onto its toe (0.5-0.7 mm
+    # and 7 mrad in the last 30 ms above a quarter of the load): it anchors the estimate only
+    # down to half the load (the base height drifted 1.7 mm over the walk at 0.25, 1.3 at 0.5).
+    contact_min_load_share: 0.5
   compensator_gains:
     gamma_c: 1000.0
     gamma_s: 100.0

@@ -125,7 +125,7 @@ def test_an_early_landing_is_latched_late_in_the_swing_and_not_held_at_the_plans
 
 
 @pytest.mark.parametrize("key, value", [("late_hold_s", -0.01), ("baseline_time_constant_s", np.nan),
-                                        ("touchdown_height_m", 0.0)])
+                                        ("touchdown_height_m", -0.001), ("touchdown_height_m", np.inf)])
 def test_bad_hold_settings_name_the_key(key, value):
     with pytest.raises(ValueError, match=f"controller.walking.contact_detection.{key}"):
         ContactDetectionConfig(**{key: value}).validate()

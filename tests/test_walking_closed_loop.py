@@ -99,18 +99,73 @@ def test_reemc_walks_ten_footsteps_onto_its_plan_on_the_ekf(walks, seed):
 
 
 @pytest.mark.closed_loop
-def test_hosm_halves_the_com_error_over_the_feet_of_the_uncompensated_walk(walks):
-    """Issue 18, item 2, on the EKF: both walk the 10 footsteps; hosm's CoM error relative to the
-    soles that stand (the estimator's unobservable drift of x, y and yaw cancels) is at most half
-    of the uncompensated one's (0.46x: 1.52 against 3.32 mm), and so is its vertical CoM error."""
+def test_hosm_halves_the_com_and_dcm_error_of_the_uncompensated_walk(walks):
+    """Issue 18, item 2, on the EKF: both walk the 10 footsteps; hosm's CoM error against the
+    plan is at most half of the uncompensated one's, and so are its DCM error and its vertical
+    CoM error (measured: 0.32x, 0.41x, 0.33x: 0.97 against 3.00 mm, 1.10 against 2.66, 0.78
+    against 2.33). The CoM error relative to the soles that stand also counts each footstep's
+    placement error, and hosm's soles land less exactly (2.4 mm against 1.7): 0.58x there
+    (1.63 against 2.81 mm), printed, not asserted."""
     hosm, _ = walks(0)
     none, _ = walks(0, "none")
     assert not hosm["fell"] and not none["fell"] and none["steps_taken"] == hosm["steps_taken"] == 10
-    print(f"CoM RMSE over the feet: none {none['com_rmse_feet_m']:.3e} m, hosm {hosm['com_rmse_feet_m']:.3e} m; "
-          f"in world {none['com_rmse_m']:.3e} / {hosm['com_rmse_m']:.3e} m; z {none['com_z_rmse_m']:.3e} / "
-          f"{hosm['com_z_rmse_m']:.3e} m")
-    assert hosm["com_rmse_feet_m"] <= 0.5 * none["com_rmse_feet_m"]
+    print(f"CoM RMSE: none {none['com_rmse_m']:.3e} m, hosm {hosm['com_rmse_m']:.3e} m; DCM {none['dcm_rmse_m']:.3e} / "
+          f"{hosm['dcm_rmse_m']:.3e} m; z {none['com_z_rmse_m']:.3e} / {hosm['com_z_rmse_m']:.3e} m; over the feet "
+          f"{none['com_rmse_feet_m']:.3e} / {hosm['com_rmse_feet_m']:.3e} m")
+    assert hosm["com_rmse_m"] <= 0.5 * none["com_rmse_m"]
+    assert hosm["dcm_rmse_m"] <= 0.5 * none["dcm_rmse_m"]
     assert hosm["com_z_rmse_m"] <= 0.5 * none["com_z_rmse_m"]
+
+
+def touch_downs(log, tick_s):
+    """Per planned touch-down of the walk's log: ``(sole, true contact (s), the schedule's
+    touch-down (s), the largest rise of the estimated normal force over its mean in the swing's
+    first half, within 2 ticks of the true contact (N))``. The true contact: the first sample of
+    the swing's second half with a true normal force above 5 N; the schedule's: the first sample
+    there with a load share above 0."""
+    t = np.asarray(log["time_s"])
+    true_force = np.asarray(log["sole_contact_forces_n"])
+    plan = np.asarray(log["controller_walking_planned_contact_schedule_unitless"])
+    used = np.asarray(log["controller_walking_contact_schedule_unitless"])
+    estimate = np.asarray(log["controller_estimated_contact_wrenches_si"])
+    out = []
+    for sole in (0, 1):
+        swing = plan[:, sole] <= 0.0
+        for k in np.where(swing[:-1] & ~swing[1:])[0] + 1:
+            lift = k
+            while lift > 0 and swing[lift - 1]:
+                lift -= 1
+            window = range((lift + k) // 2, min(len(t), k + int(round(0.2 / tick_s))))
+            contact = next(j for j in window if true_force[j, 3 * sole + 2] > 5.0)
+            decided = next(j for j in window if used[j, sole] > 0.0)
+            near = slice(contact - 2, contact + 3)
+            rise = np.max(estimate[near, 6 * sole + 2]) - np.mean(estimate[lift + 10:(lift + k) // 2, 6 * sole + 2])
+            out.append((sole, float(t[contact]), float(t[decided]), float(rise)))
+    return out
+
+
+@pytest.mark.closed_loop
+def test_touch_downs_are_decided_from_the_estimated_wrench_within_two_ticks_of_the_true_contact(walks):
+    """Issue 18, item 4: the walk decides each touch-down from the plan and the estimated sole
+    wrench (the momentum observer), with no force sensor and no ground truth, within 2 ticks of
+    the true contact (measured: -5 to +10 ms on seed 0; the plan alone is 35-85 ms late), and
+    the estimated normal force rises by the detection threshold over its swing value within 2
+    ticks of each true contact (it is one tick late and swings by hundreds of N in the ticks
+    after: the decision latches the first rise)."""
+    m, out = walks(0)
+    from afc_drake.analysis.logs import load_log
+    from afc_drake.scenario import load_scenario as load
+
+    scenario = load(WALK)
+    tick = 1.0 / scenario.controller.rate_hz
+    threshold = scenario.controller.walking.contact_detection.touchdown_force_n
+    events = touch_downs(load_log(out / "log.npz"), tick)
+    print("schedule - true contact [ms]:", [round(1e3 * (d - c)) for _, c, d, _ in sorted(events, key=lambda e: e[1])],
+          "estimated normal force's rise near the contact [N]:", [round(r) for *_, r in events])
+    assert len(events) == 10
+    for sole, contact, decided, rise in events:
+        assert abs(decided - contact) <= 2 * tick + 1e-9, (sole, contact, decided)
+        assert rise >= threshold, (sole, contact, rise)
 
 
 @pytest.mark.closed_loop

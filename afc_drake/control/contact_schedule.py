@@ -50,11 +50,11 @@ from afc_drake.control.com_kinematics import NUM_SOLES
 class ContactDetectionConfig:
     """``controller.walking.contact_detection``: (C1)."""
 
-    #: Declare touch-downs from the estimated sole wrench (false: the plan alone). Off by default:
-    #: on REEM-C's walk a sole touches 35-85 ms before the plan with 30-140 N, and the estimate
-    #: of a swinging sole's normal force has a standard deviation of 65-85 N (the friction the
-    #: compensation misses, which the observer blames on the soles), so any threshold low enough
-    #: to see a landing fires in mid-swing.
+    #: Declare touch-downs from the estimated sole wrench (false: the plan alone). Off by default
+    #: (diagrams/walk.yaml turns it on, with a landing speed): a sole that approaches at rest
+    #: touches with 30-140 N, and the estimate of a swinging sole's normal force has a standard
+    #: deviation of 65-85 N (the friction the compensation misses, which the observer blames on
+    #: the soles), so a threshold low enough to see such a landing fires in mid-swing.
     enabled: bool = False
     #: Estimated normal force (world z) above which a swinging sole has landed, N.
     touchdown_force_n: float = 60.0
@@ -70,14 +70,14 @@ class ContactDetectionConfig:
     baseline_time_constant_s: float = 0.0
     #: Accept a landing only while the sole is at most this high above the other sole (the
     #: controller model's kinematics at the estimate: the legs' joint angles, whatever the base's
-    #: drift), m (inf: no such gate).
-    touchdown_height_m: float = float("inf")
+    #: drift), m (0: no such gate).
+    touchdown_height_m: float = 0.0
 
     def validate(self, where: str = "controller.walking.contact_detection") -> None:
         if not (np.isfinite(self.touchdown_force_n) and self.touchdown_force_n > 0.0):
             raise ValueError(f"{where}.touchdown_force_n must be > 0, got {self.touchdown_force_n}")
-        if not (self.touchdown_height_m > 0.0):
-            raise ValueError(f"{where}.touchdown_height_m must be > 0 (m; inf: no gate), got {self.touchdown_height_m}")
+        if not (np.isfinite(self.touchdown_height_m) and self.touchdown_height_m >= 0.0):
+            raise ValueError(f"{where}.touchdown_height_m must be >= 0 (m; 0: no gate), got {self.touchdown_height_m}")
         for name in ("late_hold_s", "baseline_time_constant_s"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
@@ -145,7 +145,8 @@ def schedule_step(t_s: float, plan_share, swing_fraction, normal_force_n, state:
     force = np.asarray(normal_force_n, dtype=float)
     tau = config.baseline_time_constant_s
     rise = force - state.baseline_n if tau > 0.0 else force
-    if sole_height_m is not None:  # a sole still high in the air has not landed, whatever the estimate says
+    if sole_height_m is not None and config.touchdown_height_m > 0.0:
+        # A sole still high in the air has not landed, whatever the estimate says.
         rise = np.where(np.asarray(sole_height_m, dtype=float) <= config.touchdown_height_m, rise, -np.inf)
     _, landed = detect_touchdown(plan, swing_fraction, rise, state.landed, config)
     held = state.held_since_s.copy()
