@@ -29,7 +29,7 @@ from afc_drake.description import DescriptionError, RobotDescription, describe
 from afc_drake.lcm.config import LcmConfig
 from afc_drake.plant.drives import ActuatorConfig
 from afc_drake.plant.lugre import LuGreParams
-from afc_drake.plant.sensors import NoiseConfig
+from afc_drake.plant.sensors import NoiseConfig, samples_per_output
 from afc_drake.yaml_schema import check_schema as _check_schema
 from afc_drake.yaml_schema import first_non_finite
 
@@ -334,10 +334,12 @@ def validate(s: Scenario) -> None:
     _require(p.imu.rate_hz > 0, "plant.imu.rate_hz", f"must be > 0, got {p.imu.rate_hz}")
     rate_hz = s.controller.rate_hz
     if p.imu.accelerometer_mean_over_tick and rate_hz > 0 and p.imu.rate_hz > 0:
-        per_tick = p.imu.rate_hz / rate_hz
-        _require(abs(per_tick - round(per_tick)) < 1e-6 and per_tick >= 1.0 - 1e-9, "plant.imu.rate_hz",
-                 f"must be a whole multiple of controller.rate_hz ({rate_hz:g} Hz) to average over a tick "
-                 f"(plant.imu.accelerometer_mean_over_tick), got {p.imu.rate_hz:g}")
+        try:
+            samples_per_output(1.0 / p.imu.rate_hz, 1.0 / rate_hz)
+        except ValueError:
+            _require(False, "plant.imu.rate_hz",
+                     f"must be a whole multiple of controller.rate_hz ({rate_hz:g} Hz) to average over a tick "
+                     f"(plant.imu.accelerometer_mean_over_tick), got {p.imu.rate_hz:g}")
     for j in p.initial.joint_positions_rad:
         _require(j in joints, f"plant.initial.joint_positions_rad.{j}", f"unknown joint; joints are {list(joints)}")
     for i, push in enumerate(p.pushes):

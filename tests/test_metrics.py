@@ -551,8 +551,18 @@ def test_the_upper_body_share_of_the_displacement_is_the_model_s_com_against_dra
             out.append(z[0] - z[1])
         return np.array(out)
 
-    share = metrics.upper_body_displacement_error(plant, REEMC.base_body, X, light)
+    context = plant.CreateDefaultContext()
+    com_z = []
+    for x in X:
+        plant.SetPositions(context, x[:plant.num_positions()])
+        com_z.append(plant.CalcCenterOfMassPositionInWorld(context)[2])
+    total = plant.CalcTotalMass(context)
+
+    def share_of(upper_body):
+        return metrics.upper_body_displacement_error(com_z, X, upper_body, mass, com, total)
+
+    share = share_of(light)
     np.testing.assert_allclose(share, drake_share(light), atol=1e-12)
     assert share[0] == 0.0 and np.all(np.diff(share) < 0.0) and share[-1] < -5e-4
     right = np.tile(np.concatenate([[mass], com]), (len(depth), 1))
-    np.testing.assert_allclose(metrics.upper_body_displacement_error(plant, REEMC.base_body, X, right), 0.0, atol=1e-12)
+    np.testing.assert_allclose(share_of(right), 0.0, atol=1e-12)

@@ -128,13 +128,16 @@ def humanoid_metrics(scenario, log, station) -> dict:
     robot = station.robot.description
     soles = [plant.GetFrameByName(f) for f in robot.sole_frames]
     com_rel = np.zeros((len(t), 3))
+    com_z = np.zeros(len(t))
     sole_xy = np.zeros((len(t), 2, 2))
     tilt = np.zeros(len(t))
     for k in range(len(t)):
         plant.SetPositions(context, X[k, :nq])
         p_soles = [s.CalcPoseInWorld(context).translation() for s in soles]
         sole_xy[k] = [p[:2] for p in p_soles]
-        com_rel[k] = plant.CalcCenterOfMassPositionInWorld(context) - 0.5 * (p_soles[0] + p_soles[1])
+        com = plant.CalcCenterOfMassPositionInWorld(context)
+        com_z[k] = com[2]
+        com_rel[k] = com - 0.5 * (p_soles[0] + p_soles[1])
         tilt[k] = tilt_angle(X[k, :4])
     base_z = X[:, 6]
     fell = bool(
@@ -192,7 +195,11 @@ def humanoid_metrics(scenario, log, station) -> dict:
             m["com_z_displacement_rmse_m"] = rmse(moved[:, 2])
             split = {}
             if "controller_model_upper_body_parameters_si" in log:
-                geometry = upper_body_displacement_error(plant, robot.base_body, X, log["controller_model_upper_body_parameters_si"])
+                from afc_drake.control.com_kinematics import body_mass_and_com  # noqa: PLC0415
+
+                base_mass, base_com = body_mass_and_com(plant.GetBodyByName(robot.base_body), context)
+                geometry = upper_body_displacement_error(com_z, X, log["controller_model_upper_body_parameters_si"],
+                                                         base_mass, base_com, float(plant.CalcTotalMass(context)))
                 split = {"com_z_displacement_from_upper_body_rmse_m": geometry,
                          "com_z_displacement_tracking_rmse_m": moved[:, 2] - geometry}
                 m.update({key: rmse(e) for key, e in split.items()})
@@ -204,45 +211,36 @@ def humanoid_metrics(scenario, log, station) -> dict:
     return m
 
 
-def upper_body_displacement_error(plant, base_body: str, X, upper_body) -> np.ndarray:
+def upper_body_displacement_error(com_z, X, upper_body, base_mass_kg: float, base_com_m, total_mass_kg: float) -> np.ndarray:
     """The true CoM's z displacement from the first sample less the controller model's, for the
-    robot's true motion ``X`` (T x (nq + nv)), the model being the plant with its base body's mass
-    and CoM those the controller held at each sample (``upper_body``, T x 4: ``[m (kg); p_BoBcm (3,
-    m, base frame)]``, the model adaptation's log), both displacements from the first sample's
-    pose (T, m).
+    robot's true motion ``X`` (T x (nq + nv), floating base first: its quaternion and position
+    are the base body's pose) with the true CoM heights ``com_z`` (T, m), the model being the
+    plant (base body ``base_mass_kg`` at ``base_com_m`` in its frame, all bodies
+    ``total_mass_kg``) with its base body's mass and CoM those the controller held at each sample
+    (``upper_body``, T x 4: ``[m (kg); p_BoBcm (3, m, base frame)]``, the model adaptation's log),
+    both displacements from the first sample's pose (T, m).
 
     The squat moves the upper body and the legs by different amounts (the feet not at all), so a
     model whose upper body is light puts less of the robot's mass where it moves most: tracking
     its own CoM's displacement exactly, the robot's CoM moves further. This is the share of
     ``com_z_displacement_rmse_m`` that the model's upper body leaves; the rest
     (``com_z_displacement_tracking_rmse_m``) is how well the controller tracked its own CoM."""
-    from afc_drake.control.com_kinematics import body_mass_and_com  # noqa: PLC0415
+    X, upper_body, com_z = np.asarray(X), np.asarray(upper_body), np.asarray(com_z, dtype=float)
+    m_hat, com_hat = upper_body[:, 0], upper_body[:, 1:4]
+    # The height in world of a point of the base body: the base's z plus the last row of R_WB.
+    rows = np.array([quat_to_rotation(x[0:4])[2] for x in X])
+    true_body_z = X[:, 6] + rows @ np.asarray(base_com_m, dtype=float)
 
-    context = plant.CreateDefaultContext()
-    body = plant.GetBodyByName(base_body)
-    true_mass, true_com = body_mass_and_com(body, context)
-    total = float(plant.CalcTotalMass(context))
-    X, upper_body = np.asarray(X), np.asarray(upper_body)
-    nq = plant.num_positions()
-    z_true, z_model = np.zeros(len(X)), np.zeros(len(X))
-    for k, x in enumerate(X):
-        plant.SetPositions(context, x[:nq])
-        com = plant.CalcCenterOfMassPositionInWorld(context)
-        pose = body.EvalPoseInWorld(context)
-        m_hat, com_hat = upper_body[k, 0], upper_body[k, 1:4]
-        # The model's first moment: the true one with the base body's share swapped.
-        first_moment = total * com - true_mass * (pose @ true_com) + m_hat * (pose @ com_hat)
-        z_true[k] = com[2]
-        z_model[k] = first_moment[2] / (total - true_mass + m_hat)
-    # Both from the first sample's pose, the model's at each sample's upper body (the reference
-    # stays where the robot stood: `UpperBodyAnchor`).
-    plant.SetPositions(context, X[0, :nq])
-    com0 = plant.CalcCenterOfMassPositionInWorld(context)
-    pose0 = body.EvalPoseInWorld(context)
-    rest0 = total * com0[2] - true_mass * (pose0 @ true_com)[2]
-    z_model0 = (rest0 + upper_body[:, 0] * np.array([(pose0 @ c)[2] for c in upper_body[:, 1:4]])) / (
-        total - true_mass + upper_body[:, 0])
-    return (z_true - com0[2]) - (z_model - z_model0)
+    def model_com_z(com_z, true_body_z, model_body_z):
+        """The model's CoM height: the true first moment with the base body's share swapped."""
+        return (total_mass_kg * com_z - base_mass_kg * true_body_z + m_hat * model_body_z) / (
+            total_mass_kg - base_mass_kg + m_hat)
+
+    z_model = model_com_z(com_z, true_body_z, X[:, 6] + np.sum(rows * com_hat, axis=1))
+    # From the first sample's pose, at each sample's upper body (the reference stays where the
+    # robot stood: `UpperBodyAnchor`).
+    z_model_0 = model_com_z(com_z[0], true_body_z[0], X[0, 6] + com_hat @ rows[0])
+    return (com_z - com_z[0]) - (z_model - z_model_0)
 
 
 def squat_displacement_error(t, com_rel, reference, tick_s: float) -> np.ndarray:

@@ -98,6 +98,16 @@ class SensorNoise(LeafSystem):
         output.SetFromVector(corrupt(signal, self._bias, c.sigma, white, c.quantum))
 
 
+def samples_per_output(sample_period_s: float, output_period_s: float) -> int:
+    """How many samples of ``sample_period_s`` one output period of `SampleMean` holds; a
+    ValueError unless it is a whole number (at least 1)."""
+    ratio = output_period_s / sample_period_s
+    if not (np.isfinite(ratio) and ratio >= 1.0 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
+        raise ValueError(f"the output period ({output_period_s:g} s) must be a whole multiple of the "
+                         f"sample period ({sample_period_s:g} s)")
+    return int(round(ratio))
+
+
 class SampleMean(LeafSystem):
     """The mean of a sensor's samples over each output period: what an IMU read at a lower rate
     than it samples delivers (its decimation filter; integrated as delta-velocity and
@@ -117,11 +127,11 @@ class SampleMean(LeafSystem):
     def __init__(self, size: int, sample_period_s: float, output_period_s: float, name: str = "sample_mean"):
         super().__init__()
         self.set_name(name)
-        ratio = output_period_s / sample_period_s
-        if not (np.isfinite(ratio) and ratio >= 1.0 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
-            raise ValueError(f"{name}: the output period ({output_period_s} s) must be a whole multiple of the "
-                             f"sample period ({sample_period_s} s)")
-        self._n, self._per_output = size, int(round(ratio))
+        try:
+            per_output = samples_per_output(sample_period_s, output_period_s)
+        except ValueError as e:
+            raise ValueError(f"{name}: {e}") from None
+        self._n, self._per_output = size, per_output
         self._sample_period = float(sample_period_s)
         self._input = self.DeclareVectorInputPort("sampled", size)
         self._state = self.DeclareDiscreteState(size + 1)
