@@ -23,6 +23,7 @@ from afc_drake.control.ekf import EkfConfig
 from afc_drake.control.identification import ExcitationConfig
 from afc_drake.control.model_adaptation import ModelAdaptationConfig, ModelErrorConfig
 from afc_drake.control.momentum_observer import DisturbanceObserverConfig
+from afc_drake.control.recovery_steps import RecoveryStepConfig
 from afc_drake.control.tsid import TsidConfig
 from afc_drake.control.walking_reference import WalkingPlanConfig
 from afc_drake.description import DescriptionError, RobotDescription, describe
@@ -178,6 +179,9 @@ class ControllerConfig:
     #: balance: walk instead (footsteps, DCM/CoM plan, swing-foot task; ``enabled: true``), see
     #: afc_drake.control.walking_reference. Replaces ``reference``.
     walking: WalkingPlanConfig = field(default_factory=WalkingPlanConfig)
+    #: balance with ``walking.enabled``: stand instead of walking the footstep plan, and step
+    #: when a push moves the DCM out of the support polygon (afc_drake.control.recovery_steps).
+    recovery_steps: RecoveryStepConfig = field(default_factory=RecoveryStepConfig)
     #: balance with ``state_source: ekf``: the floating-base EKF. It runs at ``controller.rate_hz``;
     #: its white-noise densities are given for ``ekf.rate_hz`` and rescaled to the controller rate.
     ekf: EkfConfig = field(default_factory=EkfConfig)
@@ -402,11 +406,14 @@ def _validate_balance(c: ControllerConfig, joints) -> None:
         c.model_error.validate()
         c.model_adaptation.validate()
         c.walking.validate()
+        c.recovery_steps.validate()
     except ValueError as e:
         raise ScenarioError(str(e)) from None
     # The model adaptation's regression eliminates both soles' wrenches (double support only).
     _require(not (c.walking.enabled and c.model_adaptation.enabled), "controller.model_adaptation.enabled",
              "is for double support; it cannot be combined with controller.walking.enabled yet")
+    _require(c.walking.enabled or not c.recovery_steps.enabled, "controller.recovery_steps.enabled",
+             "steps with the walking controller: it needs controller.walking.enabled: true")
     _require(not c.model_adaptation.torque_factors_from_fit or bool(c.friction_fit),
              "controller.model_adaptation.torque_factors_from_fit",
              "needs controller.friction_fit (a friction_fit.json of afc-identify with torque factors)")

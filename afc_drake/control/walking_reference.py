@@ -598,7 +598,7 @@ class WalkingPlan:
         return out
 
 
-def _sole_pose(pose, default_z: float) -> np.ndarray:
+def sole_pose_xyz_yaw(pose, default_z: float) -> np.ndarray:
     """(x, y, z, yaw) of a sole given as (x, y, yaw) (z = ``default_z``) or a RigidTransform."""
     if isinstance(pose, RigidTransform):
         rotation = pose.rotation().matrix()
@@ -621,8 +621,8 @@ def plan_walk(
     ``sole_height_m``, or a world RigidTransform) and the initial CoM (3, world, m):
     z0 = CoM z - the soles' mean z; the CoP starts under the initial CoM."""
     config.validate()
-    left = _sole_pose(left_sole_pose, sole_height_m)
-    right = _sole_pose(right_sole_pose, sole_height_m)
+    left = sole_pose_xyz_yaw(left_sole_pose, sole_height_m)
+    right = sole_pose_xyz_yaw(right_sole_pose, sole_height_m)
     com = np.asarray(initial_com_m, dtype=float)
     if com.shape != (3,):
         raise ValueError(f"initial_com_m must have 3 elements, got shape {com.shape}")
@@ -647,6 +647,16 @@ def plan_walk(
         omega=omega,
         dcm=dcm_plan(times, points, omega, com[:2]),
     )
+
+
+def declare_sample_outputs(system: LeafSystem, values, prerequisites) -> None:
+    """Declare the output ports of `SAMPLE_LAYOUT` on ``system``, each a slice of
+    ``values(context)`` (a `SAMPLE_SIZE` vector) computed with ``prerequisites``."""
+    for name, (start, size) in SAMPLE_LAYOUT.items():
+        def calc(context, output: BasicVector, start=start, size=size) -> None:
+            output.SetFromVector(values(context)[start : start + size])
+
+        system.DeclareVectorOutputPort(name, size, calc, prerequisites_of_calc=prerequisites)
 
 
 class WalkingReference(LeafSystem):
@@ -713,13 +723,7 @@ class WalkingReference(LeafSystem):
             self.DeclareInitializationDiscreteUpdateEvent(self._sample)
             self.DeclarePeriodicDiscreteUpdateEvent(sample_period_s, 0.0, self._sample)
             prerequisites = {self.xd_ticket()}
-        for name, (start, size) in SAMPLE_LAYOUT.items():
-            self.DeclareVectorOutputPort(
-                name,
-                size,
-                self._make_calc(start, size),
-                prerequisites_of_calc=prerequisites,
-            )
+        declare_sample_outputs(self, self._values, prerequisites)
 
     @property
     def plan(self) -> WalkingPlan:
@@ -729,12 +733,7 @@ class WalkingReference(LeafSystem):
     def _sample(self, context, discrete_state) -> None:
         discrete_state.set_value(self._state, self._plan.sample(context.get_time()))
 
-    def _make_calc(self, start: int, size: int):
-        def calc(context, output: BasicVector) -> None:
-            if self._state is None:
-                values = self._plan.sample(context.get_time())
-            else:
-                values = context.get_discrete_state(self._state).get_value()
-            output.SetFromVector(values[start : start + size])
-
-        return calc
+    def _values(self, context) -> np.ndarray:
+        if self._state is None:
+            return self._plan.sample(context.get_time())
+        return context.get_discrete_state(self._state).get_value()

@@ -74,6 +74,7 @@ from afc_drake.control.ekf import EkfConfig, FloatingBaseEkf
 from afc_drake.control.identification import load_fit
 from afc_drake.control.model_adaptation import ModelCorrectedCommand, ModelParameterEstimator
 from afc_drake.control.momentum_observer import PelvisWrenchObserver
+from afc_drake.control.recovery_steps import RecoveryStepReference
 from afc_drake.control.sample_hold import SampleHold
 from afc_drake.control.swing_foot import SwingFootTask
 from afc_drake.control.task_sliding import TaskSlidingVariable
@@ -244,7 +245,7 @@ def centroidal_config(controller) -> CentroidalPdConfig:
     return dataclasses.replace(controller.centroidal, distribution=controller.distribution)
 
 
-def add_walking_reference(builder, c, com_and_soles, period_s: float):
+def add_walking_reference(builder, c, com_and_soles, period_s: float, sole_rectangles_m):
     """The walk (``controller.walking``): `WalkingReference` planned from the model's CoM and
     soles at the initial pose (world: the EKF's, whose initialization puts the soles where the
     model has them), its CoM reference straight into the centroidal PD (world frame), its
@@ -253,14 +254,22 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float):
     `SwingFootTask` and on to the centroidal PD and the TSID. Returns ``(the reference block, the
     TSID torque plus the swinging leg's impedance (S3): the controller's torque)``."""
     com0, (left, right) = com_and_soles
-    reference = builder.AddNamedSystem("com_reference", WalkingReference(
-        c.walking, left, right, com0, sample_period_s=period_s, sole_height_m=0.0))
+    kinematics = builder.GetSubsystemByName("com_kinematics")
+    if c.recovery_steps.enabled:
+        # Stand; step when pushed (afc_drake.control.recovery_steps), from the estimated CoM.
+        reference = builder.AddNamedSystem("com_reference", RecoveryStepReference(
+            c.walking, c.recovery_steps, left, right, com0, sole_rectangles_m, sample_period_s=period_s))
+        for name in ("com_position_m", "com_velocity_mps"):
+            builder.Connect(kinematics.GetOutputPort(name), reference.GetInputPort(name))
+        builder.ExportOutput(reference.GetOutputPort("recovery_step_count"), "recovery_step_count")
+    else:
+        reference = builder.AddNamedSystem("com_reference", WalkingReference(
+            c.walking, left, right, com0, sample_period_s=period_s, sole_height_m=0.0))
     scheduler = builder.AddNamedSystem("contact_scheduler", ContactScheduler(c.walking.contact_detection, period_s))
     builder.Connect(reference.GetOutputPort("contact_schedule"), scheduler.GetInputPort("plan_contact_schedule"))
     builder.Connect(reference.GetOutputPort("swing_fraction"), scheduler.GetInputPort("swing_fraction"))
     num_joints = builder.GetSubsystemByName("tsid").get_output_port().size()
     swing = builder.AddNamedSystem("swing_foot_task", SwingFootTask(num_joints, c.walking.swing_foot))
-    kinematics = builder.GetSubsystemByName("com_kinematics")
     schedule = scheduler.GetOutputPort("contact_schedule")
     builder.Connect(schedule, kinematics.GetInputPort("contact_schedule"))
     if builder.HasSubsystemNamed("ekf"):
@@ -339,7 +348,8 @@ def build_balance_controller(scenario):
     builder.Connect(centroidal.GetOutputPort("sliding_sigma"), sliding.GetInputPort("sliding_sigma"))
     torque = tsid.GetOutputPort("joint_torque")
     if c.walking.enabled:
-        reference, torque = add_walking_reference(builder, c, kinematics.com_and_soles_at(q0), period_s)
+        reference, torque = add_walking_reference(builder, c, kinematics.com_and_soles_at(q0), period_s,
+                                                   robot.sole_rectangles_m)
     else:
         # The squat starts from the CoM of the controller's own model (with its model errors), as
         # on a robot: it has no other. It is relative to the soles (`SoleFrameReference`).

@@ -1,0 +1,422 @@
+"""Recovery steps: stand, and step where the capture point says when a push would topple the robot.
+
+The counterpart of `walking_reference` for a robot that is not told to walk: a thin Drake
+`LeafSystem`, `RecoveryStepReference`, with the walk's outputs, and pure kernels beside it
+(numpy only). Symbols as in `walking_reference` (world frame, xy unless said otherwise; xi the
+DCM ``c + cdot / omega``, p the CoP, omega ``sqrt(g / z0)``).
+
+Trigger (R1). While no step is under way, the estimated DCM is compared with the support
+polygon (the convex hull of both soles' rectangles): a step starts at the first tick at which
+
+    d(xi) = max_e n_e . (xi - a_e) > -trigger_margin_m,                                  (R1)
+
+the largest signed distance of xi beyond an edge line (n_e the edge's outward unit normal, a_e a
+point on it; negative inside, the exact distance to the boundary while inside). A robot whose
+DCM stays inside the polygon can stop over it without a step (the CoP goes under xi); one whose
+DCM leaves it cannot.
+
+Which foot (R2). The foot on the side the DCM has gone to, laterally from the feet's midpoint
+in the feet's frame (left if it has gone left): it is the foot that has to go there. The other
+stands, its CoP `nearest_point_in_sole` to xi (``cop_margin_m`` inside its edges), where it
+slows the DCM most.
+
+The plan (R3), from the tick t0 of the trigger. CoP knots: at t0 the point of the soles
+nearest xi (where a saturated CoP is); ``weight_shift_s`` later (the swing foot's lift-off) the
+stance CoP p_s, held through the swing T_ss; after the touch-down the CoP goes to the new foot's
+centre f in ``landing_shift_s`` (its load share goes to 1 meanwhile), and from there, in
+``final_double_support_s``, to the midpoint of the new feet, where the DCM ends
+(``xi(T_end) = p(T_end)``, `walking_reference.DcmPlan`). The backward recursion makes the
+plan's xi(t0) affine in the footstep f::
+
+    xi_plan(t0) = b + A f,                                                                (R4)
+
+(f enters through the last knot only), so the footstep that makes the plan start at the
+measured DCM is ``f = A^{-1} (xi - b)``: the plan's CoM starts at the measured CoM with the
+measured velocity, and the robot ends at rest over its new feet. This is the capture point
+of Pratt et al. (2006), "Capture point: a step toward humanoid push recovery", and of
+Englsberger et al. (2015), with the stance CoP held over the swing.
+
+Timing (R5). The swing lasts the longest of ``swing_durations_s`` whose footstep (R4) lies
+within reach: within ``max_reach_m`` of the CoM the plan predicts at the touch-down, and
+``max_forward_m`` ahead, ``max_backward_m`` behind, and between ``min_width_m`` and
+``max_width_m`` to the side of the stance foot (stance sole frame). The CoM goes down by
+``crouch_m`` over the swing (and back up after it), which lengthens the stepping leg's reach. A longer swing
+lets the DCM run further from p_s, so the step grows with it: a hard push gets a quick step.
+If none reaches, the shortest swing and its footstep clamped into reach (the plan then does
+not start at the measured DCM; the CoM PD takes up the difference).
+
+After the touch-down (once ``min_double_support_s`` has passed) (R1) is checked again on the
+new feet, so a push too hard for one step gets another, up to ``max_steps``. When a plan is
+over the robot stands where it ended, over its new feet.
+"""
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from afc_drake.control.com_reference import septic_blend
+from afc_drake.control.walking_reference import (
+    FEET,
+    SAMPLE_SIZE,
+    DcmPlan,
+    Footstep,
+    WalkingPlan,
+    WalkingPlanConfig,
+    declare_sample_outputs,
+    sole_pose_xyz_yaw,
+)
+from afc_drake.yaml_schema import check_numbers
+
+
+@dataclass
+class RecoveryStepConfig:
+    """``controller.recovery_steps``: with ``enabled: true`` (and
+    ``controller.walking.enabled``) the robot does not walk the footstep plan of
+    ``controller.walking``: it stands, and steps when a push moves its DCM out of the support
+    polygon (module docstring, (R1)-(R5)). The swing-foot task, touch-down detection, step
+    height and landing speed are ``controller.walking``'s."""
+
+    enabled: bool = False
+    #: (R1): a step starts when the DCM is within this distance of the polygon's edge (or beyond
+    #: it), m.
+    trigger_margin_m: float = 0.02
+    #: No step before this time (the estimator's first settling), s.
+    enable_after_s: float = 0.5
+    #: (R3): time from the trigger to the swing foot's lift-off, s.
+    weight_shift_s: float = 0.05
+    #: (R5): candidate swing durations, s.
+    swing_durations_s: list[float] = field(default_factory=lambda: [0.4, 0.5])
+    #: (R3): time from the touch-down to the CoP at the new foot (and its load share at 1), s.
+    landing_shift_s: float = 0.1
+    #: (R3): time from there to the CoP at the new feet's midpoint, s.
+    final_double_support_s: float = 1.0
+    #: (R2): the stance CoP's distance inside its sole's edges, m.
+    cop_margin_m: float = 0.05
+    #: (R5): reach of a footstep from the stance foot (stance sole frame), m.
+    max_forward_m: float = 0.35
+    max_backward_m: float = 0.25
+    min_width_m: float = 0.15
+    max_width_m: float = 0.4
+    #: Largest horizontal distance of a footstep from the planned CoM at its touch-down, m (a
+    #: leg's reach: REEM-C's legs are nearly straight at its standing height).
+    max_reach_m: float = 0.28
+    #: The CoM goes down by this much over the swing (and back up over the final double
+    #: support), m: it lengthens the reach of the stepping leg.
+    crouch_m: float = 0.06
+    #: Least double support after a touch-down before another step may start, s.
+    min_double_support_s: float = 0.1
+    #: Most recovery steps in a run.
+    max_steps: int = 4
+
+    def validate(self, where: str = "controller.recovery_steps") -> None:
+        check_numbers(self, where, non_negative=("trigger_margin_m", "enable_after_s", "cop_margin_m",
+                                                 "max_backward_m", "min_double_support_s"),
+                      positive=("weight_shift_s", "landing_shift_s", "final_double_support_s", "max_forward_m",
+                                "min_width_m", "max_width_m", "max_reach_m"))
+        check_numbers(self, where, non_negative=("crouch_m",))
+        durations = np.asarray(self.swing_durations_s, dtype=float)
+        if durations.ndim != 1 or durations.size == 0 or not np.all(np.isfinite(durations) & (durations > 0.0)):
+            raise ValueError(f"{where}.swing_durations_s must be a non-empty list of durations > 0 s, "
+                             f"got {self.swing_durations_s!r}")
+        if not self.min_width_m < self.max_width_m:
+            raise ValueError(f"{where}.min_width_m ({self.min_width_m}) must be < max_width_m ({self.max_width_m})")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ValueError(f"{where}.max_steps must be an integer >= 1, got {self.max_steps!r}")
+
+
+# ------------------------------------------------------------------------------------------
+# Geometry.
+
+
+def _rotation(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s], [s, c]])
+
+
+def sole_corners_xy(pose_xyz_yaw, rectangle) -> np.ndarray:
+    """The 4 corners (4, 2) in world of a sole at ``(x, y, z, yaw)`` with the rectangle
+    ``(x_min, x_max, y_min, y_max)`` of its sole frame."""
+    x0, x1, y0, y1 = rectangle
+    local = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    return np.asarray(pose_xyz_yaw, float)[:2] + local @ _rotation(pose_xyz_yaw[3]).T
+
+
+def convex_hull(points) -> np.ndarray:
+    """The convex hull (k, 2) of the points (n, 2), counter-clockwise (Andrew's monotone chain)."""
+    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
+
+    def turn(o, a, b) -> float:  # > 0: o -> a -> b turns left
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    def half(sequence):
+        chain = []
+        for p in sequence:
+            while len(chain) >= 2 and turn(chain[-2], chain[-1], p) <= 0.0:
+                chain.pop()
+            chain.append(p)
+        return chain
+
+    lower, upper = half(pts), half(reversed(pts))
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def distance_beyond_edges(point, hull) -> float:
+    """(R1): ``max_e n_e . (point - a_e)`` over the edges of the counter-clockwise ``hull``, m:
+    < 0 inside (minus the distance to the boundary), > 0 outside."""
+    hull = np.asarray(hull, dtype=float)
+    edges = np.roll(hull, -1, axis=0) - hull
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / np.linalg.norm(edges, axis=1)[:, None]
+    return float(np.max(np.einsum("ij,ij->i", normals, np.asarray(point, float) - hull)))
+
+
+def nearest_point_in_sole(point, pose_xyz_yaw, rectangle, margin_m: float) -> np.ndarray:
+    """The point of the sole's rectangle, shrunk by ``margin_m`` on every side, nearest
+    ``point`` (xy, world, m)."""
+    x0, x1, y0, y1 = rectangle
+    lo = np.array([min(x0 + margin_m, 0.5 * (x0 + x1)), min(y0 + margin_m, 0.5 * (y0 + y1))])
+    hi = np.array([max(x1 - margin_m, 0.5 * (x0 + x1)), max(y1 - margin_m, 0.5 * (y0 + y1))])
+    rotation = _rotation(pose_xyz_yaw[3])
+    origin = np.asarray(pose_xyz_yaw, float)[:2]
+    local = np.clip(rotation.T @ (np.asarray(point, float) - origin), lo, hi)
+    return origin + rotation @ local
+
+
+# ------------------------------------------------------------------------------------------
+# The plan.
+
+
+@dataclass(frozen=True)
+class RecoveryStart:
+    """What a recovery plan is built from: the tick of the trigger and the state then."""
+
+    time_s: float
+    com_xy: np.ndarray  # the measured CoM, m
+    dcm_xy: np.ndarray  # the measured DCM, m
+    feet: dict  # foot -> (x, y, z, yaw), the soles where they stand
+
+    def to_vector(self) -> np.ndarray:
+        return np.r_[self.time_s, self.com_xy, self.dcm_xy, self.feet["left"], self.feet["right"]]
+
+    @classmethod
+    def from_vector(cls, v) -> "RecoveryStart":
+        v = np.asarray(v, dtype=float)
+        return cls(float(v[0]), v[1:3].copy(), v[3:5].copy(), {"left": v[5:9].copy(), "right": v[9:13].copy()})
+
+
+START_SIZE = 13
+
+
+def swing_foot(dcm_xy, feet) -> str:
+    """(R2): the foot on the side the DCM has gone to from the feet's midpoint."""
+    left, right = np.asarray(feet["left"], float), np.asarray(feet["right"], float)
+    yaw = math.atan2(math.sin(left[3]) + math.sin(right[3]), math.cos(left[3]) + math.cos(right[3]))
+    lateral = np.array([-math.sin(yaw), math.cos(yaw)])
+    return "left" if (np.asarray(dcm_xy) - 0.5 * (left[:2] + right[:2])) @ lateral >= 0.0 else "right"
+
+
+def _dcm_plan(start: RecoveryStart, p0, stance_cop, footstep_xy, stance_xy, swing_s, config, omega) -> DcmPlan:
+    t_lo = start.time_s + config.weight_shift_s
+    t_td = t_lo + swing_s
+    t_on = t_td + config.landing_shift_s
+    times = [start.time_s, t_lo, t_td, t_on, t_on + config.final_double_support_s]
+    end = 0.5 * (np.asarray(footstep_xy) + np.asarray(stance_xy))
+    return DcmPlan(times, [p0, stance_cop, stance_cop, footstep_xy, end], omega, start.com_xy)
+
+
+def in_reach(footstep_xy, stance_pose, side: float, config: RecoveryStepConfig, com_xy=None) -> np.ndarray:
+    """The footstep clamped into the reach of (R5): into the disk of ``max_reach_m`` about
+    ``com_xy`` (the planned CoM at the touch-down; None: no disk), then into the box about the
+    stance sole (``side`` = +1 for a left footstep, -1 for a right one), which wins."""
+    step = np.asarray(footstep_xy, float)
+    if com_xy is not None:
+        away = step - np.asarray(com_xy, float)
+        distance = float(np.linalg.norm(away))
+        if distance > config.max_reach_m:
+            step = np.asarray(com_xy, float) + away * (config.max_reach_m / distance)
+    rotation = _rotation(stance_pose[3])
+    local = rotation.T @ (step - stance_pose[:2])
+    local[0] = np.clip(local[0], -config.max_backward_m, config.max_forward_m)
+    local[1] = side * np.clip(side * local[1], config.min_width_m, config.max_width_m)
+    return stance_pose[:2] + rotation @ local
+
+
+@dataclass(frozen=True)
+class RecoveryPlan(WalkingPlan):
+    """A `WalkingPlan` whose CoM goes down by ``crouch_m`` from the trigger to the touch-down
+    and back up by the end (``crouch_times_s``: those three times, s), each a rest-to-rest
+    `septic_blend`."""
+
+    crouch_m: float = 0.0
+    crouch_times_s: tuple = (0.0, 1.0, 2.0)
+
+    def sample(self, t: float) -> np.ndarray:
+        out = super().sample(t)
+        start, bottom, end = self.crouch_times_s
+        if self.crouch_m and start <= t < end:
+            down = t < bottom
+            a, b = (start, bottom) if down else (bottom, end)
+            s = septic_blend((t - a) / (b - a))
+            sign = -1.0 if down else 1.0
+            z = self.initial_com_m[2] - self.crouch_m * (s[0] if down else 1.0 - s[0])
+            out[2] = z
+            out[5] = sign * self.crouch_m * s[1] / (b - a)
+            out[8] = sign * self.crouch_m * s[2] / (b - a) ** 2
+        return out
+
+
+def plan_recovery(start: RecoveryStart, walking: WalkingPlanConfig, config: RecoveryStepConfig,
+                  rectangles: dict, com_height_m: float, ground_height_m: float, com_z_m: float,
+                  omega: float) -> WalkingPlan:
+    """The `WalkingPlan` of one recovery step from ``start`` ((R2)-(R5)); ``rectangles``: foot
+    -> its sole rectangle ``(x_min, x_max, y_min, y_max)``."""
+    foot = swing_foot(start.dcm_xy, start.feet)
+    stance = "right" if foot == "left" else "left"
+    stance_pose = np.asarray(start.feet[stance], float)
+    side = 1.0 if foot == "left" else -1.0
+    p0 = min((nearest_point_in_sole(start.dcm_xy, start.feet[f], rectangles[f], config.cop_margin_m) for f in FEET),
+             key=lambda p: float(np.linalg.norm(p - start.dcm_xy)))
+    p_s = nearest_point_in_sole(start.dcm_xy, stance_pose, rectangles[stance], config.cop_margin_m)
+    chosen = None
+    for swing_s in sorted(config.swing_durations_s, reverse=True):
+        # (R4): xi_plan(t0) = b + A f, A from unit footsteps (f enters linearly).
+        b = _dcm_plan(start, p0, p_s, np.zeros(2), stance_pose[:2], swing_s, config, omega).dcm_knots[0]
+        A = np.column_stack([
+            _dcm_plan(start, p0, p_s, e, stance_pose[:2], swing_s, config, omega).dcm_knots[0] - b
+            for e in np.eye(2)])
+        footstep = np.linalg.solve(A, start.dcm_xy - b)
+        touchdown = start.time_s + config.weight_shift_s + swing_s
+        com_td = _dcm_plan(start, p0, p_s, footstep, stance_pose[:2], swing_s, config, omega).at(touchdown)[0]
+        reached = in_reach(footstep, stance_pose, side, config, com_td)
+        chosen = (swing_s, reached)
+        if np.allclose(reached, footstep, atol=1e-9):
+            break
+    swing_s, footstep = chosen
+    lift_off = start.time_s + config.weight_shift_s
+    step_config = dataclasses.replace(
+        walking, steps=1, start_delay_s=start.time_s, initial_double_support_s=config.weight_shift_s,
+        step_duration_s=swing_s, final_double_support_s=config.landing_shift_s)
+    step = Footstep(foot, float(footstep[0]), float(footstep[1]), float(stance_pose[3]), lift_off + swing_s, lift_off)
+    return RecoveryPlan(
+        crouch_m=float(config.crouch_m),
+        crouch_times_s=(start.time_s, lift_off + swing_s, lift_off + swing_s + config.landing_shift_s
+                        + config.final_double_support_s),
+        config=step_config,
+        footsteps=(step,),
+        left_initial=np.asarray(start.feet["left"], float),
+        right_initial=np.asarray(start.feet["right"], float),
+        ground_height_m=float(ground_height_m),
+        initial_com_m=np.array([start.com_xy[0], start.com_xy[1], com_z_m]),
+        com_height_m=float(com_height_m),
+        omega=float(omega),
+        dcm=_dcm_plan(start, p0, p_s, footstep, stance_pose[:2], swing_s, config, omega),
+    )
+
+
+def standing_sample(com_m, left_pose) -> np.ndarray:
+    """The reference of a robot standing still (`walking_reference.SAMPLE_LAYOUT`): the CoM at
+    ``com_m`` at rest, both soles loaded, the DCM and CoP under the CoM."""
+    out = np.zeros(SAMPLE_SIZE)
+    out[0:3] = com_m
+    out[9:11] = 1.0
+    out[11:14] = np.asarray(left_pose, float)[:3]
+    out[20] = left_pose[3]
+    out[23] = -1.0
+    out[24:26] = com_m[:2]
+    out[26:28] = com_m[:2]
+    out[28:30] = np.nan
+    return out
+
+
+class RecoveryStepReference(LeafSystem):
+    """Standing reference that steps when pushed ((R1)-(R5)); its outputs are those of
+    `walking_reference.WalkingReference` (same names, sizes and units).
+
+    Input ports:
+        com_position_m: 3, the estimated CoM (world), m.
+        com_velocity_mps: 3, its velocity (world), m/s.
+    Output ports: as `WalkingReference`, plus
+        recovery_step_count: 1, the recovery steps started so far.
+
+    Discrete state (updated at ``sample_period_s``): the held sample (30), the step count, and
+    the `RecoveryStart` of the last step (13; NaN time before the first). The plan is rebuilt
+    from that start when needed (a cache keyed by its values: it depends on them only).
+
+    Args:
+        walking: ``controller.walking`` (swing height, landing speed, contact detection).
+        config: ``controller.recovery_steps``.
+        left_sole_pose, right_sole_pose: initial soles (world RigidTransforms or (x, y, yaw) at
+            ``sole_height_m``).
+        initial_com_m: the initial CoM (3, world), m: the standing reference and z0.
+        sole_rectangles_m: (2, 4), the (left, right) sole rectangles (x_min, x_max, y_min, y_max).
+    """
+
+    def __init__(self, walking: WalkingPlanConfig, config: RecoveryStepConfig, left_sole_pose, right_sole_pose,
+                 initial_com_m, sole_rectangles_m, *, sample_period_s: float, sole_height_m: float = 0.0,
+                 gravity_mps2: float = 9.81):
+        super().__init__()
+        config.validate()
+        self._walking, self._config = walking, config
+        feet = {"left": sole_pose_xyz_yaw(left_sole_pose, sole_height_m),
+                "right": sole_pose_xyz_yaw(right_sole_pose, sole_height_m)}
+        self._rectangles = {f: np.asarray(r, float) for f, r in zip(FEET, np.asarray(sole_rectangles_m, float))}
+        self._com0 = np.asarray(initial_com_m, dtype=float).reshape(3)
+        self._ground = 0.5 * (feet["left"][2] + feet["right"][2])
+        self._z0 = float(self._com0[2] - self._ground)
+        if not self._z0 > 0.0:
+            raise ValueError(f"initial_com_m must be above the soles, got a height of {self._z0} m")
+        self._omega = math.sqrt(gravity_mps2 / self._z0)
+        self._initial_feet = feet
+        self._plans: dict = {}
+        self._com = self.DeclareVectorInputPort("com_position_m", 3)
+        self._com_velocity = self.DeclareVectorInputPort("com_velocity_mps", 3)
+        nothing = RecoveryStart(math.nan, np.zeros(2), np.zeros(2), feet).to_vector()
+        initial = np.r_[standing_sample(self._com0, feet["left"]), 0.0, nothing]
+        self._state = self.DeclareDiscreteState(initial)
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period_s, 0.0, self._update)
+        declare_sample_outputs(self, lambda context: context.get_discrete_state(self._state).get_value(),
+                               {self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "recovery_step_count", 1,
+            lambda context, out: out.SetFromVector(context.get_discrete_state(self._state).get_value()[[SAMPLE_SIZE]]),
+            prerequisites_of_calc={self.xd_ticket()})
+
+    @property
+    def omega(self) -> float:
+        return self._omega
+
+    def plan_from(self, start: RecoveryStart) -> WalkingPlan:
+        """The recovery plan of ``start`` (cached)."""
+        key = tuple(start.to_vector())
+        if key not in self._plans:
+            self._plans[key] = plan_recovery(start, self._walking, self._config, self._rectangles, self._z0,
+                                             self._ground, self._com0[2], self._omega)
+        return self._plans[key]
+
+    def _update(self, context, discrete_state) -> None:
+        state = context.get_discrete_state(self._state).get_value()
+        count = int(state[SAMPLE_SIZE])
+        start = RecoveryStart.from_vector(state[SAMPLE_SIZE + 1:])
+        plan = None if math.isnan(start.time_s) else self.plan_from(start)
+        t = context.get_time()
+        if plan is None:
+            feet = self._initial_feet
+        else:
+            step = plan.footsteps[0]
+            feet = dict(start.feet)
+            feet[step.foot] = np.array([step.x_m, step.y_m, plan.ground_height_m, step.yaw_rad])
+        ready = plan is None or t >= plan.footsteps[0].touchdown_time_s + self._config.min_double_support_s
+        if ready and count < self._config.max_steps and t >= self._config.enable_after_s:
+            com = self._com.Eval(context)
+            velocity = self._com_velocity.Eval(context)
+            if np.all(np.isfinite(com)) and np.all(np.isfinite(velocity)):
+                dcm = com[:2] + velocity[:2] / self._omega
+                hull = convex_hull(np.vstack([sole_corners_xy(feet[f], self._rectangles[f]) for f in FEET]))
+                if distance_beyond_edges(dcm, hull) > -self._config.trigger_margin_m:
+                    start = RecoveryStart(t, com[:2].copy(), dcm, feet)
+                    plan = self.plan_from(start)
+                    count += 1
+        sample = standing_sample(self._com0, feet["left"]) if plan is None else plan.sample(t)
+        discrete_state.set_value(self._state, np.r_[sample, count, start.to_vector()])

@@ -1,0 +1,238 @@
+"""The recovery-step planner (afc_drake.control.recovery_steps): geometry, the capture step (R4),
+the trigger (R1) in a Drake system, and the scenario keys."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from afc_drake.control.recovery_steps import (
+    RecoveryStart,
+    RecoveryStepConfig,
+    RecoveryStepReference,
+    convex_hull,
+    distance_beyond_edges,
+    in_reach,
+    nearest_point_in_sole,
+    plan_recovery,
+    sole_corners_xy,
+    swing_foot,
+)
+from afc_drake.control.walking_reference import SAMPLE_LAYOUT, WalkingPlanConfig
+from afc_drake.scenario import ScenarioError, load_scenario
+
+DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
+RECT = np.array([-0.08, 0.13, -0.07, 0.07])  # x_min, x_max, y_min, y_max
+RECTS = {"left": RECT, "right": RECT}
+FEET = {"left": np.array([0.0, 0.1, 0.0, 0.0]), "right": np.array([0.0, -0.1, 0.0, 0.0])}
+Z0 = 0.8
+OMEGA = math.sqrt(9.81 / Z0)
+
+
+def test_hull_and_distance_beyond_its_edges():
+    corners = np.vstack([sole_corners_xy(FEET[f], RECT) for f in FEET])
+    hull = convex_hull(corners)
+    assert len(hull) == 4  # two side-by-side rectangles: one rectangle
+    assert distance_beyond_edges([0.0, 0.0], hull) == pytest.approx(-0.08)  # 8 cm to the heel
+    assert distance_beyond_edges([0.2, 0.0], hull) == pytest.approx(0.07)
+    assert distance_beyond_edges([0.0, -0.25], hull) == pytest.approx(0.08)
+    turned = sole_corners_xy([1.0, 2.0, 0.0, math.pi / 2], RECT)
+    assert np.allclose(turned[1], [1.07, 2.13])  # (toe, right edge): the toe points along +y
+
+
+def test_nearest_point_in_the_shrunk_sole():
+    point = nearest_point_in_sole([0.5, 0.5], FEET["left"], RECT, 0.02)
+    assert np.allclose(point, [0.11, 0.15])
+    inside = nearest_point_in_sole([0.01, 0.1], FEET["left"], RECT, 0.02)
+    assert np.allclose(inside, [0.01, 0.1])
+
+
+def test_the_foot_that_swings_is_on_the_side_the_dcm_went():
+    assert swing_foot([0.1, 0.05], FEET) == "left"
+    assert swing_foot([0.1, -0.05], FEET) == "right"
+    # Facing -x: the left foot is on -y.
+    turned = {"left": np.array([0.0, -0.1, 0.0, math.pi]), "right": np.array([0.0, 0.1, 0.0, math.pi])}
+    assert swing_foot([0.0, -0.2], turned) == "left"
+
+
+def _plan(dcm, com=(0.0, 0.0), **overrides):
+    config = RecoveryStepConfig(enabled=True, **overrides)
+    start = RecoveryStart(2.0, np.asarray(com, float), np.asarray(dcm, float), FEET)
+    return plan_recovery(start, WalkingPlanConfig(enabled=True), config, RECTS, Z0, 0.0, Z0, OMEGA), config
+
+
+@pytest.mark.parametrize("dcm", [(0.16, 0.0), (0.05, 0.2), (0.14, -0.17), (-0.11, 0.02)])
+def test_the_capture_step_starts_the_plan_at_the_measured_dcm_and_ends_at_rest(dcm):
+    plan, config = _plan(dcm, max_forward_m=5.0, max_backward_m=5.0, max_width_m=5.0, max_reach_m=5.0)
+    c, cd, cdd, xi, p = plan.dcm.at(2.0)
+    assert np.allclose(xi, dcm, atol=1e-9)  # (R4): the plan starts where the robot is
+    assert np.allclose(c, [0.0, 0.0])
+    assert np.allclose(cd, OMEGA * (np.asarray(dcm) - c), atol=1e-9)  # the measured CoM velocity
+    step = plan.footsteps[0]
+    assert step.foot == swing_foot(dcm, FEET)
+    assert step.liftoff_time_s == pytest.approx(2.0 + config.weight_shift_s)
+    # The longest swing, as the footstep is in reach for every candidate here.
+    assert step.touchdown_time_s - step.liftoff_time_s == pytest.approx(max(config.swing_durations_s))
+    # Ends at rest over the new feet's midpoint.
+    stance = FEET["right" if step.foot == "left" else "left"][:2]
+    end = 0.5 * (stance + step.xy)
+    c, cd, _, xi, p = plan.dcm.at(30.0)
+    assert np.allclose(xi, end) and np.allclose(p, end)
+    assert np.allclose(c, end, atol=1e-6) and np.allclose(cd, 0.0, atol=1e-5)
+    # The footstep goes the way the DCM went.
+    assert (step.xy - FEET[step.foot][:2]) @ (np.asarray(dcm) - [0.0, 0.0]) > 0.0
+
+
+def test_a_harder_push_gets_a_quicker_and_longer_step():
+    reach = dict(swing_durations_s=[0.3, 0.4, 0.5], max_reach_m=5.0, max_width_m=5.0, cop_margin_m=0.02,
+                 max_forward_m=0.4)
+    plans = [_plan((dcm, 0.0), **reach)[0].footsteps[0] for dcm in (0.13, 0.14, 0.16)]
+    assert [step.touchdown_time_s - step.liftoff_time_s for step in plans] == pytest.approx([0.5, 0.4, 0.3])
+    assert plans[2].x_m > plans[1].x_m > plans[0].x_m
+
+
+def test_a_step_out_of_reach_is_clamped_to_it():
+    plan, config = _plan((0.5, 0.0))
+    step = plan.footsteps[0]
+    stance = FEET["left" if step.foot == "right" else "right"]
+    assert step.x_m - stance[0] == pytest.approx(config.max_forward_m)
+    # The disk is about the CoM the measured DCM predicts at the touch-down: the unclamped plan's.
+    free = dict(max_forward_m=5.0, max_width_m=5.0, swing_durations_s=[0.4])
+    unclamped, _ = _plan((0.2, 0.0), max_reach_m=5.0, **free)
+    near, _ = _plan((0.2, 0.0), max_reach_m=0.1, **free)
+    touchdown_com = unclamped.dcm.at(unclamped.footsteps[0].touchdown_time_s)[0]
+    assert np.linalg.norm(unclamped.footsteps[0].xy - touchdown_com) > 0.1
+    assert np.linalg.norm(near.footsteps[0].xy - touchdown_com) == pytest.approx(0.1)
+    assert step.touchdown_time_s - step.liftoff_time_s == pytest.approx(min(config.swing_durations_s))
+    clamped = in_reach([0.0, -0.01], FEET["left"], -1.0, config)
+    assert clamped[1] == pytest.approx(0.1 - config.min_width_m)  # never across the stance foot
+
+
+def test_the_com_crouches_over_the_swing_and_rises_again():
+    plan, config = _plan((0.16, 0.0), crouch_m=0.05)
+    step = plan.footsteps[0]
+    start, size = SAMPLE_LAYOUT["com_reference"]
+    z = [plan.sample(t)[start + 2] for t in (1.9, 2.0, step.touchdown_time_s, 30.0)]
+    assert z == pytest.approx([Z0, Z0, Z0 - 0.05, Z0])
+    times = np.linspace(2.0, step.touchdown_time_s + 1.5, 3001)
+    samples = np.array([plan.sample(t)[start:start + size] for t in times])
+    dt = times[1] - times[0]
+    assert np.allclose(np.gradient(samples[:, 2], dt), samples[:, 5], atol=2e-3)
+    assert np.allclose(np.gradient(samples[:, 5], dt), samples[:, 8], atol=0.05)
+
+
+def _reference(com_m, velocity_mps, **overrides):
+    config = RecoveryStepConfig(enabled=True, enable_after_s=0.0, **overrides)
+    builder = DiagramBuilder()
+    reference = builder.AddSystem(RecoveryStepReference(
+        WalkingPlanConfig(enabled=True), config, FEET["left"][[0, 1, 3]], FEET["right"][[0, 1, 3]],
+        [0.0, 0.0, Z0], [RECT, RECT], sample_period_s=0.005))
+    for name, value in (("com_position_m", com_m), ("com_velocity_mps", velocity_mps)):
+        source = builder.AddSystem(ConstantVectorSource(np.asarray(value, float)))
+        builder.Connect(source.get_output_port(), reference.GetInputPort(name))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    return diagram, reference, context
+
+
+def _advance(diagram, context, t):
+    from pydrake.systems.analysis import Simulator
+
+    simulator = Simulator(diagram, context)
+    simulator.AdvanceTo(t)
+    return simulator.get_context()
+
+
+def test_standing_with_the_dcm_inside_does_not_step():
+    diagram, reference, context = _reference([0.0, 0.0, Z0], [0.2, 0.0, 0.0])  # xi = 5.6 cm ahead
+    context = _advance(diagram, context, 0.5)
+    sub = reference.GetMyContextFromRoot(context)
+    assert reference.GetOutputPort("recovery_step_count").Eval(sub)[0] == 0
+    assert np.allclose(reference.GetOutputPort("contact_schedule").Eval(sub), [1.0, 1.0])
+    assert reference.GetOutputPort("swing_foot_index").Eval(sub)[0] == -1
+
+
+def test_a_dcm_beyond_the_toes_starts_a_step_at_once():
+    velocity = 0.5  # xi = 0.143 m ahead: past the toes (0.13 m)
+    reach = dict(max_steps=1, max_forward_m=5.0, max_width_m=5.0, max_reach_m=5.0)
+    diagram, reference, context = _reference([0.0, 0.0, Z0], [velocity, 0.0, 0.0], **reach)
+    context = _advance(diagram, context, 0.2)
+    sub = reference.GetMyContextFromRoot(context)
+    assert reference.GetOutputPort("recovery_step_count").Eval(sub)[0] == 1
+    assert reference.GetOutputPort("swing_foot_index").Eval(sub)[0] in (0.0, 1.0)  # swinging
+    dcm = reference.GetOutputPort("dcm_reference").Eval(sub)
+    assert dcm[0] > velocity / reference.omega  # diverging ahead of the measured DCM of the trigger
+    # The trigger's tick: the plan's CoM velocity there is the measured one.
+    diagram, reference, context = _reference([0.0, 0.0, Z0], [velocity, 0.0, 0.0], **reach)
+    context = _advance(diagram, context, 0.0)
+    sub = reference.GetMyContextFromRoot(context)
+    com = reference.GetOutputPort("com_reference").Eval(sub)
+    assert np.allclose(com[3:5], [velocity, 0.0], atol=1e-9)
+
+
+def test_non_finite_com_estimates_never_start_a_step():
+    diagram, reference, context = _reference([0.0, 0.0, Z0], [np.nan, 0.0, 0.0])
+    context = _advance(diagram, context, 0.2)
+    sub = reference.GetMyContextFromRoot(context)
+    assert reference.GetOutputPort("recovery_step_count").Eval(sub)[0] == 0
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("swing_durations_s", "[]", "swing_durations_s"),
+    ("swing_durations_s", "[0.3, -0.1]", "swing_durations_s"),
+    ("max_reach_m", "0.0", "max_reach_m"),
+    ("min_width_m", "0.5", "min_width_m"),
+    ("max_steps", "0", "max_steps"),
+])
+def test_bad_keys_name_themselves(key, value, message):
+    with pytest.raises(ScenarioError, match=f"controller.recovery_steps.{message}"):
+        load_scenario(DIAGRAMS / "walk.yaml", [f"{{controller: {{recovery_steps: {{enabled: true, {key}: {value}}}}}}}"])
+
+
+def test_recovery_steps_need_the_walking_controller():
+    with pytest.raises(ScenarioError, match="controller.recovery_steps.enabled.*controller.walking.enabled"):
+        load_scenario(DIAGRAMS / "squat.yaml", ["{controller: {recovery_steps: {enabled: true}}}"])
+
+
+#: The standing-push settings (tests/test_balance_closed_loop.py's push test) on the walking
+#: controller, with recovery steps; the push is `impulse_ns` on the pelvis at 1 s for 0.1 s.
+PUSH = ("{{duration: 2.0, plant: {{friction_scale: 0.0, pushes: [{{start_s: 1.0, duration_s: 0.1, "
+        "impulse_ns: {impulse}}}]}}, controller: {{state_source: ground_truth, compensator: none, "
+        "centroidal: {{cop_region: corners, min_corner_force_n: 25, kp_com_horizontal_n_per_m: 774, "
+        "kd_com_horizontal_ns_per_m: 464.4, regularization: 0.01}}, recovery_steps: {{enabled: true}}}}}}")
+
+
+@pytest.mark.closed_loop
+def test_a_forward_push_gets_one_capture_step_that_lands_where_it_was_planned():
+    """What works today (docs/equations.md, "Recovery steps"): the step, not yet the recovery
+    (the robot falls in the transfer onto the new foot, after this test's window)."""
+    from afc_drake.simulation import simulate
+
+    scenario = load_scenario(DIAGRAMS / "walk.yaml", [PUSH.format(impulse="[40.0, 0.0, 0.0]")])
+    log, _, _, station, _ = simulate(scenario, progress=False)
+    t = np.asarray(log["time_s"])
+    count = np.asarray(log["controller_recovery_step_count"])[:, 0]
+    index = np.asarray(log["controller_walking_swing_foot_index_unitless"])[:, 0]
+    reference = np.asarray(log["controller_walking_swing_foot_reference_si"])
+    forces = np.asarray(log["sole_contact_forces_n"])
+    first = int(np.argmax(count >= 1))
+    assert 1.0 < t[first] <= 1.15  # during the push: the DCM left the polygon
+    end = int(np.flatnonzero((index[:-1] >= 0) & (index[1:] < 0))[0])  # the swing's last sample
+    assert count[end] == 1
+    foot = int(index[end])
+    placement = reference[end, 0:2]
+    assert placement[0] > 0.2  # forward, the way of the push
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    sole = plant.GetFrameByName(station.robot.description.sole_frames[foot])
+    after = int(np.searchsorted(t, t[end] + 0.02))
+    plant.SetPositions(context, np.asarray(log["ground_truth_state_si"])[after, :plant.num_positions()])
+    landed = sole.CalcPoseInWorld(context).translation()
+    assert np.linalg.norm(landed[0:2] - placement) < 0.005
+    assert abs(landed[2]) < 0.002
+    # Both soles carry weight after the touch-down.
+    window = (t > t[end]) & (t < t[end] + 0.1)
+    assert np.max(np.minimum(forces[window, 2], forces[window, 5])) > 150.0
