@@ -2,6 +2,7 @@
 the trigger (R1) in a Drake system, and the scenario keys."""
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -112,11 +113,14 @@ def test_a_step_out_of_reach_is_clamped_to_it():
 
 
 def test_the_com_crouches_over_the_swing_and_rises_again():
-    plan, config = _plan((0.16, 0.0), crouch_m=0.05)
+    plan, config = _plan((0.16, 0.0), crouch_m=0.05, rise=True)
     step = plan.footsteps[0]
     start, size = SAMPLE_LAYOUT["com_reference"]
     z = [plan.sample(t)[start + 2] for t in (1.9, 2.0, step.touchdown_time_s, 30.0)]
     assert z == pytest.approx([Z0, Z0, Z0 - 0.05, Z0])
+    stays, _ = _plan((0.16, 0.0), crouch_m=0.05)  # rise: false, the default
+    assert stays.sample(30.0)[start + 2] == pytest.approx(Z0 - 0.05)
+    assert np.allclose(stays.sample(30.0)[start + 5:start + 9:3], 0.0)
     times = np.linspace(2.0, step.touchdown_time_s + 1.5, 3001)
     samples = np.array([plan.sample(t)[start:start + size] for t in times])
     dt = times[1] - times[0]
@@ -163,8 +167,12 @@ def test_a_dcm_beyond_the_toes_starts_a_step_at_once():
     sub = reference.GetMyContextFromRoot(context)
     assert reference.GetOutputPort("recovery_step_count").Eval(sub)[0] == 1
     assert reference.GetOutputPort("swing_foot_index").Eval(sub)[0] in (0.0, 1.0)  # swinging
+    # (R6): in the swing the plan is re-solved from the DCM of each tick (constant here).
+    assert np.allclose(reference.GetOutputPort("dcm_reference").Eval(sub), [velocity / reference.omega, 0.0])
+    diagram, reference, context = _reference([0.0, 0.0, Z0], [velocity, 0.0, 0.0], step_adjustment=False, **reach)
+    sub = reference.GetMyContextFromRoot(_advance(diagram, context, 0.2))
     dcm = reference.GetOutputPort("dcm_reference").Eval(sub)
-    assert dcm[0] > velocity / reference.omega  # diverging ahead of the measured DCM of the trigger
+    assert dcm[0] > velocity / reference.omega + 0.01  # the trigger's plan: diverging ahead of it
     # The trigger's tick: the plan's CoM velocity there is the measured one.
     diagram, reference, context = _reference([0.0, 0.0, Z0], [velocity, 0.0, 0.0], **reach)
     context = _advance(diagram, context, 0.0)
@@ -236,3 +244,43 @@ def test_a_forward_push_gets_one_capture_step_that_lands_where_it_was_planned():
     # Both soles carry weight after the touch-down.
     window = (t > t[end]) & (t < t[end] + 0.1)
     assert np.max(np.minimum(forces[window, 2], forces[window, 5])) > 150.0
+
+
+def _strong_reemc(tmp_path) -> Path:
+    """REEM-C with 400 N m drives on every joint (its own are 42.7-138 N m): a description file
+    beside the test, the shipped one with ``effort_limit_nm`` added to each drive."""
+    from afc_drake.description import description_path
+
+    text = description_path("reemc_c").read_text().replace("name: reemc_c", "name: reemc_c_strong_drives")
+    text = re.sub(r"(\n    torque_per_amp_nm: [0-9.]+\n)", r"\1    effort_limit_nm: 400.0\n", text)
+    path = tmp_path / "robot.yaml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.closed_loop
+def test_with_drives_strong_enough_one_capture_step_stops_a_forward_push(tmp_path):
+    """The planner's closed loop without REEM-C's effort limits: the 40 N s forward push of the
+    test above, stopped by one step; the robot ends at rest over its new feet."""
+    from afc_drake.analysis import metrics as metrics_mod
+    from afc_drake.simulation import simulate
+
+    scenario = load_scenario(DIAGRAMS / "walk.yaml", [
+        PUSH.format(impulse="[40.0, 0.0, 0.0]"), f"{{duration: 4.0, plant: {{robot: {_strong_reemc(tmp_path)}}}}}"])
+    log, wall, _, station, _ = simulate(scenario, progress=False)
+    m = metrics_mod.compute(scenario, log, wall, station)
+    count = np.asarray(log["controller_recovery_step_count"])[:, 0]
+    assert not m["fell"]
+    assert count[-1] == 1 and m["steps_taken"] == 1
+    assert m["foot_placement_error_max_m"] < 0.005
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    X = np.asarray(log["ground_truth_state_si"])[-1]
+    plant.SetPositions(context, X[:plant.num_positions()])
+    plant.SetVelocities(context, X[plant.num_positions():])
+    com = plant.CalcCenterOfMassPositionInWorld(context)
+    velocity = plant.CalcCenterOfMassTranslationalVelocityInWorld(context)
+    soles = [plant.GetFrameByName(f).CalcPoseInWorld(context).translation() for f in station.robot.description.sole_frames]
+    assert np.linalg.norm(velocity[:2]) < 0.02  # at rest
+    assert np.linalg.norm(com[:2] - 0.5 * (soles[0][:2] + soles[1][:2])) < 0.03  # over the new feet
+    assert soles[0][0] > 0.2 or soles[1][0] > 0.2  # one foot went forward

@@ -45,14 +45,19 @@ lets the DCM run further from p_s, so the step grows with it: a hard push gets a
 If none reaches, the shortest swing and its footstep clamped into reach (the plan then does
 not start at the measured DCM; the CoM PD takes up the difference).
 
+Step adjustment (R6). Through the swing, up to ``freeze_before_touchdown_s`` before its
+touch-down, (R4) is solved again at every tick from that tick's measured CoM and DCM (same foot,
+timing and stance CoP): the plan starts at the measured state, and the footstep follows the DCM.
+
 After the touch-down (once ``min_double_support_s`` has passed) (R1) is checked again on the
 new feet, so a push too hard for one step gets another, up to ``max_steps``. When a plan is
-over the robot stands where it ended, over its new feet.
+over the robot stands where it ended, over its new feet (crouched, unless ``rise``).
 """
 
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
@@ -93,8 +98,11 @@ class RecoveryStepConfig:
     landing_shift_s: float = 0.1
     #: (R3): time from there to the CoP at the new feet's midpoint, s.
     final_double_support_s: float = 1.0
-    #: (R2): the stance CoP's distance inside its sole's edges, m.
+    #: (R2): the stance CoP's distance inside its sole's toe and heel, and inside its sides, m
+    #: (the nearer the side, the less the DCM runs sideways in the swing, and the narrower the
+    #: step).
     cop_margin_m: float = 0.05
+    cop_lateral_margin_m: float = 0.05
     #: (R5): reach of a footstep from the stance foot (stance sole frame), m.
     max_forward_m: float = 0.35
     max_backward_m: float = 0.25
@@ -103,20 +111,27 @@ class RecoveryStepConfig:
     #: Largest horizontal distance of a footstep from the planned CoM at its touch-down, m (a
     #: leg's reach: REEM-C's legs are nearly straight at its standing height).
     max_reach_m: float = 0.28
-    #: The CoM goes down by this much over the swing (and back up over the final double
-    #: support), m: it lengthens the reach of the stepping leg.
+    #: The CoM goes down by this much over the swing, m: it lengthens the reach of the stepping
+    #: leg.
     crouch_m: float = 0.06
+    #: Rise back to the standing height once the CoP is at the new feet's midpoint (false: stay
+    #: down; a wide stance may not reach the standing height with bent knees).
+    rise: bool = False
+    #: (R6): re-solve the footstep from the measured DCM at every tick of the swing, up to
+    #: ``freeze_before_touchdown_s`` before its touch-down.
+    step_adjustment: bool = True
+    freeze_before_touchdown_s: float = 0.1
     #: Least double support after a touch-down before another step may start, s.
     min_double_support_s: float = 0.1
     #: Most recovery steps in a run.
     max_steps: int = 4
 
     def validate(self, where: str = "controller.recovery_steps") -> None:
-        check_numbers(self, where, non_negative=("trigger_margin_m", "enable_after_s", "cop_margin_m",
+        check_numbers(self, where, non_negative=("trigger_margin_m", "enable_after_s", "cop_margin_m", "cop_lateral_margin_m",
                                                  "max_backward_m", "min_double_support_s"),
                       positive=("weight_shift_s", "landing_shift_s", "final_double_support_s", "max_forward_m",
                                 "min_width_m", "max_width_m", "max_reach_m"))
-        check_numbers(self, where, non_negative=("crouch_m",))
+        check_numbers(self, where, non_negative=("crouch_m", "freeze_before_touchdown_s"))
         durations = np.asarray(self.swing_durations_s, dtype=float)
         if durations.ndim != 1 or durations.size == 0 or not np.all(np.isfinite(durations) & (durations > 0.0)):
             raise ValueError(f"{where}.swing_durations_s must be a non-empty list of durations > 0 s, "
@@ -172,12 +187,13 @@ def distance_beyond_edges(point, hull) -> float:
     return float(np.max(np.einsum("ij,ij->i", normals, np.asarray(point, float) - hull)))
 
 
-def nearest_point_in_sole(point, pose_xyz_yaw, rectangle, margin_m: float) -> np.ndarray:
-    """The point of the sole's rectangle, shrunk by ``margin_m`` on every side, nearest
-    ``point`` (xy, world, m)."""
+def nearest_point_in_sole(point, pose_xyz_yaw, rectangle, margin_m: float, lateral_margin_m=None) -> np.ndarray:
+    """The point of the sole's rectangle, shrunk by ``margin_m`` at its toe and heel and by
+    ``lateral_margin_m`` (None: ``margin_m``) at its sides, nearest ``point`` (xy, world, m)."""
     x0, x1, y0, y1 = rectangle
-    lo = np.array([min(x0 + margin_m, 0.5 * (x0 + x1)), min(y0 + margin_m, 0.5 * (y0 + y1))])
-    hi = np.array([max(x1 - margin_m, 0.5 * (x0 + x1)), max(y1 - margin_m, 0.5 * (y0 + y1))])
+    my = margin_m if lateral_margin_m is None else lateral_margin_m
+    lo = np.array([min(x0 + margin_m, 0.5 * (x0 + x1)), min(y0 + my, 0.5 * (y0 + y1))])
+    hi = np.array([max(x1 - margin_m, 0.5 * (x0 + x1)), max(y1 - my, 0.5 * (y0 + y1))])
     rotation = _rotation(pose_xyz_yaw[3])
     origin = np.asarray(pose_xyz_yaw, float)[:2]
     local = np.clip(rotation.T @ (np.asarray(point, float) - origin), lo, hi)
@@ -190,23 +206,34 @@ def nearest_point_in_sole(point, pose_xyz_yaw, rectangle, margin_m: float) -> np
 
 @dataclass(frozen=True)
 class RecoveryStart:
-    """What a recovery plan is built from: the tick of the trigger and the state then."""
+    """What a recovery plan is built from: a tick and the measured state then, and, for a plan
+    re-solved during its swing (R6), what the trigger's plan fixed."""
 
     time_s: float
     com_xy: np.ndarray  # the measured CoM, m
     dcm_xy: np.ndarray  # the measured DCM, m
-    feet: dict  # foot -> (x, y, z, yaw), the soles where they stand
+    feet: dict  # foot -> (x, y, z, yaw), the soles where they stood at the trigger
+    trigger_s: float = math.nan  # the trigger's tick, s (NaN: time_s is the trigger)
+    foot: float = math.nan  # the swing foot's index in FEET (NaN: chosen by (R2))
+    swing_s: float = math.nan  # the swing's duration, s (NaN: chosen by (R5))
+    stance_cop_xy: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # p_s, m
+
+    @property
+    def trigger_time_s(self) -> float:
+        return self.time_s if math.isnan(self.trigger_s) else self.trigger_s
 
     def to_vector(self) -> np.ndarray:
-        return np.r_[self.time_s, self.com_xy, self.dcm_xy, self.feet["left"], self.feet["right"]]
+        return np.r_[self.time_s, self.com_xy, self.dcm_xy, self.feet["left"], self.feet["right"],
+                     self.trigger_s, self.foot, self.swing_s, self.stance_cop_xy]
 
     @classmethod
     def from_vector(cls, v) -> "RecoveryStart":
         v = np.asarray(v, dtype=float)
-        return cls(float(v[0]), v[1:3].copy(), v[3:5].copy(), {"left": v[5:9].copy(), "right": v[9:13].copy()})
+        return cls(float(v[0]), v[1:3].copy(), v[3:5].copy(), {"left": v[5:9].copy(), "right": v[9:13].copy()},
+                   float(v[13]), float(v[14]), float(v[15]), v[16:18].copy())
 
 
-START_SIZE = 13
+START_SIZE = 18
 
 
 def swing_foot(dcm_xy, feet) -> str:
@@ -218,12 +245,17 @@ def swing_foot(dcm_xy, feet) -> str:
 
 
 def _dcm_plan(start: RecoveryStart, p0, stance_cop, footstep_xy, stance_xy, swing_s, config, omega) -> DcmPlan:
-    t_lo = start.time_s + config.weight_shift_s
+    """(R3)'s DCM plan from ``start.time_s`` (the knots before it dropped: a plan re-solved in
+    the swing (R6) starts with the stance CoP)."""
+    t_lo = start.trigger_time_s + config.weight_shift_s
     t_td = t_lo + swing_s
     t_on = t_td + config.landing_shift_s
-    times = [start.time_s, t_lo, t_td, t_on, t_on + config.final_double_support_s]
     end = 0.5 * (np.asarray(footstep_xy) + np.asarray(stance_xy))
-    return DcmPlan(times, [p0, stance_cop, stance_cop, footstep_xy, end], omega, start.com_xy)
+    knots = [(start.time_s, p0)] + [
+        (t, p) for t, p in ((t_lo, stance_cop), (t_td, stance_cop), (t_on, footstep_xy),
+                            (t_on + config.final_double_support_s, end))
+        if t > start.time_s + 1e-9]
+    return DcmPlan([k[0] for k in knots], [k[1] for k in knots], omega, start.com_xy)
 
 
 def in_reach(footstep_xy, stance_pose, side: float, config: RecoveryStepConfig, com_xy=None) -> np.ndarray:
@@ -245,20 +277,28 @@ def in_reach(footstep_xy, stance_pose, side: float, config: RecoveryStepConfig, 
 
 @dataclass(frozen=True)
 class RecoveryPlan(WalkingPlan):
-    """A `WalkingPlan` whose CoM goes down by ``crouch_m`` from the trigger to the touch-down
-    and back up by the end (``crouch_times_s``: those three times, s), each a rest-to-rest
-    `septic_blend`."""
+    """A `WalkingPlan` whose CoM goes down by ``crouch_m`` from the trigger to the touch-down,
+    stays down until the CoP is at the new feet's midpoint, and rises back over the same time
+    again (``crouch_times_s``: the trigger, the touch-down, the rise's start and its end, s),
+    each a rest-to-rest `septic_blend`."""
 
     crouch_m: float = 0.0
-    crouch_times_s: tuple = (0.0, 1.0, 2.0)
+    crouch_times_s: tuple = (0.0, 1.0, 2.0, 3.0)
+    rise: bool = True
+    #: What the plan was built from, with the foot, swing and stance CoP it chose.
+    start: Optional[RecoveryStart] = None  # noqa: UP045
 
     def sample(self, t: float) -> np.ndarray:
         out = super().sample(t)
-        start, bottom, end = self.crouch_times_s
-        if self.crouch_m and start <= t < end:
+        start, bottom, rise, end = self.crouch_times_s
+        if self.crouch_m and t >= bottom and not self.rise:  # stays down
+            out[2] = self.initial_com_m[2] - self.crouch_m
+            out[5] = out[8] = 0.0
+            return out
+        if self.crouch_m and start <= t < end and (t < bottom or self.rise):
             down = t < bottom
-            a, b = (start, bottom) if down else (bottom, end)
-            s = septic_blend((t - a) / (b - a))
+            a, b = (start, bottom) if down else (rise, end)
+            s = septic_blend(min(max((t - a) / (b - a), 0.0), 1.0))
             sign = -1.0 if down else 1.0
             z = self.initial_com_m[2] - self.crouch_m * (s[0] if down else 1.0 - s[0])
             out[2] = z
@@ -272,43 +312,53 @@ def plan_recovery(start: RecoveryStart, walking: WalkingPlanConfig, config: Reco
                   omega: float) -> WalkingPlan:
     """The `WalkingPlan` of one recovery step from ``start`` ((R2)-(R5)); ``rectangles``: foot
     -> its sole rectangle ``(x_min, x_max, y_min, y_max)``."""
-    foot = swing_foot(start.dcm_xy, start.feet)
+    replan = not math.isnan(start.foot)
+    foot = FEET[int(start.foot)] if replan else swing_foot(start.dcm_xy, start.feet)
     stance = "right" if foot == "left" else "left"
     stance_pose = np.asarray(start.feet[stance], float)
     side = 1.0 if foot == "left" else -1.0
-    p0 = min((nearest_point_in_sole(start.dcm_xy, start.feet[f], rectangles[f], config.cop_margin_m) for f in FEET),
-             key=lambda p: float(np.linalg.norm(p - start.dcm_xy)))
-    p_s = nearest_point_in_sole(start.dcm_xy, stance_pose, rectangles[stance], config.cop_margin_m)
+    if replan and start.time_s > start.trigger_time_s:  # (R6): in the swing, on the stance CoP
+        p0 = p_s = np.asarray(start.stance_cop_xy, float)
+    else:
+        p0 = min((nearest_point_in_sole(start.dcm_xy, start.feet[f], rectangles[f], config.cop_margin_m)
+                  for f in FEET), key=lambda p: float(np.linalg.norm(p - start.dcm_xy)))
+        p_s = nearest_point_in_sole(start.dcm_xy, stance_pose, rectangles[stance], config.cop_margin_m,
+                                    config.cop_lateral_margin_m)
     chosen = None
-    for swing_s in sorted(config.swing_durations_s, reverse=True):
+    for swing_s in [start.swing_s] if replan else sorted(config.swing_durations_s, reverse=True):
         # (R4): xi_plan(t0) = b + A f, A from unit footsteps (f enters linearly).
         b = _dcm_plan(start, p0, p_s, np.zeros(2), stance_pose[:2], swing_s, config, omega).dcm_knots[0]
         A = np.column_stack([
             _dcm_plan(start, p0, p_s, e, stance_pose[:2], swing_s, config, omega).dcm_knots[0] - b
             for e in np.eye(2)])
         footstep = np.linalg.solve(A, start.dcm_xy - b)
-        touchdown = start.time_s + config.weight_shift_s + swing_s
+        touchdown = start.trigger_time_s + config.weight_shift_s + swing_s
         com_td = _dcm_plan(start, p0, p_s, footstep, stance_pose[:2], swing_s, config, omega).at(touchdown)[0]
         reached = in_reach(footstep, stance_pose, side, config, com_td)
         chosen = (swing_s, reached)
         if np.allclose(reached, footstep, atol=1e-9):
             break
     swing_s, footstep = chosen
-    lift_off = start.time_s + config.weight_shift_s
+    trigger = start.trigger_time_s
+    lift_off = trigger + config.weight_shift_s
     step_config = dataclasses.replace(
-        walking, steps=1, start_delay_s=start.time_s, initial_double_support_s=config.weight_shift_s,
+        walking, steps=1, start_delay_s=trigger, initial_double_support_s=config.weight_shift_s,
         step_duration_s=swing_s, final_double_support_s=config.landing_shift_s)
     step = Footstep(foot, float(footstep[0]), float(footstep[1]), float(stance_pose[3]), lift_off + swing_s, lift_off)
     return RecoveryPlan(
         crouch_m=float(config.crouch_m),
-        crouch_times_s=(start.time_s, lift_off + swing_s, lift_off + swing_s + config.landing_shift_s
-                        + config.final_double_support_s),
+        rise=bool(config.rise),
+        crouch_times_s=(trigger, lift_off + swing_s, lift_off + swing_s + config.landing_shift_s
+                        + config.final_double_support_s,
+                        lift_off + swing_s + config.landing_shift_s + 2.0 * config.final_double_support_s),
         config=step_config,
         footsteps=(step,),
         left_initial=np.asarray(start.feet["left"], float),
         right_initial=np.asarray(start.feet["right"], float),
         ground_height_m=float(ground_height_m),
         initial_com_m=np.array([start.com_xy[0], start.com_xy[1], com_z_m]),
+        start=RecoveryStart(start.time_s, start.com_xy, start.dcm_xy, start.feet, trigger, float(FEET.index(foot)),
+                            float(swing_s), np.asarray(p_s, float)),
         com_height_m=float(com_height_m),
         omega=float(omega),
         dcm=_dcm_plan(start, p0, p_s, footstep, stance_pose[:2], swing_s, config, omega),
@@ -391,6 +441,8 @@ class RecoveryStepReference(LeafSystem):
         """The recovery plan of ``start`` (cached)."""
         key = tuple(start.to_vector())
         if key not in self._plans:
+            if len(self._plans) > 64:  # (R6) re-solves at every tick of a swing
+                self._plans.clear()
             self._plans[key] = plan_recovery(start, self._walking, self._config, self._rectangles, self._z0,
                                              self._ground, self._com0[2], self._omega)
         return self._plans[key]
@@ -408,15 +460,23 @@ class RecoveryStepReference(LeafSystem):
             feet = dict(start.feet)
             feet[step.foot] = np.array([step.x_m, step.y_m, plan.ground_height_m, step.yaw_rad])
         ready = plan is None or t >= plan.footsteps[0].touchdown_time_s + self._config.min_double_support_s
-        if ready and count < self._config.max_steps and t >= self._config.enable_after_s:
-            com = self._com.Eval(context)
-            velocity = self._com_velocity.Eval(context)
-            if np.all(np.isfinite(com)) and np.all(np.isfinite(velocity)):
-                dcm = com[:2] + velocity[:2] / self._omega
-                hull = convex_hull(np.vstack([sole_corners_xy(feet[f], self._rectangles[f]) for f in FEET]))
-                if distance_beyond_edges(dcm, hull) > -self._config.trigger_margin_m:
-                    start = RecoveryStart(t, com[:2].copy(), dcm, feet)
-                    plan = self.plan_from(start)
-                    count += 1
+        swinging = plan is not None and self._config.step_adjustment and (
+            plan.footsteps[0].liftoff_time_s <= t
+            < plan.footsteps[0].touchdown_time_s - self._config.freeze_before_touchdown_s)
+        com = self._com.Eval(context)
+        velocity = self._com_velocity.Eval(context)
+        measured = bool(np.all(np.isfinite(com)) and np.all(np.isfinite(velocity)))
+        dcm = com[:2] + velocity[:2] / self._omega if measured else None
+        if measured and swinging:
+            # (R6): the same step, its footstep re-solved from the DCM of this tick.
+            start = dataclasses.replace(plan.start, time_s=t, com_xy=com[:2].copy(), dcm_xy=dcm)
+            plan = self.plan_from(start)
+            start = plan.start
+        elif measured and ready and count < self._config.max_steps and t >= self._config.enable_after_s:
+            hull = convex_hull(np.vstack([sole_corners_xy(feet[f], self._rectangles[f]) for f in FEET]))
+            if distance_beyond_edges(dcm, hull) > -self._config.trigger_margin_m:
+                plan = self.plan_from(RecoveryStart(t, com[:2].copy(), dcm, feet))
+                start = plan.start
+                count += 1
         sample = standing_sample(self._com0, feet["left"]) if plan is None else plan.sample(t)
         discrete_state.set_value(self._state, np.r_[sample, count, start.to_vector()])
