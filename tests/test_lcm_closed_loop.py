@@ -245,7 +245,9 @@ def test_two_processes_run_the_squat_lock_step(tmp_path, squat_runs):
 #: that comes a tick late changes the rest of the trajectory (stick-slip at the reversals), and
 #: over 14 runs the RMSE spread over 0.19-0.34 mm (direct: 0.235 mm; a run whose commands all come
 #: one tick after their status: 0.196 mm); every run must still be fresh, undamped and standing.
-REAL_TIME_ROUNDS = 3
+#: Three rounds were too few: on an otherwise idle machine one CI run drew 0.369, 0.340 and
+#: 0.255 mm (median 0.340 > 1.3 x 0.235) and the next, same code, 0.186, 0.273 and 0.245.
+REAL_TIME_ROUNDS = 5
 
 
 @pytest.mark.realtime
