@@ -246,27 +246,39 @@ def test_a_forward_push_gets_one_capture_step_that_lands_where_it_was_planned():
     assert np.max(np.minimum(forces[window, 2], forces[window, 5])) > 150.0
 
 
-def _strong_reemc(tmp_path) -> Path:
-    """REEM-C with 400 N m drives on every joint (its own are 42.7-138 N m): a description file
-    beside the test, the shipped one with ``effort_limit_nm`` added to each drive."""
-    from afc_drake.description import description_path
+def _strong_reemc(tmp_path, factor: float) -> Path:
+    """REEM-C with every effort limit times ``factor``: a description file beside the test, the
+    shipped one with ``effort_limit_nm`` added to each drive."""
+    from afc_drake.controllers.model import make_model_plant
+    from afc_drake.description import describe, description_path
+    from afc_drake.models import effort_limits
 
-    text = description_path("reemc_c").read_text().replace("name: reemc_c", "name: reemc_c_strong_drives")
-    text = re.sub(r"(\n    torque_per_amp_nm: [0-9.]+\n)", r"\1    effort_limit_nm: 400.0\n", text)
+    robot = describe("reemc_c")
+    limits = dict(zip(robot.joint_names, effort_limits(make_model_plant(robot), robot.joint_names)))
+    text = description_path("reemc_c").read_text().replace("name: reemc_c", "name: reemc_c_stronger_drives")
+    text = re.sub(r"\n  (\w+_joint):([^\n]*)\n    torque_per_amp_nm: ([0-9.]+)\n",
+                  lambda m: f"\n  {m[1]}:{m[2]}\n    torque_per_amp_nm: {m[3]}\n"
+                            f"    effort_limit_nm: {factor * limits[m[1]]:.3f}\n", text)
+    assert text.count("\n    effort_limit_nm: ") == len(robot.joint_names)
     path = tmp_path / "robot.yaml"
     path.write_text(text)
     return path
 
 
 @pytest.mark.closed_loop
-def test_with_drives_strong_enough_one_capture_step_stops_a_forward_push(tmp_path):
-    """The planner's closed loop without REEM-C's effort limits: the 40 N s forward push of the
-    test above, stopped by one step; the robot ends at rest over its new feet."""
+@pytest.mark.parametrize("state, friction", [("ground_truth", 0.0), ("ekf", 1.0)])
+def test_with_drives_half_as_strong_again_one_capture_step_stops_a_forward_push(tmp_path, state, friction):
+    """The planner's closed loop with every effort limit x 1.5 (REEM-C's own are too weak:
+    docs/equations.md, "Recovery steps"): the 40 N s forward push of the test above, stopped by
+    one step; the robot ends at rest over its new feet. Also on the EKF with the plant's
+    friction (no compensation): the step is decided from the estimated DCM."""
     from afc_drake.analysis import metrics as metrics_mod
     from afc_drake.simulation import simulate
 
     scenario = load_scenario(DIAGRAMS / "walk.yaml", [
-        PUSH.format(impulse="[40.0, 0.0, 0.0]"), f"{{duration: 4.0, plant: {{robot: {_strong_reemc(tmp_path)}}}}}"])
+        PUSH.format(impulse="[40.0, 0.0, 0.0]"),
+        f"{{duration: 4.0, plant: {{friction_scale: {friction}, robot: {_strong_reemc(tmp_path, 1.5)}}}, "
+        f"controller: {{state_source: {state}}}}}"])
     log, wall, _, station, _ = simulate(scenario, progress=False)
     m = metrics_mod.compute(scenario, log, wall, station)
     count = np.asarray(log["controller_recovery_step_count"])[:, 0]
@@ -280,7 +292,28 @@ def test_with_drives_strong_enough_one_capture_step_stops_a_forward_push(tmp_pat
     plant.SetVelocities(context, X[plant.num_positions():])
     com = plant.CalcCenterOfMassPositionInWorld(context)
     velocity = plant.CalcCenterOfMassTranslationalVelocityInWorld(context)
-    soles = [plant.GetFrameByName(f).CalcPoseInWorld(context).translation() for f in station.robot.description.sole_frames]
+    poses = [plant.GetFrameByName(f).CalcPoseInWorld(context) for f in station.robot.description.sole_frames]
+    soles = [pose.translation() for pose in poses]
     assert np.linalg.norm(velocity[:2]) < 0.02  # at rest
-    assert np.linalg.norm(com[:2] - 0.5 * (soles[0][:2] + soles[1][:2])) < 0.03  # over the new feet
+    # Standing over the new feet: well inside their support polygon, and (without friction, the
+    # plan's own end) over their midpoint; with the plant's uncompensated friction the soft
+    # horizontal CoM (774 N/m) stops short of it.
+    feet = [np.r_[pose.translation(), math.atan2(pose.rotation().matrix()[1, 0], pose.rotation().matrix()[0, 0])]
+            for pose in poses]
+    hull = convex_hull(np.vstack([sole_corners_xy(f, r) for f, r in zip(feet, station.robot.description.sole_rectangles_m)]))
+    print(f"CoM {distance_beyond_edges(com[:2], hull) * 1e3:.1f} mm beyond the edges, "
+          f"{np.linalg.norm(com[:2] - 0.5 * (soles[0][:2] + soles[1][:2])) * 1e3:.1f} mm from the midpoint")
+    assert distance_beyond_edges(com[:2], hull) < -0.05
+    if friction == 0.0:
+        assert np.linalg.norm(com[:2] - 0.5 * (soles[0][:2] + soles[1][:2])) < 0.01
     assert soles[0][0] > 0.2 or soles[1][0] > 0.2  # one foot went forward
+
+
+def test_reemc_description_with_stronger_drives_scales_every_limit(tmp_path):
+    from afc_drake.controllers.model import make_model_plant
+    from afc_drake.description import describe
+    from afc_drake.models import effort_limits
+
+    base, strong = describe("reemc_c"), describe(str(_strong_reemc(tmp_path, 1.5)))
+    assert np.allclose(effort_limits(make_model_plant(strong), strong.joint_names),
+                       1.5 * effort_limits(make_model_plant(base), base.joint_names), atol=1e-3)
