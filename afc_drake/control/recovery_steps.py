@@ -81,7 +81,7 @@ class RecoveryStepConfig:
     """``controller.recovery_steps``: with ``enabled: true`` (and
     ``controller.walking.enabled``) the robot does not walk the footstep plan of
     ``controller.walking``: it stands, and steps when a push moves its DCM out of the support
-    polygon (module docstring, (R1)-(R5)). The swing-foot task, touch-down detection, step
+    polygon (module docstring, (R1)-(R6)). The swing-foot task, touch-down detection, step
     height and landing speed are ``controller.walking``'s."""
 
     enabled: bool = False
@@ -127,11 +127,11 @@ class RecoveryStepConfig:
     max_steps: int = 4
 
     def validate(self, where: str = "controller.recovery_steps") -> None:
-        check_numbers(self, where, non_negative=("trigger_margin_m", "enable_after_s", "cop_margin_m", "cop_lateral_margin_m",
-                                                 "max_backward_m", "min_double_support_s"),
+        check_numbers(self, where,
+                      non_negative=("trigger_margin_m", "enable_after_s", "cop_margin_m", "cop_lateral_margin_m",
+                                    "max_backward_m", "min_double_support_s", "crouch_m", "freeze_before_touchdown_s"),
                       positive=("weight_shift_s", "landing_shift_s", "final_double_support_s", "max_forward_m",
                                 "min_width_m", "max_width_m", "max_reach_m"))
-        check_numbers(self, where, non_negative=("crouch_m", "freeze_before_touchdown_s"))
         durations = np.asarray(self.swing_durations_s, dtype=float)
         if durations.ndim != 1 or durations.size == 0 or not np.all(np.isfinite(durations) & (durations > 0.0)):
             raise ValueError(f"{where}.swing_durations_s must be a non-empty list of durations > 0 s, "
@@ -381,7 +381,7 @@ def standing_sample(com_m, left_pose) -> np.ndarray:
 
 
 class RecoveryStepReference(LeafSystem):
-    """Standing reference that steps when pushed ((R1)-(R5)); its outputs are those of
+    """Standing reference that steps when pushed ((R1)-(R6)); its outputs are those of
     `walking_reference.WalkingReference` (same names, sizes and units).
 
     Input ports:
@@ -391,7 +391,7 @@ class RecoveryStepReference(LeafSystem):
         recovery_step_count: 1, the recovery steps started so far.
 
     Discrete state (updated at ``sample_period_s``): the held sample (30), the step count, and
-    the `RecoveryStart` of the last step (13; NaN time before the first). The plan is rebuilt
+    the `RecoveryStart` of the last plan (`START_SIZE`; NaN time before the first). The plan is rebuilt
     from that start when needed (a cache keyed by its values: it depends on them only).
 
     Args:
