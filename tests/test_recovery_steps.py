@@ -215,8 +215,9 @@ PUSH = ("{{duration: 2.0, plant: {{friction_scale: 0.0, pushes: [{{start_s: 1.0,
 
 @pytest.mark.closed_loop
 def test_a_forward_push_gets_one_capture_step_that_lands_where_it_was_planned():
-    """What works today (docs/equations.md, "Recovery steps"): the step, not yet the recovery
-    (the robot falls in the transfer onto the new foot, after this test's window)."""
+    """On the frictionless plant with REEM-C's own drives the step lands where planned; the
+    robot then falls in the transfer onto the new foot, after this test's window (its hip
+    pitch cannot carry it there: docs/equations.md, "Recovery steps")."""
     from afc_drake.simulation import simulate
 
     scenario = load_scenario(DIAGRAMS / "walk.yaml", [PUSH.format(impulse="[40.0, 0.0, 0.0]")])
@@ -244,6 +245,33 @@ def test_a_forward_push_gets_one_capture_step_that_lands_where_it_was_planned():
     # Both soles carry weight after the touch-down.
     window = (t > t[end]) & (t < t[end] + 0.1)
     assert np.max(np.minimum(forces[window, 2], forces[window, 5])) > 150.0
+
+
+def assert_standing_over_new_feet(log, station, over_midpoint: bool) -> None:
+    """At the end of the run: at rest, well inside the support polygon of the soles where they
+    stand, one of them moved forward; ``over_midpoint``: also over their midpoint (the plan's
+    own end; with the plant's friction uncompensated the soft horizontal CoM, 774 N/m, stops
+    short of it)."""
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    X = np.asarray(log["ground_truth_state_si"])[-1]
+    plant.SetPositions(context, X[:plant.num_positions()])
+    plant.SetVelocities(context, X[plant.num_positions():])
+    com = plant.CalcCenterOfMassPositionInWorld(context)
+    velocity = plant.CalcCenterOfMassTranslationalVelocityInWorld(context)
+    poses = [plant.GetFrameByName(f).CalcPoseInWorld(context) for f in station.robot.description.sole_frames]
+    soles = [pose.translation() for pose in poses]
+    feet = [np.r_[pose.translation(), math.atan2(pose.rotation().matrix()[1, 0], pose.rotation().matrix()[0, 0])]
+            for pose in poses]
+    hull = convex_hull(np.vstack([sole_corners_xy(f, r) for f, r in zip(feet, station.robot.description.sole_rectangles_m)]))
+    midpoint = 0.5 * (soles[0][:2] + soles[1][:2])
+    print(f"CoM {distance_beyond_edges(com[:2], hull) * 1e3:.1f} mm beyond the edges, "
+          f"{np.linalg.norm(com[:2] - midpoint) * 1e3:.1f} mm from the midpoint, {np.linalg.norm(velocity[:2]) * 1e3:.1f} mm/s")
+    assert np.linalg.norm(velocity[:2]) < 0.02  # at rest
+    assert distance_beyond_edges(com[:2], hull) < -0.05
+    if over_midpoint:
+        assert np.linalg.norm(com[:2] - midpoint) < 0.01
+    assert soles[0][0] > 0.2 or soles[1][0] > 0.2  # one foot went forward
 
 
 def _strong_reemc(tmp_path, factor: float) -> Path:
@@ -285,28 +313,7 @@ def test_with_drives_half_as_strong_again_one_capture_step_stops_a_forward_push(
     assert not m["fell"]
     assert count[-1] == 1 and m["steps_taken"] == 1
     assert m["foot_placement_error_max_m"] < 0.005
-    plant = station.plant
-    context = plant.CreateDefaultContext()
-    X = np.asarray(log["ground_truth_state_si"])[-1]
-    plant.SetPositions(context, X[:plant.num_positions()])
-    plant.SetVelocities(context, X[plant.num_positions():])
-    com = plant.CalcCenterOfMassPositionInWorld(context)
-    velocity = plant.CalcCenterOfMassTranslationalVelocityInWorld(context)
-    poses = [plant.GetFrameByName(f).CalcPoseInWorld(context) for f in station.robot.description.sole_frames]
-    soles = [pose.translation() for pose in poses]
-    assert np.linalg.norm(velocity[:2]) < 0.02  # at rest
-    # Standing over the new feet: well inside their support polygon, and (without friction, the
-    # plan's own end) over their midpoint; with the plant's uncompensated friction the soft
-    # horizontal CoM (774 N/m) stops short of it.
-    feet = [np.r_[pose.translation(), math.atan2(pose.rotation().matrix()[1, 0], pose.rotation().matrix()[0, 0])]
-            for pose in poses]
-    hull = convex_hull(np.vstack([sole_corners_xy(f, r) for f, r in zip(feet, station.robot.description.sole_rectangles_m)]))
-    print(f"CoM {distance_beyond_edges(com[:2], hull) * 1e3:.1f} mm beyond the edges, "
-          f"{np.linalg.norm(com[:2] - 0.5 * (soles[0][:2] + soles[1][:2])) * 1e3:.1f} mm from the midpoint")
-    assert distance_beyond_edges(com[:2], hull) < -0.05
-    if friction == 0.0:
-        assert np.linalg.norm(com[:2] - 0.5 * (soles[0][:2] + soles[1][:2])) < 0.01
-    assert soles[0][0] > 0.2 or soles[1][0] > 0.2  # one foot went forward
+    assert_standing_over_new_feet(log, station, over_midpoint=friction == 0.0)
 
 
 def test_reemc_description_with_stronger_drives_scales_every_limit(tmp_path):
@@ -317,3 +324,25 @@ def test_reemc_description_with_stronger_drives_scales_every_limit(tmp_path):
     base, strong = describe("reemc_c"), describe(str(_strong_reemc(tmp_path, 1.5)))
     assert np.allclose(effort_limits(make_model_plant(strong), strong.joint_names),
                        1.5 * effort_limits(make_model_plant(base), base.joint_names), atol=1e-3)
+
+
+@pytest.mark.closed_loop
+def test_reemc_on_the_ekf_with_hosm_steps_out_of_a_45_ns_forward_push_that_topples_it_standing():
+    """Issue 18, item 3 (forward): diagrams/push_step.yaml, REEM-C's own drives on the
+    friction-affected plant, the EKF, hosm. One recovery step and it stands again; with the
+    step never allowed, the same push topples it."""
+    from afc_drake.analysis import metrics as metrics_mod
+    from afc_drake.simulation import simulate
+
+    runs = {}
+    for name, text in (("step", ""), ("no step", "{controller: {recovery_steps: {enable_after_s: 100.0}}}")):
+        scenario = load_scenario(DIAGRAMS / "push_step.yaml", [text])
+        log, wall, _, station, _ = simulate(scenario, progress=False)
+        runs[name] = (metrics_mod.compute(scenario, log, wall, station), log, station)
+    m, log, station = runs["step"]
+    assert not m["fell"]
+    assert np.asarray(log["controller_recovery_step_count"])[-1, 0] == 1 and m["steps_taken"] == 1
+    assert m["foot_placement_error_max_m"] < 0.005
+    assert m["ekf_base_position_error_max_m"] < 0.02
+    assert_standing_over_new_feet(log, station, over_midpoint=False)
+    assert runs["no step"][0]["fell"]

@@ -1,0 +1,59 @@
+# Recovery steps (issue 18, item 3): REEM-C stands on the friction-affected plant, on the EKF,
+# with the adaptive compensator (hosm), and a 45 N s forward push on the pelvis at 1 s (0.1 s)
+# moves its DCM out of the support polygon: it steps where the capture point says
+# (controller.recovery_steps, docs/equations.md (R1)-(R6)) and stands again over its new feet.
+# Without the step the same push topples it; 40 N s it survives without or with a step.
+name: push_step
+duration: 4.0
+random_seed: 0
+plant:
+  robot: reemc_c
+  friction_scale: 1.0
+  initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
+  imu: {accelerometer_mean_over_tick: true}
+  pushes: [{start_s: 1.0, duration_s: 0.1, impulse_ns: [45.0, 0.0, 0.0]}]
+controller:
+  kind: balance
+  rate_hz: 200.0
+  state_source: ekf
+  compensator: hosm
+  distribution: qp
+  # The standing-push settings: every sole corner loaded, a soft horizontal CoM (3 rad/s) that
+  # gives way under the push, and a split that stays off the light sole's limits.
+  centroidal:
+    cop_region: corners
+    min_corner_force_n: 25.0
+    kp_com_horizontal_n_per_m: 774.0
+    kd_com_horizontal_ns_per_m: 464.4
+    regularization: 0.01
+  # The walking controller (swing-foot task, touch-downs from the estimated sole wrench), with
+  # no footstep plan: recovery_steps replaces it.
+  walking:
+    enabled: true
+    step_height_m: 0.05
+    landing_speed_mps: 0.15
+    contact_detection:
+      enabled: true
+      touchdown_force_n: 70.0
+      earliest_touchdown_fraction: 0.85
+      baseline_time_constant_s: 0.05
+      late_hold_s: 0.06
+      touchdown_height_m: 0.003
+  recovery_steps:
+    enabled: true
+  ekf:
+    contact_min_load_share: 0.5
+  compensator_gains:
+    gamma_c: 1000.0
+    gamma_s: 100.0
+    gamma_1: 1.0
+    gamma_2: 5.0
+    lambda_: 200.0
+    s_0: 1.0
+    # The push is a task error too: with walk.yaml's 15 the compensator answered it with up to
+    # 16 N m on the hips before the step, and the soles lost corners (the robot fell at 40 N s).
+    # 5 is within the robot's Coulomb range (2.5-7.5 N m).
+    theta_c_max_nm: 5.0
+    theta_s_max: 8.0
+    coulomb_nm: 4.0
+    viscous_nm_s_per_rad: 3.0
