@@ -71,7 +71,9 @@ from afc_drake.control.walking_reference import (
     WalkingPlan,
     WalkingPlanConfig,
     declare_sample_outputs,
+    mean_yaw,
     sole_pose_xyz_yaw,
+    yaw_rotation,
 )
 from afc_drake.yaml_schema import check_numbers
 
@@ -146,17 +148,12 @@ class RecoveryStepConfig:
 # Geometry.
 
 
-def _rotation(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s], [s, c]])
-
-
 def sole_corners_xy(pose_xyz_yaw, rectangle) -> np.ndarray:
     """The 4 corners (4, 2) in world of a sole at ``(x, y, z, yaw)`` with the rectangle
     ``(x_min, x_max, y_min, y_max)`` of its sole frame."""
     x0, x1, y0, y1 = rectangle
     local = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-    return np.asarray(pose_xyz_yaw, float)[:2] + local @ _rotation(pose_xyz_yaw[3]).T
+    return np.asarray(pose_xyz_yaw, float)[:2] + local @ yaw_rotation(pose_xyz_yaw[3]).T
 
 
 def convex_hull(points) -> np.ndarray:
@@ -194,7 +191,7 @@ def nearest_point_in_sole(point, pose_xyz_yaw, rectangle, margin_m: float, later
     my = margin_m if lateral_margin_m is None else lateral_margin_m
     lo = np.array([min(x0 + margin_m, 0.5 * (x0 + x1)), min(y0 + my, 0.5 * (y0 + y1))])
     hi = np.array([max(x1 - margin_m, 0.5 * (x0 + x1)), max(y1 - my, 0.5 * (y0 + y1))])
-    rotation = _rotation(pose_xyz_yaw[3])
+    rotation = yaw_rotation(pose_xyz_yaw[3])
     origin = np.asarray(pose_xyz_yaw, float)[:2]
     local = np.clip(rotation.T @ (np.asarray(point, float) - origin), lo, hi)
     return origin + rotation @ local
@@ -239,7 +236,7 @@ START_SIZE = 18
 def swing_foot(dcm_xy, feet) -> str:
     """(R2): the foot on the side the DCM has gone to from the feet's midpoint."""
     left, right = np.asarray(feet["left"], float), np.asarray(feet["right"], float)
-    yaw = math.atan2(math.sin(left[3]) + math.sin(right[3]), math.cos(left[3]) + math.cos(right[3]))
+    yaw = mean_yaw(left[3], right[3])
     lateral = np.array([-math.sin(yaw), math.cos(yaw)])
     return "left" if (np.asarray(dcm_xy) - 0.5 * (left[:2] + right[:2])) @ lateral >= 0.0 else "right"
 
@@ -268,7 +265,7 @@ def in_reach(footstep_xy, stance_pose, side: float, config: RecoveryStepConfig, 
         distance = float(np.linalg.norm(away))
         if distance > config.max_reach_m:
             step = np.asarray(com_xy, float) + away * (config.max_reach_m / distance)
-    rotation = _rotation(stance_pose[3])
+    rotation = yaw_rotation(stance_pose[3])
     local = rotation.T @ (step - stance_pose[:2])
     local[0] = np.clip(local[0], -config.max_backward_m, config.max_forward_m)
     local[1] = side * np.clip(side * local[1], config.min_width_m, config.max_width_m)
@@ -295,7 +292,7 @@ class RecoveryPlan(WalkingPlan):
             out[2] = self.initial_com_m[2] - self.crouch_m
             out[5] = out[8] = 0.0
             return out
-        if self.crouch_m and start <= t < end and (t < bottom or self.rise):
+        if self.crouch_m and start <= t < end:
             down = t < bottom
             a, b = (start, bottom) if down else (rise, end)
             s = septic_blend(min(max((t - a) / (b - a), 0.0), 1.0))
@@ -333,12 +330,15 @@ def plan_recovery(start: RecoveryStart, walking: WalkingPlanConfig, config: Reco
             for e in np.eye(2)])
         footstep = np.linalg.solve(A, start.dcm_xy - b)
         touchdown = start.trigger_time_s + config.weight_shift_s + swing_s
-        com_td = _dcm_plan(start, p0, p_s, footstep, stance_pose[:2], swing_s, config, omega).at(touchdown)[0]
-        reached = in_reach(footstep, stance_pose, side, config, com_td)
-        chosen = (swing_s, reached)
-        if np.allclose(reached, footstep, atol=1e-9):
+        dcm = _dcm_plan(start, p0, p_s, footstep, stance_pose[:2], swing_s, config, omega)
+        reached = in_reach(footstep, stance_pose, side, config, dcm.at(touchdown)[0])
+        in_reach_as_solved = np.allclose(reached, footstep, atol=1e-9)
+        chosen = (swing_s, reached, dcm if in_reach_as_solved else None)
+        if in_reach_as_solved:
             break
-    swing_s, footstep = chosen
+    swing_s, footstep, dcm = chosen
+    if dcm is None:  # clamped: the plan of the footstep it can reach
+        dcm = _dcm_plan(start, p0, p_s, footstep, stance_pose[:2], swing_s, config, omega)
     trigger = start.trigger_time_s
     lift_off = trigger + config.weight_shift_s
     step_config = dataclasses.replace(
@@ -361,7 +361,7 @@ def plan_recovery(start: RecoveryStart, walking: WalkingPlanConfig, config: Reco
                             float(swing_s), np.asarray(p_s, float)),
         com_height_m=float(com_height_m),
         omega=float(omega),
-        dcm=_dcm_plan(start, p0, p_s, footstep, stance_pose[:2], swing_s, config, omega),
+        dcm=dcm,
     )
 
 

@@ -247,9 +247,15 @@ def wrap_angle(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _rotation(yaw: float) -> np.ndarray:
+def yaw_rotation(yaw: float) -> np.ndarray:
+    """The 2 x 2 rotation of ``yaw`` (rad) about world z."""
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s], [s, c]])
+
+
+def mean_yaw(yaw_a: float, yaw_b: float) -> float:
+    """The mean of two headings (rad), the shorter way round."""
+    return math.atan2(math.sin(yaw_a) + math.sin(yaw_b), math.cos(yaw_a) + math.cos(yaw_b))
 
 
 def _xy_yaw(pose) -> np.ndarray:
@@ -270,7 +276,7 @@ def plan_footsteps(config: WalkingPlanConfig, left_sole_xy_yaw, right_sole_xy_ya
     """
     config.validate()
     left, right = _xy_yaw(left_sole_xy_yaw), _xy_yaw(right_sole_xy_yaw)
-    yaw = math.atan2(math.sin(left[2]) + math.sin(right[2]), math.cos(left[2]) + math.cos(right[2]))
+    yaw = mean_yaw(left[2], right[2])
     centre = 0.5 * (left[:2] + right[:2])
     lateral = np.array([-math.sin(yaw), math.cos(yaw)])
     width = config.step_width_m
@@ -290,7 +296,7 @@ def plan_footsteps(config: WalkingPlanConfig, left_sole_xy_yaw, right_sole_xy_ya
             centre = centre + config.step_length_m * np.array([math.cos(yaw), math.sin(yaw)])
             yaw = yaw + config.turn_rad
         side = 0.5 * width if foot == "left" else -0.5 * width
-        xy = centre + _rotation(yaw) @ np.array([0.0, side])
+        xy = centre + yaw_rotation(yaw) @ np.array([0.0, side])
         touchdown = liftoff + config.step_duration_s
         footsteps.append(Footstep(foot, float(xy[0]), float(xy[1]), float(yaw), touchdown, liftoff))
         liftoff = touchdown + config.double_support_s
