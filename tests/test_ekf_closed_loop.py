@@ -72,3 +72,30 @@ def test_balancing_on_the_ekf_is_as_good_as_on_the_ground_truth(ekf_squat):
     print(f"first-cycle com_z_rmse_m: EKF {on_ekf:.3e}, ground truth {on_truth:.3e}, "
           f"ratio {on_ekf / on_truth:.3f}")
     assert on_ekf <= 1.5 * on_truth
+
+
+#: REEM-C standing on the whole stack (friction-affected plant, EKF, hosm: diagrams/push_step.yaml)
+#: and pushed 40 N s to its left, with no recovery step allowed.
+LATERAL_PUSH = ("{plant: {pushes: [{start_s: 1.0, duration_s: 0.1, impulse_ns: [0.0, 40.0, 0.0]}]},"
+                " controller: {recovery_steps: {enable_after_s: 100.0}}}")
+
+
+@pytest.mark.closed_loop
+@pytest.mark.parametrize("gate", [22.5, 0.0])
+def test_a_foot_that_a_push_lifts_does_not_take_the_estimate_with_it(gate):
+    """The push rolls the robot onto its left sole's outer edge; the right sole, still scheduled
+    down, lifts and flies centimetres (the controller's torques assume it fixed). With the (E8)
+    gate (the default, 22.5) the filter stops reading it as a fixed sole: the base estimate stays
+    within 1 cm of the truth and the robot stands. Without the gate the flying foot drags the
+    estimate (0.14 m off within 0.5 s) and the robot falls."""
+    scenario = load_scenario("diagrams/push_step.yaml", [LATERAL_PUSH, f"{{controller: {{ekf: {{sole_outlier_gate: {gate}}}}}}}"])
+    m, log, _ = run_metrics(scenario)
+    X, est = np.asarray(log["ground_truth_state_si"]), np.asarray(log["controller_state_estimate_si"])
+    t = np.asarray(log["time_s"])
+    window = (t > 1.0) & (t < 2.5)
+    error = np.linalg.norm(X[window, 4:7] - est[window, 4:7], axis=1).max()
+    print(f"gate {gate}: fell {m['fell']}, base estimate error up to {error * 1e3:.1f} mm over 1-2.5 s")
+    if gate > 0.0:
+        assert not m["fell"] and error < 0.01
+    else:
+        assert m["fell"] and error > 0.05

@@ -26,6 +26,8 @@ from afc_drake.description import describe
 from afc_drake.models import standing_positions
 
 REEMC = describe("reemc_c")
+#: The filter without the (E8) outlier gate, whose default is on.
+UNGATED = dict(sole_outlier_gate=0.0)
 
 
 #: The step (s, m): the right sole swings on (T_LIFT, T_LAND] (the walking reference's convention).
@@ -210,11 +212,11 @@ def test_the_truth_is_a_step(truth):
 def test_switching_tracks_a_step_and_double_support_does_not(plant, truth, capsys):
     """With the schedule: base relative to the stance sole within 2 cm (in fact ~ 1 mm), tilt
     within 5 mrad, the landed sole within 3 mm of its true foothold. The same motion with the
-    schedule held at double support: the 15 cm of the swinging foot are read as a stationary sole,
-    and the base estimate is off by centimetres."""
+    schedule held at double support and no (E8) gate: the 15 cm of the swinging foot are read as
+    a stationary sole, and the base estimate is off by centimetres."""
     log = run(plant, truth)
     switching, landed = errors(log), after_landing(log)
-    held = errors(run(plant, truth, lambda t: DOUBLE_SUPPORT))
+    held = errors(run(plant, truth, lambda t: DOUBLE_SUPPORT, config=E.EkfConfig(**UNGATED)))
     with capsys.disabled():
         print(f"\nstep, switching: base {1e3 * switching[0].max():.2f} mm, tilt "
               f"{1e3 * switching[1].max():.2f} mrad, landed sole "
@@ -373,3 +375,47 @@ def test_reanchor_covariance_is_the_kinematics_of_the_base_error(plant):
                     + [config.kinematics_orientation_sigma_rad**2] * 3)
     assert np.allclose(P1[S][:, S], J @ P[base][:, base] @ J.T + noise, atol=1e-10)
     assert np.allclose(P1, P1.T) and np.all(np.linalg.eigvalsh(P1) > -1e-12)
+
+
+GATED = dict(sole_outlier_gate=22.5)  # the default
+
+
+def test_the_outlier_gate_keeps_a_sole_that_moves_while_scheduled_down_out_of_the_base(plant, truth, caplog):
+    """(E8): the schedule says both soles are down throughout, but the right foot makes its
+    step (an unloaded foot that a push lifts and moves). Ungated, the 15 cm of the foot are read
+    as a stationary sole and the base is off by centimetres (the test above). With the gate the
+    right sole fails it soon after its lift-off and again whenever its motion builds up, is
+    re-anchored each time instead of read as fixed, and the base stays within 5 mm of the truth; after the landing the right sole is
+    measured again, where it landed (within 3 mm)."""
+    held = errors(run(plant, truth, lambda t: DOUBLE_SUPPORT, config=E.EkfConfig(**UNGATED)))
+    with caplog.at_level("WARNING", logger="afc_drake.control.ekf"):
+        log = run(plant, truth, lambda t: DOUBLE_SUPPORT, config=E.EkfConfig(**GATED))
+    base, tilt, right = errors(log)
+    settled = log["t"] > T_LAND + 0.2
+    assert held[0].max() > 0.015
+    assert base.max() < 5e-3 and base.max() < 0.2 * held[0].max()
+    assert tilt.max() < 5e-3
+    assert right[settled].max() < 3e-3
+    print(f"\nfoot moving while scheduled down: base {1e3 * held[0].max():.1f} mm ungated, "
+          f"{1e3 * base.max():.2f} mm gated; tilt {1e3 * tilt.max():.2f} mrad")
+    messages = [r.getMessage() for r in caplog.records if "held out" in r.getMessage()]
+    assert messages and all("right sole" in m for m in messages)
+    first = float(messages[0].split("t = ")[1].split(" s")[0])
+    assert T_LIFT < first < T_LIFT + 0.15
+
+
+def test_the_outlier_gate_never_fires_on_a_sole_that_stays_put(plant, truth, caplog):
+    """With the right schedule the soles in contact do stay put (up to the simulated sensor
+    noise), so the gate at the 0.999 quantile of its chi-square never fires, and the filter is
+    the ungated one to the last bit."""
+    with caplog.at_level("WARNING", logger="afc_drake.control.ekf"):
+        gated = run(plant, truth, config=E.EkfConfig(**GATED))
+    plain = run(plant, truth, config=E.EkfConfig(**UNGATED))
+    assert not [r for r in caplog.records if "held out" in r.getMessage()]
+    assert np.array_equal(gated["x"], plain["x"]) and np.array_equal(gated["P"], plain["P"])
+
+
+@pytest.mark.parametrize("value", [-1.0, np.nan, np.inf])
+def test_the_outlier_gate_is_checked_by_name(value):
+    with pytest.raises(ValueError, match="ekf.sole_outlier_gate"):
+        E.EkfConfig(sole_outlier_gate=value).validate()

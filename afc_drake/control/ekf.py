@@ -5,7 +5,7 @@
 "State Estimation for a Humanoid Robot" (IROS 2014): the state holds the base, both soles (position
 AND orientation) and the IMU biases; the IMU drives the prediction and the leg forward kinematics
 (sole pose relative to the base, from the encoders) is the measurement. The paper ([13] in
-Sec. II-A) uses such a filter but prints no equations for it, so this docstring numbers them (E1)-(E7)
+Sec. II-A) uses such a filter but prints no equations for it, so this docstring numbers them (E1)-(E8)
 (``docs/equations.md`` restates them) and the functions cite those numbers.
 
 Frames and symbols: W world (z up), B the base (pelvis) body, I the IMU frame (the description's
@@ -58,6 +58,14 @@ local (right) errors: ``R = R_hat Exp(dtheta)`` (`retract`).
              enters the update from the next tick; then ``a_S = 1``;
            * lift-off (``c_S = 0``): ``a_S = 0``; nothing else changes, the sole state is left to
              its random walk until the next touch-down.
+    (E8) outlier gate (``sole_outlier_gate`` g > 0): before the update, each sole to be measured
+         gets its normalized innovation squared ``d_S = r_S^T (H_S P H_S^T + N_S)^-1 r_S`` (its
+         6 rows of (E5)). A sole with ``d_S > g`` has moved although the schedule has it down
+         (an unloaded foot lifted by a push, a slipping or rolling sole): it is left out of the
+         update (of two such soles the one with the smaller ``d_S`` stays in) and taken as
+         lifted, ``a_S = 0``: scheduled down, it touches down again at the next tick, re-anchored
+         where its kinematics put it (E7), and is measured from the tick after. A foot that goes on
+         moving fails the gate again within a few ticks, so its motion barely reaches the base.
          A sole swinging at the initialisation is initialised from the kinematics but not
          anchored (``a_S = 0``), and the level-ground prior uses the soles in contact only.
 
@@ -268,6 +276,11 @@ class EkfConfig:
     #: walk the unloading sole pitched 0.04 rad and rose 6 mm in the last 0.05 s of the
     #: transfer, and taking it for fixed cost the estimate 12 mm/s of velocity per step.
     contact_min_load_share: float = 0.25
+    #: (E8) Gate on each anchored sole's normalized innovation squared (6 rows: chi-square with 6
+    #: degrees of freedom for a sole that stays put; 22.5 is its 0.999 quantile): a sole above it
+    #: has moved though the schedule has it down (lifted, slipping, rolling). It is left out of
+    #: the update and re-anchored where its kinematics put it at the next tick. 0 disables it.
+    sole_outlier_gate: float = 22.5
 
     def validate(self, where: str = "ekf") -> None:
         """Raises ValueError naming the first invalid field."""
@@ -292,6 +305,8 @@ class EkfConfig:
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != (n,) or not np.all(np.isfinite(value)):
                 raise ValueError(f"{where}.{name} must be {n} finite numbers, got {value}")
+        if not (np.isfinite(self.sole_outlier_gate) and self.sole_outlier_gate >= 0):
+            raise ValueError(f"{where}.sole_outlier_gate must be finite and >= 0 (0: off), got {self.sole_outlier_gate}")
         if self.initialization not in INITIALIZATIONS:
             raise ValueError(
                 f"{where}.initialization must be one of {INITIALIZATIONS}, "
@@ -584,18 +599,42 @@ def _kalman_update(xv, P, r, H, N):
 
 
 @kernel
+def _sole_nis(xv, P, p_meas, R_meas, p_BI, k, N_sole):
+    """(E8): sole ``k``'s normalized innovation squared ``r^T (H P H^T + N)^-1 r`` (6 rows)."""
+    flags = np.zeros(2, dtype=np.bool_)
+    flags[k] = True
+    r = _residual(xv, p_meas, R_meas, p_BI, flags)
+    H = _jacobian(xv, p_BI, flags)
+    S = H @ P @ H.T + N_sole
+    return r @ np.linalg.solve(S, r)
+
+
+@kernel
 def filter_step(xv, P, omega_I, f_I, dt, R_BI, gravity_W, Q, p_meas, R_meas, p_BI, in_contact, N,
-                update):
+                update, gate):
     """One tick on the packed state: predict (E1)-(E3), then, if ``update``, the kinematic
     update (E4)-(E6) with the measured sole poses ``p_meas`` (2 x 3), ``R_meas`` (2 x 3 x 3).
-    Returns the new packed state and covariance."""
+    With ``gate`` > 0, (E8) first: a sole in contact whose normalized innovation squared
+    exceeds ``gate`` is left out (the one with the smaller of two is kept if both exceed it).
+    Returns the new packed state and covariance, and the flags of the soles measured."""
     xv, F = _predict(xv, omega_I, f_I, dt, R_BI, gravity_W)
     P = F @ P @ F.T + Q
-    if update:
-        r = _residual(xv, p_meas, R_meas, p_BI, in_contact)
-        H = _jacobian(xv, p_BI, in_contact)
-        xv, P = _kalman_update(xv, P, r, H, N)
-    return xv, P
+    accepted = in_contact.copy()
+    if update and gate > 0.0:
+        nis = np.full(2, np.inf)
+        for k in range(2):
+            if in_contact[k]:
+                nis[k] = _sole_nis(xv, P, p_meas, R_meas, p_BI, k, N[0:6, 0:6].copy())
+                accepted[k] = nis[k] <= gate
+        if not accepted[0] and not accepted[1]:
+            best = 0 if nis[0] <= nis[1] else 1
+            accepted[best] = in_contact[best]
+    m = 6 * np.sum(accepted)
+    if update and m > 0:
+        r = _residual(xv, p_meas, R_meas, p_BI, accepted)
+        H = _jacobian(xv, p_BI, accepted)
+        xv, P = _kalman_update(xv, P, r, H, N[0:m, 0:m].copy())
+    return xv, P, accepted
 
 
 @kernel
@@ -836,8 +875,8 @@ class FloatingBaseEkf(LeafSystem):
             np.concatenate([np.zeros(2 * n + 3), rest_f_I])
         )
         # [initialised (0/1), rejected tick count, the bit mask 2 a_L + a_R of the anchored
-        # soles (Eq. (E7), set at the initialisation)].
-        self._status_group = self.DeclareDiscreteState(np.array([0.0, 0.0, 3.0]))
+        # soles (Eq. (E7), set at the initialisation), the count of (E8) outliers].
+        self._status_group = self.DeclareDiscreteState(np.array([0.0, 0.0, 3.0, 0.0]))
 
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
         # Offset 0, on the same time grid as every other block of the controller (sample holds,
@@ -977,10 +1016,17 @@ class FloatingBaseEkf(LeafSystem):
             # (E7): measure the anchored soles in contact; re-anchor those just touched down.
             measured, landing = contact & anchored, contact & ~anchored
             p_meas, R_meas = self._sole_pose_arrays(q_j) if encoders_ok else self._no_poses
-            xv, P = filter_step(xv, P, sample[2 * n:2 * n + 3], sample[2 * n + 3:], self._dt,
-                                self._X_BI[0], self._gravity_W, self._Q[contact], p_meas, R_meas,
-                                self._X_BI[1], self._flags[measured], self._N[measured],
-                                encoders_ok and measured != 0)
+            xv, P, accepted = filter_step(
+                xv, P, sample[2 * n:2 * n + 3], sample[2 * n + 3:], self._dt, self._X_BI[0],
+                self._gravity_W, self._Q[contact], p_meas, R_meas, self._X_BI[1],
+                self._flags[measured], self._N[3], encoders_ok and measured != 0, cfg.sole_outlier_gate)
+            # (E8): a sole that failed the gate is taken as lifted: not anchored, it touches down
+            # again (is re-anchored) at the next tick.
+            outliers = measured & ~(2 * int(accepted[0]) + int(accepted[1]))
+            if outliers:
+                status[3] += 1
+                self._warn_outlier(context.get_time(), int(status[3]), outliers)
+                measured &= ~outliers
             if landing and encoders_ok:  # else retried at the next tick with valid encoders
                 xv, P = _touch_down(xv, P, p_meas, R_meas, self._X_BI[1], self._flags[landing],
                                     *self._kinematics_var)
@@ -999,6 +1045,13 @@ class FloatingBaseEkf(LeafSystem):
             bad = [name for name, ok in (("IMU", imu_ok), ("encoders", encoders_ok)) if not ok]
             _log.warning("FloatingBaseEkf: rejected %s sample at t = %.3f s (%d rejected ticks)",
                          " and ".join(bad), t, count)
+
+    @staticmethod
+    def _warn_outlier(t: float, count: int, outliers: int) -> None:
+        if count & (count - 1) == 0:  # rate limit: counts 1, 2, 4, 8, ...
+            soles = [name for name, bit in (("left", 2), ("right", 1)) if outliers & bit]
+            _log.warning("FloatingBaseEkf: %s sole held out of the update at t = %.3f s: its kinematics "
+                         "say it moved while in contact (%d outliers)", " and ".join(soles), t, count)
 
     def _calc_state(self, context, output):
         output.SetFromVector(_state_estimate(
