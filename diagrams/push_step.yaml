@@ -1,8 +1,8 @@
 # Recovery steps (issue 18, item 3): REEM-C stands on the friction-affected plant, on the EKF,
-# with the adaptive compensator (hosm), and a 45 N s forward push on the pelvis at 1 s (0.1 s)
+# with the adaptive compensator (hosm), and a 47.5 N s forward push on the pelvis at 1 s (0.1 s)
 # moves its DCM out of the support polygon: it steps where the capture point says
 # (controller.recovery_steps, docs/equations.md (R1)-(R6)) and stands again over its new feet.
-# Without the step the same push topples it; 40 N s it survives without or with a step.
+# Without the step the same push topples it; 45 N s it survives without or with a step.
 name: push_step
 duration: 4.0
 random_seed: 0
@@ -11,7 +11,7 @@ plant:
   friction_scale: 1.0
   initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
   imu: {accelerometer_mean_over_tick: true}
-  pushes: [{start_s: 1.0, duration_s: 0.1, impulse_ns: [45.0, 0.0, 0.0]}]
+  pushes: [{start_s: 1.0, duration_s: 0.1, impulse_ns: [47.5, 0.0, 0.0]}]
 controller:
   kind: balance
   rate_hz: 200.0

@@ -327,7 +327,7 @@ def test_reemc_description_with_stronger_drives_scales_every_limit(tmp_path):
 
 
 @pytest.mark.closed_loop
-def test_reemc_on_the_ekf_with_hosm_steps_out_of_a_45_ns_forward_push_that_topples_it_standing():
+def test_reemc_on_the_ekf_with_hosm_steps_out_of_a_47_5_ns_forward_push_that_topples_it_standing():
     """Issue 18, item 3 (forward): diagrams/push_step.yaml, REEM-C's own drives on the
     friction-affected plant, the EKF, hosm. One recovery step and it stands again; with the
     step never allowed, the same push topples it."""
