@@ -279,8 +279,10 @@ class EkfConfig:
     #: (E8) Gate on each anchored sole's normalized innovation squared (6 rows: chi-square with 6
     #: degrees of freedom for a sole that stays put; 22.5 is its 0.999 quantile): a sole above it
     #: has moved though the schedule has it down (lifted, slipping, rolling). It is left out of
-    #: the update and re-anchored where its kinematics put it at the next tick. 0 disables it.
-    sole_outlier_gate: float = 22.5
+    #: the update and re-anchored where its kinematics put it at the next tick. 0 (the default)
+    #: disables it: on the balance tests' 30 N s standing push on the whole stack it let a sole's
+    #: slip grow from 6 to 11 mm (diagrams/push_step.yaml turns it on).
+    sole_outlier_gate: float = 0.0
 
     def validate(self, where: str = "ekf") -> None:
         """Raises ValueError naming the first invalid field."""
