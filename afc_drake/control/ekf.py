@@ -280,8 +280,8 @@ class EkfConfig:
     #: degrees of freedom for a sole that stays put; 22.5 is its 0.999 quantile): a sole above it
     #: has moved though the schedule has it down (lifted, slipping, rolling). It is left out of
     #: the update and re-anchored where its kinematics put it at the next tick. 0 (the default)
-    #: disables it: on the balance tests' 30 N s standing push on the whole stack it let a sole's
-    #: slip grow from 6 to 11 mm (diagrams/push_step.yaml turns it on).
+    #: disables it (diagrams/push_step.yaml turns it on; docs/equations.md (E8) says why it is not
+    #: yet on by default).
     sole_outlier_gate: float = 0.0
 
     def validate(self, where: str = "ekf") -> None:
