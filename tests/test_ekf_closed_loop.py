@@ -95,7 +95,10 @@ def test_a_foot_that_a_push_lifts_does_not_take_the_estimate_with_it(gate):
     window = (t > 1.0) & (t < 2.5)
     error = np.linalg.norm(X[window, 4:7] - est[window, 4:7], axis=1).max()
     print(f"gate {gate}: fell {m['fell']}, base estimate error up to {error * 1e3:.1f} mm over 1-2.5 s")
+    outliers = np.asarray(log["controller_ekf_sole_outlier_count"])[:, 0]
     if gate > 0.0:
         assert not m["fell"] and error < 0.01
+        assert outliers[np.searchsorted(t, 1.0)] == 0 and outliers[-1] > 0  # none before the push
     else:
         assert m["fell"] and error > 0.05
+        assert not np.any(outliers)

@@ -151,7 +151,7 @@ def run(plant, truth, schedule=scheduled, *, config=None, seed=0, start=0):
     rng = np.random.default_rng(seed)
     h = Harness(plant, config)
     port = h.ekf.GetInputPort("contact_schedule")
-    keys = ("t", "p_WB", "R_WB", "p_WL", "p_WR", "sigma_p_WR", "x", "P")
+    keys = ("t", "p_WB", "R_WB", "p_WL", "p_WR", "sigma_p_WR", "x", "P", "outliers")
     log = {key: [] for key in keys + ("true_p_WB", "true_R_WB", "true_p_WL", "true_p_WR")}
     for k in range(start, len(truth)):
         s, t = truth[k], k * DT
@@ -175,6 +175,7 @@ def run(plant, truth, schedule=scheduled, *, config=None, seed=0, start=0):
         log["sigma_p_WR"].append(np.sqrt(h.output("covariance_diagonal")[E.ERR_SOLE_P[1]]))
         log["x"].append(E.pack_nominal(x))
         log["P"].append(h.ekf.covariance(h.context).copy())
+        log["outliers"].append(h.output("sole_outlier_count")[0])
         log["p_BI"] = h.ekf.X_BI[1]
         for key in ("p_WB", "R_WB", "p_WL", "p_WR"):
             log["true_" + key].append(s[key])
@@ -400,6 +401,8 @@ def test_the_outlier_gate_keeps_a_sole_that_moves_while_scheduled_down_out_of_th
           f"{1e3 * base.max():.2f} mm gated; tilt {1e3 * tilt.max():.2f} mrad")
     messages = [r.getMessage() for r in caplog.records if "held out" in r.getMessage()]
     assert messages and all("right sole" in m for m in messages)
+    # The warning is rate-limited (counts 1, 2, 4, ...); the output port counts every outlier.
+    assert log["outliers"][-1] >= 2 ** (len(messages) - 1) and np.all(np.diff(log["outliers"]) >= 0)
     first = float(messages[0].split("t = ")[1].split(" s")[0])
     assert T_LIFT < first < T_LIFT + 0.15
 
@@ -412,6 +415,7 @@ def test_the_outlier_gate_never_fires_on_a_sole_that_stays_put(plant, truth, cap
         gated = run(plant, truth, config=E.EkfConfig(**GATED))
     plain = run(plant, truth, config=E.EkfConfig(**UNGATED))
     assert not [r for r in caplog.records if "held out" in r.getMessage()]
+    assert not np.any(gated["outliers"])
     assert np.array_equal(gated["x"], plain["x"]) and np.array_equal(gated["P"], plain["P"])
 
 

@@ -175,6 +175,8 @@ def column_layout(key: str, width: int, *, joint_names, state_names, error_state
                 ["m"] * 3 + ["m/s"] * 3 + ["m/s^2"] * 3 + ["rad", "rad/s", "rad/s^2"])
     if key == "controller_ekf_rejected_sample_count":
         return ["rejected_samples"], ["1"]
+    if key == "controller_ekf_sole_outlier_count":  # (E8)
+        return ["sole_outliers"], ["1"]
     if key == "controller_recovery_step_count":  # afc_drake.control.recovery_steps
         return ["recovery_steps_started"], ["1"]
     if unit is not None and width == 3 and key.startswith(("imu_", "controller_com_", "controller_ee_")):

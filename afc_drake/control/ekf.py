@@ -896,6 +896,10 @@ class FloatingBaseEkf(LeafSystem):
                                      prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("rejected_sample_count", 1, self._calc_rejected,
                                      prerequisites_of_calc=xd)
+        self.DeclareVectorOutputPort(
+            "sole_outlier_count", 1,
+            lambda context, out: out.SetFromVector(context.get_discrete_state(self._status_group).value()[3:4]),
+            prerequisites_of_calc=xd)
         # The kernels of a tick, compiled now, not in the first tick. `warm_up` feeds zeros to
         # every input, an invalid schedule: it runs in double support; the touch-down kernel,
         # which no such tick reaches, is called once on scratch arrays of a tick's types.

@@ -51,7 +51,8 @@ Exported outputs (logged by ``afc_drake.simulation`` as ``controller_<name>``):
     estimated_pelvis_wrench (6), estimated_contact_wrenches (12): only with
         ``controller.disturbance_observer.enabled`` (afc_drake.control.momentum_observer): the estimated
         push ``[f; n]`` at the pelvis origin and the sole wrenches the joint torques imply.
-    ekf_covariance_diagonal (27), ekf_rejected_sample_count (1): only with the EKF.
+    ekf_covariance_diagonal (27), ekf_rejected_sample_count (1), ekf_sole_outlier_count (1):
+        only with the EKF.
 """
 
 import dataclasses
@@ -320,7 +321,7 @@ def build_balance_controller(scenario):
         for name in MEASUREMENTS:
             builder.ExportInput(ekf.GetInputPort(name), name)
         state = ekf.GetOutputPort("state_estimate")
-        for name in ("covariance_diagonal", "rejected_sample_count"):
+        for name in ("covariance_diagonal", "rejected_sample_count", "sole_outlier_count"):
             builder.ExportOutput(ekf.GetOutputPort(name), f"ekf_{name}")
     elif c.state_source == "ground_truth":
         hold = builder.AddNamedSystem("sample_ground_truth_state", SampleHold(nx, period_s))
