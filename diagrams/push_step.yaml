@@ -32,6 +32,9 @@ controller:
     enabled: true
     step_height_m: 0.05
     landing_speed_mps: 0.15
+    # (S6): a sole the push lifts while the schedule has it down is held where it stood instead
+    # of flung by the stance torques (40 N s to the side: 2 of 4 seeds fell without it).
+    swing_foot: {stance_hold: true}
     contact_detection:
       enabled: true
       touchdown_force_n: 70.0

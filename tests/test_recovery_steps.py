@@ -346,3 +346,43 @@ def test_reemc_on_the_ekf_with_hosm_steps_out_of_a_47_5_ns_forward_push_that_top
     assert m["ekf_base_position_error_max_m"] < 0.02
     assert_standing_over_new_feet(log, station, over_midpoint=False)
     assert runs["no step"][0]["fell"]
+
+
+def _right_sole_turn_rad(log, station, until_s: float) -> float:
+    """The largest yaw of the right sole from where it stood at the start, up to ``until_s``."""
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    frame = plant.GetFrameByName(station.robot.description.sole_frames[1])
+    X = np.asarray(log["ground_truth_state_si"])
+    t = np.asarray(log["time_s"])
+    yaws = []
+    for k in range(0, int(np.searchsorted(t, until_s)), 4):
+        plant.SetPositions(context, X[k, :plant.num_positions()])
+        R = frame.CalcPoseInWorld(context).rotation().matrix()
+        yaws.append(math.atan2(R[1, 0], R[0, 0]))
+    return float(np.max(np.abs(np.unwrap(np.asarray(yaws)) - yaws[0])))
+
+
+@pytest.mark.closed_loop
+@pytest.mark.parametrize("seed", [1, 2])
+def test_the_stance_hold_keeps_a_sole_that_a_lateral_push_lifts_from_flying_off(seed):
+    """push_step's stack, 40 N s to the left, no step allowed. The push rolls REEM-C onto its
+    left sole's outer edge and the unloaded right sole lifts while the schedule has it down;
+    the stance torques of a fixed sole then fling it (turned by more than 1 rad on these seeds)
+    and the robot falls. With (S6), push_step.yaml's ``stance_hold``, the sole is held where it
+    stood: it still turns (0.56 and 0.6 rad on these seeds, against 1.12 and 1.28 without), but
+    the robot stands."""
+    from afc_drake.analysis import metrics as metrics_mod
+    from afc_drake.simulation import simulate
+
+    push = ("{random_seed: %d, plant: {pushes: [{start_s: 1.0, duration_s: 0.1, impulse_ns: [0.0, 40.0, 0.0]}]},"
+            " controller: {recovery_steps: {enable_after_s: 100.0}, walking: {swing_foot: {stance_hold: %s}}}}")
+    runs = {}
+    for hold in ("true", "false"):
+        scenario = load_scenario(DIAGRAMS / "push_step.yaml", [push % (seed, hold)])
+        log, wall, _, station, _ = simulate(scenario, progress=False)
+        runs[hold] = (metrics_mod.compute(scenario, log, wall, station), _right_sole_turn_rad(log, station, 2.0))
+    print({hold: (m["fell"], round(turn, 3)) for hold, (m, turn) in runs.items()})
+    held, free = runs["true"], runs["false"]
+    assert not held[0]["fell"] and free[0]["fell"]
+    assert free[1] > 1.0 and held[1] < 0.75 * free[1]

@@ -25,6 +25,8 @@ from afc_drake.control.centroidal_pd import (
 from afc_drake.control.com_kinematics import compute_task_kinematics, paper_to_drake_order
 from afc_drake.control.swing_foot import (
     SwingFootConfig,
+    SwingFootTask,
+    sole_pose_xyz_yaw,
     swing_foot_task,
     swing_sole_acceleration,
     yaw_rotation,
@@ -227,6 +229,71 @@ def test_the_double_support_hold_pulls_only_the_lighter_sole_towards_its_plan(mo
     np.testing.assert_array_equal(swing_foot_task(standing([1.0, 0.5]), reference, config).joint_torque, 0.0)
     off = SwingFootConfig(hold_below_share=0.0)
     np.testing.assert_array_equal(swing_foot_task(kin, reference, off).joint_torque, 0.0)
+
+
+def test_the_stance_hold_pulls_a_sole_back_where_it_stood_while_both_carry_their_share(model):
+    """(S6): with both soles at their full share, a sole 2 cm inwards of and 0.2 rad turned from
+    where it stood is pulled back through its own leg's joints (the force and moment those
+    torques stand for are the impedance's); a sole where it stood gets nothing; in a weight
+    transfer (S6) is off (S5 holds the lighter sole towards its plan instead)."""
+    config = SwingFootConfig(stance_hold=True)
+
+    def standing(shares):
+        q, v, ctx = bent_knee_stance(model, np.random.default_rng(0), joint_sigma_rad=0.0, velocity_sigma=0.0)
+        return compute_task_kinematics(model, ctx, np.concatenate([q, v]), "reemc_c", np.array(shares))
+
+    kin = standing([1.0, 1.0])
+    stood = np.array([sole_pose_xyz_yaw(p, R) for p, R in zip(kin.sole_positions_m, kin.sole_rotations)])
+    nowhere = np.zeros(12)  # the walking reference's swing sample: unused by (S6)
+    np.testing.assert_allclose(swing_foot_task(kin, nowhere, config, stood).joint_torque, 0.0, atol=1e-9)
+    moved = stood.copy()
+    moved[1, 1] -= 0.02  # it stood 2 cm further right, turned 0.2 rad
+    moved[1, 3] += 0.2
+    tau = swing_foot_task(kin, nowhere, config, moved).joint_torque
+    J = kin.J_c[6:12, 6:]
+    other_leg = np.flatnonzero(np.all(J == 0.0, axis=0))
+    assert len(other_leg) >= 6 and np.abs(tau[other_leg]).max() < 1e-9  # the left stands where it stood
+    wrench = np.linalg.lstsq(J.T, tau, rcond=None)[0]
+    np.testing.assert_allclose(wrench[0:3], [0.0, -0.02 * config.stiffness_n_per_m, 0.0], atol=1e-6)
+    np.testing.assert_allclose(wrench[3:6], [0.0, 0.0, 0.2 * config.rotational_stiffness_nm_per_rad], atol=1e-6)
+    # In a transfer: (S5) only (no plan here: the lighter sole's reference is where it stands).
+    transfer = standing([1.0, 0.7])
+    np.testing.assert_array_equal(swing_foot_task(transfer, nowhere, config, moved).joint_torque,
+                                  swing_foot_task(transfer, nowhere, config).joint_torque)
+    # Not captured yet (NaN): nothing.
+    np.testing.assert_array_equal(swing_foot_task(kin, nowhere, config, np.full((2, 4), np.nan)).joint_torque, 0.0)
+
+
+def test_the_stance_hold_captures_where_the_soles_stand_when_both_come_to_full_share(model):
+    """The block's state: the soles' poses at the first tick, kept while both carry their full
+    share, and captured again at the tick they both come back to it (after a step)."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+
+    def block_at(shares_per_tick):
+        q, v, ctx = bent_knee_stance(model, np.random.default_rng(0), joint_sigma_rad=0.0, velocity_sigma=0.0)
+        task = SwingFootTask(12, SwingFootConfig(stance_hold=True), period_s=0.005)
+        simulator = Simulator(task)
+        context = simulator.get_mutable_context()
+        task.GetInputPort("swing_foot_reference").FixValue(context, np.zeros(12))
+        port = task.GetInputPort("kinematics")
+        poses = []
+        for tick, shares in enumerate(shares_per_tick):
+            kin = compute_task_kinematics(model, ctx, np.concatenate([q, v]), "reemc_c", np.array(shares))
+            port.FixValue(context, AbstractValue.Make(kin))
+            simulator.AdvanceTo(0.005 * tick + 1e-4)  # the tick at 0.005 tick
+            poses.append(task.stance_poses(context).copy())
+            q = q.copy()
+            q[model.GetJointByName("leg_right_1_joint").position_start()] += 0.1  # the right leg turns
+        return poses
+
+    poses = block_at([[1.0, 1.0], [1.0, 1.0], [1.0, 0.0], [1.0, 1.0]])
+    np.testing.assert_array_equal(poses[1], poses[0])  # held while both are at full share
+    np.testing.assert_array_equal(poses[2], poses[0])  # a step: not captured
+    assert poses[3][1, 3] == pytest.approx(poses[0][1, 3] + 0.3, abs=0.02)  # captured again, turned
+    np.testing.assert_allclose(poses[3][0], poses[0][0], atol=1e-12)
+    with pytest.raises(ValueError, match="stance_hold needs the controller's period_s"):
+        SwingFootTask(12, SwingFootConfig(stance_hold=True))
 
 
 def test_the_hold_share_must_be_a_share():

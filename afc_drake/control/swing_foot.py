@@ -36,6 +36,19 @@ while its load share is below ``hold_below_share``:
 
 On the ground where it was planned its errors are ~0 and so is tau_hold.
 
+(S6) Stance hold (``stance_hold``, off by default): while both soles carry their full share (1:
+standing, not in a weight transfer) each gets the same impedance towards the pose it stood at
+when they came to it (its position, and flat at its heading; both captured at that tick, or at
+the first):
+
+    tau_stance = J_S,j^T [K_f (p_0 - p_WS) - D_f v_WS; K_n Log(R_z(psi_0) R_WS^T) - D_n w_WS]   (S6)
+
+On the ground where it stands it is ~0. It is for a sole that leaves the ground while the
+schedule has it down: a lateral push rolls the robot onto one sole's edge and the unloaded sole
+lifts, and the stance torques the TSID computes for a fixed sole (with the wrench the
+distribution still asks of it) then fling it, centimetres and up to 1 rad in yaw (REEM-C on
+`push_step`, 40 N s to the side). The hold brings it back where it stood.
+
 The adaptive compensator (Eq. (12)-(16)) learns the swinging leg's friction from that leg's own
 error: the sliding variable of the swing-foot task, actual minus desired as in Eq. (13),
 
@@ -84,6 +97,9 @@ class SwingFootConfig:
     #: while its load share is below this (0 = never): a sole the plan calls down while it still
     #: hovers a few millimetres up comes down where it was planned instead of drifting.
     hold_below_share: float = 0.5
+    #: (S6) While both soles carry their full share, each gets the (S3) impedance towards the pose
+    #: it stood at when they came to it.
+    stance_hold: bool = False
 
     def validate(self, where: str = "walking.swing_foot") -> None:
         check_numbers(self, where, non_negative=(
@@ -158,17 +174,33 @@ class SwingFootResult:
     sigma: np.ndarray  # (12,) (S4) per sole, zero in contact
 
 
-def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig) -> SwingFootResult:
-    """(S1)-(S4) for every sole that swings in ``kin`` (its pose and twist errors once each), and
-    (S5) for the lighter sole in double support."""
+def stance_reference(pose_xyz_yaw) -> np.ndarray:
+    """The (S6) reference of a sole put down at ``(x, y, z, yaw)``: there, flat, at rest."""
+    out = np.zeros(SWING_REFERENCE_SIZE)
+    out[0:3] = pose_xyz_yaw[0:3]
+    out[9] = pose_xyz_yaw[3]
+    return out
+
+
+def sole_pose_xyz_yaw(p_WS, R_WS) -> np.ndarray:
+    """``(x, y, z, yaw)`` of a sole pose (yaw of its x axis)."""
+    return np.array([p_WS[0], p_WS[1], p_WS[2], np.arctan2(R_WS[1, 0], R_WS[0, 0])])
+
+
+def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig, stance_poses=None) -> SwingFootResult:
+    """(S1)-(S4) for every sole that swings in ``kin`` (its pose and twist errors once each),
+    (S5) for the lighter sole in double support, and with ``stance_poses`` ((NUM_SOLES, 4), each
+    sole's ``(x, y, z, yaw)`` where the soles came to their full shares; NaN: not yet) (S6) while
+    both soles carry their full share."""
     reference = np.asarray(reference, dtype=float)
     acceleration, sigma = np.zeros(6 * NUM_SOLES), np.zeros(6 * NUM_SOLES)
     tau = np.zeros(kin.num_joints)
 
-    def impedance(k):
-        """Sole ``k``'s rows, its pose and twist errors, and adds its (S3) torque to ``tau``."""
+    def impedance(k, target=reference):
+        """Sole ``k``'s rows, its pose and twist errors against ``target``, and adds its (S3)
+        torque to ``tau``."""
         rows = slice(6 * k, 6 * k + 6)
-        pose, twist = sole_errors(reference, kin.sole_positions_m[k], kin.sole_rotations[k], kin.sole_twists[rows])
+        pose, twist = sole_errors(target, kin.sole_positions_m[k], kin.sole_rotations[k], kin.sole_twists[rows])
         tau[:] += kin.J_c[rows, NUM_BASE_VELOCITIES:].T @ _wrench(pose, twist, config)
         return rows, pose, twist
 
@@ -180,6 +212,10 @@ def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig) -> 
     lighter = int(np.argmin(kin.in_contact))
     if np.all(kin.in_contact > 0.0) and kin.in_contact[lighter] < config.hold_below_share:  # (S5)
         impedance(lighter)
+    if stance_poses is not None and np.all(kin.in_contact >= 1.0):  # (S6)
+        for k in range(NUM_SOLES):
+            if np.all(np.isfinite(stance_poses[k])):
+                impedance(k, stance_reference(stance_poses[k]))
     return SwingFootResult(acceleration, tau, sigma)
 
 
@@ -193,26 +229,60 @@ class SwingFootTask(LeafSystem):
         sole_task_acceleration: 12, ``[a^d; alpha^d]`` per sole (`WRENCH_ORDER` rows), zero for
             the soles in contact.
         swing_joint_torque: n, (S3)'s ``tau_sw`` (N m); in double support (S5)'s hold of the
-            lighter sole (zero once both carry ``hold_below_share`` or more).
+            lighter sole (zero once both carry ``hold_below_share`` or more); with
+            ``stance_hold`` (S6)'s of the other soles in contact.
         sole_sliding_sigma: 12, each swinging sole's sliding variable (S4), zero for the soles
             in contact (m/s and rad/s): the compensator's error for the swinging leg.
+
+    With ``stance_hold`` the block has discrete state, updated every ``period_s`` (required
+    then): each sole's ``(x, y, z, yaw)`` where the soles came to their full shares, and whether
+    both had them at the last tick.
     """
 
-    def __init__(self, num_joints: int, config: SwingFootConfig | None = None):
+    def __init__(self, num_joints: int, config: SwingFootConfig | None = None, period_s: float | None = None):
         super().__init__()
         self._config = config if config is not None else SwingFootConfig()
         self._config.validate()
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._reference = self.DeclareVectorInputPort("swing_foot_reference", SWING_REFERENCE_SIZE)
         model = AbstractValue.Make(SwingFootResult(np.zeros(6 * NUM_SOLES), np.zeros(num_joints), np.zeros(6 * NUM_SOLES)))
+        prerequisites = {self._kinematics.ticket(), self._reference.ticket()}
+        self._stance = None
+        if self._config.stance_hold:
+            if period_s is None or not period_s > 0.0:
+                raise ValueError("SwingFootTask: stance_hold needs the controller's period_s (> 0)")
+            # Per sole (x, y, z, yaw) where the soles came to their full shares, then "both at full
+            # share at the last tick" (NaN before the first tick).
+            self._stance = self.DeclareDiscreteState(np.full(4 * NUM_SOLES + 1, np.nan))
+            # From the tick at t = 0 on (the estimator's first estimate is in by then).
+            self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._capture_stance)
+            prerequisites.add(self.xd_ticket())
         result = self.DeclareCacheEntry(
             "swing-foot task", ValueProducer(allocate=model.Clone, calc=self._calc_result),
-            prerequisites_of_calc={self._kinematics.ticket(), self._reference.ticket()})
+            prerequisites_of_calc=prerequisites)
         declare_field_outputs(self, result, (
             ("sole_task_acceleration", 6 * NUM_SOLES, "acceleration"),
             ("swing_joint_torque", num_joints, "joint_torque"),
             ("sole_sliding_sigma", 6 * NUM_SOLES, "sigma"),
         ))
 
+    def stance_poses(self, context) -> np.ndarray | None:
+        """(S6): each sole's ``(x, y, z, yaw)`` where the soles came to their full shares
+        ((NUM_SOLES, 4); NaN before), or None without ``stance_hold``."""
+        if self._stance is None:
+            return None
+        return context.get_discrete_state(self._stance).get_value()[:4 * NUM_SOLES].reshape(NUM_SOLES, 4)
+
+    def _capture_stance(self, context, discrete_state) -> None:
+        kin = self._kinematics.Eval(context)
+        state = context.get_discrete_state(self._stance).get_value().copy()
+        full = bool(np.all(kin.in_contact >= 1.0))
+        if full and not state[4 * NUM_SOLES] > 0.5:  # the first tick, or both have come to full shares
+            for k in range(NUM_SOLES):
+                state[4 * k:4 * k + 4] = sole_pose_xyz_yaw(kin.sole_positions_m[k], kin.sole_rotations[k])
+        state[4 * NUM_SOLES] = float(full)
+        discrete_state.set_value(self._stance, state)
+
     def _calc_result(self, context, value: AbstractValue) -> None:
-        value.set_value(swing_foot_task(self._kinematics.Eval(context), self._reference.Eval(context), self._config))
+        value.set_value(swing_foot_task(self._kinematics.Eval(context), self._reference.Eval(context), self._config,
+                                        self.stance_poses(context)))

@@ -270,7 +270,7 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float, sole_recta
     builder.Connect(reference.GetOutputPort("contact_schedule"), scheduler.GetInputPort("plan_contact_schedule"))
     builder.Connect(reference.GetOutputPort("swing_fraction"), scheduler.GetInputPort("swing_fraction"))
     num_joints = builder.GetSubsystemByName("tsid").get_output_port().size()
-    swing = builder.AddNamedSystem("swing_foot_task", SwingFootTask(num_joints, c.walking.swing_foot))
+    swing = builder.AddNamedSystem("swing_foot_task", SwingFootTask(num_joints, c.walking.swing_foot, period_s))
     schedule = scheduler.GetOutputPort("contact_schedule")
     builder.Connect(schedule, kinematics.GetInputPort("contact_schedule"))
     if builder.HasSubsystemNamed("ekf"):
