@@ -46,9 +46,6 @@ controller:
     enabled: true
   ekf:
     contact_min_load_share: 0.5
-    # (E8): a sole the push lifts while the schedule has it down is re-anchored, not read as
-    # fixed (without it a 40 N s lateral push topples the robot through its estimate).
-    sole_outlier_gate: 22.5
   compensator_gains:
     gamma_c: 1000.0
     gamma_s: 100.0

@@ -85,7 +85,7 @@ LATERAL_PUSH = ("{plant: {pushes: [{start_s: 1.0, duration_s: 0.1, impulse_ns: [
 def test_a_foot_that_a_push_lifts_does_not_take_the_estimate_with_it(gate):
     """The push rolls the robot onto its left sole's outer edge; the right sole, still scheduled
     down, lifts and flies centimetres (the controller's torques assume it fixed). With the (E8)
-    gate (22.5, as push_step.yaml sets it) the filter stops reading it as a fixed sole: the base estimate stays
+    gate (the default, 22.5) the filter stops reading it as a fixed sole: the base estimate stays
     within 1 cm of the truth and the robot stands. Without the gate the flying foot drags the
     estimate (0.14 m off within 0.5 s) and the robot falls."""
     scenario = load_scenario("diagrams/push_step.yaml", [LATERAL_PUSH, f"{{controller: {{ekf: {{sole_outlier_gate: {gate}}}}}}}"])

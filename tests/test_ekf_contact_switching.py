@@ -26,7 +26,7 @@ from afc_drake.description import describe
 from afc_drake.models import standing_positions
 
 REEMC = describe("reemc_c")
-#: The filter without the (E8) outlier gate (the default).
+#: The filter without the (E8) outlier gate, whose default is on.
 UNGATED = dict(sole_outlier_gate=0.0)
 
 
@@ -378,7 +378,7 @@ def test_reanchor_covariance_is_the_kinematics_of_the_base_error(plant):
     assert np.allclose(P1, P1.T) and np.all(np.linalg.eigvalsh(P1) > -1e-12)
 
 
-GATED = dict(sole_outlier_gate=22.5)  # as diagrams/push_step.yaml
+GATED = dict(sole_outlier_gate=22.5)  # the default
 
 
 def test_the_outlier_gate_keeps_a_sole_that_moves_while_scheduled_down_out_of_the_base(plant, truth, caplog):

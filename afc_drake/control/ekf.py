@@ -279,10 +279,8 @@ class EkfConfig:
     #: (E8) Gate on each anchored sole's normalized innovation squared (6 rows: chi-square with 6
     #: degrees of freedom for a sole that stays put; 22.5 is its 0.999 quantile): a sole above it
     #: has moved though the schedule has it down (lifted, slipping, rolling). It is left out of
-    #: the update and re-anchored where its kinematics put it at the next tick. 0 (the default)
-    #: disables it (diagrams/push_step.yaml turns it on; docs/equations.md (E8) says why it is not
-    #: yet on by default).
-    sole_outlier_gate: float = 0.0
+    #: the update and re-anchored where its kinematics put it at the next tick. 0 disables it.
+    sole_outlier_gate: float = 22.5
 
     def validate(self, where: str = "ekf") -> None:
         """Raises ValueError naming the first invalid field."""
