@@ -343,6 +343,26 @@ def test_on_the_whole_stack_the_30_ns_push_is_survived_when_hosm_does_not_learn_
     assert base_y.max() > 0.03 and base_y[-1] < 0.7 * base_y.max()
 
 
+@pytest.mark.closed_loop
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_on_the_whole_stack_the_limited_adaptation_survives_the_30_ns_push_on_other_noise_seeds(seed):
+    """The limited adaptation of the test above on noise seeds 1-3 (other sensor noise and
+    biases): it stands, its soles land within 15 mm of where they stood, theta_c stays below its
+    bound, and the EKF (with its outlier gate, (E8)) keeps the base within 1 cm of the truth."""
+    whole_stack = ("{random_seed: %d, plant: {friction_scale: 1.0}, controller: {state_source: ekf, compensator: hosm, "
+                   "compensator_gains: {adaptation_error_limit_rad_per_s: 0.15}}}" % seed)
+    m, log, _ = run_metrics(push_scenario(30.0, "qp", PUSH_QP_SETTINGS, whole_stack))
+    t = np.asarray(log["time_s"])
+    theta_c = np.asarray(log["controller_theta_hat_si"])[(t > 1.0) & (t < 1.3), :12]
+    X, est = np.asarray(log["ground_truth_state_si"]), np.asarray(log["controller_state_estimate_si"])
+    error = np.linalg.norm(X[:, 4:7] - est[:, 4:7], axis=1).max()
+    print(f"seed {seed}: fell {m['fell']}, slip {m['foot_slip_max_m'] * 1e3:.1f} mm, theta_c max "
+          f"{theta_c.max():.2f} N m, base estimate error max {error * 1e3:.1f} mm")
+    assert not m["fell"] and m["foot_slip_max_m"] <= 0.015
+    assert theta_c.max() < 14.0
+    assert error < 0.01
+
+
 @pytest.mark.parametrize("adaptation", ["", ", model_adaptation: {enabled: true}"], ids=["fixed_model", "adapted_model"])
 def test_a_restarted_controller_starts_its_squat_from_its_own_model(adaptation):
     """start_from_measured_pose (a controller that joins a running robot) uses the controller's
