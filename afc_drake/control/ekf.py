@@ -599,17 +599,6 @@ def _kalman_update(xv, P, r, H, N):
 
 
 @kernel
-def _sole_nis(xv, P, p_meas, R_meas, p_BI, k, N_sole):
-    """(E8): sole ``k``'s normalized innovation squared ``r^T (H P H^T + N)^-1 r`` (6 rows)."""
-    flags = np.zeros(2, dtype=np.bool_)
-    flags[k] = True
-    r = _residual(xv, p_meas, R_meas, p_BI, flags)
-    H = _jacobian(xv, p_BI, flags)
-    S = H @ P @ H.T + N_sole
-    return r @ np.linalg.solve(S, r)
-
-
-@kernel
 def filter_step(xv, P, omega_I, f_I, dt, R_BI, gravity_W, Q, p_meas, R_meas, p_BI, in_contact, N,
                 update, gate):
     """One tick on the packed state: predict (E1)-(E3), then, if ``update``, the kinematic
@@ -620,20 +609,30 @@ def filter_step(xv, P, omega_I, f_I, dt, R_BI, gravity_W, Q, p_meas, R_meas, p_B
     xv, F = _predict(xv, omega_I, f_I, dt, R_BI, gravity_W)
     P = F @ P @ F.T + Q
     accepted = in_contact.copy()
-    if update and gate > 0.0:
+    m = 6 * np.sum(in_contact)
+    if not update or m == 0:
+        return xv, P, accepted
+    r = _residual(xv, p_meas, R_meas, p_BI, in_contact)
+    H = _jacobian(xv, p_BI, in_contact)
+    if gate > 0.0:
+        # Each sole's NIS from its 6 x 6 diagonal block of the stacked S = H P H^T + N.
+        S = H @ P @ H.T + N[0:m, 0:m]
         nis = np.full(2, np.inf)
+        block = 0
         for k in range(2):
             if in_contact[k]:
-                nis[k] = _sole_nis(xv, P, p_meas, R_meas, p_BI, k, N[0:6, 0:6].copy())
+                rows = slice(6 * block, 6 * block + 6)
+                nis[k] = r[rows] @ np.linalg.solve(S[rows, rows].copy(), r[rows])
                 accepted[k] = nis[k] <= gate
+                block += 1
         if not accepted[0] and not accepted[1]:
             best = 0 if nis[0] <= nis[1] else 1
             accepted[best] = in_contact[best]
-    m = 6 * np.sum(accepted)
-    if update and m > 0:
-        r = _residual(xv, p_meas, R_meas, p_BI, accepted)
-        H = _jacobian(xv, p_BI, accepted)
-        xv, P = _kalman_update(xv, P, r, H, N[0:m, 0:m].copy())
+        if np.sum(accepted) < np.sum(in_contact):  # one of two soles out: the other's rows
+            keep = 0 if accepted[0] else 6
+            r, H = r[keep:keep + 6].copy(), H[keep:keep + 6].copy()
+            m = 6
+    xv, P = _kalman_update(xv, P, r, H, N[0:m, 0:m].copy())
     return xv, P, accepted
 
 
