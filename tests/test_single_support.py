@@ -26,7 +26,7 @@ from afc_drake.control.com_kinematics import compute_task_kinematics, paper_to_d
 from afc_drake.control.swing_foot import (
     SwingFootConfig,
     SwingFootTask,
-    sole_pose_xyz_yaw,
+    pose_xyz_yaw,
     swing_foot_task,
     swing_sole_acceleration,
     yaw_rotation,
@@ -243,7 +243,7 @@ def test_the_stance_hold_pulls_a_sole_back_where_it_stood_while_both_carry_their
         return compute_task_kinematics(model, ctx, np.concatenate([q, v]), "reemc_c", np.array(shares))
 
     kin = standing([1.0, 1.0])
-    stood = np.array([sole_pose_xyz_yaw(p, R) for p, R in zip(kin.sole_positions_m, kin.sole_rotations)])
+    stood = np.array([pose_xyz_yaw(p, R) for p, R in zip(kin.sole_positions_m, kin.sole_rotations)])
     nowhere = np.zeros(12)  # the walking reference's swing sample: unused by (S6)
     np.testing.assert_allclose(swing_foot_task(kin, nowhere, config, stood).joint_torque, 0.0, atol=1e-9)
     moved = stood.copy()

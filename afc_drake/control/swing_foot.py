@@ -182,8 +182,8 @@ def stance_reference(pose_xyz_yaw) -> np.ndarray:
     return out
 
 
-def sole_pose_xyz_yaw(p_WS, R_WS) -> np.ndarray:
-    """``(x, y, z, yaw)`` of a sole pose (yaw of its x axis)."""
+def pose_xyz_yaw(p_WS, R_WS) -> np.ndarray:
+    """``(x, y, z, yaw)`` of a sole at ``p_WS`` with rotation matrix ``R_WS`` (yaw of its x axis)."""
     return np.array([p_WS[0], p_WS[1], p_WS[2], np.arctan2(R_WS[1, 0], R_WS[0, 0])])
 
 
@@ -279,7 +279,7 @@ class SwingFootTask(LeafSystem):
         full = bool(np.all(kin.in_contact >= 1.0))
         if full and not state[4 * NUM_SOLES] > 0.5:  # the first tick, or both have come to full shares
             for k in range(NUM_SOLES):
-                state[4 * k:4 * k + 4] = sole_pose_xyz_yaw(kin.sole_positions_m[k], kin.sole_rotations[k])
+                state[4 * k:4 * k + 4] = pose_xyz_yaw(kin.sole_positions_m[k], kin.sole_rotations[k])
         state[4 * NUM_SOLES] = float(full)
         discrete_state.set_value(self._stance, state)
 

@@ -96,7 +96,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.control.com_reference import septic_blend
 from afc_drake.control.contact_schedule import ContactDetectionConfig
-from afc_drake.control.swing_foot import SwingFootConfig
+from afc_drake.control.swing_foot import SwingFootConfig, pose_xyz_yaw
 
 FEET = ("left", "right")
 
@@ -607,9 +607,7 @@ class WalkingPlan:
 def sole_pose_xyz_yaw(pose, default_z: float) -> np.ndarray:
     """(x, y, z, yaw) of a sole given as (x, y, yaw) (z = ``default_z``) or a RigidTransform."""
     if isinstance(pose, RigidTransform):
-        rotation = pose.rotation().matrix()
-        x, y, z = pose.translation()
-        return np.array([x, y, z, math.atan2(rotation[1, 0], rotation[0, 0])])
+        return pose_xyz_yaw(pose.translation(), pose.rotation().matrix())
     x, y, yaw = _xy_yaw(pose)
     return np.array([x, y, default_z, yaw])
 
