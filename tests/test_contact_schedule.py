@@ -129,3 +129,101 @@ def test_an_early_landing_is_latched_late_in_the_swing_and_not_held_at_the_plans
 def test_bad_hold_settings_name_the_key(key, value):
     with pytest.raises(ValueError, match=f"controller.walking.contact_detection.{key}"):
         ContactDetectionConfig(**{key: value}).validate()
+
+
+RELEASE = ContactDetectionConfig(release_speed_mps=0.03, reland_speed_mps=0.01, reland_height_m=0.003,
+                                 release_min_s=0.05, release_after_s=1.0)
+
+
+def run_release(plans, speeds, heights, config=RELEASE, t0=2.0):
+    """(C3) through `schedule_step` (no force estimate) over ticks of ``DT`` from ``t0``: the
+    shares the controller uses at each."""
+    state, shares = ScheduleState.initial(), []
+    for k, (plan, speed, height) in enumerate(zip(plans, speeds, heights, strict=True)):
+        state = schedule_step(t0 + k * DT, plan, [np.nan, np.nan], None, state, config, DT,
+                              sole_speed_mps=speed, corner_height_m=height)
+        shares.append(scheduled_shares(plan, state, config))
+    return np.array(shares)
+
+
+def test_a_sole_that_slides_in_double_support_is_released_until_it_is_still_and_down():
+    """(C3): the right sole, scheduled down, slides at 0.1 m/s from tick 5 (the left still): it
+    is released at once (share 0), stays released while it moves or hovers 5 mm up, and is back
+    at the tick it is both still and within 3 mm of the left sole's lowest corner. The left is
+    never released meanwhile, though it slides too at tick 12 (one sole at a time)."""
+    n = 40
+    plans = [[1.0, 1.0]] * n
+    speeds = [[0.0, 0.0]] * 5 + [[0.0, 0.1]] * 5 + [[0.05, 0.0]] * 5 + [[0.0, 0.0]] * 25
+    heights = [[0.0, 0.0]] * 5 + [[-0.005, 0.005]] * 20 + [[-0.001, 0.001]] * 15
+    shares = run_release(plans, speeds, heights)
+    np.testing.assert_array_equal(shares[:5], 1.0)
+    np.testing.assert_array_equal(shares[5:25, 1], 0.0)  # moving, then hovering
+    np.testing.assert_array_equal(shares[25:, 1], 1.0)  # still and down (and past release_min_s)
+    np.testing.assert_array_equal(shares[:, 0], 1.0)
+    # The faster of two moving soles is the one released.
+    both = run_release([[1.0, 1.0]] * 3, [[0.1, 0.2]] * 3, [[0.0, 0.0]] * 3)
+    np.testing.assert_array_equal(both[-1], [1.0, 0.0])
+
+
+def test_a_release_lasts_release_min_s_and_a_sole_below_the_speed_is_never_released():
+    shares = run_release([[1.0, 1.0]] * 20, [[0.0, 0.1]] + [[0.0, 0.0]] * 19, [[0.0, 0.0]] * 20)
+    released = np.flatnonzero(shares[:, 1] == 0.0)
+    assert released[0] == 0 and len(released) == round(RELEASE.release_min_s / DT)
+    slow = run_release([[1.0, 1.0]] * 10, [[0.0, 0.029]] * 10, [[0.0, 0.0]] * 10)
+    np.testing.assert_array_equal(slow, 1.0)
+
+
+def test_no_release_in_a_transfer_nor_in_the_settling_after_it_and_the_plan_ends_one():
+    """(C3) only once the plan has had both soles at full share for ``release_after_s``: the
+    plan brings the right sole back to 1 at tick 2; a slide at tick 100 (0.49 s later) is not
+    released, one at tick 202 (1.0 s) is. A plan that lifts a sole ends a release: the shares
+    are the plan's (never both soles at 0)."""
+    plans = [[1.0, 0.5]] * 2 + [[1.0, 1.0]] * 210
+    speeds = [[0.0, 0.0]] * 100 + [[0.0, 0.1]] * 5 + [[0.0, 0.0]] * 97 + [[0.0, 0.1]] * 10
+    shares = run_release(plans, speeds, [[0.0, 0.0]] * 212)
+    np.testing.assert_array_equal(shares[:202, 1], [p[1] for p in plans[:202]])
+    assert shares[202, 1] == 0.0
+    lifts = run_release([[1.0, 1.0]] * 3 + [[0.0, 1.0]] * 3, [[0.0, 0.1]] * 6, [[0.0, 0.0]] * 6)
+    assert lifts[2, 1] == 0.0
+    np.testing.assert_array_equal(lifts[3:], [[0.0, 1.0]] * 3)
+    # The block's output is the plan of this tick with the state of the last: the plan lifting
+    # the left while the right is still released gives the plan's shares.
+    state = ScheduleState.initial()
+    state.released_since_s[1] = 2.0
+    np.testing.assert_array_equal(scheduled_shares([0.0, 1.0], state, RELEASE), [0.0, 1.0])
+    np.testing.assert_array_equal(scheduled_shares([1.0, 1.0], state, RELEASE), [1.0, 0.0])
+
+
+def test_the_lowest_corner_heights_see_a_sole_rolled_on_its_edge_as_down():
+    """A sole rolled 0.1 rad about its outer edge has its origin 8 mm up, but its outer edge on
+    the floor; the other sole 4 mm above the floor is 4 mm above it."""
+    from afc_drake.control.contact_schedule import lowest_corner_heights
+    rect = np.array([[-0.08, 0.13, -0.06, 0.08], [-0.08, 0.13, -0.08, 0.06]])
+    roll = 0.1
+    R_left = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(roll), -np.sin(roll)], [0.0, np.sin(roll), np.cos(roll)]])
+    R_left = R_left.T  # rolled about +x by -0.1 rad: its outer (+y) edge down
+    edge_z = 0.08 * R_left[2, 1]
+    positions = np.array([[0.0, 0.075, -edge_z], [0.0, -0.075, 0.004]])
+    assert positions[0, 2] > 0.0079
+    heights = lowest_corner_heights(positions, np.array([R_left, np.eye(3)]), rect)
+    np.testing.assert_allclose(heights, [-0.004, 0.004], atol=1e-12)
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("release_speed_mps", -0.1, "release_speed_mps"), ("release_after_s", np.nan, "release_after_s"),
+    ("reland_speed_mps", 0.05, "reland_speed_mps .* must be < release_speed_mps")])
+def test_bad_release_settings_name_the_key(key, value, message):
+    settings = {"release_speed_mps": 0.03, key: value}
+    with pytest.raises(ValueError, match=f"controller.walking.contact_detection.{message}"):
+        ContactDetectionConfig(**settings).validate()
+
+
+def test_the_release_needs_the_sole_rectangles_and_the_stance_hold():
+    with pytest.raises(ValueError, match="release_speed_mps .* needs the sole rectangles"):
+        ContactScheduler(ContactDetectionConfig(release_speed_mps=0.03), 0.005)
+    from pathlib import Path
+
+    from afc_drake.scenario import ScenarioError, load_scenario
+    diagrams = Path(__file__).resolve().parents[1] / "diagrams"
+    with pytest.raises(ScenarioError, match="release_speed_mps .* needs controller.walking.swing_foot.stance_hold"):
+        load_scenario(diagrams / "walk.yaml", ["{controller: {walking: {contact_detection: {release_speed_mps: 0.03}}}}"])

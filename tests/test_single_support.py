@@ -264,13 +264,47 @@ def test_the_stance_hold_pulls_a_sole_back_where_it_stood_while_both_carry_their
     np.testing.assert_array_equal(swing_foot_task(kin, nowhere, config, np.full((2, 4), np.nan)).joint_torque, 0.0)
 
 
+def test_a_released_sole_swings_back_where_it_stood_and_the_other_keeps_its_hold(model):
+    """(C3) in the swing-foot task: the schedule released the right sole (share 0) while both
+    stood. Its (S1)/(S2) rows and its (S3) torque go towards where it stood (2 cm outwards and
+    3 mm down of where it hovers), not towards the walking reference's sample; the left sole,
+    turned 0.1 rad from where it stood, keeps (S6)'s hold; without the release flag the right
+    sole follows the sample, and the left gets no hold (not both at full share)."""
+    config = SwingFootConfig(stance_hold=True)
+    q, v, ctx = bent_knee_stance(model, np.random.default_rng(0), joint_sigma_rad=0.0, velocity_sigma=0.0)
+    kin = compute_task_kinematics(model, ctx, np.concatenate([q, v]), "reemc_c", np.array([1.0, 0.0]))
+    stood = np.array([pose_xyz_yaw(p, R) for p, R in zip(kin.sole_positions_m, kin.sole_rotations)])
+    stood[1, 1] -= 0.02
+    stood[1, 2] -= 0.003
+    stood[0, 3] += 0.1
+    sample = np.zeros(12)
+    sample[0:3] = kin.sole_positions_m[1] + [0.3, 0.0, 0.1]  # a swing sample far from both
+    released = swing_foot_task(kin, sample, config, stood, released=[0.0, 1.0])
+    a = released.acceleration[6:9]
+    np.testing.assert_allclose(a, config.kp_position_per_s2 * np.array([0.0, -0.02, -0.003]), atol=1e-9)
+    np.testing.assert_array_equal(released.acceleration[0:6], 0.0)  # the left stays in contact
+    J_left, J_right = kin.J_c[0:6, 6:], kin.J_c[6:12, 6:]
+    left_leg = np.flatnonzero(np.any(J_left != 0.0, axis=0))
+    right_leg = np.flatnonzero(np.any(J_right != 0.0, axis=0))
+    wrench_left = np.linalg.lstsq(J_left[:, left_leg].T, released.joint_torque[left_leg], rcond=None)[0]
+    np.testing.assert_allclose(wrench_left[3:6], [0.0, 0.0, 0.1 * config.rotational_stiffness_nm_per_rad], atol=1e-6)
+    wrench_right = np.linalg.lstsq(J_right[:, right_leg].T, released.joint_torque[right_leg], rcond=None)[0]
+    np.testing.assert_allclose(wrench_right[0:3], config.stiffness_n_per_m * np.array([0.0, -0.02, -0.003]),
+                               atol=1e-6)
+    assert np.linalg.norm(released.sigma[6:9]) > 0.0
+    # Not released: a sole the plan swings follows the sample, and (S6) is off.
+    swinging = swing_foot_task(kin, sample, config, stood)
+    assert swinging.acceleration[6:9] @ np.array([1.0, 0.0, 0.3]) > 100.0
+    np.testing.assert_allclose(swinging.joint_torque[left_leg], 0.0, atol=1e-9)
+
+
 def test_the_stance_hold_captures_where_the_soles_stand_when_both_come_to_full_share(model):
     """The block's state: the soles' poses at the first tick, kept while both carry their full
     share, and captured again at the tick they both come back to it (after a step)."""
     from pydrake.common.value import AbstractValue
     from pydrake.systems.analysis import Simulator
 
-    def block_at(shares_per_tick):
+    def block_at(shares_per_tick, released_per_tick=None):
         q, v, ctx = bent_knee_stance(model, np.random.default_rng(0), joint_sigma_rad=0.0, velocity_sigma=0.0)
         task = SwingFootTask(12, SwingFootConfig(stance_hold=True), period_s=0.005)
         simulator = Simulator(task)
@@ -281,6 +315,8 @@ def test_the_stance_hold_captures_where_the_soles_stand_when_both_come_to_full_s
         for tick, shares in enumerate(shares_per_tick):
             kin = compute_task_kinematics(model, ctx, np.concatenate([q, v]), "reemc_c", np.array(shares))
             port.FixValue(context, AbstractValue.Make(kin))
+            if released_per_tick is not None:
+                task.GetInputPort("released").FixValue(context, np.array(released_per_tick[tick], float))
             simulator.AdvanceTo(0.005 * tick + 1e-4)  # the tick at 0.005 tick
             poses.append(task.stance_poses(context).copy())
             q = q.copy()
@@ -292,6 +328,9 @@ def test_the_stance_hold_captures_where_the_soles_stand_when_both_come_to_full_s
     np.testing.assert_array_equal(poses[2], poses[0])  # a step: not captured
     assert poses[3][1, 3] == pytest.approx(poses[0][1, 3] + 0.3, abs=0.02)  # captured again, turned
     np.testing.assert_allclose(poses[3][0], poses[0][0], atol=1e-12)
+    # A sole the schedule released (C3) is still standing: no capture when it is back.
+    poses = block_at([[1.0, 1.0], [1.0, 0.0], [1.0, 1.0]], [[0, 0], [0, 1], [0, 0]])
+    np.testing.assert_array_equal(poses[2], poses[0])
     with pytest.raises(ValueError, match="stance_hold needs the controller's period_s"):
         SwingFootTask(12, SwingFootConfig(stance_hold=True))
 

@@ -58,6 +58,7 @@ CONTROLLER_LOG_UNITS = {
     "walking_planned_contact_schedule": "unitless",
     "walking_early_touchdown": "unitless",
     "walking_late_touchdown": "unitless",
+    "walking_released": "unitless",
     "walking_swing_foot_reference": "si",
     "walking_swing_foot_index": "unitless",
     "walking_dcm_reference": "m",
@@ -162,6 +163,8 @@ def column_layout(key: str, width: int, *, joint_names, state_names, error_state
         return ["left_sole_early_touchdown", "right_sole_early_touchdown"], ["1", "1"]
     if key == "controller_walking_late_touchdown_unitless":  # held swinging past the plan, (C2)
         return ["left_sole_held", "right_sole_held"], ["1", "1"]
+    if key == "controller_walking_released_unitless":  # moved while scheduled down, (C3)
+        return ["left_sole_released", "right_sole_released"], ["1", "1"]
     if key in ("controller_walking_contact_schedule_unitless",  # each sole's load share
                "controller_walking_planned_contact_schedule_unitless"):
         return ["left_sole_load_share", "right_sole_load_share"], ["1", "1"]

@@ -34,6 +34,25 @@ low-pass of ``f_z`` over the ticks before, while the sole swings): on a swinging
 carries a slowly varying offset of the leg's unmodelled friction (tens of N), which a landing's
 jump stands out from, and an absolute threshold above that offset would wait for more load.
 
+Rule (C3), with ``release_speed_mps`` > 0: in double support (the plan has both soles down), a
+sole that moves is **released** (load share 0) until it is back on the ground. A lateral push
+puts the robot on one sole (rolled onto its outer edge); the other sole hovers a millimetre up,
+unloaded, and the stance torques the TSID computes for a sole it takes as fixed, with the wrench
+the distribution still asks of it, slide it and turn it about its normal (REEM-C on `push_step`
+at 45 N s: 7 cm inwards and 0.8 rad in 0.4 s, with the true state). The sign is the sole's
+horizontal speed: a loaded sole, even one rolling on its edge, moves its origin by ~1 mm/s; the
+hovering sole's passes 0.05 m/s within 10 ms of its lift. So a sole whose horizontal speed
+(world, at its origin, the controller model's kinematics at the estimate) exceeds
+``release_speed_mps`` while the other sole stays is released; it swings, held towards where it
+stood (`swing_foot` (S6)), and it is back (the plan's share again) once it has been released for
+``release_min_s`` and its speed is below ``reland_speed_mps`` with its lowest corner at most
+``reland_height_m`` above the other sole's (`lowest_corner_heights`: the other sole may stand on
+its edge, its origin a centimetre up). One sole at a time: the other carries the robot. Only
+once the plan has had both soles at their full share for ``release_after_s``: in a weight
+transfer, and in the settling after a step, the load moves between the soles and a light sole
+slides a little while it is still needed (47.5 N s forward, after the recovery step: the rear
+sole, at the distribution's 100 N minimum, at 0.06 m/s).
+
 The plan's lift-off is kept as planned: an unloaded sole lifts when it is told to.
 """
 
@@ -72,19 +91,34 @@ class ContactDetectionConfig:
     #: controller model's kinematics at the estimate: the legs' joint angles, whatever the base's
     #: drift), m (0: no such gate).
     touchdown_height_m: float = 0.0
+    #: (C3) In double support, release a sole whose horizontal speed exceeds this, m/s (0: never).
+    release_speed_mps: float = 0.0
+    #: (C3) A released sole is back once it is below this speed, m/s ...
+    reland_speed_mps: float = 0.01
+    #: ... at most this high above the other sole, m ...
+    reland_height_m: float = 0.003
+    #: ... and it has been released this long, s.
+    release_min_s: float = 0.05
+    #: (C3) only once the plan has had both soles at their full share this long, s: not in a
+    #: weight transfer, nor in the settling after a step.
+    release_after_s: float = 1.0
 
     def validate(self, where: str = "controller.walking.contact_detection") -> None:
         if not (np.isfinite(self.touchdown_force_n) and self.touchdown_force_n > 0.0):
             raise ValueError(f"{where}.touchdown_force_n must be > 0, got {self.touchdown_force_n}")
         if not (np.isfinite(self.touchdown_height_m) and self.touchdown_height_m >= 0.0):
             raise ValueError(f"{where}.touchdown_height_m must be >= 0 (m; 0: no gate), got {self.touchdown_height_m}")
-        for name in ("late_hold_s", "baseline_time_constant_s"):
+        for name in ("late_hold_s", "baseline_time_constant_s", "release_speed_mps", "reland_speed_mps",
+                     "reland_height_m", "release_min_s", "release_after_s"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{where}.{name} must be >= 0 (and finite), got {value}")
         if not 0.0 <= self.earliest_touchdown_fraction <= 1.0:
             raise ValueError(f"{where}.earliest_touchdown_fraction must be in [0, 1], "
                              f"got {self.earliest_touchdown_fraction}")
+        if self.release_speed_mps > 0.0 and not self.reland_speed_mps < self.release_speed_mps:
+            raise ValueError(f"{where}.reland_speed_mps ({self.reland_speed_mps}) must be < release_speed_mps "
+                             f"({self.release_speed_mps})")
         if not 0.0 < self.early_share <= 1.0:
             raise ValueError(f"{where}.early_share must be in (0, 1], got {self.early_share}")
 
@@ -120,28 +154,91 @@ class ScheduleState:
     baseline_n: np.ndarray
     #: The plan's shares of the last tick.
     plan_before: np.ndarray
+    #: (C3) the time the sole was released while it is, else NaN (s).
+    released_since_s: np.ndarray
+    #: (C3) the time the plan brought the sole to its full share while it has it, else NaN (s;
+    #: -inf: from the start).
+    full_since_s: np.ndarray
 
     @staticmethod
     def initial() -> "ScheduleState":
         return ScheduleState(np.zeros(NUM_SOLES, bool), np.full(NUM_SOLES, np.nan), np.zeros(NUM_SOLES),
-                             np.ones(NUM_SOLES))
+                             np.ones(NUM_SOLES), np.full(NUM_SOLES, np.nan), np.full(NUM_SOLES, -np.inf))
 
     def to_vector(self) -> np.ndarray:
-        return np.concatenate([self.landed.astype(float), self.held_since_s, self.baseline_n, self.plan_before])
+        return np.concatenate([self.landed.astype(float), self.held_since_s, self.baseline_n, self.plan_before,
+                               self.released_since_s, self.full_since_s])
 
     @staticmethod
     def from_vector(x) -> "ScheduleState":
         x = np.asarray(x, dtype=float)
         n = NUM_SOLES
-        return ScheduleState(x[0:n] > 0.5, x[n:2 * n].copy(), x[2 * n:3 * n].copy(), x[3 * n:4 * n].copy())
+        return ScheduleState(x[0:n] > 0.5, x[n:2 * n].copy(), x[2 * n:3 * n].copy(), x[3 * n:4 * n].copy(),
+                             x[4 * n:5 * n].copy(), x[5 * n:6 * n].copy())
+
+    @property
+    def released(self) -> np.ndarray:
+        """(C3): which soles are released (bool, NUM_SOLES)."""
+        return np.isfinite(self.released_since_s)
+
+
+def lowest_corner_heights(sole_positions_m, sole_rotations, sole_rectangles_m) -> np.ndarray:
+    """Each sole's lowest corner (world z) above the other sole's, m (NUM_SOLES): the soles'
+    poses ((NUM_SOLES, 3), (NUM_SOLES, 3, 3)), their rectangles (x_min, x_max, y_min, y_max) in the
+    sole frames."""
+    low = np.empty(NUM_SOLES)
+    for k in range(NUM_SOLES):
+        x0, x1, y0, y1 = np.asarray(sole_rectangles_m[k], dtype=float)
+        corners = np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
+        low[k] = np.min(corners @ np.asarray(sole_rotations[k])[2]) + sole_positions_m[k][2]
+    return low - low[::-1]
+
+
+def full_share_since(t_s: float, plan_share, full_since_s) -> np.ndarray:
+    """Each sole's time of coming to its full plan share (1) while it has it, else NaN (s)."""
+    full = np.asarray(plan_share, dtype=float) >= 1.0
+    since = np.asarray(full_since_s, dtype=float)
+    return np.where(full, np.where(np.isnan(since), t_s, since), np.nan)
+
+
+def release_step(t_s: float, plan_share, released_since_s, sole_speed_mps, sole_height_m,
+                 config: ContactDetectionConfig, full_since_s=None) -> np.ndarray:
+    """(C3) at the tick ``t_s``: each sole's release time (NaN: not released) from the plan's
+    shares, the last tick's release times, each sole's horizontal speed (m/s), its lowest
+    corner's height above the other's (m, `lowest_corner_heights`), and when the plan brought
+    each sole to its full share (`full_share_since`; None: from the start)."""
+    released = np.array(released_since_s, dtype=float)
+    plan = np.asarray(plan_share, dtype=float)
+    speed, height = np.asarray(sole_speed_mps, dtype=float), np.asarray(sole_height_m, dtype=float)
+    if config.release_speed_mps <= 0.0 or not np.all(plan > 0.0):
+        return np.full(NUM_SOLES, np.nan)  # off, or the plan lifts a sole itself
+    since = np.full(NUM_SOLES, -np.inf) if full_since_s is None else np.asarray(full_since_s, dtype=float)
+    settled = not np.any(np.isnan(since)) and t_s - np.max(since) >= config.release_after_s - 1e-9
+    for k in range(NUM_SOLES):
+        if np.isfinite(released[k]):
+            if (t_s - released[k] >= config.release_min_s - 1e-9 and speed[k] < config.reland_speed_mps
+                    and height[k] <= config.reland_height_m):
+                released[k] = np.nan  # back on the ground
+        elif settled and not np.any(np.isfinite(released)) and speed[k] > config.release_speed_mps \
+                and speed[k] >= np.max(speed):
+            released[k] = t_s  # the faster sole, while the other stays
+    return released
 
 
 def schedule_step(t_s: float, plan_share, swing_fraction, normal_force_n, state: ScheduleState,
-                  config: ContactDetectionConfig, period_s: float, sole_height_m=None) -> ScheduleState:
-    """(C1) and (C2) at the tick ``t_s``: the next `ScheduleState` from the plan's shares, the
-    swing fractions (NaN where the plan does not swing), the estimated normal forces (N) and,
-    for ``touchdown_height_m``, each sole's height above the other (m)."""
+                  config: ContactDetectionConfig, period_s: float, sole_height_m=None,
+                  sole_speed_mps=None, corner_height_m=None) -> ScheduleState:
+    """(C1), (C2) and (C3) at the tick ``t_s``: the next `ScheduleState` from the plan's shares,
+    the swing fractions (NaN where the plan does not swing), the estimated normal forces (N; None:
+    no estimate, (C3) only), for ``touchdown_height_m`` each sole's height above the other (m),
+    and for (C3) each sole's horizontal speed (m/s) and `lowest_corner_heights` (m)."""
     plan = np.asarray(plan_share, dtype=float)
+    released = state.released_since_s
+    full_since = full_share_since(t_s, plan, state.full_since_s)
+    if sole_speed_mps is not None and corner_height_m is not None:
+        released = release_step(t_s, plan, released, sole_speed_mps, corner_height_m, config, full_since)
+    if normal_force_n is None:
+        return ScheduleState(state.landed, state.held_since_s, state.baseline_n, plan.copy(), released, full_since)
     force = np.asarray(normal_force_n, dtype=float)
     tau = config.baseline_time_constant_s
     rise = force - state.baseline_n if tau > 0.0 else force
@@ -164,16 +261,18 @@ def schedule_step(t_s: float, plan_share, swing_fraction, normal_force_n, state:
         swinging = (plan <= 0.0) | np.isfinite(held)
         blend = 1.0 - np.exp(-period_s / tau)
         baseline = np.where(swinging, baseline + blend * (force - baseline), force)
-    return ScheduleState(landed, held, baseline, plan.copy())
+    return ScheduleState(landed, held, baseline, plan.copy(), released, full_since)
 
 
 def scheduled_shares(plan_share, state: ScheduleState, config: ContactDetectionConfig) -> np.ndarray:
     """The shares the controller uses: the plan's, a (C1) early landing at ``early_share``, a
-    (C2) held sole at 0."""
+    (C2) held sole and a (C3) released one at 0."""
     shares = np.array(plan_share, dtype=float)
     early = state.landed & (shares <= 0.0)
     shares[early] = config.early_share
     shares[np.isfinite(state.held_since_s) & (shares > 0.0)] = 0.0
+    if np.all(shares > 0.0):  # (C3) in double support only: a plan that lifts a sole ends a release
+        shares[state.released] = 0.0
     return shares
 
 
@@ -193,14 +292,21 @@ class ContactScheduler(LeafSystem):
             sole at least at ``early_share`` and each held one at 0 (no delay on the plan).
         early_touchdown: 2, 1.0 for a sole latched by (C1).
         late_touchdown: 2, 1.0 for a sole held swinging by (C2).
+        released: 2, 1.0 for a sole released by (C3).
 
-    Discrete state: `ScheduleState` (8), updated at ``period_s`` from the inputs of the tick.
+    Discrete state: `ScheduleState` (12), updated at ``period_s`` from the inputs of the tick.
+    (C3) needs ``sole_rectangles_m`` (NUM_SOLES x 4: x_min, x_max, y_min, y_max in each sole frame).
     """
 
-    def __init__(self, config: ContactDetectionConfig, period_s: float):
+    def __init__(self, config: ContactDetectionConfig, period_s: float, sole_rectangles_m=None):
         super().__init__()
         config.validate()
         self._config, self._period = config, float(period_s)
+        if config.release_speed_mps > 0.0:
+            if sole_rectangles_m is None or np.shape(sole_rectangles_m) != (NUM_SOLES, 4):
+                raise ValueError("ContactScheduler: release_speed_mps (C3) needs the sole rectangles "
+                                 f"({NUM_SOLES} x 4), got {sole_rectangles_m!r}")
+            self._rectangles = np.asarray(sole_rectangles_m, dtype=float)
         self._plan = self.DeclareVectorInputPort("plan_contact_schedule", NUM_SOLES)
         self._fraction = self.DeclareVectorInputPort("swing_fraction", NUM_SOLES)
         self._wrenches = self.DeclareVectorInputPort("estimated_contact_wrenches", 6 * NUM_SOLES)
@@ -218,6 +324,10 @@ class ContactScheduler(LeafSystem):
             "late_touchdown", NUM_SOLES,
             lambda context, out: out.SetFromVector(np.isfinite(self._schedule_state(context).held_since_s).astype(float)),
             prerequisites_of_calc=xd)
+        self.DeclareVectorOutputPort(
+            "released", NUM_SOLES,
+            lambda context, out: out.SetFromVector(self._schedule_state(context).released.astype(float)),
+            prerequisites_of_calc=xd)
 
     def _schedule_state(self, context) -> ScheduleState:
         return ScheduleState.from_vector(context.get_discrete_state(self._state).get_value())
@@ -226,14 +336,23 @@ class ContactScheduler(LeafSystem):
         output.SetFromVector(scheduled_shares(self._plan.Eval(context), self._schedule_state(context), self._config))
 
     def _update(self, context, discrete_state) -> None:
-        if not self._config.enabled or not self._wrenches.HasValue(context):
+        detect = self._config.enabled and self._wrenches.HasValue(context)
+        release = self._config.release_speed_mps > 0.0
+        if not (detect or release):
             return
-        forces = self._wrenches.Eval(context)[2::6]
+        if release and not self._kinematics.HasValue(context):
+            raise RuntimeError("ContactScheduler: release_speed_mps (C3) needs the kinematics input connected")
+        forces = self._wrenches.Eval(context)[2::6] if detect else None
         fraction = np.nan_to_num(self._fraction.Eval(context), nan=-1.0)
-        height = None
+        height = speed = corners = None
         if self._kinematics.HasValue(context):
-            z = self._kinematics.Eval(context).sole_positions_m[:, 2]
+            kin = self._kinematics.Eval(context)
+            z = kin.sole_positions_m[:, 2]
             height = z - z[::-1]  # each sole above the other
+            if release:
+                v = np.asarray(kin.sole_twists, dtype=float).reshape(NUM_SOLES, 6)
+                speed = np.hypot(v[:, 0], v[:, 1])
+                corners = lowest_corner_heights(kin.sole_positions_m, kin.sole_rotations, self._rectangles)
         state = schedule_step(context.get_time(), self._plan.Eval(context), fraction, forces,
-                              self._schedule_state(context), self._config, self._period, height)
+                              self._schedule_state(context), self._config, self._period, height, speed, corners)
         discrete_state.set_value(self._state, state.to_vector())

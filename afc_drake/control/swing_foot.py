@@ -49,6 +49,10 @@ lifts, and the stance torques the TSID computes for a fixed sole (with the wrenc
 distribution still asks of it) then fling it, centimetres and up to 1 rad in yaw (REEM-C on
 `push_step`, 40 N s to the side). The hold brings it back where it stood.
 
+A sole the contact schedule releases (`contact_schedule` (C3): it moves while the plan has it
+down) swings with (S1)-(S4) towards that same pose, at rest, instead of the plan's swing
+reference, and the other sole keeps (S6)'s hold meanwhile.
+
 The adaptive compensator (Eq. (12)-(16)) learns the swinging leg's friction from that leg's own
 error: the sliding variable of the swing-foot task, actual minus desired as in Eq. (13),
 
@@ -187,12 +191,16 @@ def pose_xyz_yaw(p_WS, R_WS) -> np.ndarray:
     return np.array([p_WS[0], p_WS[1], p_WS[2], np.arctan2(R_WS[1, 0], R_WS[0, 0])])
 
 
-def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig, stance_poses=None) -> SwingFootResult:
+def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig, stance_poses=None,
+                    released=None) -> SwingFootResult:
     """(S1)-(S4) for every sole that swings in ``kin`` (its pose and twist errors once each),
     (S5) for the lighter sole in double support, and with ``stance_poses`` ((NUM_SOLES, 4), each
     sole's ``(x, y, z, yaw)`` where the soles came to their full shares; NaN: not yet) (S6) while
-    both soles carry their full share."""
+    both soles carry their full share. ``released`` (NUM_SOLES bools; None: none): soles the
+    schedule released, which swing towards their ``stance_poses`` (while the others keep (S6))."""
     reference = np.asarray(reference, dtype=float)
+    released = np.zeros(NUM_SOLES, bool) if released is None or stance_poses is None else np.asarray(released) > 0.5
+    stood = [stance_poses is not None and bool(np.all(np.isfinite(stance_poses[k]))) for k in range(NUM_SOLES)]
     acceleration, sigma = np.zeros(6 * NUM_SOLES), np.zeros(6 * NUM_SOLES)
     tau = np.zeros(kin.num_joints)
 
@@ -206,15 +214,16 @@ def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig, sta
 
     for k in range(NUM_SOLES):
         if kin.in_contact[k] <= 0.0:
-            rows, pose, twist = impedance(k)
-            acceleration[rows] = _acceleration(reference, pose, twist, config)
+            target = stance_reference(stance_poses[k]) if released[k] and stood[k] else reference
+            rows, pose, twist = impedance(k, target)
+            acceleration[rows] = _acceleration(target, pose, twist, config)
             sigma[rows] = _sigma(pose, twist, config)
     lighter = int(np.argmin(kin.in_contact))
     if np.all(kin.in_contact > 0.0) and kin.in_contact[lighter] < config.hold_below_share:  # (S5)
         impedance(lighter)
-    if stance_poses is not None and np.all(kin.in_contact >= 1.0):  # (S6)
+    if stance_poses is not None and np.all((kin.in_contact >= 1.0) | released):  # (S6)
         for k in range(NUM_SOLES):
-            if np.all(np.isfinite(stance_poses[k])):
+            if stood[k] and not released[k]:
                 impedance(k, stance_reference(stance_poses[k]))
     return SwingFootResult(acceleration, tau, sigma)
 
@@ -225,6 +234,8 @@ class SwingFootTask(LeafSystem):
     Input ports:
         kinematics: abstract `TaskKinematics` (its `in_contact` says which sole swings).
         swing_foot_reference: `SWING_REFERENCE_SIZE`, the swinging sole's planned trajectory.
+        released (optional): NUM_SOLES, 1.0 for a sole the contact schedule released (C3);
+            unconnected: none. Used with ``stance_hold`` only.
     Output ports:
         sole_task_acceleration: 12, ``[a^d; alpha^d]`` per sole (`WRENCH_ORDER` rows), zero for
             the soles in contact.
@@ -245,8 +256,9 @@ class SwingFootTask(LeafSystem):
         self._config.validate()
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._reference = self.DeclareVectorInputPort("swing_foot_reference", SWING_REFERENCE_SIZE)
+        self._released = self.DeclareVectorInputPort("released", NUM_SOLES)
         model = AbstractValue.Make(SwingFootResult(np.zeros(6 * NUM_SOLES), np.zeros(num_joints), np.zeros(6 * NUM_SOLES)))
-        prerequisites = {self._kinematics.ticket(), self._reference.ticket()}
+        prerequisites = {self._kinematics.ticket(), self._reference.ticket(), self._released.ticket()}
         self._stance = None
         if self._config.stance_hold:
             if period_s is None or not period_s > 0.0:
@@ -273,10 +285,15 @@ class SwingFootTask(LeafSystem):
             return None
         return context.get_discrete_state(self._stance).get_value()[:4 * NUM_SOLES].reshape(NUM_SOLES, 4)
 
+    def _released_soles(self, context):
+        return self._released.Eval(context) if self._released.HasValue(context) else None
+
     def _capture_stance(self, context, discrete_state) -> None:
         kin = self._kinematics.Eval(context)
         state = context.get_discrete_state(self._stance).get_value().copy()
-        full = bool(np.all(kin.in_contact >= 1.0))
+        released = self._released_soles(context)
+        # A released sole (C3) is still standing: its release is no new stance to capture.
+        full = bool(np.all((kin.in_contact >= 1.0) | (released is not None and released > 0.5)))
         if full and not state[4 * NUM_SOLES] > 0.5:  # the first tick, or both have come to full shares
             for k in range(NUM_SOLES):
                 state[4 * k:4 * k + 4] = pose_xyz_yaw(kin.sole_positions_m[k], kin.sole_rotations[k])
@@ -285,4 +302,4 @@ class SwingFootTask(LeafSystem):
 
     def _calc_result(self, context, value: AbstractValue) -> None:
         value.set_value(swing_foot_task(self._kinematics.Eval(context), self._reference.Eval(context), self._config,
-                                        self.stance_poses(context)))
+                                        self.stance_poses(context), self._released_soles(context)))

@@ -196,6 +196,9 @@ class WalkingPlanConfig:
                 raise ValueError(f"controller.walking.{name} must be >= 0 (and finite), got {value}")
         self.swing_foot.validate("controller.walking.swing_foot")
         self.contact_detection.validate("controller.walking.contact_detection")
+        if self.contact_detection.release_speed_mps > 0.0 and not self.swing_foot.stance_hold:
+            raise ValueError("controller.walking.contact_detection.release_speed_mps (a released sole is held "
+                             "where it stood) needs controller.walking.swing_foot.stance_hold: true")
         if self.first_swing_foot not in FEET:
             raise ValueError(
                 f"controller.walking.first_swing_foot must be 'left' or 'right', got {self.first_swing_foot!r}"

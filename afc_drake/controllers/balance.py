@@ -266,7 +266,8 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float, sole_recta
     else:
         reference = builder.AddNamedSystem("com_reference", WalkingReference(
             c.walking, left, right, com0, sample_period_s=period_s, sole_height_m=0.0))
-    scheduler = builder.AddNamedSystem("contact_scheduler", ContactScheduler(c.walking.contact_detection, period_s))
+    scheduler = builder.AddNamedSystem("contact_scheduler", ContactScheduler(c.walking.contact_detection, period_s,
+                                                                             sole_rectangles_m))
     builder.Connect(reference.GetOutputPort("contact_schedule"), scheduler.GetInputPort("plan_contact_schedule"))
     builder.Connect(reference.GetOutputPort("swing_fraction"), scheduler.GetInputPort("swing_fraction"))
     num_joints = builder.GetSubsystemByName("tsid").get_output_port().size()
@@ -276,6 +277,9 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float, sole_recta
     if builder.HasSubsystemNamed("ekf"):
         builder.Connect(schedule, builder.GetSubsystemByName("ekf").GetInputPort("contact_schedule"))
     builder.Connect(kinematics.GetOutputPort("kinematics"), swing.GetInputPort("kinematics"))
+    # The soles' heights and speeds for (C1)'s height gate and (C3) (read in the update only).
+    builder.Connect(kinematics.GetOutputPort("kinematics"), scheduler.GetInputPort("kinematics"))
+    builder.Connect(scheduler.GetOutputPort("released"), swing.GetInputPort("released"))
     builder.Connect(reference.GetOutputPort("swing_foot_reference"), swing.GetInputPort("swing_foot_reference"))
     for block in ("tsid", "centroidal_pd"):
         builder.Connect(swing.GetOutputPort("sole_task_acceleration"),
@@ -288,6 +292,7 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float, sole_recta
     builder.ExportOutput(schedule, "walking_contact_schedule")
     builder.ExportOutput(scheduler.GetOutputPort("early_touchdown"), "walking_early_touchdown")
     builder.ExportOutput(scheduler.GetOutputPort("late_touchdown"), "walking_late_touchdown")
+    builder.ExportOutput(scheduler.GetOutputPort("released"), "walking_released")
     builder.Connect(swing.GetOutputPort("sole_sliding_sigma"),
                     builder.GetSubsystemByName("task_sliding_variable").GetInputPort("sole_sliding_sigma"))
     total = builder.AddNamedSystem("walking_torque", TorqueSum(num_joints))
@@ -428,7 +433,6 @@ def build_balance_controller(scenario):
         builder.Connect(torque, observer.GetInputPort("joint_torque"))
         scheduler = builder.GetSubsystemByName("contact_scheduler")
         builder.Connect(observer.GetOutputPort("contact_wrenches"), scheduler.GetInputPort("estimated_contact_wrenches"))
-        builder.Connect(kin, scheduler.GetInputPort("kinematics"))
         builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches")
     if c.disturbance_observer.enabled:
         # The pelvis-wrench estimate (afc_drake.control.momentum_observer) from the state and the command
