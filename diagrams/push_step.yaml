@@ -2,7 +2,9 @@
 # with the adaptive compensator (hosm), and a 47.5 N s forward push on the pelvis at 1 s (0.1 s)
 # moves its DCM out of the support polygon: it steps where the capture point says
 # (controller.recovery_steps, docs/equations.md (R1)-(R6)) and stands again over its new feet.
-# Without the step the same push topples it; 45 N s it survives without or with a step.
+# Without the step the same push topples it; 45 N s it survives without or with a step. To the side
+# a step cannot catch the push (it would be with the loaded foot, 0.6 m and more): REEM-C stands
+# it on one foot, the unloaded sole released (C3) until it is back on the floor.
 name: push_step
 duration: 4.0
 random_seed: 0
@@ -42,6 +44,10 @@ controller:
       baseline_time_constant_s: 0.05
       late_hold_s: 0.06
       touchdown_height_m: 0.003
+      # (C3): the sole a sideways push unloads hovers a millimetre up and slides under the stance
+      # torques; released (share 0) when it moves faster than this, and back once it is still and
+      # down (45 N s to the side: stands on 5 of 8 seeds and sides, none without).
+      release_speed_mps: 0.03
   recovery_steps:
     enabled: true
   ekf:

@@ -75,9 +75,12 @@ def test_balancing_on_the_ekf_is_as_good_as_on_the_ground_truth(ekf_squat):
 
 
 #: REEM-C standing on the whole stack (friction-affected plant, EKF, hosm: diagrams/push_step.yaml)
-#: and pushed 40 N s to its left, with no recovery step allowed.
+#: and pushed 40 N s to its left, with no recovery step allowed, and without the schedule's
+#: release of the sole the push unloads ((C3), on in push_step.yaml: a released sole is no anchor
+#: of the filter either, so with it the ungated filter stands too): the filter's gate alone.
 LATERAL_PUSH = ("{plant: {pushes: [{start_s: 1.0, duration_s: 0.1, impulse_ns: [0.0, 40.0, 0.0]}]},"
-                " controller: {recovery_steps: {enable_after_s: 100.0}}}")
+                " controller: {recovery_steps: {enable_after_s: 100.0},"
+                " walking: {contact_detection: {release_speed_mps: 0.0}}}}")
 
 
 @pytest.mark.closed_loop
@@ -86,8 +89,9 @@ def test_a_foot_that_a_push_lifts_does_not_take_the_estimate_with_it(gate):
     """The push rolls the robot onto its left sole's outer edge; the right sole, still scheduled
     down, lifts and flies centimetres (the controller's torques assume it fixed). With the (E8)
     gate (the default, 22.5) the filter stops reading it as a fixed sole: the base estimate stays
-    within 1 cm of the truth and the robot stands. Without the gate the flying foot drags the
-    estimate (0.14 m off within 0.5 s) and the robot falls."""
+    within 1 cm of the truth (2.8 mm) and the robot stands. Without the gate the flying foot drags
+    the estimate (55 mm off within 0.7 s, with (S6) holding the foot where it stood; 0.14 m
+    before (S6)) and the robot falls."""
     scenario = load_scenario("diagrams/push_step.yaml", [LATERAL_PUSH, f"{{controller: {{ekf: {{sole_outlier_gate: {gate}}}}}}}"])
     m, log, _ = run_metrics(scenario)
     X, est = np.asarray(log["ground_truth_state_si"]), np.asarray(log["controller_state_estimate_si"])
@@ -100,5 +104,5 @@ def test_a_foot_that_a_push_lifts_does_not_take_the_estimate_with_it(gate):
         assert not m["fell"] and error < 0.01
         assert outliers[np.searchsorted(t, 1.0)] == 0 and outliers[-1] > 0  # none before the push
     else:
-        assert m["fell"] and error > 0.05
+        assert m["fell"] and error > 0.03
         assert not np.any(outliers)
