@@ -181,25 +181,6 @@ def test_a_dcm_beyond_the_toes_starts_a_step_at_once():
     assert np.allclose(com[3:5], [velocity, 0.0], atol=1e-9)
 
 
-def test_a_step_out_of_reach_waits_while_the_dcm_is_inside_and_is_taken_once_it_is_out():
-    """(R5) ``stand_while_inside``: a DCM 1 cm inside the left sole's outer edge (0.17 m) is
-    within the trigger margin, but its step, with the loaded left foot over the right's CoP,
-    would have to land 1 m out: no step while the DCM is inside; 1 cm beyond the edge, the
-    clamped step is taken; with the option off, the clamped step at once."""
-    inside, outside = 0.16 * OMEGA, 0.18 * OMEGA  # xi = v / omega, the CoM at the midpoint
-    far = dict(max_forward_m=5.0, max_backward_m=5.0, max_width_m=5.0, max_reach_m=5.0)
-    assert not _plan((0.0, 0.16))[0].reachable and _plan((0.16, 0.0), **far)[0].reachable
-
-    def steps(velocity, **overrides):
-        diagram, reference, context = _reference([0.0, 0.0, Z0], [0.0, velocity, 0.0], **overrides)
-        sub = reference.GetMyContextFromRoot(_advance(diagram, context, 0.1))
-        return reference.GetOutputPort("recovery_step_count").Eval(sub)[0]
-
-    assert steps(inside) == 0
-    assert steps(outside) == 1
-    assert steps(inside, stand_while_inside=False) == 1
-
-
 def test_non_finite_com_estimates_never_start_a_step():
     diagram, reference, context = _reference([0.0, 0.0, Z0], [np.nan, 0.0, 0.0])
     context = _advance(diagram, context, 0.2)
@@ -414,10 +395,9 @@ def test_releasing_the_sole_a_sideways_push_unloads_lets_reemc_stand_it(impulse_
     """Issue 18, item 3 (lateral): push_step.yaml as shipped (steps allowed), pushed to the side.
     The push puts REEM-C on one sole; the other hovers a millimetre up and the stance torques
     slide and turn it. With (C3) (``release_speed_mps``) that sole is released, swings back where
-    it stood and is taken back once it is still and down: the robot stands without a step (a step
-    there is with the loaded foot, out of reach, and (R5) does not take it while the DCM is
-    inside), both soles loaded again at the end, the EKF within 1 cm. Without (C3) the same push
-    topples it. (45 N s: 5 of 8 seeds and sides stand, 0 without; 40 N s: 8 of 8, 6 without.)"""
+    it stood and is taken back once it is still and down: the robot stands without a step (the
+    DCM stays inside the polygon), both soles loaded again at the end, the EKF within 1 cm.
+    Without (C3) the same push topples it. (45 N s: 5 of 8 seeds and sides stand, 0 without; 40 N s: 8 of 8, 6 without.)"""
     from afc_drake.analysis import metrics as metrics_mod
     from afc_drake.simulation import simulate
 
