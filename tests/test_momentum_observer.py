@@ -83,6 +83,23 @@ def test_first_sample_estimates_nothing(plant):
     assert not estimate.base_wrench.any() and not estimate.generalized_force.any()
 
 
+def test_a_residual_that_is_not_finite_gives_a_zero_estimate_not_nan(plant):
+    """After a fall the state estimate can run wild: a velocity of 1e308 (the residual
+    overflows) or inf gives the zero estimate, flagged, never inf or NaN for the distribution and
+    the TSID; a sane sample right after it is estimated again."""
+    kin, q, v, rng = stance(plant, 3)
+    previous = ObserverSample(M=kin.M, h=kin.h, v=v, tau_j=np.zeros(12), base_wrench=np.full(6, 50.0))
+    for wild in (1e308, np.inf, np.nan):
+        bad = v.copy()
+        bad[7] = wild
+        estimate = observe(previous, kin, bad, q[4:7], DT_S, 0.01)
+        assert not estimate.finite
+        for field in (estimate.base_wrench, estimate.com_wrench, estimate.generalized_force, estimate.contact_wrenches):
+            np.testing.assert_array_equal(field, 0.0)
+    sane = observe(previous, kin, v, q[4:7], DT_S, 0.01)
+    assert sane.finite and np.all(np.isfinite(sane.base_wrench)) and sane.base_wrench.any()
+
+
 def test_wrench_about_the_com_adds_the_moment_of_the_force():
     w = np.array([0.0, 150.0, 0.0, 0.0, 0.0, 1.0])
     base, com = np.array([0.0, 0.0, 0.9]), np.array([0.0, 0.0, 0.8])

@@ -40,6 +40,8 @@ bias `F_hat` and, through `J_cb^T F_hat`, the base wrench. It is off by default
 (``controller.disturbance_observer.enabled``) and meant for the push of issue 4.
 """
 
+import dataclasses
+import logging
 import math
 from dataclasses import dataclass
 
@@ -51,6 +53,8 @@ from afc_drake.control import small_linalg
 from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
 from afc_drake.control.small_linalg import skew
 from afc_drake.control.system_ports import declare_field_outputs
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -151,6 +155,8 @@ class ObserverSample:
     v: np.ndarray
     tau_j: np.ndarray  # the command that the drives hold until the next tick, N m
     base_wrench: np.ndarray  # (6,) filtered [f_B; n_B], world, N and N m
+    #: Ticks whose residual was not finite so far (`observe`).
+    rejected: int = 0
 
 
 @dataclass(frozen=True)
@@ -161,6 +167,9 @@ class ObserverEstimate:
     com_wrench: np.ndarray  # (6,) the same about the CoM, Eq. (4)
     generalized_force: np.ndarray  # (nv,) [n_B; f_B; 0]
     contact_wrenches: np.ndarray  # (12,) F_hat, the sole wrenches the joint torques imply
+    #: False: the residual was not finite (a state estimate gone wild, after a fall): the
+    #: estimate is zero, and the filter starts again from zero.
+    finite: bool = True
 
 
 def observe(
@@ -175,15 +184,22 @@ def observe(
 
     With no previous tick (the first sample) the estimate is zero and ``F_hat`` the static one
     (the residual of the current sample alone with ``v - v_prev = 0`` is not available: no
-    command yet), so the first tick changes nothing.
+    command yet), so the first tick changes nothing. A residual that is not finite (a state
+    estimate that has gone wild, as after a fall) gives the same zero estimate, with
+    ``finite=False``, instead of handing inf and NaN to the distribution and the TSID.
     """
     nv = kin.M.shape[0]
+    zero = ObserverEstimate(np.zeros(6), np.zeros(6), np.zeros(nv), np.zeros(kin.J_c.shape[0]))
     if previous is None:
-        zero = np.zeros(6)
-        return ObserverEstimate(zero, zero, np.zeros(nv), np.zeros(kin.J_c.shape[0]))
-    r = momentum_residual(previous.M, kin.M, previous.h, kin.h, previous.v, v, previous.tau_j, dt_s)
-    F_hat, w_raw = split_base_wrench(r, kin.J_c)
-    w = first_order_filter(previous.base_wrench, w_raw, dt_s, time_constant_s)
+        return zero
+    with np.errstate(over="ignore", invalid="ignore"):
+        r = momentum_residual(previous.M, kin.M, previous.h, kin.h, previous.v, v, previous.tau_j, dt_s)
+        if not np.all(np.isfinite(r)):
+            return dataclasses.replace(zero, finite=False)
+        F_hat, w_raw = split_base_wrench(r, kin.J_c)
+        w = first_order_filter(previous.base_wrench, w_raw, dt_s, time_constant_s)
+    if not (np.all(np.isfinite(F_hat)) and np.all(np.isfinite(w))):
+        return dataclasses.replace(zero, finite=False)
     return ObserverEstimate(
         base_wrench=w,
         com_wrench=wrench_about_com(w, base_position_m, kin.com_position_m),
@@ -265,8 +281,16 @@ class PelvisWrenchObserver(LeafSystem):
     def _update(self, context, state) -> None:
         kin: TaskKinematics = self._kinematics.Eval(context)
         estimate: ObserverEstimate = self._cache.Eval(context)
+        rejected = context.get_abstract_state(self._sample).get_value()
+        rejected = 0 if rejected is None else rejected.rejected
+        if not estimate.finite:
+            rejected += 1
+            if rejected & (rejected - 1) == 0:  # rate limit: counts 1, 2, 4, 8, ...
+                _log.warning("PelvisWrenchObserver: residual not finite at t = %.3f s (the state estimate has "
+                             "gone wild, as after a fall): estimate held at zero (%d ticks)",
+                             context.get_time(), rejected)
         sample = ObserverSample(
             M=kin.M, h=kin.h, v=self._state_port.Eval(context)[self._nq:].copy(),
-            tau_j=self._torque.Eval(context).copy(), base_wrench=estimate.base_wrench,
+            tau_j=self._torque.Eval(context).copy(), base_wrench=estimate.base_wrench, rejected=rejected,
         )
         state.get_mutable_abstract_state(self._sample).set_value(sample)
