@@ -189,6 +189,10 @@ def test_rejects_bad_inputs(plant):
             np.zeros(plant.num_positions() + plant.num_velocities()),
             "reemc_c",
         )
+    wild = np.zeros(plant.num_positions() + plant.num_velocities())
+    wild[0], wild[-1] = 1.0, np.nan  # a velocity gone non-finite: named by its index
+    with pytest.raises(ValueError, match=rf"state_estimate must be finite: entries \[{len(wild) - 1}\]"):
+        compute_task_kinematics(plant, plant.CreateDefaultContext(), wild, "reemc_c")
 
 
 def pinv_task_jacobian(J_s, J_c, n_base=6):

@@ -357,7 +357,9 @@ def compute_task_kinematics(
     if x.shape != (nq + nv,):
         raise ValueError(f"state_estimate must have {nq + nv} elements, got shape {x.shape}")
     if not np.isfinite(x).all():
-        raise ValueError("state_estimate: base quaternion must be finite and non-zero")
+        bad = np.flatnonzero(~np.isfinite(x))
+        raise ValueError(f"state_estimate must be finite: entries {bad[:6].tolist()} (of {nq} positions, "
+                         f"then {nv} velocities) are not")
     q = x[:nq].copy()
     qw, qx, qy, qz = q[0:4].tolist()
     quat_norm = (qw * qw + qx * qx + qy * qy + qz * qz) ** 0.5
