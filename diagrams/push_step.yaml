@@ -32,6 +32,10 @@ controller:
   # no footstep plan: recovery_steps replaces it.
   walking:
     enabled: true
+    # The base's orientation task damped a little more than walk.yaml's 20 1/s: 45 N s to the side
+    # stands on 20 of 24 runs (seeds 0-11, both sides) against 17 with 20, and the 47.5 N s
+    # forward step on 12 of 12 seeds against 11.
+    base_kd_per_s: 30.0
     step_height_m: 0.05
     landing_speed_mps: 0.15
     # (S6): a sole the push lifts while the schedule has it down is held where it stood instead
@@ -46,7 +50,7 @@ controller:
       touchdown_height_m: 0.003
       # (C3): the sole a sideways push unloads hovers a millimetre up and slides under the stance
       # torques; released (share 0) when it moves faster than this, and back once it is still and
-      # down (45 N s to the side: stands on 5 of 8 seeds and sides, none without).
+      # down (45 N s to the side: none of 16 runs stands without it).
       release_speed_mps: 0.03
   recovery_steps:
     enabled: true

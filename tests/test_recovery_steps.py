@@ -390,14 +390,15 @@ def test_the_stance_hold_keeps_a_sole_that_a_lateral_push_lifts_from_flying_off(
 
 
 @pytest.mark.closed_loop
-@pytest.mark.parametrize("impulse_ns, seed", [(45.0, 0), (-45.0, 2), (40.0, 3), (-40.0, 0)])
+@pytest.mark.parametrize("impulse_ns, seed", [(45.0, 0), (-45.0, 2), (45.0, 5), (-45.0, 4)])
 def test_releasing_the_sole_a_sideways_push_unloads_lets_reemc_stand_it(impulse_ns, seed):
     """Issue 18, item 3 (lateral): push_step.yaml as shipped (steps allowed), pushed to the side.
     The push puts REEM-C on one sole; the other hovers a millimetre up and the stance torques
     slide and turn it. With (C3) (``release_speed_mps``) that sole is released, swings back where
     it stood and is taken back once it is still and down: the robot stands without a step (the
     DCM stays inside the polygon), both soles loaded again at the end, the EKF within 1 cm.
-    Without (C3) the same push topples it. (45 N s: 5 of 8 seeds and sides stand, 0 without; 40 N s: 8 of 8, 6 without.)"""
+    Without (C3) the same push topples it. (45 N s, seeds 0-11 both ways: 20 of 24 stand; without
+    (C3) none of seeds 0-7 both ways does.)"""
     from afc_drake.analysis import metrics as metrics_mod
     from afc_drake.simulation import simulate
 
