@@ -176,16 +176,21 @@ class RobotDescription:
         return np.array([self.sole_rectangle_m(side) for side in SIDES])
 
     def sole_corners(self, side: str) -> np.ndarray:
-        """The 4 sole corners (4 x 3, m) in the sole frame of ``side``, ordered (x_min, y_min),
-        (x_min, y_max), (x_max, y_min), (x_max, y_max)."""
-        x0, x1, y0, y1 = self.sole_rectangle_m(side)
-        return np.array([[x, y, 0.0] for x in (x0, x1) for y in (y0, y1)])
+        """The 4 sole corners (4 x 3, m) in the sole frame of ``side`` (`rectangle_corners`)."""
+        return rectangle_corners(self.sole_rectangle_m(side))
 
     def torque_per_amp_nm(self) -> np.ndarray:
         return np.array([self.drives[j].torque_per_amp_nm for j in self.joint_names])
 
     # Where the description was read from (set when loaded; not a YAML key).
     source: str = field(default="", repr=False)
+
+
+def rectangle_corners(rectangle_m) -> np.ndarray:
+    """The 4 corners (4 x 3, m, z = 0) of a sole rectangle (x_min, x_max, y_min, y_max) in its sole
+    frame, ordered (x_min, y_min), (x_min, y_max), (x_max, y_min), (x_max, y_max)."""
+    x0, x1, y0, y1 = np.asarray(rectangle_m, dtype=float)
+    return np.array([[x, y, 0.0] for x in (x0, x1) for y in (y0, y1)])
 
 
 # --------------------------------------------------------------------------------------------

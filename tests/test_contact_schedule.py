@@ -198,6 +198,7 @@ def test_the_lowest_corner_heights_see_a_sole_rolled_on_its_edge_as_down():
     """A sole rolled 0.1 rad about its outer edge has its origin 8 mm up, but its outer edge on
     the floor; the other sole 4 mm above the floor is 4 mm above it."""
     from afc_drake.control.contact_schedule import lowest_corner_heights
+    from afc_drake.description import rectangle_corners
     rect = np.array([[-0.08, 0.13, -0.06, 0.08], [-0.08, 0.13, -0.08, 0.06]])
     roll = 0.1
     R_left = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(roll), -np.sin(roll)], [0.0, np.sin(roll), np.cos(roll)]])
@@ -205,7 +206,7 @@ def test_the_lowest_corner_heights_see_a_sole_rolled_on_its_edge_as_down():
     edge_z = 0.08 * R_left[2, 1]
     positions = np.array([[0.0, 0.075, -edge_z], [0.0, -0.075, 0.004]])
     assert positions[0, 2] > 0.0079
-    heights = lowest_corner_heights(positions, np.array([R_left, np.eye(3)]), rect)
+    heights = lowest_corner_heights(positions, np.array([R_left, np.eye(3)]), [rectangle_corners(r) for r in rect])
     np.testing.assert_allclose(heights, [-0.004, 0.004], atol=1e-12)
 
 

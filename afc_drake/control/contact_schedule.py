@@ -63,6 +63,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.control.com_kinematics import NUM_SOLES
+from afc_drake.description import rectangle_corners
 
 
 @dataclass
@@ -182,15 +183,12 @@ class ScheduleState:
         return np.isfinite(self.released_since_s)
 
 
-def lowest_corner_heights(sole_positions_m, sole_rotations, sole_rectangles_m) -> np.ndarray:
+def lowest_corner_heights(sole_positions_m, sole_rotations, sole_corners_m) -> np.ndarray:
     """Each sole's lowest corner (world z) above the other sole's, m (NUM_SOLES): the soles'
-    poses ((NUM_SOLES, 3), (NUM_SOLES, 3, 3)), their rectangles (x_min, x_max, y_min, y_max) in the
-    sole frames."""
-    low = np.empty(NUM_SOLES)
-    for k in range(NUM_SOLES):
-        x0, x1, y0, y1 = np.asarray(sole_rectangles_m[k], dtype=float)
-        corners = np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
-        low[k] = np.min(corners @ np.asarray(sole_rotations[k])[2]) + sole_positions_m[k][2]
+    poses ((NUM_SOLES, 3), (NUM_SOLES, 3, 3)) and their corners in the sole frames ((NUM_SOLES,
+    4, 3), `description.rectangle_corners`)."""
+    low = np.array([np.min(np.asarray(sole_corners_m[k]) @ np.asarray(sole_rotations[k])[2]) + sole_positions_m[k][2]
+                    for k in range(NUM_SOLES)])
     return low - low[::-1]
 
 
@@ -201,18 +199,18 @@ def full_share_since(t_s: float, plan_share, full_since_s) -> np.ndarray:
     return np.where(full, np.where(np.isnan(since), t_s, since), np.nan)
 
 
-def release_step(t_s: float, plan_share, released_since_s, sole_speed_mps, sole_height_m,
-                 config: ContactDetectionConfig, full_since_s=None) -> np.ndarray:
+def release_step(t_s: float, plan_share, released_since_s, sole_speed_mps, corner_height_m,
+                 config: ContactDetectionConfig, full_since_s) -> np.ndarray:
     """(C3) at the tick ``t_s``: each sole's release time (NaN: not released) from the plan's
     shares, the last tick's release times, each sole's horizontal speed (m/s), its lowest
     corner's height above the other's (m, `lowest_corner_heights`), and when the plan brought
-    each sole to its full share (`full_share_since`; None: from the start)."""
+    each sole to its full share (`full_share_since`)."""
     released = np.array(released_since_s, dtype=float)
     plan = np.asarray(plan_share, dtype=float)
-    speed, height = np.asarray(sole_speed_mps, dtype=float), np.asarray(sole_height_m, dtype=float)
+    speed, height = np.asarray(sole_speed_mps, dtype=float), np.asarray(corner_height_m, dtype=float)
     if config.release_speed_mps <= 0.0 or not np.all(plan > 0.0):
         return np.full(NUM_SOLES, np.nan)  # off, or the plan lifts a sole itself
-    since = np.full(NUM_SOLES, -np.inf) if full_since_s is None else np.asarray(full_since_s, dtype=float)
+    since = np.asarray(full_since_s, dtype=float)
     settled = not np.any(np.isnan(since)) and t_s - np.max(since) >= config.release_after_s - 1e-9
     for k in range(NUM_SOLES):
         if np.isfinite(released[k]):
@@ -306,7 +304,7 @@ class ContactScheduler(LeafSystem):
             if sole_rectangles_m is None or np.shape(sole_rectangles_m) != (NUM_SOLES, 4):
                 raise ValueError("ContactScheduler: release_speed_mps (C3) needs the sole rectangles "
                                  f"({NUM_SOLES} x 4), got {sole_rectangles_m!r}")
-            self._rectangles = np.asarray(sole_rectangles_m, dtype=float)
+            self._corners = np.array([rectangle_corners(r) for r in sole_rectangles_m])
         self._plan = self.DeclareVectorInputPort("plan_contact_schedule", NUM_SOLES)
         self._fraction = self.DeclareVectorInputPort("swing_fraction", NUM_SOLES)
         self._wrenches = self.DeclareVectorInputPort("estimated_contact_wrenches", 6 * NUM_SOLES)
@@ -352,7 +350,7 @@ class ContactScheduler(LeafSystem):
             if release:
                 v = np.asarray(kin.sole_twists, dtype=float).reshape(NUM_SOLES, 6)
                 speed = np.hypot(v[:, 0], v[:, 1])
-                corners = lowest_corner_heights(kin.sole_positions_m, kin.sole_rotations, self._rectangles)
+                corners = lowest_corner_heights(kin.sole_positions_m, kin.sole_rotations, self._corners)
         state = schedule_step(context.get_time(), self._plan.Eval(context), fraction, forces,
                               self._schedule_state(context), self._config, self._period, height, speed, corners)
         discrete_state.set_value(self._state, state.to_vector())

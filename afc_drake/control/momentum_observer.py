@@ -281,8 +281,8 @@ class PelvisWrenchObserver(LeafSystem):
     def _update(self, context, state) -> None:
         kin: TaskKinematics = self._kinematics.Eval(context)
         estimate: ObserverEstimate = self._cache.Eval(context)
-        rejected = context.get_abstract_state(self._sample).get_value()
-        rejected = 0 if rejected is None else rejected.rejected
+        previous = context.get_abstract_state(self._sample).get_value()
+        rejected = 0 if previous is None else previous.rejected
         if not estimate.finite:
             rejected += 1
             if rejected & (rejected - 1) == 0:  # rate limit: counts 1, 2, 4, 8, ...

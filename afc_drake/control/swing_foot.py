@@ -285,15 +285,17 @@ class SwingFootTask(LeafSystem):
             return None
         return context.get_discrete_state(self._stance).get_value()[:4 * NUM_SOLES].reshape(NUM_SOLES, 4)
 
-    def _released_soles(self, context):
-        return self._released.Eval(context) if self._released.HasValue(context) else None
+    def _released_soles(self, context) -> np.ndarray:
+        """(C3): which soles the schedule released (bool, NUM_SOLES; none if unconnected)."""
+        if not self._released.HasValue(context):
+            return np.zeros(NUM_SOLES, bool)
+        return self._released.Eval(context) > 0.5
 
     def _capture_stance(self, context, discrete_state) -> None:
         kin = self._kinematics.Eval(context)
         state = context.get_discrete_state(self._stance).get_value().copy()
-        released = self._released_soles(context)
         # A released sole (C3) is still standing: its release is no new stance to capture.
-        full = bool(np.all((kin.in_contact >= 1.0) | (released is not None and released > 0.5)))
+        full = bool(np.all((kin.in_contact >= 1.0) | self._released_soles(context)))
         if full and not state[4 * NUM_SOLES] > 0.5:  # the first tick, or both have come to full shares
             for k in range(NUM_SOLES):
                 state[4 * k:4 * k + 4] = pose_xyz_yaw(kin.sole_positions_m[k], kin.sole_rotations[k])
