@@ -428,6 +428,30 @@ def test_robot_rejects_injected_commands_keeps_its_controller_and_damps_when_it_
     assert_drives_got_only_finite_currents_within_limits(robot)
 
 
+def test_the_first_command_drives_tick_0_and_costs_none_of_the_silence_budget():
+    """The start: the first command is taken in at once (a forced update, so that it drives the
+    first plant step). The periodic update of tick 0 must not take the tick in a second time and
+    count it silent: it did, and a real-time start, which holds the first command for tick 1 too
+    (the command answering status 1 drives tick 2), then damped whenever that answer came a tick
+    late (CI: one damping tick in a real-time squat)."""
+    scenario = load_scenario(STAND, "duration: 0.2\nlcm: {url: 'memq://'}")
+    transport = Transport("memq://")
+    robot = LcmRobot(scenario, transport)
+    robot.publish_status()
+    transport.publish(scenario.lcm.command_channel,
+                      make_command(3, 1, 0, simulated_utime(0, T), NAMES, np.full(N, 0.5)).encode())
+    robot.advance(robot.collect_commands())
+    robot.publish_status()
+    state = robot.interface()
+    assert (state["accepted_count"], state["ticks_without_command"], state["damping"]) == (1, 0, 0)
+    modes = []
+    for _ in range(scenario.lcm.command_timeout_ticks):
+        robot.advance(robot.collect_commands())
+        robot.publish_status()
+        modes.append(robot.interface()["damping"])
+    assert modes == [0] * (scenario.lcm.command_timeout_ticks - 1) + [1]
+
+
 def test_lockstep_robot_waits_past_a_command_for_a_future_status():
     scenario = load_scenario(STAND, "duration: 0.2\nlcm: {url: 'memq://', lockstep: true, lockstep_timeout_s: 0.2}")
     transport = Transport("memq://")

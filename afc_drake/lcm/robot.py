@@ -237,7 +237,8 @@ class CommandReceiver(LeafSystem):
     ones) with ``hold_stiffness_nm_per_rad`` and damps with ``damping_nms_per_rad``. Once per tick, half a plant step after
     it (periodic unrestricted update at offset ``plant_step_s / 2``: the next plant step uses it),
     :func:`receive_commands` updates the held current and counters; a forced update does the
-    same at once (the robot's start: the first command drives the first plant step).
+    same at once (the robot's start: the first command drives the first plant step), and the
+    periodic update of that tick then leaves it be: a tick's commands are taken in once.
     Outputs ``motor_current`` (n, A): the held current, or the damping mode's law; ``commanded_torque`` (n, N m): the held current times the nominal factors (what the
     controller asked for); ``robot_interface`` (``RECEIVER_FIELDS``).
 
@@ -264,6 +265,9 @@ class CommandReceiver(LeafSystem):
         self._held = self.DeclareDiscreteState(n)
         self._hold = self.DeclareDiscreteState(n)  # joint positions the damping mode holds
         self._book = self.DeclareDiscreteState(initial_receiver(self._timeout))
+        # The tick whose commands were taken in last: the start's forced update takes tick 0's,
+        # and the periodic update of the same tick must not count it again as a silent tick.
+        self._taken_tick = self.DeclareDiscreteState([-1.0])
         held_ticket = self.discrete_state_ticket(self._held)
         book_ticket = self.discrete_state_ticket(self._book)
         self.DeclareVectorOutputPort("motor_current", n, self._calc_current, prerequisites_of_calc={
@@ -296,9 +300,13 @@ class CommandReceiver(LeafSystem):
 
     def _tick(self, context, state) -> None:
         t = context.get_time()
+        tick = tick_index(t, self._period)
+        if tick == context.get_discrete_state(self._taken_tick).value()[0]:
+            return  # once per tick (the robot's start ran the forced update for tick 0)
+        state.get_mutable_discrete_state(self._taken_tick).SetFromVector([tick])
         book, held, events = receive_commands(
             context.get_discrete_state(self._book).value(), context.get_discrete_state(self._held).value(),
-            self._messages.Eval(context), status_sequence=tick_index(t, self._period), utime_of=self.utime_of,
+            self._messages.Eval(context), status_sequence=tick, utime_of=self.utime_of,
             time_s=t, joint_names=self._joints, current_limit_a=self._i_max,
             implausible_factor=self._implausible, timeout_ticks=self._timeout, takeover_ticks=self._takeover,
         )
