@@ -28,6 +28,10 @@ controller:
     kp_com_horizontal_n_per_m: 774.0
     kd_com_horizontal_ns_per_m: 464.4
     regularization: 0.01
+    # The angular rows 5x the linear ones: on one sole the base's orientation holds (pelvis tilt
+    # 0.06 rad at 45 N s to the side, 0.12 with equal weights) and the robot stands 2 N s more
+    # (ground truth: 47 N s against 45). Lower angular weights (0.1-0.5) fall sooner.
+    wrench_weights: [1.0, 1.0, 1.0, 5.0, 5.0, 5.0]
   # The walking controller (swing-foot task, touch-downs from the estimated sole wrench), with
   # no footstep plan: recovery_steps replaces it.
   walking:
@@ -54,6 +58,9 @@ controller:
       release_speed_mps: 0.03
   recovery_steps:
     enabled: true
+    # (R5): no step out of reach while the DCM is inside the feet (the default, said here because
+    # it decides the sideways pushes: such a step is with the loaded foot).
+    stand_while_inside: true
   ekf:
     contact_min_load_share: 0.5
   compensator_gains:

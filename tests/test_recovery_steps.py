@@ -181,6 +181,25 @@ def test_a_dcm_beyond_the_toes_starts_a_step_at_once():
     assert np.allclose(com[3:5], [velocity, 0.0], atol=1e-9)
 
 
+def test_a_step_out_of_reach_waits_while_the_dcm_is_inside_and_is_taken_once_it_is_out():
+    """(R5) ``stand_while_inside``: a DCM 1 cm inside the left sole's outer edge (0.17 m) is
+    within the trigger margin, but its step, with the loaded left foot over the right's CoP,
+    would have to land 1 m out: no step while the DCM is inside; 1 cm beyond the edge, the
+    clamped step is taken; with the option off, the clamped step at once."""
+    inside, outside = 0.16 * OMEGA, 0.18 * OMEGA  # xi = v / omega, the CoM at the midpoint
+    far = dict(max_forward_m=5.0, max_backward_m=5.0, max_width_m=5.0, max_reach_m=5.0)
+    assert not _plan((0.0, 0.16))[0].reachable and _plan((0.16, 0.0), **far)[0].reachable
+
+    def steps(velocity, **overrides):
+        diagram, reference, context = _reference([0.0, 0.0, Z0], [0.0, velocity, 0.0], **overrides)
+        sub = reference.GetMyContextFromRoot(_advance(diagram, context, 0.1))
+        return reference.GetOutputPort("recovery_step_count").Eval(sub)[0]
+
+    assert steps(inside) == 0
+    assert steps(outside) == 1
+    assert steps(inside, stand_while_inside=False) == 1
+
+
 def test_non_finite_com_estimates_never_start_a_step():
     diagram, reference, context = _reference([0.0, 0.0, Z0], [np.nan, 0.0, 0.0])
     context = _advance(diagram, context, 0.2)
@@ -370,14 +389,17 @@ def test_the_stance_hold_keeps_a_sole_that_a_lateral_push_lifts_from_flying_off(
     left sole's outer edge and the unloaded right sole lifts while the schedule has it down;
     the stance torques of a fixed sole then fling it (turned by more than 1 rad on these seeds)
     and the robot falls. With (S6), push_step.yaml's ``stance_hold``, the sole is held where it
-    stood: it still turns (0.56 and 0.6 rad on these seeds, against 1.12 and 1.28 without), but
-    the robot stands."""
+    stood: it turns less (0.12 and 0.61 rad on these seeds, against 1.20 and 1.04 without), and
+    the robot stands. Run with equal wrench weights, the setting it was measured with: with
+    push_step's angular rows at 5x and without (C3), the hold alone no longer decides it (40 N s,
+    seeds 1-6: 4 stand with it, 3 without)."""
     from afc_drake.analysis import metrics as metrics_mod
     from afc_drake.simulation import simulate
 
     push = ("{random_seed: %d, plant: {pushes: [{start_s: 1.0, duration_s: 0.1, impulse_ns: [0.0, 40.0, 0.0]}]},"
             " controller: {recovery_steps: {enable_after_s: 100.0}, walking: {swing_foot: {stance_hold: %s},"
-            " contact_detection: {release_speed_mps: 0.0}}}}")  # (S6) alone: no (C3)
+            " contact_detection: {release_speed_mps: 0.0}},"  # (S6) alone: no (C3)
+            " centroidal: {wrench_weights: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]}}}")
     runs = {}
     for hold in ("true", "false"):
         scenario = load_scenario(DIAGRAMS / "push_step.yaml", [push % (seed, hold)])
@@ -397,8 +419,9 @@ def test_releasing_the_sole_a_sideways_push_unloads_lets_reemc_stand_it(impulse_
     slide and turn it. With (C3) (``release_speed_mps``) that sole is released, swings back where
     it stood and is taken back once it is still and down: the robot stands without a step (the
     DCM stays inside the polygon), both soles loaded again at the end, the EKF within 1 cm.
-    Without (C3) the same push topples it. (45 N s, seeds 0-11 both ways: 20 of 24 stand; without
-    (C3) none of seeds 0-7 both ways does.)"""
+    Without (C3) the same push topples it. (45 N s, seeds 0-11 both ways: all 24 stand; without
+    (C3) none of seeds 0-7 both ways does. These four: 88-101 ticks released, 386-458 N on each
+    sole at the end, the base back within 1 cm.)"""
     from afc_drake.analysis import metrics as metrics_mod
     from afc_drake.simulation import simulate
 
@@ -419,6 +442,35 @@ def test_releasing_the_sole_a_sideways_push_unloads_lets_reemc_stand_it(impulse_
     pushed_off = 1 if impulse_ns > 0 else 0  # the sole away from the push is the one released
     assert released[:, pushed_off].sum() > 0 and released[:, 1 - pushed_off].sum() == 0
     assert not released[-1].any() and np.all(forces[-1, [2, 5]] > 100.0)
-    assert np.linalg.norm(x[-1, 4:6] - x[0, 4:6]) < 0.1
+    assert np.linalg.norm(x[-1, 4:6] - x[0, 4:6]) < 0.03 and m["base_tilt_max_rad"] < 0.1
     assert m["ekf_base_position_error_max_m"] < 0.01
     assert runs[0.0][0]["fell"]
+
+
+@pytest.mark.closed_loop
+@pytest.mark.parametrize("seed", [0, 9])
+def test_no_step_out_of_reach_while_the_dcm_is_inside_lets_reemc_stand_a_sideways_push(seed):
+    """Issue 18, item 3 (lateral), (R5) ``stand_while_inside`` in closed loop: push_step.yaml as
+    shipped, 45 N s to the right. The DCM comes within the trigger margin of the right sole's
+    outer edge, and the step (R2) asks for is with the loaded right foot, out of reach. As
+    shipped no step is taken and REEM-C stands on that sole (the left one released by (C3));
+    with the option off it takes the clamped step, whose weight shift onto the left foot throws
+    the DCM out, and it falls (seeds 0, 1, 5, 9, 10 of 0-11 did, with push_step's other settings)."""
+    from afc_drake.analysis import metrics as metrics_mod
+    from afc_drake.simulation import simulate
+
+    push = ("{random_seed: %d, plant: {pushes: [{start_s: 1.0, duration_s: 0.1, impulse_ns: [0.0, -45.0, 0.0]}]},"
+            " controller: {recovery_steps: {stand_while_inside: %s}}}")
+    runs = {}
+    for wait in ("true", "false"):
+        scenario = load_scenario(DIAGRAMS / "push_step.yaml", [push % (seed, wait)])
+        log, wall, _, station, _ = simulate(scenario, progress=False)
+        runs[wait] = (metrics_mod.compute(scenario, log, wall, station), log)
+    (m, log), (m_off, log_off) = runs["true"], runs["false"]
+    steps = (np.asarray(log["controller_recovery_step_count"]).max(),
+             np.asarray(log_off["controller_recovery_step_count"]).max())
+    print({"fell": (m["fell"], m_off["fell"]), "steps started": steps, "tilt max": m["base_tilt_max_rad"]})
+    assert not m["fell"] and steps[0] == 0
+    assert m["base_tilt_max_rad"] < 0.1 and m["ekf_base_position_error_max_m"] < 0.01
+    assert m_off["fell"] and steps[1] >= 1
+

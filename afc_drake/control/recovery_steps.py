@@ -43,7 +43,13 @@ within reach: within ``max_reach_m`` of the CoM the plan predicts at the touch-d
 ``crouch_m`` over the swing (and back up after it), which lengthens the stepping leg's reach. A longer swing
 lets the DCM run further from p_s, so the step grows with it: a hard push gets a quick step.
 If none reaches, the shortest swing and its footstep clamped into reach (the plan then does
-not start at the measured DCM; the CoM PD takes up the difference).
+not start at the measured DCM; the CoM PD takes up the difference). With
+``stand_while_inside`` such a step is not taken while the DCM is still inside the support
+polygon (within ``trigger_margin_m`` of its edge): the CoP at the edge can still bring it back,
+and a step that cannot reach where the capture point says is mostly a sidestep with the loaded
+foot, whose weight shift throws the DCM further out (REEM-C, 45 N s to the side: the step asks
+for 0.6 m and more, and the robot fell where it stood without it). Once the DCM is out, the
+clamped step is the better chance.
 
 Step adjustment (R6). Through the swing, up to ``freeze_before_touchdown_s`` before its
 touch-down, (R4) is solved again at every tick from that tick's measured CoM and DCM (same foot,
@@ -127,6 +133,9 @@ class RecoveryStepConfig:
     min_double_support_s: float = 0.1
     #: Most recovery steps in a run.
     max_steps: int = 4
+    #: (R5): no step whose footstep is out of reach while the DCM is still inside the support
+    #: polygon.
+    stand_while_inside: bool = True
 
     def validate(self, where: str = "controller.recovery_steps") -> None:
         check_numbers(self, where,
@@ -284,6 +293,8 @@ class RecoveryPlan(WalkingPlan):
     rise: bool = True
     #: What the plan was built from, with the foot, swing and stance CoP it chose.
     start: Optional[RecoveryStart] = None  # noqa: UP045
+    #: (R5): the footstep (R4) solved for lies within reach (false: it was clamped into it).
+    reachable: bool = True
 
     def sample(self, t: float) -> np.ndarray:
         out = super().sample(t)
@@ -337,6 +348,7 @@ def plan_recovery(start: RecoveryStart, walking: WalkingPlanConfig, config: Reco
         if in_reach_as_solved:
             break
     swing_s, footstep, dcm = chosen
+    reachable = dcm is not None
     if dcm is None:  # clamped: the plan of the footstep it can reach
         dcm = _dcm_plan(start, p0, p_s, footstep, stance_pose[:2], swing_s, config, omega)
     trigger = start.trigger_time_s
@@ -362,6 +374,7 @@ def plan_recovery(start: RecoveryStart, walking: WalkingPlanConfig, config: Reco
         com_height_m=float(com_height_m),
         omega=float(omega),
         dcm=dcm,
+        reachable=reachable,
     )
 
 
@@ -474,9 +487,11 @@ class RecoveryStepReference(LeafSystem):
             start = plan.start
         elif measured and ready and count < self._config.max_steps and t >= self._config.enable_after_s:
             hull = convex_hull(np.vstack([sole_corners_xy(feet[f], self._rectangles[f]) for f in FEET]))
-            if distance_beyond_edges(dcm, hull) > -self._config.trigger_margin_m:
-                plan = self.plan_from(RecoveryStart(t, com[:2].copy(), dcm, feet))
-                start = plan.start
-                count += 1
+            beyond = distance_beyond_edges(dcm, hull)
+            if beyond > -self._config.trigger_margin_m:
+                candidate = self.plan_from(RecoveryStart(t, com[:2].copy(), dcm, feet))
+                if candidate.reachable or beyond > 0.0 or not self._config.stand_while_inside:
+                    plan, start = candidate, candidate.start
+                    count += 1
         sample = standing_sample(self._com0, feet["left"]) if plan is None else plan.sample(t)
         discrete_state.set_value(self._state, np.r_[sample, count, start.to_vector()])
