@@ -43,7 +43,8 @@ controller:
     step_height_m: 0.05
     landing_speed_mps: 0.15
     # (S6): a sole the push lifts while the schedule has it down is held where it stood instead
-    # of flung by the stance torques (40 N s to the side: 2 of 4 seeds fell without it).
+    # of flung by the stance torques (without (C3), equal wrench weights: 40 N s to the side, 2 of
+    # 4 seeds fell without it); (C3) needs it, as the released sole's target.
     swing_foot: {stance_hold: true}
     contact_detection:
       enabled: true
