@@ -4,8 +4,9 @@
 (a) From above: the planned footprints (the robot's sole rectangles at the planned placements,
 dashed), where each sole actually stood after its touch-down (solid), the planned CoM and DCM
 paths and the true CoM and DCM (world, m). (b) Per footstep: the distance between the planned
-placement and the sole 0.1 s after touch-down (mm). (c) The CoM tracking error over time (true
-CoM minus planned, x/y/z, mm) with the single-support phases shaded. (d) The compensator's
+placement and the sole 0.1 s after touch-down (mm; a run without footsteps says so). (c) The CoM tracking error over time (true
+CoM minus planned, x/y/z, mm) with the single-support phases shaded, and the times a sole was
+released (C3). (d) The compensator's
 Coulomb estimates theta_c of the left leg's joints over the walk (N m).
 """
 
@@ -23,6 +24,7 @@ from afc_drake.analysis.metrics import plan_omega, swing_ends, true_com_and_velo
 
 #: The log key whose presence means the run walked.
 WALKING_KEY = "controller_walking_swing_foot_index_unitless"
+RELEASED_KEY = "controller_walking_released_unitless"
 
 
 def _footprint(ax, rectangle, x, y, yaw, **style):
@@ -86,8 +88,14 @@ def plot_walking(scenario, log, station, out: Path) -> list[Path]:
     top.set_title("(a) from above: footprints, CoM and DCM", loc="left")
     legend_outside(top)
 
-    axes[1].bar(np.arange(1, len(errors) + 1), errors, color=["C0" if f == 0 else "C3" for f in placements])
-    axes[1].axhline(10.0, color="k", ls=":", lw=1)
+    if errors:
+        axes[1].bar(np.arange(1, len(errors) + 1), errors, color=["C0" if f == 0 else "C3" for f in placements])
+        axes[1].axhline(10.0, color="k", ls=":", lw=1)
+        axes[1].set_xticks(np.arange(1, len(errors) + 1))
+    else:  # a push the robot stood without a step
+        axes[1].text(0.5, 0.5, "no footstep in this run", ha="center", va="center", transform=axes[1].transAxes)
+        axes[1].set_xticks([])
+        axes[1].set_yticks([])
     axes[1].set_xlabel("footstep")
     axes[1].set_ylabel("placement error [mm]")
     axes[1].set_title("(b) each sole 0.1 s after touch-down against its plan (dotted: 1 cm)", loc="left")
@@ -98,6 +106,11 @@ def plot_walking(scenario, log, station, out: Path) -> list[Path]:
     single = index >= 0
     axes[2].fill_between(t, 0, 1, where=single, color="0.9", transform=axes[2].get_xaxis_transform(),
                          label="single support")
+    if RELEASED_KEY in log:  # (C3): a sole released while the plan has it down
+        released = np.asarray(log[RELEASED_KEY]).max(axis=1) > 0.5
+        if released.any():
+            axes[2].fill_between(t, 0, 1, where=released, color="C1", alpha=0.15,
+                                 transform=axes[2].get_xaxis_transform(), label="a sole released (C3)")
     axes[2].set_ylabel("CoM - plan [mm]")
     axes[2].set_title("(c) CoM tracking error", loc="left")
     legend_outside(axes[2])
@@ -111,5 +124,6 @@ def plot_walking(scenario, log, station, out: Path) -> list[Path]:
     axes[3].set_title("(d) compensator's Coulomb estimates, left leg", loc="left")
     legend_outside(axes[3])
     axes[2].sharex(axes[3])
-    fig.suptitle(f"{scenario.name}: walk ({scenario.controller.compensator}, {scenario.controller.state_source})")
+    what = "recovery steps" if scenario.controller.recovery_steps.enabled else "walk"
+    fig.suptitle(f"{scenario.name}: {what} ({scenario.controller.compensator}, {scenario.controller.state_source})")
     return save_figure(fig, Path(out) / "walking.png")
