@@ -36,9 +36,10 @@ controller:
   # no footstep plan: recovery_steps replaces it.
   walking:
     enabled: true
-    # The base's orientation task damped a little more than walk.yaml's 20 1/s: 45 N s to the side
-    # stands on 20 of 24 runs (seeds 0-11, both sides) against 17 with 20, and the 47.5 N s
-    # forward step on 12 of 12 seeds against 11.
+    # The base's orientation task damped a little more than walk.yaml's 20 1/s (measured with
+    # equal wrench weights and the clamped step taken: 45 N s to the side stood on 20 of 24 runs,
+    # seeds 0-11 both sides, against 17 with 20, and the 47.5 N s forward step on 12 of 12 seeds
+    # against 11).
     base_kd_per_s: 30.0
     step_height_m: 0.05
     landing_speed_mps: 0.15
