@@ -33,6 +33,12 @@ def frozen_heap():
         gc.unfreeze()
 
 
+def log_at_doubling(count: int) -> bool:
+    """True at counts 1, 2, 4, 8, ...: a condition that repeats every tick (a rejected sample, a
+    non-finite residual) is logged at ever longer intervals, never once per tick of the loop."""
+    return count > 0 and count & (count - 1) == 0
+
+
 def percentiles_ms(name: str, seconds) -> dict:
     """``{name_p50_ms, name_p99_ms, name_max_ms}`` of durations in seconds (None without any)."""
     ms = np.asarray(seconds, float) * 1e3

@@ -24,7 +24,7 @@ from afc_drake.analysis import metrics as metrics_mod
 from afc_drake.lcm.bridge import LcmControllerLoop
 from afc_drake.lcm.config import DEFAULT_LCM_URL
 from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
-from afc_drake.lcm.robot import LcmRobot
+from afc_drake.lcm.robot import RECEIVER_FIELDS, LcmRobot
 from afc_drake.lcm.transport import Transport, private_network_prefix
 from afc_drake.scenario import load_scenario
 from afc_drake.simulation import simulate
@@ -204,22 +204,13 @@ def read_lcm_log(path, name):
     return statuses, commands
 
 
-class Silence(int):
-    """A number of consecutive ticks without an accepted command, with the tick it ended at."""
-    tick = -1
-
-
-def longest_silence_ticks(tmp_path) -> Silence:
+def longest_silence_ticks(tmp_path) -> tuple[int, int]:
     """The longest run of ticks the robot went without an accepted command (after the start's
-    wait for the first one), from its log; with the tick where it peaked. Printed per round so
+    wait for the first one), from its log, and the tick where it peaked. Printed per round so
     that a damping round says whether the start or the middle of the run went silent."""
-    from afc_drake.lcm.robot import RECEIVER_FIELDS  # noqa: PLC0415
-
     log = np.load(tmp_path / "run" / "robot" / "log.npz")
     without = log["robot_interface_si"][1:, RECEIVER_FIELDS.index("ticks_without_command")]
-    peak = Silence(int(without.max()))
-    peak.tick = int(np.argmax(without)) + 1
-    return peak
+    return int(without.max()), int(np.argmax(without)) + 1
 
 
 def controller_metrics(tmp_path, i=0):
@@ -295,10 +286,10 @@ def check_one_real_time_squat(tmp_path, direct):
                                                     [{"start": "now"}])
     assert [c["rc"] for c in result["controllers"]] == [0]
     lcm_, ctrl = metrics["lcm"], controller_metrics(tmp_path)
-    silent = longest_silence_ticks(tmp_path)
+    silent, silent_tick = longest_silence_ticks(tmp_path)
     print(f"real time: CoM z RMSE {metrics['com_z_rmse_m'] * 1e3:.3f} mm (direct {direct * 1e3:.3f} mm), "
           f"fresh {lcm_['fresh_command_fraction']:.4f}, longest silence {silent} tick(s) at tick "
-          f"{silent.tick}, damping ticks {lcm_['damping_tick_count']} (from {lcm_['damping_entered_s']:.3f} s), late ticks "
+          f"{silent_tick}, damping ticks {lcm_['damping_tick_count']} (from {lcm_['damping_entered_s']:.3f} s), late ticks "
           f"{lcm_['late_tick_count']}, round trip p50/p99 {lcm_['round_trip_p50_ms']:.2f}/"
           f"{lcm_['round_trip_p99_ms']:.2f} ms, status interval p99 {lcm_['status_interval_p99_ms']:.2f} ms; "
           f"controller receive-to-publish p50/p99/max {ctrl['compute_p50_ms']:.2f}/{ctrl['compute_p99_ms']:.2f}/"

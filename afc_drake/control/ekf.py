@@ -95,6 +95,7 @@ from pydrake.systems.framework import LeafSystem
 from afc_drake.control.small_linalg import cross3, quat_to_rotation, skew  # noqa: F401 (quat_to_rotation: re-exported)
 from afc_drake.description import RobotDescription, describe
 from afc_drake.jit import floats, kernel, warm_up
+from afc_drake.realtime import log_at_doubling
 
 _log = logging.getLogger(__name__)
 
@@ -1044,14 +1045,14 @@ class FloatingBaseEkf(LeafSystem):
 
     @staticmethod
     def _warn_rejected(t: float, count: int, imu_ok: bool, encoders_ok: bool) -> None:
-        if count & (count - 1) == 0:  # rate limit: counts 1, 2, 4, 8, ...
+        if log_at_doubling(count):
             bad = [name for name, ok in (("IMU", imu_ok), ("encoders", encoders_ok)) if not ok]
             _log.warning("FloatingBaseEkf: rejected %s sample at t = %.3f s (%d rejected ticks)",
                          " and ".join(bad), t, count)
 
     @staticmethod
     def _warn_outlier(t: float, count: int, outliers: int) -> None:
-        if count & (count - 1) == 0:  # rate limit: counts 1, 2, 4, 8, ...
+        if log_at_doubling(count):
             soles = [name for name, bit in (("left", 2), ("right", 1)) if outliers & bit]
             _log.warning("FloatingBaseEkf: %s sole held out of the update at t = %.3f s: its kinematics "
                          "say it moved while in contact (%d outliers)", " and ".join(soles), t, count)

@@ -53,6 +53,7 @@ from afc_drake.control import small_linalg
 from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
 from afc_drake.control.small_linalg import skew
 from afc_drake.control.system_ports import declare_field_outputs
+from afc_drake.realtime import log_at_doubling
 
 _log = logging.getLogger(__name__)
 
@@ -285,7 +286,7 @@ class PelvisWrenchObserver(LeafSystem):
         rejected = 0 if previous is None else previous.rejected
         if not estimate.finite:
             rejected += 1
-            if rejected & (rejected - 1) == 0:  # rate limit: counts 1, 2, 4, 8, ...
+            if log_at_doubling(rejected):
                 _log.warning("PelvisWrenchObserver: residual not finite at t = %.3f s (the state estimate has "
                              "gone wild, as after a fall): estimate held at zero (%d ticks)",
                              context.get_time(), rejected)
