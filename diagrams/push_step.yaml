@@ -4,8 +4,9 @@
 # (controller.recovery_steps, docs/equations.md (R1)-(R6)) and stands again over its new feet.
 # Without the step the same push topples it; 45 N s it survives without or with a step. To the side
 # (R2)'s step cannot catch the push (it would be with the loaded foot, 0.6 m and more; a cross-over
-# with the other foot could, scripts/push_bounds.py, and is not built): REEM-C stands it on one
-# foot, the unloaded sole released (C3) until it is back on the floor.
+# with the other foot reaches, scripts/push_bounds.py, but asks the hips for several times their
+# torque, docs/equations.md (R5)): REEM-C stands it on one foot, the unloaded sole released (C3)
+# until it is back on the floor.
 name: push_step
 duration: 4.0
 random_seed: 0

@@ -18,9 +18,10 @@ torque limit), so a controller that misses one of these misses physics, not tuni
    inner edge, the nearest point to the DCM); the DCM runs away from that point meanwhile, and
    the new sole's outer edge must reach xi at its touch-down T.
 3. Cross-over step with the unloaded foot. The CoP stays at the loaded sole's outer edge; the
-   crossing sole (its centre) must land at least ``xi(T) - (sole's outer half-width)`` outboard
-   (the DCM inside the new polygon), in front of or behind the stance sole (the soles may not
-   overlap).
+   crossing sole lands in front of or behind the stance sole (the legs must pass each other) and
+   far enough outboard that the DCM at its touch-down T is inside the convex hull of the two
+   soles (with the crossing sole behind, that hull's outer edge runs diagonally from its front
+   corner to the stance sole's, so the step must go further out than the DCM itself).
 
 Whether the crossing sole can get there is kinematics (joint limits, the legs not through each
 other) and speed (joint velocity limits), by inverse kinematics on the robot's model: the stance
@@ -31,7 +32,9 @@ kept ``--clearance`` apart (the model files have no collision geometry of the le
 ours and the radius is a guess: REEM-C's thighs are about 0.1 m across). The least time to the
 landing pose is the slowest joint's quintic rest-to-rest move, ``1.875 |dq| / v_max`` (a lower
 bound: the swing path around the stance leg is longer), after ``--lift-delay`` from the push's
-start.
+start. Torque limits are not checked, and they bind: a prototype of the cross-over on the full
+stack (REEM-C, 55 and 60 N s) fell, its TSID asking the hips and ankles for several times their
+effort limits in a 0.3-0.4 s swing.
 
 Usage: ``python scripts/push_bounds.py [--robot reemc_c] [--impulse 60] [--duration 0.1]
 [--leg-radius 0.05]``; prints the bounds and the cross-over table (m, s, N s).
@@ -55,6 +58,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 
+from afc_drake.control.recovery_steps import convex_hull, distance_beyond_edges, sole_corners_xy
 from afc_drake.description import describe
 from afc_drake.models import add_robot, standing_positions
 
@@ -78,6 +82,23 @@ def dcm_after(t_s: float, cop_m: float, force_n: float, duration_s: float, mass_
     rest = cop_m - force_n / (mass_kg * omega ** 2)  # the DCM's equilibrium while pushed
     xi = rest + (0.0 - rest) * math.exp(omega * min(t_s, duration_s))
     return cop_m + (xi - cop_m) * math.exp(omega * max(t_s - duration_s, 0.0))
+
+
+def least_outboard_m(dcm_xy, stance_xyz_yaw, stance_rectangle, crossing_rectangle, ahead_m: float,
+                     most_m: float = 1.0, resolution_m: float = 0.001) -> float:
+    """The least distance (m) a crossing sole ``ahead_m`` in front of a right stance sole must land
+    to its right (stance frame) for ``dcm_xy`` to be inside the convex hull of the two soles; NaN
+    if not within ``most_m``."""
+    stance = np.asarray(stance_xyz_yaw, float)
+    stance_corners = sole_corners_xy(stance, stance_rectangle)
+    c, s = math.cos(stance[3]), math.sin(stance[3])
+    for outboard in np.arange(-0.5, most_m + 1e-12, resolution_m):
+        offset = np.array([c * ahead_m + s * outboard, s * ahead_m - c * outboard])
+        crossing = np.r_[stance[:2] + offset, stance[2], stance[3]]
+        hull = convex_hull(np.vstack([stance_corners, sole_corners_xy(crossing, crossing_rectangle)]))
+        if distance_beyond_edges(dcm_xy, hull) <= 0.0:
+            return float(outboard)
+    return math.nan
 
 
 # ------------------------------------------------------------------------------------------
@@ -215,12 +236,18 @@ def main() -> None:
           "sole's inner edge: the right sole's centre must land this far right of the left sole's:")
     print("  " + ", ".join(f"T {t:.2f} s: {left[1] - (com[1] + dcm_after(t, inner_left, force, args.duration, m, omega) - ry0):.2f} m"
                            for t in times))
-    print("(3) cross-over with the unloaded (left) foot, CoP at the right sole's outer edge: its centre must land "
-          "at least this far right of the right sole's (negative: left of it, the soles fore and aft):")
-    need = {t: right[1] - (com[1] + dcm_after(t, outer_right, force, args.duration, m, omega) - ly0) for t in times}
-    print("  " + ", ".join(f"T {t:.2f} s: {need[t]:+.3f} m" for t in times))
+    offsets = [-0.35, -0.3, -0.25, -0.2, 0.2, 0.25, 0.3, 0.35]
+    stance_pose = np.r_[right, 0.0]
+    stance_pose[3] = math.atan2(legs.sole_pose[1].rotation().matrix()[1, 0], legs.sole_pose[1].rotation().matrix()[0, 0])
+    dcm = {t: np.array([com[0], com[1] + dcm_after(t, outer_right, force, args.duration, m, omega)]) for t in times}
+    need = {(x, t): least_outboard_m(dcm[t], stance_pose, d.sole_rectangle_m("right"), d.sole_rectangle_m("left"), x)
+            for x in offsets for t in times}
+    print("(3) cross-over with the unloaded (left) foot, CoP at the right sole's outer edge: the DCM at the touch-down "
+          "T, and how far right of the right sole's centre the left sole's must land for the DCM to be inside the "
+          "two soles' hull, per how far ahead it lands:")
+    for t in times:
+        print(f"  T {t:.2f} s: DCM y {dcm[t][1]:+.3f} m; " + ", ".join(f"{x:+.2f} ahead: {need[x, t]:+.3f} m" for x in offsets))
 
-    offsets = [-0.35, -0.3, -0.25, 0.25, 0.3, 0.35]
     print(f"\nReach of the crossing (left) sole, right of the right sole (legs {args.leg_radius} m capsules, "
           f"{args.clearance} m apart, base within {args.max_base_rotation} rad of upright):")
     reach = {}
@@ -237,14 +264,15 @@ def main() -> None:
     for t in times:
         row = []
         for x in offsets:
-            q = legs.landing_pose(x, need[t], clearance_m=args.clearance, max_base_rotation_rad=args.max_base_rotation)
+            q = None if math.isnan(need[x, t]) else legs.landing_pose(
+                x, need[x, t], clearance_m=args.clearance, max_base_rotation_rad=args.max_base_rotation)
             if q is None:
                 row.append(f"{x:+.2f}: out of reach")
                 continue
             slowest, joint = legs.quintic_time_s(q)
             verdict = "ok" if args.lift_delay + slowest <= t else "too slow"
-            row.append(f"{x:+.2f}: {args.lift_delay + slowest:.2f} s {verdict} ({joint})")
-        print(f"  T {t:.2f} s, {need[t]:+.3f} m right | " + " | ".join(row), flush=True)
+            row.append(f"{x:+.2f}: {args.lift_delay + slowest:.2f} s {verdict} ({joint.replace('_joint', '')})")
+        print(f"  T {t:.2f} s | " + " | ".join(row), flush=True)
 
 
 if __name__ == "__main__":

@@ -46,6 +46,25 @@ def test_standing_bound_puts_the_dcm_on_the_edge_at_the_push_end():
     assert J > edge * M * OMEGA  # a 0.1 s push is pushed against for its 0.1 s
 
 
+def test_least_outboard_puts_the_dcm_on_the_hull_edge():
+    """A crossing sole 0.25 m behind a stance sole at the origin, the DCM 5 cm outboard of the
+    stance sole's edge: the hull's outer edge runs from the crossing sole's front-outer corner
+    (-0.12, -o - 0.06) to the stance sole's (0.13, -0.08), and passes the DCM (0, -0.13) for
+    o = (0.13 - 0.0312 - 0.0384) / 0.52 = 0.1162 m."""
+    right, left = (-0.08, 0.13, -0.08, 0.06), (-0.08, 0.13, -0.06, 0.08)
+    o = push_bounds.least_outboard_m([0.0, -0.13], [0.0, 0.0, 0.0, 0.0], right, left, -0.25)
+    assert o == pytest.approx(0.1162, abs=1.5e-3)
+    # further behind, the diagonal is flatter: the step must go further out
+    assert push_bounds.least_outboard_m([0.0, -0.13], [0.0, 0.0, 0.0, 0.0], right, left, -0.35) > o + 0.02
+    # turned with the stance sole, the same answer
+    yaw = 0.7
+    R = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    turned = push_bounds.least_outboard_m(R @ [0.0, -0.13], [0.0, 0.0, 0.0, yaw], right, left, -0.25)
+    assert turned == pytest.approx(o, abs=1.5e-3)
+    # a DCM inside the stance sole needs no step: the scan's first placement already holds it
+    assert push_bounds.least_outboard_m([0.0, -0.05], [0.0, 0.0, 0.0, 0.0], right, left, -0.25) == pytest.approx(-0.5)
+
+
 @pytest.fixture(scope="module")
 def legs():
     return push_bounds.Legs("reemc_c", 0.05)
