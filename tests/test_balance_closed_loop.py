@@ -318,7 +318,10 @@ def test_lateral_push_of_30_ns_is_survived_with_the_feet_flat():
 def test_on_the_whole_stack_the_30_ns_push_is_survived_when_hosm_does_not_learn_it_as_friction():
     """The same push on the LuGre plant with hosm on the EKF. Eq. (14b) reads the push's error
     (|s| 0.2-0.4 rad/s against <= 0.13 through the squat) as friction: theta_c climbs to its
-    bound within 80 ms, the compensation grows to twice the friction and the robot falls. With
+    bound within 80 ms and the compensation grows past the friction (RMS over the push 1.6x the
+    plant's, 144 N m on an ankle roll). That robot fell in our first runs; on another machine
+    (an AMD EPYC; the same code and packages) the same runs stand on seeds 0-3, so the fall is on
+    the edge and only the over-compensation is asserted. With
     ``adaptation_error_limit_rad_per_s: 0.15`` the estimates adapt only while the error is one
     friction can leave (theta_c stays below its 15 N m bound) and the robot stays up (a few sole
     corners lift for a moment and a sole lands a little off, as without compensation: feet flat
@@ -336,7 +339,12 @@ def test_on_the_whole_stack_the_30_ns_push_is_survived_when_hosm_does_not_learn_
     print(f"limited: fell {limited['fell']}, contacts min {limited['min_active_contacts']}, slip "
           f"{limited['foot_slip_max_m']:.4f} m, theta_c max {theta_c[during].max():.2f} N m; without the limit: "
           f"fell {free['fell']}, theta_c max {free_theta_c[during].max():.2f} N m")
-    assert free["fell"] and free_theta_c[during].max() >= 15.0 - 1e-9  # at its bound
+    assert free_theta_c[during].max() >= 15.0 - 1e-9  # at its bound
+    rms = lambda run, key: float(np.sqrt(np.mean(np.asarray(run[key])[during] ** 2)))  # noqa: E731
+    free_ratio = rms(free_log, "controller_compensation_torque_nm") / rms(free_log, "ground_truth_friction_torque_nm")
+    ratio = rms(log, "controller_compensation_torque_nm") / rms(log, "ground_truth_friction_torque_nm")
+    print(f"compensation RMS / friction RMS over the push: {free_ratio:.2f} without the limit, {ratio:.2f} with it")
+    assert free_ratio > 1.3 and ratio < 1.0  # without the limit it over-compensates; with it, not
     assert not limited["fell"] and limited["foot_slip_max_m"] <= 0.015
     assert theta_c[during].max() < 14.0  # below the bound the free adaptation hit, with a margin
     base_y = np.asarray(log["ground_truth_state_si"])[:, 5]
