@@ -59,6 +59,7 @@ from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 
 from afc_drake.control.recovery_steps import convex_hull, distance_beyond_edges, sole_corners_xy
+from afc_drake.control.walking_reference import sole_pose_xyz_yaw, yaw_rotation
 from afc_drake.description import describe
 from afc_drake.models import add_robot, standing_positions
 
@@ -91,10 +92,9 @@ def least_outboard_m(dcm_xy, stance_xyz_yaw, stance_rectangle, crossing_rectangl
     if not within ``most_m``."""
     stance = np.asarray(stance_xyz_yaw, float)
     stance_corners = sole_corners_xy(stance, stance_rectangle)
-    c, s = math.cos(stance[3]), math.sin(stance[3])
+    rotation = yaw_rotation(stance[3])
     for outboard in np.arange(-0.5, most_m + 1e-12, resolution_m):
-        offset = np.array([c * ahead_m + s * outboard, s * ahead_m - c * outboard])
-        crossing = np.r_[stance[:2] + offset, stance[2], stance[3]]
+        crossing = np.r_[stance[:2] + rotation @ [ahead_m, -outboard], stance[2], stance[3]]
         hull = convex_hull(np.vstack([stance_corners, sole_corners_xy(crossing, crossing_rectangle)]))
         if distance_beyond_edges(dcm_xy, hull) <= 0.0:
             return float(outboard)
@@ -237,8 +237,7 @@ def main() -> None:
     print("  " + ", ".join(f"T {t:.2f} s: {left[1] - (com[1] + dcm_after(t, inner_left, force, args.duration, m, omega) - ry0):.2f} m"
                            for t in times))
     offsets = [-0.35, -0.3, -0.25, -0.2, 0.2, 0.25, 0.3, 0.35]
-    stance_pose = np.r_[right, 0.0]
-    stance_pose[3] = math.atan2(legs.sole_pose[1].rotation().matrix()[1, 0], legs.sole_pose[1].rotation().matrix()[0, 0])
+    stance_pose = sole_pose_xyz_yaw(legs.sole_pose[1], 0.0)
     dcm = {t: np.array([com[0], com[1] + dcm_after(t, outer_right, force, args.duration, m, omega)]) for t in times}
     need = {(x, t): least_outboard_m(dcm[t], stance_pose, d.sole_rectangle_m("right"), d.sole_rectangle_m("left"), x)
             for x in offsets for t in times}
@@ -250,14 +249,12 @@ def main() -> None:
 
     print(f"\nReach of the crossing (left) sole, right of the right sole (legs {args.leg_radius} m capsules, "
           f"{args.clearance} m apart, base within {args.max_base_rotation} rad of upright):")
-    reach = {}
     for x in offsets:
         feasible = [o for o in np.arange(-0.1, 0.401, 0.025)
                     if legs.landing_pose(x, o, clearance_m=args.clearance,
                                          max_base_rotation_rad=args.max_base_rotation) is not None]
-        reach[x] = (min(feasible), max(feasible)) if feasible else None
-        print(f"  sole {x:+.2f} m ahead: " + (f"{reach[x][0]:+.3f} to {reach[x][1]:+.3f} m right (scanned -0.1 to "
-                                             "+0.4 m by 0.025)" if reach[x] else "nowhere"), flush=True)
+        print(f"  sole {x:+.2f} m ahead: " + (f"{min(feasible):+.3f} to {max(feasible):+.3f} m right (scanned -0.1 to "
+                                             "+0.4 m by 0.025)" if feasible else "nowhere"), flush=True)
 
     print(f"\nCross-over landings for {args.impulse:g} N s: the least quintic time to the landing pose from standing "
           f"(+ {args.lift_delay} s lift delay) against the touch-down T it is for:")

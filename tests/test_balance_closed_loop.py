@@ -340,7 +340,10 @@ def test_on_the_whole_stack_the_30_ns_push_is_survived_when_hosm_does_not_learn_
           f"{limited['foot_slip_max_m']:.4f} m, theta_c max {theta_c[during].max():.2f} N m; without the limit: "
           f"fell {free['fell']}, theta_c max {free_theta_c[during].max():.2f} N m")
     assert free_theta_c[during].max() >= 15.0 - 1e-9  # at its bound
-    rms = lambda run, key: float(np.sqrt(np.mean(np.asarray(run[key])[during] ** 2)))  # noqa: E731
+
+    def rms(run, key):  # over the push
+        return float(np.sqrt(np.mean(np.asarray(run[key])[during] ** 2)))
+
     free_ratio = rms(free_log, "controller_compensation_torque_nm") / rms(free_log, "ground_truth_friction_torque_nm")
     ratio = rms(log, "controller_compensation_torque_nm") / rms(log, "ground_truth_friction_torque_nm")
     print(f"compensation RMS / friction RMS over the push: {free_ratio:.2f} without the limit, {ratio:.2f} with it")
