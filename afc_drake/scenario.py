@@ -15,22 +15,21 @@ from typing import Optional
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from afc_drake.control.arm_task import ArmTaskConfig
-from afc_drake.control.centroidal_pd import CentroidalPdConfig
-from afc_drake.control.com_reference import ComReferenceConfig
-from afc_drake.control.compensator import CompensatorConfig
-from afc_drake.control.ekf import EkfConfig
-from afc_drake.control.identification import ExcitationConfig
-from afc_drake.control.model_adaptation import ModelAdaptationConfig, ModelErrorConfig
-from afc_drake.control.momentum_observer import DisturbanceObserverConfig
-from afc_drake.control.recovery_steps import RecoveryStepConfig
-from afc_drake.control.tsid import TsidConfig
-from afc_drake.control.walking_reference import WalkingPlanConfig
-from afc_drake.description import DescriptionError, RobotDescription, describe
+from afc_drake.adaptation.model_adaptation import ModelAdaptationConfig, ModelErrorConfig
+from afc_drake.arm.task_space import ArmTaskConfig
+from afc_drake.balance.centroidal_pd import CentroidalPdConfig
+from afc_drake.balance.com_reference import ComReferenceConfig
+from afc_drake.balance.tsid import TsidConfig
+from afc_drake.estimation.ekf import EkfConfig
+from afc_drake.estimation.momentum_observer import DisturbanceObserverConfig
+from afc_drake.friction.compensator import CompensatorConfig
+from afc_drake.friction.identification import ExcitationConfig
 from afc_drake.lcm.config import LcmConfig
-from afc_drake.plant.drives import ActuatorConfig
-from afc_drake.plant.lugre import LuGreParams
-from afc_drake.plant.sensors import NoiseConfig, samples_per_output
+from afc_drake.locomotion.recovery_steps import RecoveryStepConfig
+from afc_drake.locomotion.walking_reference import WalkingPlanConfig
+from afc_drake.plant.config import PlantConfig
+from afc_drake.plant.sensors import samples_per_output
+from afc_drake.robot.description import DescriptionError, RobotDescription, describe
 from afc_drake.yaml_schema import check_schema as _check_schema
 from afc_drake.yaml_schema import first_non_finite
 
@@ -40,7 +39,7 @@ class ScenarioError(ValueError):
 
 
 # ------------------------------------------------------------------------------------------
-# The robot: its description (afc_drake.description) names the model, joints, frames and drives.
+# The robot: its description (afc_drake.robot.description) names the model, joints, frames and drives.
 
 
 def robot_description(scenario: "Scenario") -> RobotDescription:
@@ -49,86 +48,6 @@ def robot_description(scenario: "Scenario") -> RobotDescription:
         return describe(scenario.plant.robot)
     except DescriptionError as e:
         raise ScenarioError(str(e) if str(e).startswith("plant.robot") else f"plant.robot: {e}") from None
-
-
-# ------------------------------------------------------------------------------------------
-# The simulated robot.
-
-
-@dataclass
-class EncoderConfig:
-    """Joint encoders: position and velocity measurement noise (rad, rad/s)."""
-
-    position: NoiseConfig = field(default_factory=lambda: NoiseConfig(sigma=2e-5, quantum=1.2e-5))
-    velocity: NoiseConfig = field(default_factory=lambda: NoiseConfig(sigma=2e-3))
-
-
-@dataclass
-class ImuConfig:
-    """The pelvis IMU (gyroscope rad/s, accelerometer m/s^2, both in the IMU frame)."""
-
-    rate_hz: float = 1000.0
-    #: Each accelerometer reading is the mean of its samples since the controller's last tick
-    #: (an IMU's decimation filter, or its delta-velocity over the tick), not its latest sample
-    #: (`afc_drake.plant.sensors.SampleMean`). The latest sample aliases what is faster than the
-    #: controller: a sole landing at 0.15 m/s jolts the pelvis for a few ms, and one 1 ms sample of
-    #: five taken for the tick's acceleration left the EKF's vertical velocity 14 mm/s off. The gyro
-    #: stays the latest sample (its mean lags the controller's angular-velocity feedback by half a
-    #: tick). Needs ``rate_hz`` a whole multiple of ``controller.rate_hz``.
-    accelerometer_mean_over_tick: bool = False
-    gyro: NoiseConfig = field(default_factory=lambda: NoiseConfig(sigma=2e-4, bias_sigma=5e-4))
-    accelerometer: NoiseConfig = field(
-        default_factory=lambda: NoiseConfig(sigma=1.7e-2, bias_sigma=0.05)
-    )
-
-
-@dataclass
-class InitialConfig:
-    """Initial pose. Humanoid: standing, feet flat, legs bent as given; arm: joint angles."""
-
-    #: Empty: the robot's standing posture (its description's ``standing``).
-    hip_pitch_rad: Optional[float] = None
-    knee_rad: Optional[float] = None
-    #: Joint angles by name, overriding the stance above (the arm uses only these).
-    joint_positions_rad: dict[str, float] = field(default_factory=dict)
-
-
-@dataclass
-class FrictionChange:
-    """At ``time_s`` every LuGre torque of the plant is multiplied by ``scale`` (heating, wear)."""
-
-    time_s: float = 0.0
-    scale: float = 2.0
-
-
-@dataclass
-class PushConfig:
-    """A constant force on the pelvis for ``duration_s``, of total impulse ``impulse_ns`` (world)."""
-
-    start_s: float = 1.0
-    duration_s: float = 0.1
-    impulse_ns: list[float] = field(default_factory=lambda: [0.0, 15.0, 0.0])
-
-
-@dataclass
-class PlantConfig:
-    #: The robot: a shipped description (``reemc_c``: REEM-C-class, 12 leg joints; ``talos``:
-    #: PAL's TALOS from example-robot-data; ``arm3dof``: the Sec. IV-A test arm) or the path of a
-    #: robot.yaml (docs/adding_a_robot.md).
-    robot: str = "reemc_c"
-    #: The humanoid hangs with its pelvis welded to the world (friction identification).
-    hung: bool = False
-    time_step_s: float = 0.001
-    #: Multiplies every friction torque of the plant: 0 = frictionless, 1 = nominal LuGre.
-    friction_scale: float = 1.0
-    #: Per-joint LuGre parameters replacing those of the robot description's drives.
-    friction: dict[str, LuGreParams] = field(default_factory=dict)
-    friction_change: Optional[FrictionChange] = None
-    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
-    encoders: EncoderConfig = field(default_factory=EncoderConfig)
-    imu: ImuConfig = field(default_factory=ImuConfig)
-    initial: InitialConfig = field(default_factory=InitialConfig)
-    pushes: list[PushConfig] = field(default_factory=list)
 
 
 # ------------------------------------------------------------------------------------------
@@ -172,15 +91,15 @@ class ControllerConfig:
     #: balance: TSID damping and null-space acceleration, Eq. (2).
     tsid: TsidConfig = field(default_factory=TsidConfig)
     #: balance: estimate of the external wrench on the pelvis (generalized-momentum residual),
-    #: fed to the distribution and the TSID (afc_drake.control.momentum_observer). Off by default.
+    #: fed to the distribution and the TSID (afc_drake.estimation.momentum_observer). Off by default.
     disturbance_observer: DisturbanceObserverConfig = field(default_factory=DisturbanceObserverConfig)
     #: balance: the CoM squat reference (Fig. 5a), relative to the sole midpoint.
     reference: ComReferenceConfig = field(default_factory=ComReferenceConfig)
     #: balance: walk instead (footsteps, DCM/CoM plan, swing-foot task; ``enabled: true``), see
-    #: afc_drake.control.walking_reference. Replaces ``reference``.
+    #: afc_drake.locomotion.walking_reference. Replaces ``reference``.
     walking: WalkingPlanConfig = field(default_factory=WalkingPlanConfig)
     #: balance with ``walking.enabled``: stand instead of walking the footstep plan, and step
-    #: when a push moves the DCM out of the support polygon (afc_drake.control.recovery_steps).
+    #: when a push moves the DCM out of the support polygon (afc_drake.locomotion.recovery_steps).
     recovery_steps: RecoveryStepConfig = field(default_factory=RecoveryStepConfig)
     #: balance with ``state_source: ekf``: the floating-base EKF. It runs at ``controller.rate_hz``;
     #: its white-noise densities are given for ``ekf.rate_hz`` and rescaled to the controller rate.
@@ -188,10 +107,10 @@ class ControllerConfig:
     #: balance: relative error of every body mass of the controller's model (0.1 = 10 % heavier).
     mass_error: float = 0.0
     #: balance: the controller's model of the upper body (the floating-base body) wrong in a
-    #: chosen way: its mass off by a fraction, its CoM moved (afc_drake.control.model_adaptation).
+    #: chosen way: its mass off by a fraction, its CoM moved (afc_drake.adaptation.model_adaptation).
     model_error: ModelErrorConfig = field(default_factory=ModelErrorConfig)
     #: balance: estimate the upper body, the torque factors and the friction online and use them
-    #: (afc_drake.control.model_adaptation). Off by default: the paper's controller.
+    #: (afc_drake.adaptation.model_adaptation). Off by default: the paper's controller.
     model_adaptation: ModelAdaptationConfig = field(default_factory=ModelAdaptationConfig)
     #: balance: a friction_fit.json of afc-identify; its fits seed the compensator (starting
     #: theta_c, and the fixed values of coulomb_viscous). Empty: the compensator_gains alone.
@@ -297,16 +216,6 @@ def _check_finite(obj, prefix: str) -> None:
     bad = first_non_finite(obj, prefix)
     if bad:
         _require(False, bad[0], f"must be finite, got {bad[1]}")
-
-
-def joint_friction(scenario: Scenario, joint_names) -> list[LuGreParams]:
-    """The plant's LuGre parameters per joint (drive table, overrides, friction_scale)."""
-    drives = robot_description(scenario).drives
-    params = []
-    for j in joint_names:
-        p = scenario.plant.friction.get(j, drives[j].friction)
-        params.append(p.scaled(scenario.plant.friction_scale))
-    return params
 
 
 def validate(s: Scenario) -> None:

@@ -26,8 +26,8 @@ from afc_drake import jit
 from afc_drake.analysis import metrics as metrics_mod
 from afc_drake.analysis import plots as plots_mod
 from afc_drake.analysis.logs import STATION_LOG_UNITS, controller_log_key, log_key, save_log
-from afc_drake.control.ekf import ERROR_NAMES
 from afc_drake.controllers.build import build_controller, connect_by_name
+from afc_drake.estimation.ekf import ERROR_NAMES
 from afc_drake.plant.contact_summary import ContactSummary
 from afc_drake.plant.station import make_simulated_station
 from afc_drake.realtime import frozen_heap
@@ -89,6 +89,13 @@ class Interruption:
             signal.signal(signal.SIGINT, previous)
 
 
+def make_station(scenario: Scenario, **kwargs):
+    """The friction-affected plant of ``scenario`` (`make_simulated_station` of its ``plant:``,
+    its noise seed and its controller's period); ``kwargs``: ``command``, ``meshcat``."""
+    return make_simulated_station(scenario.plant, random_seed=scenario.random_seed,
+                                  tick_period_s=1.0 / scenario.controller.rate_hz, **kwargs)
+
+
 def build_diagram(scenario: Scenario, *, meshcat=None, with_loggers: bool = True):
     """The closed loop of ``scenario``: returns (diagram, station, controller, loggers).
 
@@ -96,7 +103,7 @@ def build_diagram(scenario: Scenario, *, meshcat=None, with_loggers: bool = True
     alone, for timing it (`scripts/benchmark_controller.py`)."""
     jit.announce_compilation()
     builder = DiagramBuilder()
-    station = make_simulated_station(scenario, meshcat=meshcat)
+    station = make_station(scenario, meshcat=meshcat)
     station_sys = builder.AddNamedSystem("station", station.diagram)
     controller = builder.AddNamedSystem("controller", build_controller(scenario))
     connect_by_name(builder, station_sys, controller)

@@ -28,7 +28,7 @@ from pathlib import Path
 from afc_drake.analysis import metrics as metrics_mod
 from afc_drake.lcm.config import DEFAULT_LCM_URL
 from afc_drake.lcm.transport import private_network_prefix
-from afc_drake.resources import scenario_path
+from afc_drake.robot.resources import scenario_path
 from afc_drake.scenario import load_scenario
 from afc_drake.simulation import simulate
 

@@ -41,11 +41,12 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
-from afc_drake import models
 from afc_drake.controllers.build import build_controller, connect_by_name, joint_hold_setpoint
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.plant.station import add_ground, initial_positions, make_simulated_station
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.plant.station import add_ground, initial_positions
+from afc_drake.robot import models
 from afc_drake.scenario import load_scenario, robot_description
+from afc_drake.simulation import make_station
 
 
 def timed_run(diagram, duration: float, fix=None) -> tuple[float, float]:
@@ -74,7 +75,7 @@ def bare_plant(scenario):
     for index in plant.GetJointActuatorIndices():
         plant.get_joint_actuator(index).set_controller_gains(gains)
     plant.Finalize()
-    q0 = initial_positions(plant, scenario, robot.joint_names)
+    q0 = initial_positions(plant, scenario.plant, robot.joint_names)
     plant.SetDefaultPositions(q0)
     # The PD alone sags under gravity and the robot tips over within ~1 s (then most corners
     # leave the ground and the contact solve gets cheap): feed the static holding torque
@@ -96,7 +97,7 @@ def bare_plant(scenario):
 def station_loop(scenario):
     """The station under the scenario's controller (the Python joint PD hold)."""
     builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", make_simulated_station(scenario).diagram)
+    station = builder.AddNamedSystem("station", make_station(scenario).diagram)
     controller = builder.AddNamedSystem("controller", build_controller(scenario))
     connect_by_name(builder, station, controller)
     return builder.Build(), None
@@ -106,7 +107,7 @@ def station_cpp_hold(scenario):
     """The station under the scenario's joint PD (``controller.joint_pd``, the bare plant's gains)
     plus the static holding torque, at ``controller.rate_hz``, in Drake's C++ primitives."""
     builder = DiagramBuilder()
-    station = make_simulated_station(scenario)
+    station = make_station(scenario)
     station_sys = builder.AddNamedSystem("station", station.diagram)
     n = len(station.joint_names)
     q0_joints, tau_ff = joint_hold_setpoint(scenario, make_model_plant(robot_description(scenario)), robot_description(scenario).joint_names)

@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from afc_drake.control import ekf as E
+from afc_drake.estimation import ekf as E
 
 #: Gravity, world frame, m/s^2.
 G_W = np.array([0.0, 0.0, -9.81])

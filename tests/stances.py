@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from afc_drake.models import standing_positions
+from afc_drake.robot.models import standing_positions
 
 
 def bent_knee_stance(plant, rng, *, joint_sigma_rad, velocity_sigma, base_sigma=None):

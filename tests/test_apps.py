@@ -17,11 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from afc_drake import jit, resources
+from afc_drake import jit
 from afc_drake.analysis.logs import load_log
 from afc_drake.analysis.summary import summary_table
 from afc_drake.apps import common
 from afc_drake.apps import simulate as simulate_app
+from afc_drake.robot import resources
 from afc_drake.scenario import ScenarioError, load_scenario
 
 REPO = Path(__file__).resolve().parent.parent

@@ -12,9 +12,8 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from afc_drake import resources
 from afc_drake.apps.compare import comparison_table, parse_modes
-from afc_drake.control.arm_task import (
+from afc_drake.arm.task_space import (
     ArmTaskConfig,
     ArmTaskSpaceController,
     SineTaskReference,
@@ -23,11 +22,12 @@ from afc_drake.control.arm_task import (
     task_sliding_variable,
     task_space_torque,
 )
-from afc_drake.control.sample_hold import SampleHold
 from afc_drake.controllers.arm import build_arm_controller
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot import resources
+from afc_drake.robot.description import describe
 from afc_drake.scenario import ScenarioError, load_scenario
+from afc_drake.systems.sample_hold import SampleHold
 
 ARM = describe("arm3dof")
 

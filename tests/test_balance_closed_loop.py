@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from afc_drake.analysis import metrics as metrics_mod
-from afc_drake.control.ekf import EkfConfig, process_noise
 from afc_drake.controllers.balance import (
     EKF_DEFAULT_RATE_HZ,
     build_balance_controller,
@@ -20,9 +19,10 @@ from afc_drake.controllers.balance import (
     initial_com_relative_to_soles,
     reference_in_world,
 )
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
+from afc_drake.estimation.ekf import EkfConfig, process_noise
+from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.plant.station import initial_positions
+from afc_drake.robot.description import describe
 from afc_drake.scenario import ScenarioError, load_scenario
 from afc_drake.simulation import run, simulate
 
@@ -133,7 +133,7 @@ def test_initial_reference_is_the_true_com_over_the_feet():
     """The reference starts where the robot's CoM is, in the frame metrics compares it in."""
     scenario = squat(GROUND_TRUTH, duration=0.05)
     plant = make_model_plant("reemc_c")
-    q0 = initial_positions(plant, scenario, REEMC.joint_names)
+    q0 = initial_positions(plant, scenario.plant, REEMC.joint_names)
     com0 = initial_com_relative_to_soles(plant, "reemc_c", q0)
     assert 0.6 < com0[2] < 1.0 and np.linalg.norm(com0[:2]) < 0.05  # over the feet, standing
     m, log, station = run_metrics(scenario)
@@ -149,7 +149,7 @@ def standing_torque(mass_error: float) -> np.ndarray:
     scenario = squat(f"{{controller: {{state_source: ground_truth, mass_error: {mass_error}}}}}")
     controller = build_balance_controller(scenario)
     plant = make_model_plant("reemc_c")
-    q0 = initial_positions(plant, scenario, REEMC.joint_names)
+    q0 = initial_positions(plant, scenario.plant, REEMC.joint_names)
     context = controller.CreateDefaultContext()
     state = np.concatenate([q0, np.zeros(plant.num_velocities())])
     controller.GetInputPort("ground_truth_state").FixValue(context, state)
@@ -389,7 +389,7 @@ def test_a_restarted_controller_starts_its_squat_from_its_own_model(adaptation):
                      f"upper_body_com_offset_m: [0.03, 0.0, 0.0]}}{adaptation}}}}}")
     controller = build_balance_controller(scenario)
     plant = make_model_plant("reemc_c")
-    q0 = initial_positions(plant, scenario, REEMC.joint_names)
+    q0 = initial_positions(plant, scenario.plant, REEMC.joint_names)
     x0 = np.concatenate([q0, np.zeros(plant.num_velocities())])
     plant_context = plant.CreateDefaultContext()
     plant.SetPositions(plant_context, q0)

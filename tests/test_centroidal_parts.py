@@ -1,4 +1,4 @@
-"""Pieces of the centroidal PD (afc_drake/control/centroidal_pd.py) against independent answers:
+"""Pieces of the centroidal PD (afc_drake/balance/centroidal_pd.py) against independent answers:
 the Hamilton product and the orientation error against Drake's quaternions, centres of pressure
 of hand-made wrenches, the QP's fallback, and the block's construction checks."""
 
@@ -9,7 +9,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
 from test_centroidal_pd import standing_state
 
-from afc_drake.control.centroidal_pd import (
+from afc_drake.balance.centroidal_pd import (
     CentroidalPd,
     CentroidalPdConfig,
     ContactWrenchQp,
@@ -20,9 +20,9 @@ from afc_drake.control.centroidal_pd import (
     quaternion_multiply,
     wrench_map,
 )
-from afc_drake.control.com_kinematics import compute_task_kinematics
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
+from afc_drake.kinematics.com_kinematics import compute_task_kinematics
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")
 

@@ -9,7 +9,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from afc_drake.control.centroidal_pd import (
+from afc_drake.balance.centroidal_pd import (
     CentroidalPd,
     CentroidalPdConfig,
     ContactWrenchQp,
@@ -22,10 +22,10 @@ from afc_drake.control.centroidal_pd import (
     gravity_wrench,
     wrench_map,
 )
-from afc_drake.control.com_kinematics import CenterOfMassKinematics, compute_task_kinematics
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
-from afc_drake.models import standing_positions
+from afc_drake.kinematics.com_kinematics import CenterOfMassKinematics, compute_task_kinematics
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot.description import describe
+from afc_drake.robot.models import standing_positions
 
 REEMC = describe("reemc_c")
 

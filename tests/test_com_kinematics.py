@@ -7,16 +7,16 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 from stances import bent_knee_stance
 
-from afc_drake import models
-from afc_drake.control import com_kinematics as ck
-from afc_drake.control.com_kinematics import (
+from afc_drake.kinematics import com_kinematics as ck
+from afc_drake.kinematics.com_kinematics import (
     CenterOfMassKinematics,
     compute_task_kinematics,
     double_support_task_jacobian,
     scale_body_masses,
 )
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot import models
+from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")
 

@@ -6,7 +6,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from afc_drake.control.com_reference import (
+from afc_drake.balance.com_reference import (
     ComReference,
     ComReferenceConfig,
     septic_blend,

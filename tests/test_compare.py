@@ -12,11 +12,12 @@ import pytest
 from PIL import Image
 from pydrake.multibody.plant import MultibodyPlant
 
-from afc_drake import models, resources, simulation
+from afc_drake import simulation
 from afc_drake.analysis.metrics import relative_to_soles, true_end_effector_positions
 from afc_drake.apps import compare as compare_mod
 from afc_drake.apps.common import EXIT_FAILED, EXIT_INTERRUPTED
-from afc_drake.control.compensator import COMPENSATOR_MODES
+from afc_drake.friction.compensator import COMPENSATOR_MODES
+from afc_drake.robot import models, resources
 from afc_drake.scenario import load_scenario
 
 T = np.linspace(0.0, 2.0, 401)

@@ -15,7 +15,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from afc_drake.control.compensator import (
+from afc_drake.friction.compensator import (
     COMPENSATOR_MODES,
     AdaptiveLuGreCompensator,
     CompensatorConfig,

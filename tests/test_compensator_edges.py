@@ -1,4 +1,4 @@
-"""The compensator's edges (afc_drake/control/compensator.py): the boundaries its documentation
+"""The compensator's edges (afc_drake/friction/compensator.py): the boundaries its documentation
 draws (``|u| > 1``, ``|s| < dead zone``, bounds that may be equal), its default period, and what
 its ``u`` output depends on."""
 
@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from afc_drake.control.compensator import (
+from afc_drake.friction.compensator import (
     ADAPTIVE_MODES,
     COMPENSATOR_MODES,
     AdaptiveLuGreCompensator,

@@ -1,4 +1,4 @@
-"""The contact limits of the QP distribution (afc_drake/control/centroidal_pd.py) row by row.
+"""The contact limits of the QP distribution (afc_drake/balance/centroidal_pd.py) row by row.
 
 For a sole wrench ``[f; n]`` in the sole frame (moments about the sole origin, CoP
 ``x_p = -n_y / f_z``, ``y_p = n_x / f_z``) each limit ``A w <= b`` has a slack ``b - A w`` that can be
@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from pydrake.math import RollPitchYaw
 
-from afc_drake.control.centroidal_pd import (
+from afc_drake.balance.centroidal_pd import (
     CentroidalPdConfig,
     contact_constraint_rows,
     sole_constraint_rows,
 )
-from afc_drake.description import describe
+from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")
 

@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from afc_drake.control.contact_schedule import (
+from afc_drake.locomotion.contact_schedule import (
     ContactDetectionConfig,
     ContactScheduler,
     ScheduleState,
@@ -197,8 +197,8 @@ def test_no_release_in_a_transfer_nor_in_the_settling_after_it_and_the_plan_ends
 def test_the_lowest_corner_heights_see_a_sole_rolled_on_its_edge_as_down():
     """A sole rolled 0.1 rad about its outer edge has its origin 8 mm up, but its outer edge on
     the floor; the other sole 4 mm above the floor is 4 mm above it."""
-    from afc_drake.control.contact_schedule import lowest_corner_heights
-    from afc_drake.description import rectangle_corners
+    from afc_drake.locomotion.contact_schedule import lowest_corner_heights
+    from afc_drake.robot.description import rectangle_corners
     rect = np.array([[-0.08, 0.13, -0.06, 0.08], [-0.08, 0.13, -0.08, 0.06]])
     roll = 0.1
     R_left = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(roll), -np.sin(roll)], [0.0, np.sin(roll), np.cos(roll)]])

@@ -19,10 +19,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from afc_drake.control import ekf as E
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
-from afc_drake.models import standing_positions
+from afc_drake.estimation import ekf as E
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot.description import describe
+from afc_drake.robot.models import standing_positions
 
 REEMC = describe("reemc_c")
 
@@ -370,7 +370,7 @@ def test_nan_and_out_of_range_inputs_are_rejected_and_the_filter_recovers(plant,
             omega_I[0] = 1e3  # beyond the gyro range
         return [q_j, qd_j, omega_I, f_I]
 
-    with caplog.at_level("WARNING", logger="afc_drake.control.ekf"):
+    with caplog.at_level("WARNING", logger="afc_drake.estimation.ekf"):
         h, log = run(plant, Trajectory(plant), 3.0, corrupt=corrupt,
                      gyro_bias=np.array([2e-4, 0.0, -2e-4]))
     assert h.output("rejected_sample_count")[0] == len(bad_ticks)

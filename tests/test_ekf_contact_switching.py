@@ -20,10 +20,10 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable
 from test_ekf import ACCEL_SIGMA, DT, GYRO_SIGMA, Harness
 
-from afc_drake.control import ekf as E
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
-from afc_drake.models import standing_positions
+from afc_drake.estimation import ekf as E
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot.description import describe
+from afc_drake.robot.models import standing_positions
 
 REEMC = describe("reemc_c")
 #: The filter without the (E8) outlier gate, whose default is on.
@@ -389,7 +389,7 @@ def test_the_outlier_gate_keeps_a_sole_that_moves_while_scheduled_down_out_of_th
     re-anchored each time instead of read as fixed, and the base stays within 5 mm of the truth; after the landing the right sole is
     measured again, where it landed (within 3 mm)."""
     held = errors(run(plant, truth, lambda t: DOUBLE_SUPPORT, config=E.EkfConfig(**UNGATED)))
-    with caplog.at_level("WARNING", logger="afc_drake.control.ekf"):
+    with caplog.at_level("WARNING", logger="afc_drake.estimation.ekf"):
         log = run(plant, truth, lambda t: DOUBLE_SUPPORT, config=E.EkfConfig(**GATED))
     base, tilt, right = errors(log)
     settled = log["t"] > T_LAND + 0.2
@@ -411,7 +411,7 @@ def test_the_outlier_gate_never_fires_on_a_sole_that_stays_put(plant, truth, cap
     """With the right schedule the soles in contact do stay put (up to the simulated sensor
     noise), so the gate at the 0.999 quantile of its chi-square never fires, and the filter is
     the ungated one to the last bit."""
-    with caplog.at_level("WARNING", logger="afc_drake.control.ekf"):
+    with caplog.at_level("WARNING", logger="afc_drake.estimation.ekf"):
         gated = run(plant, truth, config=E.EkfConfig(**GATED))
     plain = run(plant, truth, config=E.EkfConfig(**UNGATED))
     assert not [r for r in caplog.records if "held out" in r.getMessage()]

@@ -14,9 +14,9 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from test_ekf import Trajectory, run, tilt_errors
 
-from afc_drake import models
-from afc_drake.control import ekf as E
-from afc_drake.description import describe
+from afc_drake.estimation import ekf as E
+from afc_drake.robot import models
+from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")
 

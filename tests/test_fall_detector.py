@@ -13,9 +13,9 @@ import pytest
 from pydrake.math import RollPitchYaw
 
 from afc_drake.analysis import metrics
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
-from afc_drake.models import standing_positions
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot.description import describe
+from afc_drake.robot.models import standing_positions
 
 REEMC = describe("reemc_c")
 

@@ -13,9 +13,9 @@ from matplotlib.text import Text
 from PIL import Image
 from pydrake.multibody.plant import MultibodyPlant
 
-from afc_drake import models, resources
 from afc_drake.analysis import balance_plots, figures, identification_plots, plots
-from afc_drake.description import describe
+from afc_drake.robot import models, resources
+from afc_drake.robot.description import describe
 from afc_drake.scenario import load_scenario
 
 REEMC = describe("reemc_c")

@@ -4,7 +4,6 @@ keep the behaviour (a move, a split, a renamed port) must keep every torque at e
 
 import numpy as np
 import pytest
-
 from golden_trace import CASES, load_trace, replay, scenario_of
 
 #: N m, at every tick and joint: far below the drives' resolution, far above float rounding.

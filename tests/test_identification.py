@@ -5,15 +5,16 @@ import json
 import numpy as np
 import pytest
 
-from afc_drake.control.identification import (
+from afc_drake.friction.identification import (
     excitation,
     fit_coulomb_viscous,
     fit_static_lugre,
     time_since_reversal,
 )
-from afc_drake.description import describe
+from afc_drake.plant.config import joint_friction
 from afc_drake.plant.lugre import LuGreArrays, LuGreParams, steady_state_torque
-from afc_drake.scenario import ScenarioError, joint_friction, load_scenario
+from afc_drake.robot.description import describe
+from afc_drake.scenario import ScenarioError, load_scenario
 
 REEMC = describe("reemc_c")
 
@@ -56,7 +57,7 @@ def plant_friction():
     from conftest import IDENTIFICATION_TEXT  # noqa: PLC0415
 
     scenario = load_scenario("diagrams/identification.yaml", IDENTIFICATION_TEXT)
-    return dict(zip(REEMC.joint_names, joint_friction(scenario, REEMC.joint_names)))
+    return dict(zip(REEMC.joint_names, joint_friction(scenario.plant, REEMC.joint_names)))
 
 
 def static_map(fit, v):
@@ -105,7 +106,7 @@ def test_identified_friction_against_the_plant(identified_friction):
 
 @pytest.mark.closed_loop
 @pytest.mark.xfail(strict=True, reason=(
-    "identification bug (afc_drake/control/identification.py:288-290, the sample selection of "
+    "identification bug (afc_drake/friction/identification.py:288-290, the sample selection of "
     "Eq. (18) step 4): the static map is fitted to low-speed samples (|v| < ~0.05 rad/s, >= 50 ms "
     "after a reversal) where the bristles are not at their steady state: the plant's own friction "
     "there is ~4.7 N m where the static map says ~7.5 N m (hip yaw). The Stribeck hump is not "

@@ -9,7 +9,6 @@ non-finite or beyond the drive limits reached the drives.
 import numpy as np
 import pytest
 
-from afc_drake.description import describe
 from afc_drake.lcm.bridge import (
     LINK_FIELDS,
     ControllerRefused,
@@ -32,8 +31,9 @@ from afc_drake.lcm.robot import (
     simulated_utime,
 )
 from afc_drake.lcm.transport import Transport
-from afc_drake.plant.station import make_simulated_station
+from afc_drake.robot.description import describe
 from afc_drake.scenario import ScenarioError, load_scenario
+from afc_drake.simulation import make_station
 
 REEMC = describe("reemc_c")
 
@@ -144,7 +144,7 @@ def test_commands_are_zero_when_the_link_is_not_ok():
 def test_lcm_station_has_the_simulated_station_measurement_ports():
     scenario = load_scenario(STAND, "lcm: {url: 'memq://'}")
     lcm_station = make_lcm_station(scenario).diagram
-    sim = make_simulated_station(scenario).diagram
+    sim = make_station(scenario).diagram
     measurements = {sim.get_output_port(i).get_name() for i in range(sim.num_output_ports())}
     measurements = {m for m in measurements if not m.startswith("ground_truth_")}
     ours = {lcm_station.get_output_port(i).get_name() for i in range(lcm_station.num_output_ports())}

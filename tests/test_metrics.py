@@ -16,9 +16,9 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 from test_standing_com import urdf_com_above_sole_midpoint
 
 from afc_drake.analysis import metrics
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
-from afc_drake.models import standing_positions
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot.description import describe
+from afc_drake.robot.models import standing_positions
 
 REEMC = describe("reemc_c")
 ARM = describe("arm3dof")
@@ -495,7 +495,7 @@ def test_the_squat_displacement_error_ignores_where_the_robot_stood_and_counts_w
     """A true CoM that follows the profile from wherever it stands has no displacement error (its
     CoM z RMSE against an anchor 2 cm off is those 2 cm); a drift of 3 mm over the run is 3 mm at
     the end, whatever the start; the profile is read at the tick each sample holds."""
-    from afc_drake.control.com_reference import ComReferenceConfig, squat_offset
+    from afc_drake.balance.com_reference import ComReferenceConfig, squat_offset
 
     reference = ComReferenceConfig(depth_m=0.08, period_s=4.0, cycles=1, start_delay_s=0.5)
     tick = 0.005
@@ -519,7 +519,7 @@ def test_the_upper_body_share_of_the_displacement_is_the_model_s_com_against_dra
     and bends the knees (the squat), the model's upper body changing along it. A model whose upper
     body is the plant's has none; a light one, whose CoM moves less than the robot's, gives a
     negative share that grows with the depth."""
-    from afc_drake.control.com_kinematics import body_mass_and_com, set_body_mass_and_com
+    from afc_drake.kinematics.com_kinematics import body_mass_and_com, set_body_mass_and_com
 
     q0 = stance[0]
     base = plant.GetBodyByName(REEMC.base_body)

@@ -1,4 +1,4 @@
-"""The model adaptation's math (afc_drake.control.model_adaptation) against Drake's dynamics.
+"""The model adaptation's math (afc_drake.adaptation.model_adaptation) against Drake's dynamics.
 
 The regression ``Y phi = z`` must hold exactly where the robot obeys (1a): a humanoid whose upper
 body is heavier and off-centre, whose drives deliver kappa times the command and whose joints
@@ -9,13 +9,7 @@ a sign fails here, not only in a closed loop.
 import numpy as np
 import pytest
 
-from afc_drake.control.com_kinematics import (
-    body_mass_and_com,
-    compute_task_kinematics,
-    set_body_mass_and_com,
-)
-from afc_drake.control.ekf import quat_to_rotation
-from afc_drake.control.model_adaptation import (
+from afc_drake.adaptation.model_adaptation import (
     ModelAdaptationConfig,
     ModelErrorConfig,
     ParameterLayout,
@@ -26,9 +20,15 @@ from afc_drake.control.model_adaptation import (
     prior,
     upper_body_regressor,
 )
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
-from afc_drake.models import standing_positions
+from afc_drake.estimation.ekf import quat_to_rotation
+from afc_drake.kinematics.com_kinematics import (
+    body_mass_and_com,
+    compute_task_kinematics,
+    set_body_mass_and_com,
+)
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot.description import describe
+from afc_drake.robot.models import standing_positions
 
 REEMC = describe("reemc_c")
 
@@ -163,7 +163,7 @@ def test_the_model_error_and_the_estimate_reach_the_controllers_model():
     """``controller.model_error`` makes the controller's upper body lighter and off-centre as
     asked, and an estimate on ``upper_body_parameters`` replaces it in the kinematics (the total
     mass the centroidal PD and the TSID then use)."""
-    from afc_drake.control.com_kinematics import CenterOfMassKinematics  # noqa: PLC0415
+    from afc_drake.kinematics.com_kinematics import CenterOfMassKinematics  # noqa: PLC0415
 
     plant = make_model_plant(REEMC)
     m, com = body_mass_and_com(plant.GetBodyByName(REEMC.base_body), plant.CreateDefaultContext())
@@ -187,7 +187,7 @@ def test_the_balance_diagram_runs_with_the_adaptation_wired_in(apply):
     load from its static friction, so the estimates must keep the (true) model they start from
     (updating on such samples drifted the mass 6-27 %)."""
     from afc_drake.analysis.metrics import compute  # noqa: PLC0415
-    from afc_drake.resources import scenario_path  # noqa: PLC0415
+    from afc_drake.robot.resources import scenario_path  # noqa: PLC0415
     from afc_drake.scenario import load_scenario  # noqa: PLC0415
     from afc_drake.simulation import simulate  # noqa: PLC0415
 
@@ -206,7 +206,7 @@ def test_the_balance_diagram_runs_with_the_adaptation_wired_in(apply):
 def test_mirrored_joints_share_their_parameters():
     """``tie_matrix``: with joint 1 mirroring joint 0 (of 3), the full vector repeats joint 0's
     factor and friction for joint 1 and keeps joint 2's own."""
-    from afc_drake.control.model_adaptation import tie_matrix  # noqa: PLC0415
+    from afc_drake.adaptation.model_adaptation import tie_matrix  # noqa: PLC0415
 
     T, keep = tie_matrix(3, [(0, 1)])
     L = ParameterLayout(3)

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from afc_drake.analysis.metrics import compute, model_adaptation_metrics, model_truth
-from afc_drake.resources import scenario_path
+from afc_drake.robot.resources import scenario_path
 from afc_drake.scenario import load_scenario
 from afc_drake.simulation import simulate
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
-from afc_drake import models
-from afc_drake.description import describe
+from afc_drake.robot import models
+from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")
 

@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 from stances import bent_knee_stance
 
-from afc_drake.control.com_kinematics import compute_task_kinematics
-from afc_drake.control.momentum_observer import (
+from afc_drake.estimation.momentum_observer import (
     DisturbanceObserverConfig,
     ObserverSample,
     base_wrench_generalized_force,
@@ -16,7 +15,8 @@ from afc_drake.control.momentum_observer import (
     split_base_wrench,
     wrench_about_com,
 )
-from afc_drake.controllers.model import make_model_plant
+from afc_drake.kinematics.com_kinematics import compute_task_kinematics
+from afc_drake.kinematics.model_plant import make_model_plant
 
 DT_S = 0.005
 

@@ -21,17 +21,17 @@ from hypothesis import strategies as st
 from hypothesis.configuration import set_hypothesis_home_dir
 from hypothesis.extra.numpy import arrays
 
-from afc_drake.control import ekf as E
-from afc_drake.control.centroidal_pd import (
+from afc_drake.balance.centroidal_pd import (
     CentroidalPdConfig,
     ContactWrenchQp,
     constraint_margins,
     distribute_pseudoinverse,
     wrench_map,
 )
-from afc_drake.control.compensator import friction_regressor, projected_adaptation_step
-from afc_drake.description import describe
+from afc_drake.estimation import ekf as E
+from afc_drake.friction.compensator import friction_regressor, projected_adaptation_step
 from afc_drake.plant.lugre import LuGreArrays, LuGreParams, lugre_step, steady_state_torque
+from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")
 

@@ -1,4 +1,4 @@
-"""The recovery-step planner (afc_drake.control.recovery_steps): geometry, the capture step (R4),
+"""The recovery-step planner (afc_drake.locomotion.recovery_steps): geometry, the capture step (R4),
 the trigger (R1) in a Drake system, and the scenario keys."""
 
 import math
@@ -10,7 +10,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from afc_drake.control.recovery_steps import (
+from afc_drake.locomotion.recovery_steps import (
     RecoveryStart,
     RecoveryStepConfig,
     RecoveryStepReference,
@@ -22,7 +22,7 @@ from afc_drake.control.recovery_steps import (
     sole_corners_xy,
     swing_foot,
 )
-from afc_drake.control.walking_reference import SAMPLE_LAYOUT, WalkingPlanConfig
+from afc_drake.locomotion.walking_reference import SAMPLE_LAYOUT, WalkingPlanConfig
 from afc_drake.scenario import ScenarioError, load_scenario
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
@@ -296,9 +296,9 @@ def assert_standing_over_new_feet(log, station, over_midpoint: bool) -> None:
 def _strong_reemc(tmp_path, factor: float) -> Path:
     """REEM-C with every effort limit times ``factor``: a description file beside the test, the
     shipped one with ``effort_limit_nm`` added to each drive."""
-    from afc_drake.controllers.model import make_model_plant
-    from afc_drake.description import describe, description_path
-    from afc_drake.models import effort_limits
+    from afc_drake.kinematics.model_plant import make_model_plant
+    from afc_drake.robot.description import describe, description_path
+    from afc_drake.robot.models import effort_limits
 
     robot = describe("reemc_c")
     limits = dict(zip(robot.joint_names, effort_limits(make_model_plant(robot), robot.joint_names)))
@@ -336,9 +336,9 @@ def test_with_drives_half_as_strong_again_one_capture_step_stops_a_forward_push(
 
 
 def test_reemc_description_with_stronger_drives_scales_every_limit(tmp_path):
-    from afc_drake.controllers.model import make_model_plant
-    from afc_drake.description import describe
-    from afc_drake.models import effort_limits
+    from afc_drake.kinematics.model_plant import make_model_plant
+    from afc_drake.robot.description import describe
+    from afc_drake.robot.models import effort_limits
 
     base, strong = describe("reemc_c"), describe(str(_strong_reemc(tmp_path, 1.5)))
     assert np.allclose(effort_limits(make_model_plant(strong), strong.joint_names),

@@ -1,4 +1,4 @@
-"""Any robot through its description (afc_drake/description.py, afc_drake/models.py): every
+"""Any robot through its description (afc_drake/robot/description.py, afc_drake/robot/models.py): every
 shipped description builds the whole closed loop; no module outside the descriptions names a
 robot's joint or frame; the in-memory model adjustments are the kinematics Drake would compute;
 bad descriptions fail with the key named. TALOS (from example-robot-data) passes the checks our
@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
-from afc_drake import models
 from afc_drake.analysis import metrics as metrics_mod
-from afc_drake.description import DescriptionError, describe, shipped_robots
-from afc_drake.scenario import ScenarioError, joint_friction, load_scenario
+from afc_drake.plant.config import joint_friction
+from afc_drake.robot import models
+from afc_drake.robot.description import DescriptionError, describe, shipped_robots
+from afc_drake.scenario import ScenarioError, load_scenario
 from afc_drake.simulation import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -170,12 +171,12 @@ def test_a_description_given_by_path_runs_like_the_shipped_one(tmp_path):
 ])
 def test_a_bad_description_names_the_key(tmp_path, edit, key):
     path = copy_description(tmp_path, "reemc_c", edit)
-    from afc_drake.plant.station import make_simulated_station  # noqa: PLC0415
+    from afc_drake.simulation import make_station  # noqa: PLC0415
 
     # What the description alone shows fails at load (ScenarioError); what needs the model file
     # (joint and frame names) when the robot is built (DescriptionError); both name file and key.
     with pytest.raises((ScenarioError, DescriptionError), match=re.escape(key)) as error:
-        make_simulated_station(load_scenario(ROOT / "diagrams/humanoid_stand_check.yaml", f"plant: {{robot: {path}}}"))
+        make_station(load_scenario(ROOT / "diagrams/humanoid_stand_check.yaml", f"plant: {{robot: {path}}}"))
     assert str(path) in str(error.value)
 
 
@@ -293,7 +294,7 @@ def test_talos_friction_identified_on_the_hung_robot(tmp_path):
     fit = json.loads((tmp_path / "friction_fit.json").read_text())["joints"]
     scenario = load_scenario(ROOT / "diagrams/talos_identification.yaml", text)
     joints = describe("talos").joint_names
-    truth = dict(zip(joints, joint_friction(scenario, joints)))
+    truth = dict(zip(joints, joint_friction(scenario.plant, joints)))
     assert sorted(fit) == sorted(joints)
     errors = {j: f["coulomb_nm"] / truth[j].coulomb_nm - 1.0 for j, f in fit.items()}
     print(errors)

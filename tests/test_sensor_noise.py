@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from afc_drake.plant.sensors import NoiseConfig, SampleMean, SensorNoise
-from afc_drake.plant.station import make_simulated_station
 from afc_drake.scenario import ScenarioError, load_scenario
+from afc_drake.simulation import make_station
 
 PERIOD_S = 1e-3
 
@@ -25,7 +25,7 @@ def readings(system, true_signal, times):
 def station_readings(scenario_text, port, samples=200):
     """``port`` of a humanoid station at rest (its initial state) at sample times 0..samples-1 ms,
     and the station."""
-    station = make_simulated_station(load_scenario(None, scenario_text))
+    station = make_station(load_scenario(None, scenario_text))
     context = station.diagram.CreateDefaultContext()
     station.diagram.GetInputPort("joint_torque").FixValue(context, np.zeros(12))
     out = []
@@ -119,9 +119,9 @@ def test_station_gyro_bias_is_the_runs_own_and_its_readings_carry_it():
     bias = station.sensors["imu_angular_velocity"].bias
     assert np.all(np.abs(bias) > 0.0) and np.all(np.abs(bias) < 5 * 5e-4)
     np.testing.assert_allclose(omega.mean(axis=0), bias, atol=3 * 2e-4 / np.sqrt(len(omega)))
-    again = make_simulated_station(load_scenario(None, "plant: {robot: reemc_c}"))
+    again = make_station(load_scenario(None, "plant: {robot: reemc_c}"))
     np.testing.assert_array_equal(again.sensors["imu_angular_velocity"].bias, bias)
-    other = make_simulated_station(load_scenario(None, "random_seed: 1\nplant: {robot: reemc_c}"))
+    other = make_station(load_scenario(None, "random_seed: 1\nplant: {robot: reemc_c}"))
     assert np.all(np.abs(other.sensors["imu_angular_velocity"].bias - bias) > 1e-8)
 
 
@@ -181,6 +181,6 @@ def test_the_tick_mean_needs_whole_samples_per_tick():
     with pytest.raises(ScenarioError, match="plant.imu.rate_hz"):
         load_scenario(None, "plant: {robot: reemc_c, imu: {rate_hz: 1000.0, accelerometer_mean_over_tick: true}}\n"
                             "controller: {rate_hz: 300.0}")
-    station = make_simulated_station(load_scenario(None, "plant: {robot: reemc_c, imu: {accelerometer_mean_over_tick: true}}"))
+    station = make_station(load_scenario(None, "plant: {robot: reemc_c, imu: {accelerometer_mean_over_tick: true}}"))
     names = [s.get_name() for s in station.diagram.GetSystems()]
     assert "imu_linear_acceleration_mean" in names and "imu_angular_velocity_mean" not in names

@@ -14,7 +14,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.tree import MultibodyForces
 from stances import bent_knee_stance
 
-from afc_drake.control.centroidal_pd import (
+from afc_drake.balance.centroidal_pd import (
     CentroidalPdConfig,
     ContactWrenchQp,
     distribute_pseudoinverse,
@@ -22,8 +22,10 @@ from afc_drake.control.centroidal_pd import (
     gravity_wrench,
     wrench_map,
 )
-from afc_drake.control.com_kinematics import compute_task_kinematics, paper_to_drake_order
-from afc_drake.control.swing_foot import (
+from afc_drake.balance.tsid import solve_tsid, swing_sole_rows
+from afc_drake.kinematics.com_kinematics import compute_task_kinematics, paper_to_drake_order
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.locomotion.swing_foot import (
     SwingFootConfig,
     SwingFootTask,
     pose_xyz_yaw,
@@ -31,9 +33,7 @@ from afc_drake.control.swing_foot import (
     swing_sole_acceleration,
     yaw_rotation,
 )
-from afc_drake.control.tsid import solve_tsid, swing_sole_rows
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
+from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")
 DAMPING = 1.0
@@ -162,7 +162,7 @@ def test_the_swing_pd_drives_a_sole_to_its_reference():
     p, v = reference[0:3] + [0.05, -0.03, 0.02], np.zeros(3)
     R, w = yaw_rotation(0.2), np.zeros(3)
     dt = 1e-4
-    from afc_drake.control.ekf import so3_exp, so3_log
+    from afc_drake.estimation.ekf import so3_exp, so3_log
     for _ in range(int(0.3 / dt)):
         acc = swing_sole_acceleration(reference, p, R, np.concatenate([v, w]), config)
         v = v + dt * acc[0:3]
@@ -182,7 +182,7 @@ def test_the_stacked_sliding_variable_recovers_the_joint_velocity_error_in_singl
     """Eq. (13) with the swing-foot rows (S4): a joint-velocity error with the stance sole fixed
     shows in the CoM/base rows and in the swinging sole's twist; the stacked rows (12 x 12 in
     single support) give it back per joint, where the CoM and base rows alone cannot (rank 6)."""
-    from afc_drake.control.task_sliding import stacked_sliding_variable
+    from afc_drake.friction.task_sliding import stacked_sliding_variable
     kin, _, rng = kinematics(model, 12, np.array([1.0, 0.0]))
     dq = rng.standard_normal(kin.num_joints)
     sigma = kin.J_s_bar @ dq
@@ -195,7 +195,7 @@ def test_the_stacked_sliding_variable_recovers_the_joint_velocity_error_in_singl
     v = np.concatenate([-np.linalg.solve(J_cb, J_cj @ dq), dq])
     np.testing.assert_allclose(kin.J_swing_bar[6:12] @ dq, kin.J_c[6:12] @ v, atol=1e-10)
     np.testing.assert_array_equal(kin.J_swing_bar[0:6], 0.0)
-    from afc_drake.control.small_linalg import min_norm_solution
+    from afc_drake.numerics.small_linalg import min_norm_solution
     assert np.abs(min_norm_solution(kin.J_s_bar, sigma, None) - dq).max() > 0.1
 
 

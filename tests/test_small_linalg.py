@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from afc_drake.control import small_linalg
+from afc_drake.numerics import small_linalg
 
 
 @pytest.mark.parametrize("n, k", [(6, 1), (6, 18), (12, 27), (27, 27)])

@@ -16,8 +16,8 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 
-from afc_drake import models
-from afc_drake.description import describe
+from afc_drake.robot import models
+from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")
 

@@ -5,15 +5,14 @@ import pytest
 
 from afc_drake.plant.drives import ActuatorConfig, ActuatorModel
 from afc_drake.plant.sensors import NoiseConfig, SensorNoise
-from afc_drake.plant.station import make_simulated_station
 from afc_drake.scenario import load_scenario
-from afc_drake.simulation import simulate
+from afc_drake.simulation import make_station, simulate
 
 WEIGHT_N = 86.0 * 9.81
 
 
 def test_station_exports_measurements_and_named_ground_truth_only():
-    station = make_simulated_station(load_scenario(None, "plant: {robot: reemc_c}"))
+    station = make_station(load_scenario(None, "plant: {robot: reemc_c}"))
     d = station.diagram
     inputs = [d.get_input_port(i).get_name() for i in range(d.num_input_ports())]
     outputs = [d.get_output_port(i).get_name() for i in range(d.num_output_ports())]
@@ -27,7 +26,7 @@ def test_station_exports_measurements_and_named_ground_truth_only():
 
 def test_imu_at_rest_reads_gravity_in_its_z_down_frame():
     scenario = load_scenario(None, "plant: {imu: {gyro: {sigma: 0.0, bias_sigma: 0.0}, accelerometer: {sigma: 0.0, bias_sigma: 0.0}}}")
-    station = make_simulated_station(scenario)
+    station = make_station(scenario)
     context = station.diagram.CreateDefaultContext()
     station.diagram.GetInputPort("joint_torque").FixValue(context, np.zeros(12))
     accel = station.diagram.GetOutputPort("imu_linear_acceleration").Eval(context)
@@ -151,7 +150,7 @@ def test_a_controller_is_not_wired_into_a_station_that_takes_amperes():
 
     scenario = load_scenario("diagrams/stand_lcm.yaml")
     builder = DiagramBuilder()
-    station = builder.AddSystem(make_simulated_station(scenario, command="current").diagram)
+    station = builder.AddSystem(make_station(scenario, command="current").diagram)
     controller = builder.AddSystem(build_controller(scenario))
     with pytest.raises(ValueError, match="no 'joint_torque' input.*motor_current"):
         connect_by_name(builder, station, controller)

@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from afc_drake import resources
 from afc_drake.apps.sweep import (
     JOURNAL,
     TIMING_METRICS,
@@ -31,7 +30,8 @@ from afc_drake.apps.sweep import (
     sweep,
     write_table,
 )
-from afc_drake.description import describe
+from afc_drake.robot import resources
+from afc_drake.robot.description import describe
 from afc_drake.scenario import ScenarioError
 
 ARM = resources.scenarios_dir() / "manipulator_3dof.yaml"

@@ -3,15 +3,15 @@
 import numpy as np
 import pytest
 
-from afc_drake import models
-from afc_drake.control.com_kinematics import compute_task_kinematics
-from afc_drake.control.task_sliding import (
+from afc_drake.friction.task_sliding import (
     TaskSlidingVariable,
     joint_mobility,
     joint_sliding_variable,
 )
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
+from afc_drake.kinematics.com_kinematics import compute_task_kinematics
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot import models
+from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")
 

@@ -15,13 +15,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from stances import bent_knee_stance
 
-from afc_drake import models
-from afc_drake.control.centroidal_pd import distribute_pseudoinverse, gravity_wrench, wrench_map
-from afc_drake.control.com_kinematics import compute_task_kinematics, paper_to_drake_order
-from afc_drake.control.tsid import TsidConfig, TsidTorqueSolver, solve_tsid, tsid_torque
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
-from afc_drake.models import standing_positions
+from afc_drake.balance.centroidal_pd import distribute_pseudoinverse, gravity_wrench, wrench_map
+from afc_drake.balance.tsid import TsidConfig, TsidTorqueSolver, solve_tsid, tsid_torque
+from afc_drake.kinematics.com_kinematics import compute_task_kinematics, paper_to_drake_order
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.robot import models
+from afc_drake.robot.description import describe
+from afc_drake.robot.models import standing_positions
 
 REEMC = describe("reemc_c")
 
@@ -168,7 +168,7 @@ def test_exact_model_realises_desired_wrenches_on_sap_plant(model):
 
 
 def test_system_matches_function(model):
-    from afc_drake.control.com_kinematics import CenterOfMassKinematics
+    from afc_drake.kinematics.com_kinematics import CenterOfMassKinematics
 
     kin, _, _ = random_kinematics(model, 2)
     F_d = static_wrenches(kin)
@@ -262,7 +262,7 @@ def test_known_push_on_the_pelvis_keeps_the_wrenches_and_the_soles(model):
     """With a push on the pelvis given as tau_ext, Drake's inverse dynamics, fed Eq. (2)'s
     accelerations, F^d and the push, needs exactly tau^d + D qdot_j and no base force; the soles
     do not accelerate. Without tau_ext the same push is not accounted for: a base force is left."""
-    from afc_drake.control.momentum_observer import base_wrench_generalized_force  # noqa: PLC0415
+    from afc_drake.estimation.momentum_observer import base_wrench_generalized_force  # noqa: PLC0415
 
     plant = model
     kin, ctx, rng = random_kinematics(plant, 3)

@@ -9,7 +9,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from afc_drake.control.walking_reference import (
+from afc_drake.locomotion.walking_reference import (
     FEET,
     SAMPLE_LAYOUT,
     WalkingPlanConfig,
@@ -682,7 +682,7 @@ def test_a_sole_held_past_its_touchdown_keeps_descending_at_the_landing_speed():
     just been put down keeps going down at that speed below its placement for ``late_hold_s``
     (a sole that tracked high lands moving, and its landing shows), then rests at the placement;
     without the hold it rests there from the touch-down."""
-    from afc_drake.control.contact_schedule import ContactDetectionConfig
+    from afc_drake.locomotion.contact_schedule import ContactDetectionConfig
 
     hold = ContactDetectionConfig(enabled=True, late_hold_s=0.06)
     held = plan_walk(WalkingPlanConfig(landing_speed_mps=0.15, contact_detection=hold), LEFT, RIGHT, COM, gravity_mps2=G)

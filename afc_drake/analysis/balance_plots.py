@@ -28,8 +28,8 @@ from afc_drake.analysis.figures import (  # noqa: E402
     wrap,
 )
 from afc_drake.analysis.metrics import relative_to_soles  # noqa: E402
-from afc_drake.control.compensator import ADAPTIVE_MODES  # noqa: E402
-from afc_drake.description import RobotDescription  # noqa: E402
+from afc_drake.friction.compensator import ADAPTIVE_MODES  # noqa: E402
+from afc_drake.robot.description import RobotDescription  # noqa: E402
 
 
 def base_roll_rad(X) -> np.ndarray:
@@ -127,7 +127,7 @@ def plot_fig5(scenario, log, station, out: Path, baseline) -> list[Path]:
     For a non-adaptive compensator (e) and (f) say so instead of showing a constant.
     Writes ``fig5.png`` (and .pdf); returns the files written (PNG first).
     """
-    from afc_drake.scenario import joint_friction  # noqa: PLC0415
+    from afc_drake.plant.config import joint_friction  # noqa: PLC0415
 
     out = Path(out)
     joints = list(station.joint_names)
@@ -169,7 +169,7 @@ def plot_fig5(scenario, log, station, out: Path, baseline) -> list[Path]:
     ax_tv.set_ylabel("torque [N m]")
     legend_outside(ax_tv, markerscale=4)
 
-    truth = joint_friction(scenario, joints)[j]
+    truth = joint_friction(scenario.plant, joints)[j]
     ax_tc.set_title(f"(e) theta_c, {joint}", loc="left")
     ax_ts.set_title(f"(f) theta_s, {joint}", loc="left")
     if mode in ADAPTIVE_MODES and "controller_theta_hat_si" in log:

@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from afc_drake.description import RobotDescription  # noqa: E402
+from afc_drake.robot.description import RobotDescription  # noqa: E402
 
 #: Resolution of the PNG copy of every figure (dots per inch).
 PNG_DPI = 200

@@ -138,7 +138,7 @@ def column_layout(key: str, width: int, *, joint_names, state_names, error_state
                 ["N m"] * n + ["N m s/rad"] * n)
     if key == "controller_model_upper_body_parameters_si":
         return ["mass"] + [f"com_{c}" for c in XYZ], ["kg", "m", "m", "m"]
-    if key == "controller_model_parameter_std_si":  # afc_drake.control.model_adaptation.ParameterLayout
+    if key == "controller_model_parameter_std_si":  # afc_drake.adaptation.model_adaptation.ParameterLayout
         return (["mass", "first_moment_x", "first_moment_y", "first_moment_z"] + [f"kappa_{j}" for j in joints]
                 + [f"theta_c_{j}" for j in joints] + [f"theta_s_{j}" for j in joints],
                 ["kg"] + ["kg m"] * 3 + ["1"] * n + ["N m"] * n + ["N m s/rad"] * n)
@@ -159,7 +159,7 @@ def column_layout(key: str, width: int, *, joint_names, state_names, error_state
         squared = {"p": "m^2", "v": "(m/s)^2", "theta": "rad^2", "b_a": "(m/s^2)^2", "b_g": "(rad/s)^2"}
         names = list(error_state_names)
         return [f"var_{e}" for e in names], [squared[e.rsplit("_", 1)[0].replace("_left", "").replace("_right", "")] for e in names]
-    if key == "controller_walking_early_touchdown_unitless":  # afc_drake.control.contact_schedule
+    if key == "controller_walking_early_touchdown_unitless":  # afc_drake.locomotion.contact_schedule
         return ["left_sole_early_touchdown", "right_sole_early_touchdown"], ["1", "1"]
     if key == "controller_walking_late_touchdown_unitless":  # held swinging past the plan, (C2)
         return ["left_sole_held", "right_sole_held"], ["1", "1"]
@@ -172,7 +172,7 @@ def column_layout(key: str, width: int, *, joint_names, state_names, error_state
         return ["swing_foot_index"], ["1"]
     if key in ("controller_walking_dcm_reference_m", "controller_walking_cop_reference_m"):
         return ["x", "y"], ["m", "m"]
-    if key == "controller_walking_swing_foot_reference_si":  # afc_drake.control.swing_foot
+    if key == "controller_walking_swing_foot_reference_si":  # afc_drake.locomotion.swing_foot
         return ([f"p_{c}" for c in XYZ] + [f"v_{c}" for c in XYZ] + [f"a_{c}" for c in XYZ]
                 + ["yaw", "yaw_rate", "yaw_acceleration"],
                 ["m"] * 3 + ["m/s"] * 3 + ["m/s^2"] * 3 + ["rad", "rad/s", "rad/s^2"])
@@ -180,7 +180,7 @@ def column_layout(key: str, width: int, *, joint_names, state_names, error_state
         return ["rejected_samples"], ["1"]
     if key == "controller_ekf_sole_outlier_count":  # (E8)
         return ["sole_outliers"], ["1"]
-    if key == "controller_recovery_step_count":  # afc_drake.control.recovery_steps
+    if key == "controller_recovery_step_count":  # afc_drake.locomotion.recovery_steps
         return ["recovery_steps_started"], ["1"]
     if unit is not None and width == 3 and key.startswith(("imu_", "controller_com_", "controller_ee_")):
         return list(XYZ), [unit] * 3

@@ -16,9 +16,9 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 
 from afc_drake.analysis.tick_timing import time_controller_ticks
-from afc_drake.control.com_reference import squat_offset
-from afc_drake.control.ekf import quat_to_rotation, tilt_angle_rad
-from afc_drake.description import describe
+from afc_drake.balance.com_reference import squat_offset
+from afc_drake.estimation.ekf import quat_to_rotation, tilt_angle_rad
+from afc_drake.robot.description import describe
 
 #: Samples in the first instants after start (touch-down of the contact points) are not used
 #: for the minimum foot force.
@@ -195,7 +195,7 @@ def humanoid_metrics(scenario, log, station) -> dict:
             m["com_z_displacement_rmse_m"] = rmse(moved[:, 2])
             split = {}
             if "controller_model_upper_body_parameters_si" in log:
-                from afc_drake.control.com_kinematics import body_mass_and_com  # noqa: PLC0415
+                from afc_drake.kinematics.com_kinematics import body_mass_and_com  # noqa: PLC0415
 
                 base_mass, base_com = body_mass_and_com(plant.GetBodyByName(robot.base_body), context)
                 geometry = upper_body_displacement_error(com_z, X, log["controller_model_upper_body_parameters_si"],
@@ -395,15 +395,15 @@ def model_truth(scenario, station, at_time_s: float) -> dict:
     body (mass kg, CoM m in the base frame), true-over-nominal torque factors, and the plant's
     friction: stiction ``alpha_0 + alpha_1`` and Coulomb ``alpha_0`` (N m), viscous ``sigma_2``
     (N m s/rad), with ``plant.friction_change`` applied after its time."""
-    from afc_drake.control.com_kinematics import body_mass_and_com  # noqa: PLC0415
-    from afc_drake.scenario import joint_friction  # noqa: PLC0415
+    from afc_drake.kinematics.com_kinematics import body_mass_and_com  # noqa: PLC0415
+    from afc_drake.plant.config import joint_friction  # noqa: PLC0415
 
     plant = station.plant
     robot = station.robot.description
     mass, com = body_mass_and_com(plant.GetBodyByName(robot.base_body), plant.CreateDefaultContext())
     change = scenario.plant.friction_change
     scale = change.scale if change is not None and at_time_s >= change.time_s else 1.0
-    friction = [f.scaled(scale) for f in joint_friction(scenario, station.joint_names)]
+    friction = [f.scaled(scale) for f in joint_friction(scenario.plant, station.joint_names)]
     return {
         "mass_kg": mass, "com_m": com, "total_mass_kg": float(plant.CalcTotalMass(plant.CreateDefaultContext())),
         "torque_factors": 1.0 + scenario.plant.actuator.factor_errors(station.joint_names),

@@ -11,7 +11,7 @@ import logging
 import sys
 from pathlib import Path
 
-from afc_drake import resources
+from afc_drake.robot import resources
 from afc_drake.scenario import ScenarioError, load_scenario
 
 EXIT_OK = 0

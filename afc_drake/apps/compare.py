@@ -35,7 +35,7 @@ from afc_drake.apps.common import (
     interrupted,
     output_folder,
 )
-from afc_drake.control.compensator import ADAPTIVE_MODES, COMPENSATOR_MODES
+from afc_drake.friction.compensator import ADAPTIVE_MODES, COMPENSATOR_MODES
 from afc_drake.scenario import Scenario, ScenarioError, robot_description, validate
 
 #: Columns of comparison.md: (metrics key, header, scale of the shown number). Only columns with
@@ -140,7 +140,7 @@ def kinematic_plant(scenario: Scenario):
     names, floating: the robot has a free base)."""
     from pydrake.multibody.plant import MultibodyPlant  # noqa: PLC0415
 
-    from afc_drake import models  # noqa: PLC0415
+    from afc_drake.robot import models  # noqa: PLC0415
 
     plant = MultibodyPlant(0.0)
     info = models.add_robot(plant, robot_description(scenario), hung=scenario.plant.hung)

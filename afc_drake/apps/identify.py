@@ -46,10 +46,10 @@ def _identify_main(argv=None) -> int:
         return EXIT_USAGE
     out = output_folder(args.out or Path("runs") / scenario.name)
     from afc_drake.analysis.identification_plots import plot_torque_velocity_maps  # noqa: PLC0415
-    from afc_drake.control import identification  # noqa: PLC0415
-    from afc_drake.controllers.model import make_model_plant  # noqa: PLC0415
+    from afc_drake.friction import identification  # noqa: PLC0415
+    from afc_drake.kinematics.model_plant import make_model_plant  # noqa: PLC0415
+    from afc_drake.plant.config import joint_friction  # noqa: PLC0415
     from afc_drake.plant.lugre import LuGreArrays, steady_state_torque  # noqa: PLC0415
-    from afc_drake.scenario import joint_friction  # noqa: PLC0415
     from afc_drake.simulation import simulate, write_log  # noqa: PLC0415
 
     log, wall, _, station, _ = simulate(scenario, progress=not args.no_progress)
@@ -68,7 +68,7 @@ def _identify_main(argv=None) -> int:
     )
     identification.write_fit(fits, out / "friction_fit.json")
     written.append(out / "friction_fit.json")
-    truth_params = dict(zip(station.joint_names, joint_friction(scenario, station.joint_names)))
+    truth_params = dict(zip(station.joint_names, joint_friction(scenario.plant, station.joint_names)))
     truth = {j: (lambda v, p=LuGreArrays.from_params([truth_params[j]]): steady_state_torque(p, v)) for j in truth_params}
     written += plot_torque_velocity_maps(maps, fits, out, truth)
     true_factors = dict(zip(station.joint_names, 1.0 + scenario.plant.actuator.factor_errors(station.joint_names)))

@@ -13,7 +13,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-from afc_drake import resources
 from afc_drake.apps.common import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
@@ -25,6 +24,7 @@ from afc_drake.apps.common import (
     interrupted,
     output_folder,
 )
+from afc_drake.robot import resources
 from afc_drake.scenario import robot_description
 
 

@@ -67,9 +67,9 @@ from typing import Optional
 import numpy as np
 import yaml
 
-from afc_drake import resources
 from afc_drake.apps.common import add_scenario_arguments, configure_logging, make_output_folder
 from afc_drake.apps.compare import parse_modes, with_mode
+from afc_drake.robot import resources
 from afc_drake.scenario import (
     Scenario,
     ScenarioError,

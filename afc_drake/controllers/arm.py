@@ -1,19 +1,19 @@
 """The 3-DoF arm's controller diagram (Sec. IV-A, Fig. 4): task-space law of Eq. (17) plus the
-adaptive compensator. The blocks are in ``afc_drake.control.arm_task``."""
+adaptive compensator. The blocks are in ``afc_drake.arm.task_space``."""
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from afc_drake.control.arm_task import (
+from afc_drake.arm.task_space import (
     ArmTaskSpaceController,
     SineTaskReference,
     end_effector_kinematics,
 )
-from afc_drake.control.compensator import add_compensated_torque
-from afc_drake.control.sample_hold import add_sampled_inputs
-from afc_drake.controllers.model import make_model_plant
+from afc_drake.friction.compensator import add_compensated_torque
+from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.plant.station import initial_positions
 from afc_drake.scenario import robot_description
+from afc_drake.systems.sample_hold import add_sampled_inputs
 
 
 def build_arm_controller(scenario):
@@ -32,7 +32,7 @@ def build_arm_controller(scenario):
     joints = robot.joint_names
     n = len(joints)
     plant = make_model_plant(robot)
-    q0 = initial_positions(plant, scenario, joints)
+    q0 = initial_positions(plant, scenario.plant, joints)
     x0, *_ = end_effector_kinematics(plant, plant.CreateDefaultContext(), q0, np.zeros(plant.num_velocities()),
                                      robot.end_effector_frame)
 

@@ -49,7 +49,7 @@ Exported outputs (logged by ``afc_drake.simulation`` as ``controller_<name>``):
     sliding_sigma (6): sigma of Eq. (13), m/s and rad/s (the compensator's input in issue 6).
     constraint_status (3): worst contact margins [unilateral N, friction N, CoP N m].
     estimated_pelvis_wrench (6), estimated_contact_wrenches (12): only with
-        ``controller.disturbance_observer.enabled`` (afc_drake.control.momentum_observer): the estimated
+        ``controller.disturbance_observer.enabled`` (afc_drake.estimation.momentum_observer): the estimated
         push ``[f; n]`` at the pelvis origin and the sole wrenches the joint torques imply.
     ekf_covariance_diagonal (27), ekf_rejected_sample_count (1), ekf_sole_outlier_count (1):
         only with the EKF.
@@ -62,29 +62,29 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
-from afc_drake.control.centroidal_pd import CentroidalPd, CentroidalPdConfig
-from afc_drake.control.com_kinematics import (
+from afc_drake.adaptation.model_adaptation import ModelCorrectedCommand, ModelParameterEstimator
+from afc_drake.balance.centroidal_pd import CentroidalPd, CentroidalPdConfig
+from afc_drake.balance.com_reference import ComReference
+from afc_drake.balance.tsid import TsidTorqueSolver
+from afc_drake.estimation.ekf import EkfConfig, FloatingBaseEkf
+from afc_drake.estimation.momentum_observer import PelvisWrenchObserver
+from afc_drake.friction.compensator import CompensatorConfig, TorqueSum, add_compensated_torque
+from afc_drake.friction.identification import load_fit
+from afc_drake.friction.task_sliding import TaskSlidingVariable
+from afc_drake.kinematics.com_kinematics import (
     CenterOfMassKinematics,
     TaskKinematics,
     com_relative_to_soles,
 )
-from afc_drake.control.com_reference import ComReference
-from afc_drake.control.compensator import CompensatorConfig, TorqueSum, add_compensated_torque
-from afc_drake.control.contact_schedule import ContactScheduler
-from afc_drake.control.ekf import EkfConfig, FloatingBaseEkf
-from afc_drake.control.identification import load_fit
-from afc_drake.control.model_adaptation import ModelCorrectedCommand, ModelParameterEstimator
-from afc_drake.control.momentum_observer import PelvisWrenchObserver
-from afc_drake.control.recovery_steps import RecoveryStepReference
-from afc_drake.control.sample_hold import SampleHold
-from afc_drake.control.swing_foot import SwingFootTask
-from afc_drake.control.task_sliding import TaskSlidingVariable
-from afc_drake.control.tsid import TsidTorqueSolver
-from afc_drake.control.walking_reference import WalkingReference
-from afc_drake.controllers.model import make_model_plant
-from afc_drake.description import describe
+from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.locomotion.contact_schedule import ContactScheduler
+from afc_drake.locomotion.recovery_steps import RecoveryStepReference
+from afc_drake.locomotion.swing_foot import SwingFootTask
+from afc_drake.locomotion.walking_reference import WalkingReference
 from afc_drake.plant.station import initial_positions, joint_selector
+from afc_drake.robot.description import describe
 from afc_drake.scenario import robot_description
+from afc_drake.systems.sample_hold import SampleHold
 
 #: Size of a CoM reference: position, velocity, acceleration.
 REFERENCE_SIZE = 9
@@ -257,7 +257,7 @@ def add_walking_reference(builder, c, com_and_soles, period_s: float, sole_recta
     com0, (left, right) = com_and_soles
     kinematics = builder.GetSubsystemByName("com_kinematics")
     if c.recovery_steps.enabled:
-        # Stand; step when pushed (afc_drake.control.recovery_steps), from the estimated CoM.
+        # Stand; step when pushed (afc_drake.locomotion.recovery_steps), from the estimated CoM.
         reference = builder.AddNamedSystem("com_reference", RecoveryStepReference(
             c.walking, c.recovery_steps, left, right, com0, sole_rectangles_m, sample_period_s=period_s))
         for name in ("com_position_m", "com_velocity_mps"):
@@ -317,7 +317,7 @@ def build_balance_controller(scenario):
     joints = robot.joint_names
     plant = make_model_plant(robot)
     nx = plant.num_positions() + plant.num_velocities()
-    q0 = initial_positions(plant, scenario, joints)
+    q0 = initial_positions(plant, scenario.plant, joints)
 
     builder = DiagramBuilder()
     if c.state_source == "ekf":
@@ -378,7 +378,7 @@ def build_balance_controller(scenario):
     builder.Connect(state, qdot.get_input_port())
     estimator = None
     if c.model_adaptation.enabled:
-        # The paper's future work (afc_drake.control.model_adaptation): the upper body, the torque
+        # The paper's future work (afc_drake.adaptation.model_adaptation): the upper body, the torque
         # factors and the friction estimated from the base rows of (1a); the model uses the body,
         # the command the factors and the identified friction.
         mass_kg, com_m = builder.GetSubsystemByName("com_kinematics").upper_body()
@@ -425,7 +425,7 @@ def build_balance_controller(scenario):
     # fixed Coulomb + viscous, 81-85 N instead of 215 N with hosm).
     if c.walking.enabled and c.walking.contact_detection.enabled and not c.disturbance_observer.enabled:
         # The sole wrenches the joint torques imply (the momentum observer's F_hat, estimation
-        # only) decide early touch-downs (afc_drake.control.contact_schedule).
+        # only) decide early touch-downs (afc_drake.locomotion.contact_schedule).
         observer = builder.AddNamedSystem("contact_observer", PelvisWrenchObserver(
             plant.num_positions(), plant.num_velocities(), len(joints), period_s, c.disturbance_observer))
         builder.Connect(kin, observer.GetInputPort("kinematics"))
@@ -435,7 +435,7 @@ def build_balance_controller(scenario):
         builder.Connect(observer.GetOutputPort("contact_wrenches"), scheduler.GetInputPort("estimated_contact_wrenches"))
         builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches")
     if c.disturbance_observer.enabled:
-        # The pelvis-wrench estimate (afc_drake.control.momentum_observer) from the state and the command
+        # The pelvis-wrench estimate (afc_drake.estimation.momentum_observer) from the state and the command
         # of the last tick, into the distribution (X F = e^d - F_g - W_ext) and the TSID (h - tau_ext).
         observer = builder.AddNamedSystem("disturbance_observer", PelvisWrenchObserver(
             plant.num_positions(), plant.num_velocities(), len(joints), period_s, c.disturbance_observer))

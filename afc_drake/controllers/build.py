@@ -14,24 +14,24 @@ never the simulator's.
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from afc_drake import models
-from afc_drake.control.identification import ExcitationController
-from afc_drake.control.joint_hold import JointHoldController, static_holding_torque
-from afc_drake.control.sample_hold import add_sampled_inputs
 from afc_drake.controllers.arm import build_arm_controller
 from afc_drake.controllers.balance import build_balance_controller
 from afc_drake.controllers.balance import (
     start_from_measured_pose as balance_start_from_measured_pose,
 )
-from afc_drake.controllers.model import make_model_plant
+from afc_drake.controllers.joint_hold import JointHoldController, static_holding_torque
+from afc_drake.friction.identification import ExcitationController
+from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.plant.station import initial_positions
+from afc_drake.robot import models
 from afc_drake.scenario import Scenario, robot_description
+from afc_drake.systems.sample_hold import add_sampled_inputs
 
 
 def joint_hold_setpoint(scenario: Scenario, plant, joints) -> tuple[np.ndarray, np.ndarray]:
     """The joint PD hold's set point on the controller's own ``plant``: the scenario's initial
     joint positions (rad) and the static torque that holds them there (N m)."""
-    q0 = initial_positions(plant, scenario, joints)
+    q0 = initial_positions(plant, scenario.plant, joints)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q0)
     robot = robot_description(scenario)

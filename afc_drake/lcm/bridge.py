@@ -36,9 +36,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from afc_drake import models, resources
 from afc_drake.controllers.build import build_controller, connect_by_name, start_from_measured_pose
-from afc_drake.description import describe
 from afc_drake.lcm.protocol import (
     IMU_AXES,
     SESSION_ID_LIMIT,
@@ -48,6 +46,8 @@ from afc_drake.lcm.protocol import (
 )
 from afc_drake.plant.drives import torque_to_current
 from afc_drake.realtime import percentiles_ms
+from afc_drake.robot import models, resources
+from afc_drake.robot.description import describe
 from afc_drake.scenario import ScenarioError, load_scenario, robot_description
 
 _log = logging.getLogger(__name__)

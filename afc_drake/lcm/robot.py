@@ -46,16 +46,16 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from afc_drake.analysis import metrics as metrics_mod
-from afc_drake.control.com_reference import ComReference
+from afc_drake.balance.com_reference import ComReference
 from afc_drake.controllers.balance import initial_com_relative_to_soles
-from afc_drake.controllers.model import make_model_plant
+from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.lcm.lcmtypes import afc_robot_status_t
 from afc_drake.lcm.protocol import IMU_AXES, answered_status, make_status, parse_command, tick_index
 from afc_drake.lcm.transport import make_transport
-from afc_drake.plant.station import initial_positions, make_simulated_station
+from afc_drake.plant.station import initial_positions
 from afc_drake.realtime import frozen_heap, percentiles_ms
 from afc_drake.scenario import robot_description
-from afc_drake.simulation import add_logger, add_station_loggers, write_log
+from afc_drake.simulation import add_logger, add_station_loggers, make_station, write_log
 
 _log = logging.getLogger(__name__)
 
@@ -378,7 +378,7 @@ def scenario_com_reference(scenario, period_s: float):
 
     robot = robot_description(scenario)
     plant = make_model_plant(robot)
-    q0 = initial_positions(plant, scenario, robot.joint_names)
+    q0 = initial_positions(plant, scenario.plant, robot.joint_names)
     return ComReference(scenario.controller.reference, initial_com_m=initial_com_relative_to_soles(plant, robot, q0),
                         sample_period_s=period_s)
 
@@ -402,7 +402,7 @@ class LcmRobot:
         self.plant_step_s = scenario.plant.time_step_s
         self.last_tick = tick_index(scenario.duration, self.period_s)
         builder = DiagramBuilder()
-        self.station = make_simulated_station(scenario, command="current")
+        self.station = make_station(scenario, command="current")
         station_sys = builder.AddNamedSystem("station", self.station.diagram)
         joints = self.station.joint_names
         imu = self.station.robot.floating

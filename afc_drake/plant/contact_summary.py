@@ -8,7 +8,7 @@ on the robot in world axes, N.
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake.description import describe
+from afc_drake.robot.description import describe
 
 
 def sole_body_indices(plant, robot) -> list:

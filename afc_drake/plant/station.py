@@ -31,11 +31,12 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
-from afc_drake import models
+from afc_drake.plant.config import PlantConfig, PushConfig, joint_friction
 from afc_drake.plant.drives import ActuatorModel
 from afc_drake.plant.lugre import LuGreJointFriction
 from afc_drake.plant.sensors import SampleMean, SensorNoise
-from afc_drake.scenario import PushConfig, Scenario, joint_friction, robot_description
+from afc_drake.robot import models
+from afc_drake.robot.description import describe
 
 GRAVITY_MPS2 = 9.81
 
@@ -94,17 +95,17 @@ def joint_selector(plant, joint_names, *, velocities: bool) -> np.ndarray:
     return S
 
 
-def initial_positions(plant, scenario: Scenario, joint_names) -> np.ndarray:
-    """Generalized positions of the scenario's initial pose."""
+def initial_positions(plant, config: PlantConfig, joint_names) -> np.ndarray:
+    """Generalized positions of the initial pose ``config.initial`` (``config``: ``plant:``)."""
     context = plant.CreateDefaultContext()
-    init = scenario.plant.initial
-    robot = robot_description(scenario)
-    standing = robot.floating and not scenario.plant.hung
+    init = config.initial
+    robot = describe(config.robot)
+    standing = robot.floating and not config.hung
     if standing:
         q = models.standing_positions(
             plant, context, robot, hip_pitch_rad=init.hip_pitch_rad, knee_rad=init.knee_rad
         )
-    elif scenario.plant.hung:  # hanging: every joint mid-range, where the excitation is centred
+    elif config.hung:  # hanging: every joint mid-range, where the excitation is centred
         q = plant.GetDefaultPositions().copy()
         for name in joint_names:
             joint = plant.GetJointByName(name)
@@ -170,25 +171,31 @@ def add_visualization(builder, plant, meshcat) -> None:
     )
 
 
-def make_simulated_station(scenario: Scenario, *, command: str = "torque", meshcat=None) -> Station:
-    """Builds the friction-affected plant of ``scenario`` (see the module docstring).
+def make_simulated_station(
+    config: PlantConfig, *, random_seed: int = 0, tick_period_s: float = 0.005,
+    command: str = "torque", meshcat=None,
+) -> Station:
+    """Builds the friction-affected plant of ``config`` (a scenario's ``plant:``; see the module
+    docstring).
 
-    ``command`` is "torque" (port ``joint_torque``, N m) or "current" (port ``motor_current``,
-    A; the LCM robot). ``meshcat``: a ``Meshcat`` instance to draw the robot in, or None.
+    ``random_seed`` seeds the sensors' noise; ``tick_period_s`` is the controller's period, s (the
+    accelerometer's mean over a tick, ``imu.accelerometer_mean_over_tick``). ``command`` is
+    "torque" (port ``joint_torque``, N m) or "current" (port ``motor_current``, A; the LCM robot).
+    ``meshcat``: a ``Meshcat`` instance to draw the robot in, or None.
     """
-    p = scenario.plant
+    p = config
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=p.time_step_s, discrete_contact_approximation="sap"), builder
     )
-    description = robot_description(scenario)
+    description = describe(p.robot)
     robot = models.add_robot(plant, description, hung=p.hung)
     if description.floating:
         add_ground(plant)
     plant.Finalize()
     joints = robot.joint_names
     models.check_joint_order(plant, description)
-    plant.SetDefaultPositions(initial_positions(plant, scenario, joints))
+    plant.SetDefaultPositions(initial_positions(plant, p, joints))
 
     # Drives.
     k_nom = description.torque_per_amp_nm()
@@ -201,7 +208,7 @@ def make_simulated_station(scenario: Scenario, *, command: str = "torque", meshc
     state = plant.get_state_output_port()
     changes = [(p.friction_change.time_s, p.friction_change.scale)] if p.friction_change else []
     lugre = builder.AddNamedSystem(
-        "lugre_friction", LuGreJointFriction(joint_friction(scenario, joints), p.time_step_s, scale_changes=changes)
+        "lugre_friction", LuGreJointFriction(joint_friction(p, joints), p.time_step_s, scale_changes=changes)
     )
     qdot_true = builder.AddNamedSystem("friction_velocity_selector", MatrixGain(joint_selector(plant, joints, velocities=True)))
     builder.Connect(state, qdot_true.get_input_port())
@@ -219,7 +226,7 @@ def make_simulated_station(scenario: Scenario, *, command: str = "torque", meshc
     # Encoders.
     sensors = {}
     dt = p.time_step_s
-    seed = scenario.random_seed
+    seed = random_seed
     for name, velocities, noise, stream in (
         ("joint_position", False, p.encoders.position, _STREAM_ENCODER_Q),
         ("joint_velocity", True, p.encoders.velocity, _STREAM_ENCODER_V),
@@ -252,7 +259,7 @@ def make_simulated_station(scenario: Scenario, *, command: str = "torque", meshc
             builder.Connect(src.get_output_port(0), sensor.get_input_port())
             reading = sensor.get_output_port()
             if p.imu.accelerometer_mean_over_tick and name == "imu_linear_acceleration":
-                mean = builder.AddSystem(SampleMean(3, imu_dt, 1.0 / scenario.controller.rate_hz, name=f"{name}_mean"))
+                mean = builder.AddSystem(SampleMean(3, imu_dt, tick_period_s, name=f"{name}_mean"))
                 builder.Connect(reading, mean.get_input_port())
                 reading = mean.get_output_port()
             builder.ExportOutput(reading, name)

@@ -1,6 +1,6 @@
 # PAL Robotics' TALOS, from the URDF that ships in the PyPI package example-robot-data
 # (robots/talos_data/robots/talos_full_v2.urdf; pip install 'afc_drake[robots]'). The file is
-# used where it lies, never copied; afc_drake.models adjusts its text in memory (mesh URIs,
+# used where it lies, never copied; afc_drake.robot.models adjusts its text in memory (mesh URIs,
 # collision geometry, locked joints). docs/adding_a_robot.md explains every key.
 name: talos
 kind: humanoid

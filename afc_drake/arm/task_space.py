@@ -14,7 +14,7 @@ Three blocks, composed by :func:`build_arm_controller` into the arm's controller
   + K_D (xdot^d - J qdot))``, and the joint-space sliding variable of Eq. (13)/(17),
   ``s = J^{-1}((xdot - xdot^d) + K_D^{-1} K_P (x - x^d))`` (actual minus desired, rad/s)
   (:func:`task_space_torque`, :func:`task_sliding_variable`).
-- the compensator of ``afc_drake.control.compensator`` adds Eq. (17)'s friction term ``tau^c``.
+- the compensator of ``afc_drake.friction.compensator`` adds Eq. (17)'s friction term ``tau^c``.
 
 The controller reads encoders only (``joint_position``, ``joint_velocity``): a fixed-base arm
 needs no state estimator. Its model is its own ``MultibodyPlant`` (rotor inertias included, as in
@@ -29,7 +29,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from afc_drake import models
+from afc_drake.robot import models
 from afc_drake.yaml_schema import check_numbers
 
 #: Layout of the 9-vector ``ee_reference``: position, velocity, acceleration (world, m, m/s, m/s^2).

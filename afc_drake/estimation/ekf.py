@@ -92,10 +92,10 @@ from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake.control.small_linalg import cross3, quat_to_rotation, skew  # noqa: F401 (quat_to_rotation: re-exported)
-from afc_drake.description import RobotDescription, describe
 from afc_drake.jit import floats, kernel, warm_up
+from afc_drake.numerics.small_linalg import cross3, quat_to_rotation, skew  # noqa: F401 (quat_to_rotation: re-exported)
 from afc_drake.realtime import log_at_doubling
+from afc_drake.robot.description import RobotDescription, describe
 
 _log = logging.getLogger(__name__)
 

@@ -41,9 +41,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
-from afc_drake.control.small_linalg import quat_to_rotation_kernel, skew
 from afc_drake.jit import floats, kernel
+from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
+from afc_drake.numerics.small_linalg import quat_to_rotation_kernel, skew
 from afc_drake.yaml_schema import check_numbers
 
 #: Gravity in world, m/s^2.

@@ -68,8 +68,8 @@ from typing import Optional
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake.control.com_reference import septic_blend
-from afc_drake.control.walking_reference import (
+from afc_drake.balance.com_reference import septic_blend
+from afc_drake.locomotion.walking_reference import (
     FEET,
     SAMPLE_SIZE,
     DcmPlan,

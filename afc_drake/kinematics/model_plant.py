@@ -3,8 +3,8 @@ the simulator's, never the simulator's plant itself."""
 
 from pydrake.multibody.plant import MultibodyPlant
 
-from afc_drake import models
-from afc_drake.description import RobotDescription
+from afc_drake.robot import models
+from afc_drake.robot.description import RobotDescription
 
 
 def make_model_plant(robot: "str | RobotDescription", *, mass_scale: float = 1.0, hung: bool = False) -> MultibodyPlant:

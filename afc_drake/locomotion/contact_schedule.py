@@ -62,8 +62,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from afc_drake.control.com_kinematics import NUM_SOLES
-from afc_drake.description import rectangle_corners
+from afc_drake.kinematics.com_kinematics import NUM_SOLES
+from afc_drake.robot.description import rectangle_corners
 
 
 @dataclass

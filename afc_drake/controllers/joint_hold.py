@@ -12,8 +12,8 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake import models
-from afc_drake.description import RobotDescription, describe
+from afc_drake.robot import models
+from afc_drake.robot.description import RobotDescription, describe
 
 
 def static_holding_torque(plant, context, robot: "str | RobotDescription") -> np.ndarray:

@@ -13,9 +13,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
-from afc_drake.control.small_linalg import min_norm_solution_kernel
 from afc_drake.jit import floats, kernel
+from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
+from afc_drake.numerics.small_linalg import min_norm_solution_kernel
 
 
 @dataclass

@@ -2,7 +2,7 @@
 
 Every part of the project that needs a robot, the simulated station and each controller's internal
 model alike, goes through :func:`add_robot`, so there is one place that turns a description
-(`afc_drake.description`) into Drake multibody elements. The model file itself is never edited:
+(`afc_drake.robot.description`) into Drake multibody elements. The model file itself is never edited:
 its text is read and adjusted in memory (:func:`model_text`) before Drake parses it:
 
 - ``package://`` URIs whose package Drake's map does not know are resolved against the model
@@ -34,10 +34,10 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 
-from afc_drake import resources
-from afc_drake.description import DescriptionError, RobotDescription, describe
+from afc_drake.robot import resources
+from afc_drake.robot.description import DescriptionError, RobotDescription, describe
 
-#: The installed robot models (the repository's ``models/``; see `afc_drake.resources`).
+#: The installed robot models (the repository's ``models/``; see `afc_drake.robot.resources`).
 MODELS_DIR = resources.models_dir()
 PACKAGE_NAME = "afc_drake_models"
 #: Radius of each added sole contact sphere, m (its bottom touches the sole plane).

@@ -94,9 +94,9 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from afc_drake.control.com_reference import septic_blend
-from afc_drake.control.contact_schedule import ContactDetectionConfig
-from afc_drake.control.swing_foot import SwingFootConfig, pose_xyz_yaw
+from afc_drake.balance.com_reference import septic_blend
+from afc_drake.locomotion.contact_schedule import ContactDetectionConfig
+from afc_drake.locomotion.swing_foot import SwingFootConfig, pose_xyz_yaw
 
 FEET = ("left", "right")
 

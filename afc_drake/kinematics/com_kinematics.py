@@ -7,7 +7,7 @@ matrix `M`, `h = C v - tau_g` and the double-support joint-space task Jacobian `
 Eq. (13). It carries them on one abstract output port as a frozen `TaskKinematics`.
 
 The block works on the controller's OWN `MultibodyPlant` (built by the caller with
-`afc_drake.models.add_robot` and finalized), never on the simulator's: model errors, such as the
+`afc_drake.robot.models.add_robot` and finalized), never on the simulator's: model errors, such as the
 mass error of `scale_body_masses`, live in this block's private plant context.
 
 Wrench and twist order (one place, used by every balance block): the stacked sole vector is
@@ -28,9 +28,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, SpatialInertia
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from afc_drake.control.small_linalg import cross3, quat_to_rotation_kernel, skew
-from afc_drake.description import RobotDescription, describe
 from afc_drake.jit import floats, kernel
+from afc_drake.numerics.small_linalg import cross3, quat_to_rotation_kernel, skew
+from afc_drake.robot.description import RobotDescription, describe
 
 #: Order of the 6 rows of one sole's wrench (and twist) everywhere in the balance controller.
 WRENCH_ORDER = ("fx", "fy", "fz", "nx", "ny", "nz")

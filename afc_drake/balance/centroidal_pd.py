@@ -31,9 +31,9 @@ from pydrake.solvers import (
 )
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from afc_drake.control.com_kinematics import NUM_SOLES, TaskKinematics
-from afc_drake.control.system_ports import declare_field_outputs
 from afc_drake.jit import floats, kernel
+from afc_drake.kinematics.com_kinematics import NUM_SOLES, TaskKinematics
+from afc_drake.systems.ports import declare_field_outputs
 
 #: Gravity, world frame, m/s^2 (Eq. (5)).
 GRAVITY_W = np.array([0.0, 0.0, -9.81])

@@ -4,7 +4,7 @@ A description (``models/<robot>/robot.yaml`` for the shipped robots, or any file
 with ``plant.robot: path/to/robot.yaml``) is loaded into the typed :class:`RobotDescription`, as
 the scenario is. It names the model file, the floating-base body, the leg joints in the
 controller's order, the sole frames and their contact rectangles, the IMU frame, the pose of
-every joint outside the controller (locked there, see ``afc_drake.models``), the drive table, the
+every joint outside the controller (locked there, see ``afc_drake.robot.models``), the drive table, the
 standing posture and the squat the robot can do. No other module names a joint or a frame of a
 particular robot; they all read it from here. ``docs/adding_a_robot.md`` explains every key.
 """
@@ -18,8 +18,8 @@ import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from afc_drake import resources
-from afc_drake.plant.lugre import LuGreParams
+from afc_drake.robot import resources
+from afc_drake.robot.friction import LuGreParams
 from afc_drake.yaml_schema import SchemaError, check_schema, first_non_finite
 
 KINDS = ("humanoid", "fixed_base")
@@ -252,7 +252,7 @@ def _require(cond: bool, description: RobotDescription, key: str, message: str) 
 
 
 def validate_description(d: RobotDescription) -> None:
-    """Checks what can be checked without the model file (`afc_drake.models` checks the names
+    """Checks what can be checked without the model file (`afc_drake.robot.models` checks the names
     against the model when it loads it). Raises DescriptionError naming the key."""
     bad = first_non_finite(d)
     _require(bad is None, d, bad[0] if bad else "", f"must be finite, got {bad[1] if bad else ''}")

@@ -49,11 +49,11 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from afc_drake.control import small_linalg
-from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
-from afc_drake.control.small_linalg import skew
-from afc_drake.control.system_ports import declare_field_outputs
+from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
+from afc_drake.numerics import small_linalg
+from afc_drake.numerics.small_linalg import skew
 from afc_drake.realtime import log_at_doubling
+from afc_drake.systems.ports import declare_field_outputs
 
 _log = logging.getLogger(__name__)
 

@@ -68,9 +68,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from afc_drake.control.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
-from afc_drake.control.ekf import so3_log
-from afc_drake.control.system_ports import declare_field_outputs
+from afc_drake.estimation.ekf import so3_log
+from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
+from afc_drake.systems.ports import declare_field_outputs
 from afc_drake.yaml_schema import check_numbers
 
 #: Size of a swing-foot reference: position (3), velocity (3), acceleration (3) of the sole

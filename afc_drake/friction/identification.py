@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake import models
+from afc_drake.robot import models
 
 
 @dataclass

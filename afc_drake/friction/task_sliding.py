@@ -12,9 +12,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake.control import small_linalg
-from afc_drake.control.com_kinematics import TaskKinematics
-from afc_drake.control.small_linalg import min_norm_solution_kernel
+from afc_drake.kinematics.com_kinematics import TaskKinematics
+from afc_drake.numerics import small_linalg
+from afc_drake.numerics.small_linalg import min_norm_solution_kernel
 
 
 def joint_sliding_variable(J_s_bar: np.ndarray, sigma: np.ndarray, qdot_d: np.ndarray | None = None) -> np.ndarray:

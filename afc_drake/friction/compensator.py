@@ -544,7 +544,7 @@ def add_compensated_torque(builder, *, joint_names, mode: str, config: Compensat
     ``joint_mobility``: the output port of each joint's mobility (`task_sliding.joint_mobility`),
     which ``config.implicit_direction`` needs (ValueError without it).
     """
-    from afc_drake.control.sample_hold import add_sampled_inputs  # noqa: PLC0415
+    from afc_drake.systems.sample_hold import add_sampled_inputs  # noqa: PLC0415
 
     n = len(joint_names)
     compensator = builder.AddNamedSystem(

@@ -1,0 +1,1 @@
+"""Online model adaptation: the upper body's mass and CoM."""

@@ -1,0 +1,1 @@
+"""The arm's task-space law of Fig. 4."""

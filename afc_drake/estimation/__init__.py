@@ -1,0 +1,1 @@
+"""State estimation: the floating-base EKF, the momentum (disturbance) observer."""

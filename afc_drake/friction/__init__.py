@@ -1,0 +1,1 @@
+"""Friction compensation: the sliding variable, the adaptive LuGre compensator, identification."""

@@ -1,0 +1,1 @@
+"""Walking and recovery steps: footstep plan, contact schedule, swing foot."""

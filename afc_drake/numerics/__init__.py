@@ -1,0 +1,1 @@
+"""Small numerical kernels shared by the blocks: linear algebra, rotations, constants."""

@@ -1,0 +1,1 @@
+"""Drake systems-framework helpers every block may use: port declarations, sample-and-hold."""
