@@ -43,11 +43,12 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.jit import floats, kernel
 from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
+from afc_drake.numerics.constants import GRAVITY_MPS2, GRAVITY_W
 from afc_drake.numerics.small_linalg import quat_to_rotation_kernel, skew
 from afc_drake.yaml_schema import check_numbers
 
 #: Gravity in world, m/s^2.
-GRAVITY = np.array([0.0, 0.0, -9.81])
+GRAVITY = GRAVITY_W
 #: Number of upper-body parameters: mass (kg), first moment h_B (kg m, base frame).
 NUM_BODY_PARAMETERS = 4
 
@@ -199,7 +200,7 @@ def upper_body_regressor(R_WB, a_WBo, alpha_WB, w_WB):
     rotational inertia left out): gravity and the base's acceleration, see the module docstring."""
     Y = np.zeros((6, 4))
     a_minus_g = a_WBo.copy()
-    a_minus_g[2] += 9.81
+    a_minus_g[2] += GRAVITY_MPS2
     Y[0:3, 1:4] = -skew(a_minus_g) @ R_WB
     Y[3:6, 0] = a_minus_g
     W = skew(w_WB)

@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from afc_drake.numerics.constants import GRAVITY_MPS2
 from afc_drake.robot.description import RobotDescription  # noqa: E402
 
 #: Resolution of the PNG copy of every figure (dots per inch).
@@ -174,7 +175,7 @@ def plot_plant_check(log, station, out: Path) -> list[Path]:
         axes[3].plot(t, f[:, 2], color="C0", label="left sole")
         axes[3].plot(t, f[:, 5], color="C1", ls="--", label="right sole")
         axes[3].plot(t, f[:, 2] + f[:, 5], "k:", label="sum")
-        axes[3].axhline(station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * 9.81,
+        axes[3].axhline(station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * GRAVITY_MPS2,
                         color="r", lw=0.8, label="m g")
         axes[3].set_ylabel("normal force [N]")
         legend_outside(axes[3])

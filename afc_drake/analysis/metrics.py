@@ -18,6 +18,7 @@ from pydrake.common.eigen_geometry import Quaternion
 from afc_drake.analysis.tick_timing import time_controller_ticks
 from afc_drake.balance.com_reference import squat_offset
 from afc_drake.estimation.ekf import quat_to_rotation, tilt_angle_rad
+from afc_drake.numerics.constants import GRAVITY_MPS2
 from afc_drake.robot.description import describe
 
 #: Samples in the first instants after start (touch-down of the contact points) are not used
@@ -164,7 +165,7 @@ def humanoid_metrics(scenario, log, station) -> dict:
         # Extra, for plant checks: mean total normal force over the weight.
         "mean_normal_force_over_weight": float(
             np.mean(forces[settled][:, 2] + forces[settled][:, 5])
-            / (plant.CalcTotalMass(context) * 9.81)
+            / (plant.CalcTotalMass(context) * GRAVITY_MPS2)
         ) if settled.any() else None,
         "min_active_contacts": int(np.min(forces[settled][:, 6])) if settled.any() else None,
     }

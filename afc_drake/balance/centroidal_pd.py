@@ -33,10 +33,10 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from afc_drake.jit import floats, kernel
 from afc_drake.kinematics.com_kinematics import NUM_SOLES, TaskKinematics
+from afc_drake.numerics.constants import GRAVITY_W
 from afc_drake.systems.ports import declare_field_outputs
 
 #: Gravity, world frame, m/s^2 (Eq. (5)).
-GRAVITY_W = np.array([0.0, 0.0, -9.81])
 
 DISTRIBUTIONS = ("pseudoinverse", "qp")
 QP_SOLVERS = ("osqp", "clarabel")

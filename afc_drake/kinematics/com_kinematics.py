@@ -29,6 +29,7 @@ from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, SpatialInerti
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.jit import floats, kernel
+from afc_drake.numerics.constants import GRAVITY_W
 from afc_drake.numerics.small_linalg import cross3, quat_to_rotation_kernel, skew
 from afc_drake.robot.description import RobotDescription, describe
 
@@ -318,7 +319,7 @@ class ModelHandles:
     sole_frames: tuple
     world_frame: object
     #: The plant's gravity (world, m/s^2).
-    gravity_W: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
+    gravity_W: np.ndarray = field(default_factory=GRAVITY_W.copy)
 
     @staticmethod
     def of(plant: MultibodyPlant, robot: "str | RobotDescription") -> "ModelHandles":

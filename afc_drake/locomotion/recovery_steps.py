@@ -81,6 +81,7 @@ from afc_drake.locomotion.walking_reference import (
     sole_pose_xyz_yaw,
     yaw_rotation,
 )
+from afc_drake.numerics.constants import GRAVITY_MPS2
 from afc_drake.yaml_schema import check_numbers
 
 
@@ -418,7 +419,7 @@ class RecoveryStepReference(LeafSystem):
 
     def __init__(self, walking: WalkingPlanConfig, config: RecoveryStepConfig, left_sole_pose, right_sole_pose,
                  initial_com_m, sole_rectangles_m, *, sample_period_s: float, sole_height_m: float = 0.0,
-                 gravity_mps2: float = 9.81):
+                 gravity_mps2: float = GRAVITY_MPS2):
         super().__init__()
         config.validate()
         self._walking, self._config = walking, config

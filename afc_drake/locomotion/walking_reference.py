@@ -97,6 +97,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from afc_drake.balance.com_reference import septic_blend
 from afc_drake.locomotion.contact_schedule import ContactDetectionConfig
 from afc_drake.locomotion.swing_foot import SwingFootConfig, pose_xyz_yaw
+from afc_drake.numerics.constants import GRAVITY_MPS2
 
 FEET = ("left", "right")
 
@@ -622,7 +623,7 @@ def plan_walk(
     initial_com_m,
     *,
     sole_height_m: float = 0.0,
-    gravity_mps2: float = 9.81,
+    gravity_mps2: float = GRAVITY_MPS2,
 ) -> WalkingPlan:
     """The `WalkingPlan` from the initial soles (each ``(x_m, y_m, yaw_rad)`` at height
     ``sole_height_m``, or a world RigidTransform) and the initial CoM (3, world, m):
@@ -706,7 +707,7 @@ class WalkingReference(LeafSystem):
         *,
         sample_period_s: float | None = None,
         sole_height_m: float = 0.0,
-        gravity_mps2: float = 9.81,
+        gravity_mps2: float = GRAVITY_MPS2,
     ):
         super().__init__()
         self._config = config if config is not None else WalkingPlanConfig()

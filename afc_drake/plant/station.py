@@ -31,14 +31,13 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
+from afc_drake.numerics.constants import GRAVITY_MPS2
 from afc_drake.plant.config import PlantConfig, PushConfig, joint_friction
 from afc_drake.plant.drives import ActuatorModel
 from afc_drake.plant.lugre import LuGreJointFriction
 from afc_drake.plant.sensors import SampleMean, SensorNoise
 from afc_drake.robot import models
 from afc_drake.robot.description import describe
-
-GRAVITY_MPS2 = 9.81
 
 # Noise streams: one per sensor, so that changing one sensor's noise leaves the others alone.
 _STREAM_ENCODER_Q, _STREAM_ENCODER_V, _STREAM_GYRO, _STREAM_ACCEL = 1, 2, 3, 4
