@@ -25,7 +25,16 @@ the scenario's initial stance, relative to the sole midpoint. `SoleFrameReferenc
 estimated sole midpoint to it before the centroidal PD, so the controller tracks the CoM relative
 to its feet, the quantity a proprioceptive estimator observes (absolute x, y and yaw are not).
 
-Walking (``controller.walking.enabled``, :func:`add_walking_reference`) replaces the squat
+The diagram is assembled by small builders, each taking its sub-config and the ports it needs
+and returning what it adds: :func:`add_balance_chain` (the state source, :func:`add_state_source`,
+and the chain CoM kinematics -> centroidal PD -> TSID with the sliding variable: a
+:class:`BalanceChain`), then the reference, :func:`add_squat_reference` or
+`afc_drake.controllers.walking.add_walking`, then :func:`add_model_adaptation`, the compensator
+(`afc_drake.friction.compensator.add_compensated_torque`), the momentum observers
+(:func:`add_momentum_observer`, :func:`add_disturbance_feedback`) and
+:func:`export_chain_outputs`. A new block gets a builder of its own and one call here.
+
+Walking (``controller.walking.enabled``, `add_walking`) replaces the squat
 reference: `WalkingReference` plans in the estimator's world frame from the model's initial
 stance; its load shares go through `ContactScheduler` to the kinematics (stance `J_s_bar`), the
 EKF ((E7)) and, inside `TaskKinematics`, to the distribution (load-weighted Eq. (7)); its
@@ -66,9 +75,10 @@ from afc_drake.adaptation.model_adaptation import ModelCorrectedCommand, ModelPa
 from afc_drake.balance.centroidal_pd import CentroidalPd, CentroidalPdConfig
 from afc_drake.balance.com_reference import ComReference
 from afc_drake.balance.tsid import TsidTorqueSolver
+from afc_drake.controllers.walking import add_walking
 from afc_drake.estimation.ekf import EkfConfig, FloatingBaseEkf
 from afc_drake.estimation.momentum_observer import PelvisWrenchObserver
-from afc_drake.friction.compensator import CompensatorConfig, TorqueSum, add_compensated_torque
+from afc_drake.friction.compensator import CompensatorConfig, add_compensated_torque
 from afc_drake.friction.identification import load_fit
 from afc_drake.friction.task_sliding import TaskSlidingVariable
 from afc_drake.kinematics.com_kinematics import (
@@ -77,10 +87,6 @@ from afc_drake.kinematics.com_kinematics import (
     com_relative_to_soles,
 )
 from afc_drake.kinematics.model_plant import make_model_plant
-from afc_drake.locomotion.contact_schedule import ContactScheduler
-from afc_drake.locomotion.recovery_steps import RecoveryStepReference
-from afc_drake.locomotion.swing_foot import SwingFootTask
-from afc_drake.locomotion.walking_reference import WalkingReference
 from afc_drake.plant.station import initial_positions, joint_selector
 from afc_drake.robot.description import describe
 from afc_drake.scenario import robot_description
@@ -246,59 +252,159 @@ def centroidal_config(controller) -> CentroidalPdConfig:
     return dataclasses.replace(controller.centroidal, distribution=controller.distribution)
 
 
-def add_walking_reference(builder, c, com_and_soles, period_s: float, sole_rectangles_m):
-    """The walk (``controller.walking``): `WalkingReference` planned from the model's CoM and
-    soles at the initial pose (world: the EKF's, whose initialization puts the soles where the
-    model has them), its CoM reference straight into the centroidal PD (world frame), its
-    contact schedule through `ContactScheduler` into the model, the distribution and the EKF,
-    its swing-foot reference into
-    `SwingFootTask` and on to the centroidal PD and the TSID. Returns ``(the reference block, the
-    TSID torque plus the swinging leg's impedance (S3): the controller's torque)``."""
-    com0, (left, right) = com_and_soles
-    kinematics = builder.GetSubsystemByName("com_kinematics")
-    if c.recovery_steps.enabled:
-        # Stand; step when pushed (afc_drake.locomotion.recovery_steps), from the estimated CoM.
-        reference = builder.AddNamedSystem("com_reference", RecoveryStepReference(
-            c.walking, c.recovery_steps, left, right, com0, sole_rectangles_m, sample_period_s=period_s))
-        for name in ("com_position_m", "com_velocity_mps"):
-            builder.Connect(kinematics.GetOutputPort(name), reference.GetInputPort(name))
-        builder.ExportOutput(reference.GetOutputPort("recovery_step_count"), "recovery_step_count")
-    else:
-        reference = builder.AddNamedSystem("com_reference", WalkingReference(
-            c.walking, left, right, com0, sample_period_s=period_s, sole_height_m=0.0))
-    scheduler = builder.AddNamedSystem("contact_scheduler", ContactScheduler(c.walking.contact_detection, period_s,
-                                                                             sole_rectangles_m))
-    builder.Connect(reference.GetOutputPort("contact_schedule"), scheduler.GetInputPort("plan_contact_schedule"))
-    builder.Connect(reference.GetOutputPort("swing_fraction"), scheduler.GetInputPort("swing_fraction"))
-    num_joints = builder.GetSubsystemByName("tsid").get_output_port().size()
-    swing = builder.AddNamedSystem("swing_foot_task", SwingFootTask(num_joints, c.walking.swing_foot, period_s))
-    schedule = scheduler.GetOutputPort("contact_schedule")
-    builder.Connect(schedule, kinematics.GetInputPort("contact_schedule"))
-    if builder.HasSubsystemNamed("ekf"):
-        builder.Connect(schedule, builder.GetSubsystemByName("ekf").GetInputPort("contact_schedule"))
-    builder.Connect(kinematics.GetOutputPort("kinematics"), swing.GetInputPort("kinematics"))
-    # The soles' heights and speeds for (C1)'s height gate and (C3) (read in the update only).
-    builder.Connect(kinematics.GetOutputPort("kinematics"), scheduler.GetInputPort("kinematics"))
-    builder.Connect(scheduler.GetOutputPort("released"), swing.GetInputPort("released"))
-    builder.Connect(reference.GetOutputPort("swing_foot_reference"), swing.GetInputPort("swing_foot_reference"))
-    for block in ("tsid", "centroidal_pd"):
-        builder.Connect(swing.GetOutputPort("sole_task_acceleration"),
-                        builder.GetSubsystemByName(block).GetInputPort("sole_task_acceleration"))
-    builder.Connect(reference.GetOutputPort("com_reference"),
-                    builder.GetSubsystemByName("centroidal_pd").GetInputPort("com_reference"))
-    for name in ("swing_foot_reference", "swing_foot_index", "dcm_reference", "cop_reference"):
-        builder.ExportOutput(reference.GetOutputPort(name), f"walking_{name}")
-    builder.ExportOutput(reference.GetOutputPort("contact_schedule"), "walking_planned_contact_schedule")
-    builder.ExportOutput(schedule, "walking_contact_schedule")
-    builder.ExportOutput(scheduler.GetOutputPort("early_touchdown"), "walking_early_touchdown")
-    builder.ExportOutput(scheduler.GetOutputPort("late_touchdown"), "walking_late_touchdown")
-    builder.ExportOutput(scheduler.GetOutputPort("released"), "walking_released")
-    builder.Connect(swing.GetOutputPort("sole_sliding_sigma"),
-                    builder.GetSubsystemByName("task_sliding_variable").GetInputPort("sole_sliding_sigma"))
-    total = builder.AddNamedSystem("walking_torque", TorqueSum(num_joints))
-    builder.Connect(builder.GetSubsystemByName("tsid").get_output_port(), total.GetInputPort("torque"))
-    builder.Connect(swing.GetOutputPort("swing_joint_torque"), total.GetInputPort("compensation_torque"))
-    return reference, total.get_output_port()
+@dataclasses.dataclass
+class BalanceChain:
+    """The blocks of Fig. 2's balance chain that the other builders connect to.
+
+    ``state``: the ``state_estimate`` output port (37, ``[q; v]``); ``ekf``: the EKF, or None on
+    ground truth; ``kinematics`` (CoM kinematics), ``centroidal`` (centroidal PD), ``tsid``,
+    ``sliding`` (the task sliding variable, Eq. (13)).
+    """
+
+    state: object
+    ekf: object
+    kinematics: CenterOfMassKinematics
+    centroidal: CentroidalPd
+    tsid: TsidTorqueSolver
+    sliding: TaskSlidingVariable
+
+
+def add_state_source(builder, c, plant, robot):
+    """The chain's one discrete block: the EKF on the measurements (``state_source: ekf``), or a
+    sample-and-hold of ``ground_truth_state`` at the controller's rate. Exports the inputs it
+    reads and the EKF's diagnostics. Returns ``(state_estimate port, the EKF or None)``."""
+    if c.state_source == "ekf":
+        ekf = builder.AddNamedSystem("ekf", FloatingBaseEkf(plant, robot, ekf_config_at_rate(c.ekf, c.rate_hz)))
+        for name in MEASUREMENTS:
+            builder.ExportInput(ekf.GetInputPort(name), name)
+        for name in ("covariance_diagonal", "rejected_sample_count", "sole_outlier_count"):
+            builder.ExportOutput(ekf.GetOutputPort(name), f"ekf_{name}")
+        return ekf.GetOutputPort("state_estimate"), ekf
+    if c.state_source == "ground_truth":
+        nx = plant.num_positions() + plant.num_velocities()
+        hold = builder.AddNamedSystem("sample_ground_truth_state", SampleHold(nx, 1.0 / c.rate_hz))
+        builder.ExportInput(hold.get_input_port(), "ground_truth_state")
+        return hold.get_output_port(), None
+    raise ValueError(f"controller.state_source must be 'ekf' or 'ground_truth', got {c.state_source!r}")
+
+
+def add_balance_chain(builder, c, plant, robot) -> BalanceChain:
+    """The state source and Fig. 2's chain: CoM kinematics -> centroidal PD (Eq. (4)-(7)) ->
+    TSID (Eq. (2)), and the sliding variable of Eq. (13) on the centroidal task error."""
+    state, ekf = add_state_source(builder, c, plant, robot)
+    kinematics = builder.AddNamedSystem("com_kinematics", CenterOfMassKinematics(
+        plant, robot, mass_error=c.mass_error, upper_body_mass_fraction=c.model_error.mass_fraction,
+        upper_body_com_offset_m=c.model_error.upper_body_com_offset_m))
+    centroidal = builder.AddNamedSystem("centroidal_pd", CentroidalPd(
+        centroidal_config(c), sole_rectangles_m=robot.sole_rectangles_m,
+        base_angular_gains=(c.walking.base_kp_per_s2, c.walking.base_kd_per_s) if c.walking.enabled else None))
+    tsid = builder.AddNamedSystem("tsid", TsidTorqueSolver(len(robot.joint_names), c.tsid))
+    builder.Connect(state, kinematics.GetInputPort("state_estimate"))
+    kin = kinematics.GetOutputPort("kinematics")
+    for system in (centroidal, tsid):
+        builder.Connect(kin, system.GetInputPort("kinematics"))
+    builder.Connect(centroidal.GetOutputPort("desired_wrenches"), tsid.GetInputPort("desired_wrenches"))
+    sliding = builder.AddNamedSystem("task_sliding_variable", TaskSlidingVariable(len(robot.joint_names)))
+    builder.Connect(kin, sliding.GetInputPort("kinematics"))
+    builder.Connect(centroidal.GetOutputPort("sliding_sigma"), sliding.GetInputPort("sliding_sigma"))
+    return BalanceChain(state=state, ekf=ekf, kinematics=kinematics, centroidal=centroidal, tsid=tsid,
+                        sliding=sliding)
+
+
+def add_squat_reference(builder, c, chain: BalanceChain, q0: np.ndarray):
+    """The squat (``controller.reference``, Eq. (19)) relative to the soles, to world about the
+    estimated soles (`SoleFrameReference`), into the centroidal PD. It starts from the CoM of the
+    controller's own model at ``q0`` (with its model errors), as on a robot: it has no other. With
+    the model adaptation applied, from the model's CoM with its current upper body (re-estimating
+    the model does not move the robot: UpperBodyAnchor). Returns the reference block."""
+    kinematics = chain.kinematics
+    adapted = c.model_adaptation.enabled and c.model_adaptation.apply_to_controller
+    anchor = kinematics.upper_body_anchor_at(q0) if adapted else None
+    reference = builder.AddNamedSystem("com_reference", ComReference(
+        c.reference, initial_com_m=kinematics.com_relative_to_soles_at(q0), sample_period_s=1.0 / c.rate_hz,
+        anchor=anchor))
+    to_world = builder.AddNamedSystem("sole_frame_reference", SoleFrameReference())
+    builder.Connect(kinematics.GetOutputPort("kinematics"), to_world.GetInputPort("kinematics"))
+    builder.Connect(reference.GetOutputPort("com_reference"), to_world.GetInputPort("com_reference"))
+    builder.Connect(to_world.GetOutputPort("com_reference_world"), chain.centroidal.GetInputPort("com_reference"))
+    return reference
+
+
+def add_model_adaptation(builder, c, plant, robot, chain: BalanceChain, reference, fitted_factors):
+    """The model adaptation (``controller.model_adaptation``, afc_drake.adaptation): the upper
+    body, the torque factors and the friction estimated from the base rows of (1a); with
+    ``apply_to_controller`` the model (kinematics, reference) uses the body. Exports its
+    ``model_*`` outputs. Returns ``command_stage`` for `add_compensated_torque`: it corrects the
+    command (factors, friction feed-forward) or only observes it."""
+    joints = robot.joint_names
+    period_s = 1.0 / c.rate_hz
+    mass_kg, com_m = chain.kinematics.upper_body()
+    estimator = builder.AddNamedSystem("model_adaptation", ModelParameterEstimator(
+        plant.num_positions(), plant.num_velocities(), mass_kg, com_m, c.model_adaptation, period_s,
+        mirror_pairs=[(joints.index(robot.leg_joint("left", role)), joints.index(robot.leg_joint("right", role)))
+                      for role in robot.legs.roles],
+        fitted_factors=fitted_factors))
+    builder.Connect(chain.kinematics.GetOutputPort("kinematics"), estimator.GetInputPort("kinematics"))
+    builder.Connect(chain.state, estimator.GetInputPort("state_estimate"))
+    if c.model_adaptation.apply_to_controller:
+        for system in (chain.kinematics, reference):
+            builder.Connect(estimator.GetOutputPort("upper_body_parameters"), system.GetInputPort("upper_body_parameters"))
+    for name, unit in (("upper_body_parameters", ""), ("torque_factors", ""), ("friction_parameters", ""),
+                       ("parameter_std", ""), ("friction_feedforward", "_nm")):
+        builder.ExportOutput(estimator.GetOutputPort(name), f"model_{name}{unit}")
+
+    def corrected(builder, torque_port):
+        stage = builder.AddNamedSystem("model_corrected_command", ModelCorrectedCommand(len(joints)))
+        builder.Connect(torque_port, stage.GetInputPort("torque"))
+        builder.Connect(estimator.GetOutputPort("friction_feedforward"), stage.GetInputPort("friction_feedforward"))
+        builder.Connect(estimator.GetOutputPort("torque_factors"), stage.GetInputPort("torque_factors"))
+        builder.Connect(stage.get_output_port(), estimator.GetInputPort("joint_torque"))
+        return stage.get_output_port()
+
+    def observed(builder, torque_port):
+        builder.Connect(torque_port, estimator.GetInputPort("joint_torque"))
+        return torque_port
+
+    return corrected if c.model_adaptation.apply_to_controller else observed
+
+
+def add_momentum_observer(builder, name: str, c, plant, chain: BalanceChain, torque):
+    """A momentum observer (afc_drake.estimation.momentum_observer) of the pelvis and sole wrenches
+    from the state and ``torque``, the command the controller wants at the joints before the
+    compensation (the joints get it less their friction, and the compensation is the controller's
+    estimate of that friction, so the residual holds the compensation's error instead of all the
+    friction). Returns the block."""
+    observer = builder.AddNamedSystem(name, PelvisWrenchObserver(
+        plant.num_positions(), plant.num_velocities(), chain.sliding.GetOutputPort("sliding_variable").size(),
+        1.0 / c.rate_hz,
+        c.disturbance_observer))
+    builder.Connect(chain.kinematics.GetOutputPort("kinematics"), observer.GetInputPort("kinematics"))
+    builder.Connect(chain.state, observer.GetInputPort("state_estimate"))
+    builder.Connect(torque, observer.GetInputPort("joint_torque"))
+    return observer
+
+
+def add_disturbance_feedback(builder, c, plant, chain: BalanceChain, torque) -> None:
+    """``controller.disturbance_observer``: the estimated pelvis wrench into the distribution
+    (``X F = e^d - F_g - W_ext``) and the TSID (``h - tau_ext``); exports the estimates."""
+    observer = add_momentum_observer(builder, "disturbance_observer", c, plant, chain, torque)
+    if c.disturbance_observer.to_distribution:
+        builder.Connect(observer.GetOutputPort("com_wrench"), chain.centroidal.GetInputPort("external_wrench"))
+    if c.disturbance_observer.to_tsid:
+        builder.Connect(observer.GetOutputPort("generalized_force"), chain.tsid.GetInputPort("external_generalized_force"))
+    builder.ExportOutput(observer.GetOutputPort("base_wrench"), "estimated_pelvis_wrench")
+    builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches")
+
+
+def export_chain_outputs(builder, chain: BalanceChain, reference) -> None:
+    """The chain's signals every balance controller exports (the module docstring lists them)."""
+    builder.ExportOutput(chain.tsid.GetOutputPort("joint_torque"), "tsid_torque_nm")
+    builder.ExportOutput(reference.GetOutputPort("com_reference"), "com_reference")
+    builder.ExportOutput(chain.state, "state_estimate")
+    for name in ("com_position_m", "com_velocity_mps"):
+        builder.ExportOutput(chain.kinematics.GetOutputPort(name), name)
+    for name in ("desired_wrenches", "task_error", "sliding_sigma", "constraint_status"):
+        builder.ExportOutput(chain.centroidal.GetOutputPort(name), name)
 
 
 def build_balance_controller(scenario):
@@ -316,149 +422,42 @@ def build_balance_controller(scenario):
     period_s = 1.0 / c.rate_hz
     joints = robot.joint_names
     plant = make_model_plant(robot)
-    nx = plant.num_positions() + plant.num_velocities()
     q0 = initial_positions(plant, scenario.plant, joints)
 
     builder = DiagramBuilder()
-    if c.state_source == "ekf":
-        ekf_config = ekf_config_at_rate(c.ekf, c.rate_hz)
-        ekf = builder.AddNamedSystem("ekf", FloatingBaseEkf(plant, robot, ekf_config))
-        for name in MEASUREMENTS:
-            builder.ExportInput(ekf.GetInputPort(name), name)
-        state = ekf.GetOutputPort("state_estimate")
-        for name in ("covariance_diagonal", "rejected_sample_count", "sole_outlier_count"):
-            builder.ExportOutput(ekf.GetOutputPort(name), f"ekf_{name}")
-    elif c.state_source == "ground_truth":
-        hold = builder.AddNamedSystem("sample_ground_truth_state", SampleHold(nx, period_s))
-        builder.ExportInput(hold.get_input_port(), "ground_truth_state")
-        state = hold.get_output_port()
-    else:
-        raise ValueError(
-            f"controller.state_source must be 'ekf' or 'ground_truth', got {c.state_source!r}"
-        )
-
-    kinematics = builder.AddNamedSystem("com_kinematics", CenterOfMassKinematics(
-        plant, robot, mass_error=c.mass_error, upper_body_mass_fraction=c.model_error.mass_fraction,
-        upper_body_com_offset_m=c.model_error.upper_body_com_offset_m))
-    centroidal = builder.AddNamedSystem("centroidal_pd", CentroidalPd(
-        centroidal_config(c), sole_rectangles_m=robot.sole_rectangles_m,
-        base_angular_gains=(c.walking.base_kp_per_s2, c.walking.base_kd_per_s) if c.walking.enabled else None))
-    tsid = builder.AddNamedSystem("tsid", TsidTorqueSolver(len(joints), c.tsid))
-    builder.Connect(state, kinematics.GetInputPort("state_estimate"))
-    kin = kinematics.GetOutputPort("kinematics")
-    for system in (centroidal, tsid):
-        builder.Connect(kin, system.GetInputPort("kinematics"))
-    builder.Connect(centroidal.GetOutputPort("desired_wrenches"), tsid.GetInputPort("desired_wrenches"))
-    sliding = builder.AddNamedSystem("task_sliding_variable", TaskSlidingVariable(len(joints)))
-    builder.Connect(kin, sliding.GetInputPort("kinematics"))
-    builder.Connect(centroidal.GetOutputPort("sliding_sigma"), sliding.GetInputPort("sliding_sigma"))
-    torque = tsid.GetOutputPort("joint_torque")
+    chain = add_balance_chain(builder, c, plant, robot)
+    torque = chain.tsid.GetOutputPort("joint_torque")
+    walk = None
     if c.walking.enabled:
-        reference, torque = add_walking_reference(builder, c, kinematics.com_and_soles_at(q0), period_s,
-                                                   robot.sole_rectangles_m)
+        walk = add_walking(builder, c, chain, chain.kinematics.com_and_soles_at(q0), robot.sole_rectangles_m)
+        reference, torque = walk.reference, walk.torque
     else:
-        # The squat starts from the CoM of the controller's own model (with its model errors), as
-        # on a robot: it has no other. It is relative to the soles (`SoleFrameReference`).
-        # With the model adaptation, the start is the model's CoM at the initial pose with its
-        # current upper body: re-estimating the model does not move the robot (UpperBodyAnchor).
-        adapted = c.model_adaptation.enabled and c.model_adaptation.apply_to_controller
-        anchor = kinematics.upper_body_anchor_at(q0) if adapted else None
-        reference = builder.AddNamedSystem("com_reference", ComReference(
-            c.reference, initial_com_m=kinematics.com_relative_to_soles_at(q0), sample_period_s=period_s,
-            anchor=anchor))
-        to_world = builder.AddNamedSystem("sole_frame_reference", SoleFrameReference())
-        builder.Connect(kin, to_world.GetInputPort("kinematics"))
-        builder.Connect(reference.GetOutputPort("com_reference"), to_world.GetInputPort("com_reference"))
-        builder.Connect(to_world.GetOutputPort("com_reference_world"), centroidal.GetInputPort("com_reference"))
+        reference = add_squat_reference(builder, c, chain, q0)
 
     # The friction compensator of Sec. III-B on the task-space error: sigma (Eq. (13), scaled)
     # mapped to the joints through the double-support task Jacobian, Eq. (12)-(16); then
     # tau = tau^d + tau^c + tau^s (Eq. (15); tau^s = -K_P s is inside the compensator's output).
     qdot = builder.AddNamedSystem("estimated_joint_velocity", MatrixGain(joint_selector(plant, joints, velocities=True)))
-    builder.Connect(state, qdot.get_input_port())
-    estimator = None
+    builder.Connect(chain.state, qdot.get_input_port())
+    stage = None
     if c.model_adaptation.enabled:
-        # The paper's future work (afc_drake.adaptation.model_adaptation): the upper body, the torque
-        # factors and the friction estimated from the base rows of (1a); the model uses the body,
-        # the command the factors and the identified friction.
-        mass_kg, com_m = builder.GetSubsystemByName("com_kinematics").upper_body()
-        estimator = builder.AddNamedSystem("model_adaptation", ModelParameterEstimator(
-            plant.num_positions(), plant.num_velocities(), mass_kg, com_m, c.model_adaptation, period_s,
-            mirror_pairs=[(joints.index(robot.leg_joint("left", role)), joints.index(robot.leg_joint("right", role)))
-                          for role in robot.legs.roles],
-            fitted_factors=fitted_torque_factors(scenario, joints)))
-        builder.Connect(kin, estimator.GetInputPort("kinematics"))
-        builder.Connect(state, estimator.GetInputPort("state_estimate"))
-        if c.model_adaptation.apply_to_controller:
-            for system in (kinematics, reference):
-                builder.Connect(estimator.GetOutputPort("upper_body_parameters"),
-                                system.GetInputPort("upper_body_parameters"))
-        for name, unit in (("upper_body_parameters", ""), ("torque_factors", ""), ("friction_parameters", ""),
-                           ("parameter_std", ""), ("friction_feedforward", "_nm")):
-            builder.ExportOutput(estimator.GetOutputPort(name), f"model_{name}{unit}")
-
-    def corrected(builder, torque_port):
-        stage = builder.AddNamedSystem("model_corrected_command", ModelCorrectedCommand(len(joints)))
-        builder.Connect(torque_port, stage.GetInputPort("torque"))
-        builder.Connect(estimator.GetOutputPort("friction_feedforward"), stage.GetInputPort("friction_feedforward"))
-        builder.Connect(estimator.GetOutputPort("torque_factors"), stage.GetInputPort("torque_factors"))
-        builder.Connect(stage.get_output_port(), estimator.GetInputPort("joint_torque"))
-        return stage.get_output_port()
-
-    def observed(builder, torque_port):
-        builder.Connect(torque_port, estimator.GetInputPort("joint_torque"))
-        return torque_port
-
-    stage = None if estimator is None else corrected if c.model_adaptation.apply_to_controller else observed
-
+        stage = add_model_adaptation(builder, c, plant, robot, chain, reference, fitted_torque_factors(scenario, joints))
     add_compensated_torque(
         builder, joint_names=joints, mode=c.compensator, config=compensator_gains(scenario), period_s=period_s,
-        sliding_variable=sliding.GetOutputPort("sliding_variable"), joint_velocity=qdot.get_output_port(),
-        torque=torque, command_stage=stage, joint_mobility=sliding.GetOutputPort("joint_mobility"),
+        sliding_variable=chain.sliding.GetOutputPort("sliding_variable"), joint_velocity=qdot.get_output_port(),
+        torque=torque, command_stage=stage, joint_mobility=chain.sliding.GetOutputPort("joint_mobility"),
     )
 
-    # Both observers read the torque the controller wants at the joints, before the compensation:
-    # the joints get the command less their friction, and the compensation is the controller's
-    # estimate of that friction (exact for the oracle), so the residual holds the compensation's
-    # error instead of all the friction (REEM-C's walk, a swinging sole's estimated normal force,
-    # standard deviation: 4-7 N instead of 210 N with the oracle, 65-74 N instead of 186 N with
-    # fixed Coulomb + viscous, 81-85 N instead of 215 N with hosm).
-    if c.walking.enabled and c.walking.contact_detection.enabled and not c.disturbance_observer.enabled:
+    if walk is not None and c.walking.contact_detection.enabled and not c.disturbance_observer.enabled:
         # The sole wrenches the joint torques imply (the momentum observer's F_hat, estimation
         # only) decide early touch-downs (afc_drake.locomotion.contact_schedule).
-        observer = builder.AddNamedSystem("contact_observer", PelvisWrenchObserver(
-            plant.num_positions(), plant.num_velocities(), len(joints), period_s, c.disturbance_observer))
-        builder.Connect(kin, observer.GetInputPort("kinematics"))
-        builder.Connect(state, observer.GetInputPort("state_estimate"))
-        builder.Connect(torque, observer.GetInputPort("joint_torque"))
-        scheduler = builder.GetSubsystemByName("contact_scheduler")
-        builder.Connect(observer.GetOutputPort("contact_wrenches"), scheduler.GetInputPort("estimated_contact_wrenches"))
+        observer = add_momentum_observer(builder, "contact_observer", c, plant, chain, torque)
+        builder.Connect(observer.GetOutputPort("contact_wrenches"), walk.estimated_contact_wrenches)
         builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches")
     if c.disturbance_observer.enabled:
-        # The pelvis-wrench estimate (afc_drake.estimation.momentum_observer) from the state and the command
-        # of the last tick, into the distribution (X F = e^d - F_g - W_ext) and the TSID (h - tau_ext).
-        observer = builder.AddNamedSystem("disturbance_observer", PelvisWrenchObserver(
-            plant.num_positions(), plant.num_velocities(), len(joints), period_s, c.disturbance_observer))
-        builder.Connect(kin, observer.GetInputPort("kinematics"))
-        builder.Connect(state, observer.GetInputPort("state_estimate"))
-        builder.Connect(torque, observer.GetInputPort("joint_torque"))
-        if c.disturbance_observer.to_distribution:
-            builder.Connect(observer.GetOutputPort("com_wrench"), centroidal.GetInputPort("external_wrench"))
-        if c.disturbance_observer.to_tsid:
-            builder.Connect(observer.GetOutputPort("generalized_force"),
-                            tsid.GetInputPort("external_generalized_force"))
-        builder.ExportOutput(observer.GetOutputPort("base_wrench"), "estimated_pelvis_wrench")
-        builder.ExportOutput(observer.GetOutputPort("contact_wrenches"), "estimated_contact_wrenches")
+        add_disturbance_feedback(builder, c, plant, chain, torque)
 
-    builder.ExportOutput(tsid.GetOutputPort("joint_torque"), "tsid_torque_nm")
-    builder.ExportOutput(reference.GetOutputPort("com_reference"), "com_reference")
-    builder.ExportOutput(state, "state_estimate")
-    builder.ExportOutput(kinematics.GetOutputPort("com_position_m"), "com_position_m")
-    builder.ExportOutput(kinematics.GetOutputPort("com_velocity_mps"), "com_velocity_mps")
-    builder.ExportOutput(centroidal.GetOutputPort("desired_wrenches"), "desired_wrenches")
-    builder.ExportOutput(centroidal.GetOutputPort("task_error"), "task_error")
-    builder.ExportOutput(centroidal.GetOutputPort("sliding_sigma"), "sliding_sigma")
-    builder.ExportOutput(centroidal.GetOutputPort("constraint_status"), "constraint_status")
+    export_chain_outputs(builder, chain, reference)
     diagram = builder.Build()
     diagram.set_name(f"controller_{c.kind}")
     return diagram
