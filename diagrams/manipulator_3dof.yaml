@@ -21,7 +21,8 @@ controller:
     z_amplitude_m: 0.05   # z goes 0.10 m up and back down each period
     period_s: 2.0
     start_s: 0.0
-    # w = 20 rad/s, critically damped: soft enough that friction leaves a ~13 mm z error.
+    # w = 20 rad/s, critically damped: soft enough that friction leaves a visible z error
+    # without compensation (docs/results.md, "3-DoF arm").
     k_p_per_s2: 400.0
     k_d_per_s: 40.0
   compensator_gains:
@@ -29,10 +30,9 @@ controller:
     gamma_c: 6000.0
     gamma_s: 100.0
     gamma_1: 3.0
-    # u must swing through zero within a few ms at each velocity reversal. gamma_2 checked on the
-    # noise seeds 0-3, not on one: hosm's z RMSE 1.65-1.89x the oracle's, last period 0.18-0.22x
-    # the first, theta_c of the pitch joints 4.3-6.5 N m (100 gave 1.80-1.97x and 0.24-0.32x;
-    # 200 and more pump theta_c of a pitch joint to its 15 N m bound).
+    # u must swing through zero within a few ms at each velocity reversal; too large a gamma_2
+    # pumps theta_c of a pitch joint to its bound. Chosen on the noise seeds 0-3, not on one
+    # (docs/results.md, "Scenario tuning").
     gamma_2: 150.0
     lambda_: 100.0
     s_0: 1.0

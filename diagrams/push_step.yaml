@@ -2,11 +2,10 @@
 # with the adaptive compensator (hosm), and a 47.5 N s forward push on the pelvis at 1 s (0.1 s)
 # moves its DCM out of the support polygon: it steps where the capture point says
 # (controller.recovery_steps, docs/equations.md (R1)-(R6)) and stands again over its new feet.
-# Without the step the same push topples it; 45 N s it survives without or with a step. To the side
-# (R2)'s step cannot catch the push (it would be with the loaded foot, 0.6 m and more; a cross-over
-# with the other foot reaches, scripts/push_bounds.py, but asks the hips for several times their
-# torque, docs/equations.md (R5)): REEM-C stands it on one foot, the unloaded sole released (C3)
-# until it is back on the floor.
+# To the side (R2)'s step cannot catch the push (it would be with the loaded foot; a cross-over
+# with the other foot is beyond the torque limits, docs/equations.md (R5)): REEM-C stands it on
+# one foot, the unloaded sole released (C3) until it is back on the floor. What it survives:
+# docs/results.md, "Recovery steps".
 name: push_step
 duration: 4.0
 random_seed: 0
@@ -30,24 +29,20 @@ controller:
     kp_com_horizontal_n_per_m: 774.0
     kd_com_horizontal_ns_per_m: 464.4
     regularization: 0.01
-    # The angular rows 5x the linear ones: on one sole the base's orientation holds (pelvis tilt
-    # 0.06 rad at 45 N s to the side, 0.12 with equal weights) and the robot stands 2 N s more
-    # (ground truth: 47 N s against 45). Lower angular weights (0.1-0.5) fall sooner.
+    # The angular rows 5x the linear ones: on one sole the base's orientation holds, and the
+    # robot stands harder sideways pushes than with equal or lower angular weights.
     wrench_weights: [1.0, 1.0, 1.0, 5.0, 5.0, 5.0]
   # The walking controller (swing-foot task, touch-downs from the estimated sole wrench), with
   # no footstep plan: recovery_steps replaces it.
   walking:
     enabled: true
-    # The base's orientation task damped a little more than walk.yaml's 20 1/s (measured with
-    # equal wrench weights and the clamped step taken: 45 N s to the side stood on 20 of 24 runs,
-    # seeds 0-11 both sides, against 17 with 20, and the 47.5 N s forward step on 12 of 12 seeds
-    # against 11).
+    # The base's orientation task damped a little more than walk.yaml's 20 1/s: more of the
+    # sideways pushes and forward steps stand (docs/results.md, "Scenario tuning").
     base_kd_per_s: 30.0
     step_height_m: 0.05
     landing_speed_mps: 0.15
     # (S6): a sole the push lifts while the schedule has it down is held where it stood instead
-    # of flung by the stance torques (without (C3), equal wrench weights: 40 N s to the side, 2 of
-    # 4 seeds fell without it); (C3) needs it, as the released sole's target.
+    # of flung by the stance torques; (C3) needs it, as the released sole's target.
     swing_foot: {stance_hold: true}
     contact_detection:
       enabled: true
@@ -58,7 +53,7 @@ controller:
       touchdown_height_m: 0.003
       # (C3): the sole a sideways push unloads hovers a millimetre up and slides under the stance
       # torques; released (share 0) when it moves faster than this, and back once it is still and
-      # down (45 N s to the side: none of 16 runs stands without it).
+      # down. The sideways pushes are not stood without it.
       release_speed_mps: 0.03
   recovery_steps:
     enabled: true
@@ -74,8 +69,8 @@ controller:
     gamma_2: 5.0
     lambda_: 200.0
     s_0: 1.0
-    # The push is a task error too: with walk.yaml's 15 the compensator answered it with up to
-    # 16 N m on the hips before the step, and the soles lost corners (the robot fell at 40 N s).
+    # The push is a task error too: with walk.yaml's larger bound the compensator answers it with
+    # torques beyond the friction on the hips before the step, and the soles lose corners.
     # 5 is within the robot's Coulomb range (2.5-7.5 N m).
     theta_c_max_nm: 5.0
     theta_s_max: 8.0

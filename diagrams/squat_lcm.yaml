@@ -19,9 +19,9 @@ controller:
   reference: {depth_m: 0.08, period_s: 4.0, cycles: 3, start_delay_s: 1.0}
   compensator_gains:
     # Eq. (14b), (16); theta_hat(0) = 0 (or from controller.friction_fit). Tuned on this squat:
-    # lambda 200 s/rad and gamma_2 5 1/s let u swing through zero at each velocity reversal
-    # (the docs/equations.md starting values 100 and 2 leave the first cycles at ~2x the oracle);
-    # gamma_1 = 5 made the robot fall (u1 = -gamma_1 sqrt|s| tanh(lambda s) reacts to estimate noise).
+    # lambda 200 s/rad and gamma_2 5 1/s let u swing through zero at each velocity reversal;
+    # gamma_1 stays small because u1 = -gamma_1 sqrt|s| tanh(lambda s) reacts to estimate noise
+    # (what other values did: docs/results.md, "Scenario tuning").
     gamma_c: 1000.0
     gamma_s: 100.0
     gamma_1: 1.0

@@ -1,10 +1,8 @@
 # Walking (issue 18) on PAL's TALOS from its description alone: walk.yaml's plan and controller
 # (10 footsteps of 0.15 m, 0.8 s swing, 0.2 s double support; EKF; QP distribution) with the
-# adaptive compensator (hosm) evaluated implicitly (compensator_gains.implicit_direction). With
-# the paper's explicit law TALOS falls at its first single support: one 5 ms sample of theta_c
-# reverses the swinging foot's ankle, the direction chatters from bound to bound, and from 2.2 s
-# it put ~-170 N m on the swinging ankle pitch (the URDF's limit is 160 N m; the TSID asks ~-43).
-# Without compensation, or with fixed Coulomb + viscous, TALOS also walks the 10 footsteps.
+# adaptive compensator (hosm) evaluated implicitly (compensator_gains.implicit_direction): with
+# the paper's explicit law one 5 ms sample of theta_c reverses a light swinging foot's ankle and
+# the direction chatters from bound to bound (docs/results.md, "Scenario tuning").
 name: talos_walk
 duration: 14.0
 random_seed: 0
@@ -34,8 +32,8 @@ controller:
     theta_c_max_nm: 15.0
     theta_s_max: 8.0
     # Eq. (16b) at the s it leads to, from each joint's mobility in the controller's model (a
-    # foot's ankle: ~9 1/(kg m^2); a stance leg's joints: 0.1-1.2). With a response factor of
-    # 0.5 TALOS falls before its first step; 1 and 2 (the default) walk.
+    # swinging foot's ankle moves far more per N m than a stance leg's joints). The response
+    # factor is left at its default.
     implicit_direction: true
     # coulomb_viscous: datasheet-like values, the same for every joint (TALOS's true Coulomb
     # 2.6-7.9 N m, viscous 2.3-14.7 N m s/rad), as in talos_squat.yaml.

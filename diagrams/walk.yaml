@@ -10,8 +10,8 @@ plant:
   friction_scale: 1.0
   initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
   # The soles land moving (below): the accelerometer read as its latest 1 kHz sample misses the
-  # few ms of each impact and leaves the EKF's vertical velocity ~14 mm/s off; read as the mean
-  # of the tick's samples (an IMU's decimation filter) it does not.
+  # few ms of each impact and leaves the EKF's vertical velocity off; read as the mean of the
+  # tick's samples (an IMU's decimation filter) it does not.
   imu: {accelerometer_mean_over_tick: true}
 controller:
   kind: balance
@@ -27,10 +27,9 @@ controller:
     double_support_s: 0.2
     step_height_m: 0.05
     # Touch-downs decided from the estimated sole wrench (docs/equations.md (C1), (C2)): the
-    # sole meets the ground moving down at 0.15 m/s at the planned time; a sole that has not
-    # landed by then is held swinging (and descending) for up to 60 ms; a landing is the
-    # estimated normal force rising 70 N above its swing value (its noise: 60-100 N) while the
-    # sole is within 3 mm of the other's height.
+    # sole meets the ground moving down at landing_speed_mps at the planned time, so that the
+    # landing shows as a jump in the estimate; touchdown_force_n sits above the estimate's
+    # noise on a swinging sole.
     landing_speed_mps: 0.15
     contact_detection:
       enabled: true
@@ -40,9 +39,8 @@ controller:
       late_hold_s: 0.06
       touchdown_height_m: 0.003
   ekf:
-    # A sole that is being unloaded rises out of the ground and rolls onto its toe (0.5-0.7 mm
-    # and 7 mrad in the last 30 ms above a quarter of the load): it anchors the estimate only
-    # down to half the load (the base height drifted 1.7 mm over the walk at 0.25, 1.3 at 0.5).
+    # A sole that is being unloaded rises out of the ground and rolls onto its toe while it
+    # still carries part of the load: it anchors the estimate ((E7)) only down to half the load.
     contact_min_load_share: 0.5
   compensator_gains:
     gamma_c: 1000.0
@@ -53,8 +51,8 @@ controller:
     s_0: 1.0
     theta_c_max_nm: 15.0
     # The squat's 20 let theta_s run to its bound, and theta_s |qdot| of the ankle of a sole that
-    # is being unloaded (it turns fast as the heel lifts) reached 60-80 N m and rolled the
-    # stance sole at lift-off; 8 is the top of the robot's viscous range (3-8 N m s/rad).
+    # is being unloaded (it turns fast as the heel lifts) rolled the stance sole at lift-off;
+    # 8 is the top of the robot's viscous range (3-8 N m s/rad).
     theta_s_max: 8.0
     coulomb_nm: 4.0
     viscous_nm_s_per_rad: 3.0
