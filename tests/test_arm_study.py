@@ -275,9 +275,9 @@ def test_hosm_recovers_after_the_friction_doubles(tmp_path):
 @pytest.mark.closed_loop
 @pytest.mark.parametrize("seed", [1, 3])
 def test_hosm_claims_hold_on_other_noise_seeds(seed):
-    """Items 2 and 3 on other noise realisations than the scenario's seed 0 (seeds 1 and 3 were
-    the hardest of 1-3 with the earlier gamma_2 = 100: last/first 0.32 there): the claims are
-    properties of the compensator, not of one draw of the sensor noise."""
+    """Items 2 and 3 on other noise realisations than the scenario's seed 0: the claims are
+    properties of the compensator, not of one draw of the sensor noise (why these seeds:
+    docs/results.md, "Figures behind the tests")."""
     from afc_drake.analysis import metrics
     from afc_drake.simulation import simulate
 

@@ -298,9 +298,9 @@ def test_lateral_push_of_30_ns_is_survived_with_the_feet_flat():
     CoM lets it go (the base moves ~7 cm sideways and comes back). The QP then asks for more than
     the corners can carry for ~0.5 s: with the default regularization (1e-5) the internal wrench
     is nearly free, and the saturated solution spends the unloaded sole's friction to the last
-    newton (|f_y| = mu f_z at 100 N); that sole slips on the compliant contact and the robot falls
-    from 21 N s on (planted: 25 and 30 N s fall with 1e-5). With 0.01 the light sole keeps a margin,
-    and the largest push with the feet flat is 31.9 N s (scripts/push_recovery.py).
+    newton (|f_y| = mu f_z at 100 N); that sole slips on the compliant contact and the robot falls.
+    With 0.01 the light sole keeps a margin (the largest pushes either way: docs/results.md,
+    scripts/push_recovery.py).
     """
     m, log, station = run_metrics(push_scenario(30.0, "qp", PUSH_QP_SETTINGS))
     forces, _, weight = assert_survived_with_the_feet_flat(m, log, station)
@@ -317,17 +317,14 @@ def test_lateral_push_of_30_ns_is_survived_with_the_feet_flat():
 @pytest.mark.closed_loop
 def test_on_the_whole_stack_the_30_ns_push_is_survived_when_hosm_does_not_learn_it_as_friction():
     """The same push on the LuGre plant with hosm on the EKF. Eq. (14b) reads the push's error
-    (|s| 0.2-0.4 rad/s against <= 0.13 through the squat) as friction: theta_c climbs to its
-    bound within 80 ms and the compensation grows past the friction (RMS over the push 1.6x the
-    plant's, 144 N m on an ankle roll). That robot fell in our first runs; on another machine
-    (an AMD EPYC; the same code and packages) the same runs stand on seeds 0-3, so the fall is on
-    the edge and only the over-compensation is asserted. With
-    ``adaptation_error_limit_rad_per_s: 0.15`` the estimates adapt only while the error is one
-    friction can leave (theta_c stays below its 15 N m bound) and the robot stays up (a few sole
-    corners lift for a moment and a sole lands a little off, as without compensation: feet flat
-    on the whole stack needs the friction cancelled better than that; the oracle compensator does
-    it). Over noise seeds 0-3, with the EKF's outlier gate (E8) and without: theta_c max 8-13.3 N m
-    and 8.5-12.4 N m, slip 8-11 mm and 6-14 mm (this test runs seed 0: 11.3 N m, 11.4 mm)."""
+    (larger than any the squat's friction leaves) as friction: theta_c climbs to its bound and the
+    compensation grows past the friction (its RMS over the push above the plant's friction's).
+    Whether that robot then falls is on the edge (docs/results.md), so only the
+    over-compensation is asserted. With ``adaptation_error_limit_rad_per_s: 0.15`` the estimates
+    adapt only while the error is one friction can leave (theta_c stays below its bound) and the
+    robot stays up (a few sole corners lift for a moment and a sole lands a little off, as without
+    compensation: feet flat on the whole stack needs the friction cancelled better than that; the
+    oracle compensator does it)."""
     whole_stack = ("{plant: {friction_scale: 1.0}, controller: {state_source: ekf, compensator: hosm, "
                    "compensator_gains: {adaptation_error_limit_rad_per_s: %s}}}")
     limited, log, _ = run_metrics(push_scenario(30.0, "qp", PUSH_QP_SETTINGS, whole_stack % 0.15))

@@ -1,4 +1,4 @@
-"""Tests of the floating-base EKF (afc_drake/ekf.py) on synthetic sensor data.
+"""Tests of the floating-base EKF (afc_drake/estimation/ekf.py) on synthetic sensor data.
 
 The data come from known trajectories of the controller plant itself (no station): joint angles
 are chosen, the base pose follows from keeping the left sole fixed on the ground (the legs move

@@ -89,12 +89,9 @@ def test_a_foot_that_a_push_lifts_does_not_take_the_estimate_with_it(gate):
     """The push rolls the robot onto its left sole's outer edge; the right sole, still scheduled
     down, lifts and flies centimetres (the controller's torques assume it fixed). With the (E8)
     gate (the default, 22.5) the filter stops reading it as a fixed sole: the base estimate stays
-    within 1 cm of the truth (2.1 mm) and the robot stands. Without the gate the flying foot drags
-    the estimate (41 mm off within 0.7 s with push_step's 5x angular rows and (S6) holding the
-    foot where it stood; 55 mm with equal weights, 0.14 m before (S6)). Whether the robot then
-    falls is on the edge: it fell in our first runs, and on another machine (other floating-point
-    rounding) it stands on seeds 0-2 and falls on seed 3 (41-71 mm off), so only the estimate's
-    error is asserted."""
+    within 1 cm of the truth and the robot stands. Without the gate the flying foot drags the
+    estimate more than 3 cm off. Whether the robot then falls is on the edge (docs/results.md),
+    so only the estimate's error is asserted."""
     scenario = load_scenario("diagrams/push_step.yaml", [LATERAL_PUSH, f"{{controller: {{ekf: {{sole_outlier_gate: {gate}}}}}}}"])
     m, log, _ = run_metrics(scenario)
     X, est = np.asarray(log["ground_truth_state_si"]), np.asarray(log["controller_state_estimate_si"])

@@ -211,7 +211,7 @@ def test_the_truth_is_a_step(truth):
 
 
 def test_switching_tracks_a_step_and_double_support_does_not(plant, truth, capsys):
-    """With the schedule: base relative to the stance sole within 2 cm (in fact ~ 1 mm), tilt
+    """With the schedule: base relative to the stance sole within 2 cm, tilt
     within 5 mrad, the landed sole within 3 mm of its true foothold. The same motion with the
     schedule held at double support and no (E8) gate: the 15 cm of the swinging foot are read as
     a stationary sole, and the base estimate is off by centimetres."""

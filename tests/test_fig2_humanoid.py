@@ -74,8 +74,7 @@ def test_starting_from_the_identified_theta(identified_friction, tmp_path):
 
     first_order is Panteley's u = -sign(s): the law that chatters, which the paper's
     super-twisting replaces. It may fall; whether or not it does, hosm must stand and beat it
-    clearly on both tracking and chattering. Measured (seed 0): first_order stands, CoM z RMSE
-    9.7 mm and torque total variation 77 900 N m/s; hosm 0.26 mm and 345 N m/s."""
+    clearly on both tracking and chattering (the figures: docs/results.md)."""
     out, _ = identified_friction
     fit = f"{{controller: {{friction_fit: {out / 'friction_fit.json'}}}}}"
     hosm = squat_metrics(tmp_path, "hosm", fit)

@@ -95,12 +95,10 @@ def test_talos_squat_through_the_lcm_station_matches_the_direct_run():
 
 def test_the_walk_through_the_lcm_station_matches_the_direct_run():
     """Issue 18, item 5: the walk (EKF, hosm, the contact schedule inside the controller) over
-    LCM in lock-step against the direct run. Measured: the two states agree to ~1e-8 (the
-    rounding difference the squat shows too, cause not found) until the first sole unloads
-    (1.3 s); from there the contact events of a walk amplify it (a corner that lifts one step
-    earlier), to 0.15 mrad of joint angle at 1.4 s and 0.9 mm of base position at 4 s, 5 mm at
-    6 s. So: equal to 1e-6 before the first unloading, and after it the same walk (no fall,
-    the same tilt, the base within 1 cm)."""
+    LCM in lock-step against the direct run: the same simulation up to rounding until the first
+    sole unloads, after which the contact events of a walk amplify the rounding (a corner that
+    lifts one step earlier; the figures: docs/results.md, "LCM"). So: equal to 1e-6 before the
+    first unloading, and after it the same walk (no fall, the same tilt, the base within 1 cm)."""
     scenario = load_scenario(ROOT / "diagrams/walk.yaml", "{duration: 6.0, lcm: {url: 'memq://', lockstep: true}}")
     direct = dataclasses.replace(scenario, lcm=None)
     log, wall, _, station, _ = simulate(direct, progress=False)

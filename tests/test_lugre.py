@@ -141,12 +141,11 @@ def test_discrete_update_at_the_plant_step_tracks_an_independent_integration_of_
     """The plant's 1 ms step (velocity held at the step's midpoint) against SciPy's Radau solution
     of Eq. (8) with the velocity varying continuously, bristle stiffness up to 1e5.
 
-    Measured (sigma_0 = 1e3 / 1e4 / 1e5): deflection torque sigma_0 xi at the step ends within
-    7e-5 / 4e-4 / 6e-3 N m; the step's torque against the continuous torque at the step's end
-    within 0.023 N m everywhere; the friction impulse since t = 0 within 0.0031 N m s. The bounds
-    are a few times those: 0.02 N m, 0.1 N m (1.5 % of stiction), 0.01 N m s. Without the bristle
-    damping sigma_1 xidot the torque is off by up to sigma_1 |qdot| = 1.5 N m; with the Stribeck
-    exponent 1 instead of 2 the deflection is off by ~0.3 N m.
+    Bounds: the deflection torque sigma_0 xi at the step ends within 0.02 N m, the step's torque
+    against the continuous torque at the step's end within 0.1 N m (1.5 % of stiction), the
+    friction impulse since t = 0 within 0.01 N m s: a few times what the step measured
+    (docs/results.md), and below what leaving out the bristle damping sigma_1 xidot or the
+    Stribeck exponent's square would cost.
     """
     params = LuGreParams(coulomb_nm=5.0, stiction_nm=6.5, stribeck_velocity_radps=0.05,
                          sigma0_nm_per_rad=sigma0, sigma1_nms_per_rad=5.0, viscous_nms_per_rad=3.0)
@@ -181,7 +180,7 @@ def test_presliding_dissipation_per_cycle_is_bristle_damping_plus_viscous(params
 
     Prescribed motion at a 10 us step: pairing the torque of a step with the motion over it is
     ambiguous by O(sigma_0 h) (at the plant's 1 ms, sigma_0 h / 2 = 5 N m s/rad is as large as
-    sigma_1); at 10 us it is 0.5 % (measured: 1.005 and 1.004 of the formula).
+    sigma_1); at 10 us it is 0.5 %.
     """
     h, amplitude, w = 1e-5, 1e-7, 2 * np.pi * 50.0
     steps_per_cycle = round(2 * np.pi / w / h)
@@ -203,8 +202,7 @@ def test_free_presliding_oscillation_decays_with_bristle_damping_plus_viscous(in
     """At the plant step, arranged as in the station (the friction of a step from the velocity at
     its start, semi-implicit Euler): a joint released from a small bristle deflection rings on the
     bristle spring, and its energy J v^2 / 2 + sigma_0 xi^2 / 2 decays as
-    exp(-(sigma_1 + sigma_2) t / J). Measured: damping 10.18 (J = 0.3), 10.09 (J = 1.0) for 10
-    N m s/rad; 5.05 without sigma_1."""
+    exp(-(sigma_1 + sigma_2) t / J)."""
     p = arrays(KNEE)
     v, xi = 0.0, np.array([1e-6])
     energy = []

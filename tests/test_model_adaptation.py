@@ -184,8 +184,7 @@ def test_the_model_error_and_the_estimate_reach_the_controllers_model():
 def test_the_balance_diagram_runs_with_the_adaptation_wired_in(apply):
     """The estimator closes no algebraic loop (its outputs come from its state) and logs its
     estimates. Standing 2 s with the model right, nothing slides: a robot at rest cannot tell its
-    load from its static friction, so the estimates must keep the (true) model they start from
-    (updating on such samples drifted the mass 6-27 %)."""
+    load from its static friction, so the estimates must keep the (true) model they start from."""
     from afc_drake.analysis.metrics import compute  # noqa: PLC0415
     from afc_drake.robot.resources import scenario_path  # noqa: PLC0415
     from afc_drake.scenario import load_scenario  # noqa: PLC0415

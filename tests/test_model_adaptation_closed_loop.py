@@ -86,9 +86,8 @@ def test_the_squat_finds_the_upper_body_s_cog_and_the_weight_over_factor_ratio(w
 def test_the_hung_robot_separates_the_factors_and_then_the_squat_the_mass(tmp_path, paper):
     """The motion that separates them: on the hung robot (``afc-identify``) the joint rows hold no
     upper body, so each drive's factor shows against its own links' weight; the squat, seeded with
-    those factors (``torque_factors_from_fit``), then finds the upper body's mass. Measured: the
-    factors of the well-determined joints 1-5.5 % low (the friction model's error), the mass
-    -2.7 % at the end of the second cycle (from -15 %), the factors within 2.3 %."""
+    those factors (``torque_factors_from_fit``), then finds the upper body's mass (the figures:
+    docs/results.md, "Model adaptation")."""
     from afc_drake.apps.identify import identify_main as identify  # noqa: PLC0415
 
     assert identify(["identification", "--scenario-text", "{plant: {actuator: {torque_factor_error: -0.2}}}",
@@ -122,12 +121,11 @@ def test_what_the_wrong_model_squat_still_misses_is_its_upper_body_not_its_track
     """The displacement error of the adapted wrong-model squat, split (``metrics``): the share
     its upper body leaves (the true CoM's displacement less the model's for the same motion: a
     light upper body puts less of the mass where the squat moves most) and its tracking of its own
-    CoM. The tracking is within 1.5x the right model's displacement error from the first cycle on
-    (measured 0.25 / 0.31 / 0.26 mm against 0.24): the weak drives and the light body's missing
-    weight are learned within the first cycle. The upper body's share is the bulk of the first
-    cycle (0.84 mm: the mass still the model's through the first descent) and shrinks as the mass
-    is learned (0.38 mm in the second), to what the unidentified split of weight over factor
-    leaves (docs/equations.md, "The first cycle")."""
+    CoM. The tracking is within 1.5x the right model's displacement error from the first cycle on:
+    the weak drives and the light body's missing weight are learned within the first cycle. The
+    upper body's share is the bulk of the first cycle (the mass is still the model's through the
+    first descent) and shrinks as the mass is learned, to what the unidentified split of weight
+    over factor leaves (docs/equations.md, "The first cycle")."""
     adapted, right = wrong_model[3], paper[3]
     share = np.asarray(adapted["com_z_displacement_from_upper_body_rmse_per_cycle_m"])
     tracking = np.asarray(adapted["com_z_displacement_tracking_rmse_per_cycle_m"])
@@ -146,14 +144,14 @@ def test_the_adaptation_removes_the_com_error_of_a_wrong_model(wrong_model, wron
     leave the model's weight 30 % short.
 
     What the squat asks, the CoM's displacement from where the robot stood
-    (``com_z_displacement_rmse_m``): without adaptation 2.8 mm; with it, by the third cycle within
-    1.5x the right model's whole run (measured 0.30 against 0.24 mm). The reference follows the
+    (``com_z_displacement_rmse_m``): with adaptation at most a quarter of the error without it,
+    and by the third cycle within 1.5x the right model's whole run. The reference follows the
     model's CoM at the initial pose as the upper body is re-estimated (`UpperBodyAnchor`): without
-    that, learning the mass would lower the robot by the ~13 mm the model's CoM moves.
+    that, learning the mass would lower the robot by as much as the model's CoM moves.
 
-    Against the model's own CoM (``com_z_rmse_m``) 18 mm stay 18 mm without adaptation and shrink
-    to ~7 mm with it: the upper body's mass error left (1 % of it moves the model's CoM ~1.2 mm),
-    which the squat cannot take below the split it cannot identify (docs/equations.md)."""
+    Against the model's own CoM (``com_z_rmse_m``) the error stays without adaptation and is at
+    least halved with it: what is left is the upper body's mass error, which the squat cannot take
+    below the split it cannot identify (docs/equations.md). The figures: docs/results.md."""
     adapted, unadapted, right = wrong_model[3], wrong_model_unadapted[3], paper[3]
     moved = np.asarray(adapted["com_z_displacement_rmse_per_cycle_m"])
     per_cycle = np.asarray(adapted["com_z_rmse_per_cycle_m"])

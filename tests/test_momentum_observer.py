@@ -153,9 +153,8 @@ def test_closed_loop_estimate_of_a_lateral_push():
 def test_on_the_lugre_plant_the_observer_counts_the_compensation_as_the_friction():
     """The same push on the plant with LuGre joint friction, compensated by the oracle: the
     observer reads the torque before the compensation, which stands for the friction the joints
-    lose, so the estimate stays within 5 % during the push (77.5-83.3 N) and below 10 N before it
-    (6.2 N). Fed the whole command it blamed the friction on the pelvis: 108 N during the push,
-    up to 615 N standing."""
+    lose, so the estimate stays within 5 % during the push and below 10 N before it. (Fed the
+    whole command it would blame the joints' friction on the pelvis.)"""
     t, w, _ = estimated_push(1.0, "oracle")
     during = (t >= 1.015) & (t < 1.1)
     np.testing.assert_allclose(w[during, 1], 80.0, rtol=0.05)

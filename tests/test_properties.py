@@ -121,8 +121,7 @@ def test_qp_delivers_a_feasible_request_within_the_contact_limits(request):
     """Where some sole wrenches F_0 inside the limits deliver the request w, the QP's deliver it
     too and respect every limit. The QP trades the delivered wrench against the internal one
     (rho ||z||^2, `ContactWrenchQp`), and F_0 = X^# w + N z_0 is feasible with cost rho |z_0|^2,
-    so its optimum has |X F - w|^2 <= rho |z_0|^2 (W = I): that bound is asserted (measured:
-    at most 0.017 of it over 300 examples). Where the least-norm split X^# w is itself inside the limits, the QP
+    so its optimum has |X F - w|^2 <= rho |z_0|^2 (W = I): that bound is asserted. Where the least-norm split X^# w is itself inside the limits, the QP
     returns it (z = 0) and delivers w to the solver's tolerance."""
     config, X, rotations, wrench, F_0 = request
     F, ok = contact_qp().solve(X, wrench, rotations)

@@ -389,10 +389,9 @@ def test_the_stance_hold_keeps_a_sole_that_a_lateral_push_lifts_from_flying_off(
     left sole's outer edge and the unloaded right sole lifts while the schedule has it down;
     the stance torques of a fixed sole then fling it (turned by more than 1 rad on these seeds)
     and the robot falls. With (S6), push_step.yaml's ``stance_hold``, the sole is held where it
-    stood: it turns less (0.12 and 0.61 rad on these seeds, against 1.20 and 1.04 without), and
-    the robot stands. Run with equal wrench weights, the setting it was measured with: with
-    push_step's angular rows at 5x and without (C3), the hold alone no longer decides it (40 N s,
-    seeds 1-6: 4 stand with it, 3 without)."""
+    stood: it turns less, and the robot stands. Run with equal wrench weights, the setting the
+    hold was chosen with: with push_step's angular rows at 5x and without (C3) the hold alone no
+    longer decides it (docs/results.md)."""
     from afc_drake.analysis import metrics as metrics_mod
     from afc_drake.simulation import simulate
 
@@ -419,9 +418,7 @@ def test_releasing_the_sole_a_sideways_push_unloads_lets_reemc_stand_it(impulse_
     slide and turn it. With (C3) (``release_speed_mps``) that sole is released, swings back where
     it stood and is taken back once it is still and down: the robot stands without a step (the
     DCM stays inside the polygon), both soles loaded again at the end, the EKF within 1 cm.
-    Without (C3) the same push topples it. (45 N s, seeds 0-11 both ways: all 24 stand; without
-    (C3) none of seeds 0-7 both ways does. These four: 88-101 ticks released, 386-458 N on each
-    sole at the end, the base back within 1 cm.)"""
+    Without (C3) the same push topples it (the runs over more seeds: docs/results.md)."""
     from afc_drake.analysis import metrics as metrics_mod
     from afc_drake.simulation import simulate
 
@@ -455,7 +452,7 @@ def test_no_step_out_of_reach_while_the_dcm_is_inside_lets_reemc_stand_a_sideway
     outer edge, and the step (R2) asks for is with the loaded right foot, out of reach. As
     shipped no step is taken and REEM-C stands on that sole (the left one released by (C3));
     with the option off it takes the clamped step, whose weight shift onto the left foot throws
-    the DCM out, and it falls (seeds 0, 1, 5, 9, 10 of 0-11 did, with push_step's other settings)."""
+    the DCM out, and it falls (on which seeds: docs/results.md)."""
     from afc_drake.analysis import metrics as metrics_mod
     from afc_drake.simulation import simulate
 

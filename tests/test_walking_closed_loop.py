@@ -90,9 +90,8 @@ def walks(tmp_path_factory):
 @pytest.mark.parametrize("seed", [0, 3])
 def test_reemc_walks_ten_footsteps_onto_its_plan_on_the_ekf(walks, seed):
     """10 footsteps of 0.15 m on the EKF with hosm (diagrams/walk.yaml as shipped), on two noise
-    seeds. Seed 3 is the one whose last footstep, without the double-support hold (S5), ended
-    its swing 2.5 mm above the ground and drifted 13 mm inwards before it landed (placement max
-    12.9 mm)."""
+    seeds; seed 3 is the one whose last footstep lands short without the double-support hold
+    (S5) (docs/results.md)."""
     m, out = walks(seed)
     assert_walked_onto_the_plan(m, 10)
     assert (out / "walking.png").stat().st_size > 0 and (out / "walking.pdf").exists()
@@ -102,10 +101,9 @@ def test_reemc_walks_ten_footsteps_onto_its_plan_on_the_ekf(walks, seed):
 def test_hosm_halves_the_com_and_dcm_error_of_the_uncompensated_walk(walks):
     """Issue 18, item 2, on the EKF: both walk the 10 footsteps; hosm's CoM error against the
     plan is at most half of the uncompensated one's, and so are its DCM error and its vertical
-    CoM error (measured: 0.32x, 0.41x, 0.33x: 0.97 against 3.00 mm, 1.10 against 2.66, 0.78
-    against 2.33). The CoM error relative to the soles that stand also counts each footstep's
-    placement error, and hosm's soles land less exactly (2.4 mm against 1.7): 0.58x there
-    (1.63 against 2.81 mm), printed, not asserted."""
+    CoM error. The CoM error relative to the soles that stand also counts each footstep's
+    placement error, and hosm's soles land less exactly: that ratio is printed, not asserted
+    (the figures: docs/results.md, "Walking")."""
     hosm, _ = walks(0)
     none, _ = walks(0, "none")
     assert not hosm["fell"] and not none["fell"] and none["steps_taken"] == hosm["steps_taken"] == 10
@@ -148,7 +146,7 @@ def touch_downs(log, tick_s):
 def test_touch_downs_are_decided_from_the_estimated_wrench_within_two_ticks_of_the_true_contact(walks):
     """Issue 18, item 4: the walk decides each touch-down from the plan and the estimated sole
     wrench (the momentum observer), with no force sensor and no ground truth, within 2 ticks of
-    the true contact (measured: -5 to +10 ms on seed 0; the plan alone is 35-85 ms late), and
+    the true contact (the plan alone is several ticks late), and
     the estimated normal force rises by the detection threshold over its swing value within 2
     ticks of each true contact (it is one tick late and swings by hundreds of N in the ticks
     after: the decision latches the first rise)."""
