@@ -65,7 +65,6 @@ class JointPdConfig:
 CONTROLLER_KINDS = ("joint_pd_hold", "gravity_hold", "arm_task_space", "balance", "identification")
 COMPENSATOR_MODES = ("none", "coulomb_viscous", "first_order", "hosm", "oracle")
 STATE_SOURCES = ("ekf", "ground_truth")
-DISTRIBUTIONS = ("pseudoinverse", "qp")
 
 
 @dataclass
@@ -77,7 +76,6 @@ class ControllerConfig:
     #: "ekf" (estimate from IMU and encoders) or "ground_truth" (tests and comparison only).
     state_source: str = "ekf"
     compensator: str = "none"
-    distribution: str = "pseudoinverse"
     joint_pd: JointPdConfig = field(default_factory=JointPdConfig)
     #: gravity_hold: constant torque added on top of gravity compensation, per joint (N m).
     extra_torque_nm: dict[str, float] = field(default_factory=dict)
@@ -85,8 +83,8 @@ class ControllerConfig:
     arm: ArmTaskConfig = field(default_factory=ArmTaskConfig)
     #: Gains, bounds and fixed feed-forward values of the friction compensator, Eq. (12)-(16).
     compensator_gains: CompensatorConfig = field(default_factory=CompensatorConfig)
-    #: balance: centroidal PD gains and contact limits, Eq. (6)/(7). Its ``distribution`` is
-    #: set by ``controller.distribution``.
+    #: balance: centroidal PD gains, the contact-wrench distribution (``distribution``:
+    #: ``pseudoinverse``, Eq. (7), or ``qp``) and contact limits, Eq. (6)/(7).
     centroidal: CentroidalPdConfig = field(default_factory=CentroidalPdConfig)
     #: balance: TSID damping and null-space acceleration, Eq. (2).
     tsid: TsidConfig = field(default_factory=TsidConfig)
@@ -152,6 +150,23 @@ def check_schema(data, schema, key: str = "") -> None:
     _check_schema(data, schema, key, error=ScenarioError)
 
 
+#: Keys that moved: old dotted key -> its new place. An old key is an error naming the new one.
+MOVED_KEYS = {
+    "controller.distribution": "controller.centroidal.distribution",
+}
+
+
+def check_moved_keys(data, source: str) -> None:
+    """ScenarioError for a key of `MOVED_KEYS` in the YAML mapping ``data``, naming its new place."""
+    for old, new in MOVED_KEYS.items():
+        node = data
+        *parents, leaf = old.split(".")
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict) and leaf in node:
+            raise ScenarioError(f"{source}: {old} has moved to {new} (write {new}: {node[leaf]})")
+
+
 def _load_yaml_over(scenario: Scenario, text: str, source: str) -> Scenario:
     try:
         data = yaml.safe_load(text)
@@ -159,6 +174,7 @@ def _load_yaml_over(scenario: Scenario, text: str, source: str) -> Scenario:
         raise ScenarioError(f"{source}: not valid YAML: {e}") from None
     if data is None:
         return scenario
+    check_moved_keys(data, source)
     check_schema(data, Scenario)
     try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
@@ -266,8 +282,6 @@ def validate(s: Scenario) -> None:
              f"must be one of {list(STATE_SOURCES)}, got {c.state_source!r}")
     _require(c.compensator in COMPENSATOR_MODES, "controller.compensator",
              f"must be one of {list(COMPENSATOR_MODES)}, got {c.compensator!r}")
-    _require(c.distribution in DISTRIBUTIONS, "controller.distribution",
-             f"must be one of {list(DISTRIBUTIONS)}, got {c.distribution!r}")
     for j in c.extra_torque_nm:
         _require(j in joints, f"controller.extra_torque_nm.{j}", f"unknown joint; joints are {list(joints)}")
     try:
@@ -326,8 +340,6 @@ def _validate_balance(c: ControllerConfig, joints) -> None:
     _require(not c.model_adaptation.torque_factors_from_fit or bool(c.friction_fit),
              "controller.model_adaptation.torque_factors_from_fit",
              "needs controller.friction_fit (a friction_fit.json of afc-identify with torque factors)")
-    _require(c.centroidal.distribution in (DISTRIBUTIONS[0], c.distribution), "controller.centroidal.distribution",
-             f"is set by controller.distribution ({c.distribution!r}); got {c.centroidal.distribution!r}")
     for validate, block_prefix, key in (
         (c.centroidal.validate, "centroidal_pd.", "controller.centroidal."),
         (lambda: c.tsid.validate(len(joints)), "tsid.", "controller.tsid."),

@@ -20,10 +20,10 @@ controller:
   rate_hz: 200.0
   state_source: ekf
   compensator: hosm
-  distribution: qp
   # The standing-push settings: every sole corner loaded, a soft horizontal CoM (3 rad/s) that
   # gives way under the push, and a split that stays off the light sole's limits.
   centroidal:
+    distribution: qp
     cop_region: corners
     min_corner_force_n: 25.0
     kp_com_horizontal_n_per_m: 774.0

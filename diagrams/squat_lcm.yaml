@@ -15,7 +15,7 @@ controller:
   rate_hz: 200.0
   state_source: ekf
   compensator: hosm
-  distribution: pseudoinverse
+  centroidal: {distribution: pseudoinverse}
   reference: {depth_m: 0.08, period_s: 4.0, cycles: 3, start_delay_s: 1.0}
   compensator_gains:
     # Eq. (14b), (16); theta_hat(0) = 0 (or from controller.friction_fit). Tuned on this squat:

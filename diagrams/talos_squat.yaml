@@ -14,7 +14,7 @@ controller:
   rate_hz: 200.0
   state_source: ekf
   compensator: hosm
-  distribution: pseudoinverse
+  centroidal: {distribution: pseudoinverse}
   reference: {cycles: 3, start_delay_s: 1.0}
   compensator_gains:
     gamma_c: 1000.0

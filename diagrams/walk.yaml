@@ -18,7 +18,7 @@ controller:
   rate_hz: 200.0
   state_source: ekf
   compensator: hosm
-  distribution: qp
+  centroidal: {distribution: qp}
   walking:
     enabled: true
     steps: 10

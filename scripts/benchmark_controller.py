@@ -174,7 +174,7 @@ def main() -> None:
     result = {
         "scenario": scenario.name,
         "state_source": c.state_source,
-        "distribution": c.distribution,
+        "distribution": c.centroidal.distribution,
         "rate_hz": c.rate_hz,
         "cpu_count": os.cpu_count(),
         "load_average_before": os.getloadavg(),

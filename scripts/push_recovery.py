@@ -40,7 +40,7 @@ def push_metrics(impulse_ns: float, distribution: str, extra: str = "") -> dict:
         SQUAT,
         ["{duration: 2.5, plant: {friction_scale: 0.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
          f"impulse_ns: [0.0, {impulse_ns}, 0.0]}}]}}, controller: {{state_source: ground_truth, "
-         f"distribution: {distribution}, compensator: none, reference: {{cycles: 0}}}}}}", extra],
+         f"centroidal: {{distribution: {distribution}}}, compensator: none, reference: {{cycles: 0}}}}}}", extra],
     )
     log, wall, _, station, _ = simulate(scenario, progress=False)
     return metrics_mod.compute(scenario, log, wall, station)

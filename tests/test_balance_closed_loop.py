@@ -33,7 +33,7 @@ SQUAT = "diagrams/squat.yaml"
 ONE_CYCLE_S = 5.0
 GROUND_TRUTH = "{controller: {state_source: ground_truth}}"
 FRICTIONLESS_GT = (
-    "{plant: {friction_scale: 0.0}, controller: {state_source: ground_truth, distribution: %s}}"
+    "{plant: {friction_scale: 0.0}, controller: {state_source: ground_truth, centroidal: {distribution: %s}}}"
 )
 
 
@@ -94,8 +94,7 @@ def test_ports_follow_the_state_source():
         ("reference: {period_s: 0.0}", "controller.reference.period_s"),
         ("ekf: {kinematics_position_sigma_m: 0.0}", "controller.ekf.kinematics_position_sigma_m"),
         ("mass_error: -1.5", "controller.mass_error"),
-        ("distribution: pseudoinverse, centroidal: {distribution: qp}",
-         "controller.centroidal.distribution"),
+        ("centroidal: {distribution: lsq}", "controller.centroidal.distribution"),
     ],
 )
 def test_invalid_balance_config_names_the_key(text, key):
@@ -103,11 +102,10 @@ def test_invalid_balance_config_names_the_key(text, key):
         load_scenario(SQUAT, f"controller: {{{text}}}")
 
 
-def test_controller_distribution_drives_the_centroidal_pd():
-    from afc_drake.controllers.balance import centroidal_config  # noqa: PLC0415
-
-    controller = squat("{controller: {distribution: qp}}").controller
-    assert centroidal_config(controller).distribution == "qp"
+def test_the_old_distribution_key_names_its_new_place():
+    with pytest.raises(ScenarioError, match=r"controller\.distribution.*controller\.centroidal\.distribution"):
+        squat("{controller: {distribution: qp}}")
+    assert squat("{controller: {centroidal: {distribution: qp}}}").controller.centroidal.distribution == "qp"
 
 
 def test_ekf_noise_is_rescaled_so_the_per_tick_velocity_noise_stays_that_of_one_sample():
@@ -244,7 +242,7 @@ def push_scenario(impulse_ns: float, distribution: str, *settings: str):
         NO_COMPENSATION,
         "{duration: 2.5, plant: {friction_scale: 0.0, pushes: [{start_s: 1.0, duration_s: 0.1, "
         f"impulse_ns: [0.0, {impulse_ns}, 0.0]}}]}}, controller: {{state_source: ground_truth, "
-        f"distribution: {distribution}, reference: {{cycles: 0}}}}}}",
+        f"centroidal: {{distribution: {distribution}}}, reference: {{cycles: 0}}}}}}",
         *settings,
     ])
 

@@ -128,8 +128,8 @@ def estimated_push(friction_scale: float, compensator: str):
         "diagrams/squat.yaml",
         f"{{duration: 1.3, plant: {{friction_scale: {friction_scale}, pushes: [{{start_s: 1.0, duration_s: 0.1, "
         "impulse_ns: [0.0, 8.0, 0.0]}]}, controller: {state_source: ground_truth, "
-        f"distribution: qp, compensator: {compensator}, reference: {{cycles: 0}}, "
-        "centroidal: {cop_region: corners, min_corner_force_n: 25.0}, "
+        f"compensator: {compensator}, reference: {{cycles: 0}}, "
+        "centroidal: {distribution: qp, cop_region: corners, min_corner_force_n: 25.0}, "
         "disturbance_observer: {enabled: true, time_constant_s: 0.002}}}",
     )
     log, *_ = simulate(scenario, progress=False)

@@ -69,7 +69,7 @@ def plot_balance(scenario, log, station, out: Path) -> list[Path]:
     axes[0].set_ylabel("CoM z, sole frame [m]")
     legend_outside(axes[0])
     fig.suptitle(
-        f"{scenario.name}: {c.state_source}, {c.distribution}, compensator {c.compensator}, "
+        f"{scenario.name}: {c.state_source}, {c.centroidal.distribution}, compensator {c.compensator}, "
         f"friction x{scenario.plant.friction_scale:g}"
     )
     axes[1].plot(t, 1e3 * base_roll_rad(X), color="C0")

@@ -72,7 +72,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
 from afc_drake.adaptation.model_adaptation import ModelCorrectedCommand, ModelParameterEstimator
-from afc_drake.balance.centroidal_pd import CentroidalPd, CentroidalPdConfig
+from afc_drake.balance.centroidal_pd import CentroidalPd
 from afc_drake.balance.com_reference import ComReference
 from afc_drake.balance.tsid import TsidTorqueSolver
 from afc_drake.controllers.walking import add_walking
@@ -247,11 +247,6 @@ def fitted_torque_factors(scenario, joints):
                      <= c.model_adaptation.fit_max_std else np.nan for j in joints])
 
 
-def centroidal_config(controller) -> CentroidalPdConfig:
-    """``controller.centroidal`` with the distribution of ``controller.distribution``."""
-    return dataclasses.replace(controller.centroidal, distribution=controller.distribution)
-
-
 @dataclasses.dataclass
 class BalanceChain:
     """The blocks of Fig. 2's balance chain that the other builders connect to.
@@ -296,7 +291,7 @@ def add_balance_chain(builder, c, plant, robot) -> BalanceChain:
         plant, robot, mass_error=c.mass_error, upper_body_mass_fraction=c.model_error.mass_fraction,
         upper_body_com_offset_m=c.model_error.upper_body_com_offset_m))
     centroidal = builder.AddNamedSystem("centroidal_pd", CentroidalPd(
-        centroidal_config(c), sole_rectangles_m=robot.sole_rectangles_m,
+        c.centroidal, sole_rectangles_m=robot.sole_rectangles_m,
         base_angular_gains=(c.walking.base_kp_per_s2, c.walking.base_kd_per_s) if c.walking.enabled else None))
     tsid = builder.AddNamedSystem("tsid", TsidTorqueSolver(len(robot.joint_names), c.tsid))
     builder.Connect(state, kinematics.GetInputPort("state_estimate"))
