@@ -31,8 +31,8 @@ from afc_drake.locomotion.swing_foot import (
     pose_xyz_yaw,
     swing_foot_task,
     swing_sole_acceleration,
-    yaw_rotation,
 )
+from afc_drake.numerics.planar import yaw_rotation
 from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")

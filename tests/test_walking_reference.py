@@ -23,8 +23,8 @@ from afc_drake.locomotion.walking_reference import (
     plan_footsteps,
     plan_walk,
     swing_foot_trajectory,
-    wrap_angle,
 )
+from afc_drake.numerics.planar import wrap_angle
 
 LEFT, RIGHT = (0.0, 0.1, 0.0), (0.0, -0.1, 0.0)
 COM = np.array([0.0, 0.0, 0.8])

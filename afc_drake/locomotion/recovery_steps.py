@@ -77,11 +77,10 @@ from afc_drake.locomotion.walking_reference import (
     WalkingPlan,
     WalkingPlanConfig,
     declare_sample_outputs,
-    mean_yaw,
     sole_pose_xyz_yaw,
-    yaw_rotation,
 )
 from afc_drake.numerics.constants import GRAVITY_MPS2
+from afc_drake.numerics.planar import lateral_xy, mean_yaw, planar_rotation
 from afc_drake.yaml_schema import check_numbers
 
 
@@ -163,7 +162,7 @@ def sole_corners_xy(pose_xyz_yaw, rectangle) -> np.ndarray:
     ``(x_min, x_max, y_min, y_max)`` of its sole frame."""
     x0, x1, y0, y1 = rectangle
     local = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-    return np.asarray(pose_xyz_yaw, float)[:2] + local @ yaw_rotation(pose_xyz_yaw[3]).T
+    return np.asarray(pose_xyz_yaw, float)[:2] + local @ planar_rotation(pose_xyz_yaw[3]).T
 
 
 def convex_hull(points) -> np.ndarray:
@@ -201,7 +200,7 @@ def nearest_point_in_sole(point, pose_xyz_yaw, rectangle, margin_m: float, later
     my = margin_m if lateral_margin_m is None else lateral_margin_m
     lo = np.array([min(x0 + margin_m, 0.5 * (x0 + x1)), min(y0 + my, 0.5 * (y0 + y1))])
     hi = np.array([max(x1 - margin_m, 0.5 * (x0 + x1)), max(y1 - my, 0.5 * (y0 + y1))])
-    rotation = yaw_rotation(pose_xyz_yaw[3])
+    rotation = planar_rotation(pose_xyz_yaw[3])
     origin = np.asarray(pose_xyz_yaw, float)[:2]
     local = np.clip(rotation.T @ (np.asarray(point, float) - origin), lo, hi)
     return origin + rotation @ local
@@ -247,7 +246,7 @@ def swing_foot(dcm_xy, feet) -> str:
     """(R2): the foot on the side the DCM has gone to from the feet's midpoint."""
     left, right = np.asarray(feet["left"], float), np.asarray(feet["right"], float)
     yaw = mean_yaw(left[3], right[3])
-    lateral = np.array([-math.sin(yaw), math.cos(yaw)])
+    lateral = lateral_xy(yaw)
     return "left" if (np.asarray(dcm_xy) - 0.5 * (left[:2] + right[:2])) @ lateral >= 0.0 else "right"
 
 
@@ -275,7 +274,7 @@ def in_reach(footstep_xy, stance_pose, side: float, config: RecoveryStepConfig, 
         distance = float(np.linalg.norm(away))
         if distance > config.max_reach_m:
             step = np.asarray(com_xy, float) + away * (config.max_reach_m / distance)
-    rotation = yaw_rotation(stance_pose[3])
+    rotation = planar_rotation(stance_pose[3])
     local = rotation.T @ (step - stance_pose[:2])
     local[0] = np.clip(local[0], -config.max_backward_m, config.max_forward_m)
     local[1] = side * np.clip(side * local[1], config.min_width_m, config.max_width_m)

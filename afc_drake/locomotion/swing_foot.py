@@ -70,6 +70,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from afc_drake.estimation.ekf import so3_log
 from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
+from afc_drake.numerics.planar import yaw_of_rotation, yaw_rotation
 from afc_drake.systems.ports import declare_field_outputs
 from afc_drake.yaml_schema import check_numbers
 
@@ -112,12 +113,6 @@ class SwingFootConfig:
             "rotational_damping_nms_per_rad", "hold_below_share"))
         if not self.hold_below_share <= 1.0:
             raise ValueError(f"{where}.hold_below_share must be in [0, 1] (a load share), got {self.hold_below_share}")
-
-
-def yaw_rotation(yaw_rad: float) -> np.ndarray:
-    """``R_z(yaw)``: a flat sole turned to ``yaw_rad``."""
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def sole_errors(reference, p_WS, R_WS, twist_WS) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +183,7 @@ def stance_reference(pose_xyz_yaw) -> np.ndarray:
 
 def pose_xyz_yaw(p_WS, R_WS) -> np.ndarray:
     """``(x, y, z, yaw)`` of a sole at ``p_WS`` with rotation matrix ``R_WS`` (yaw of its x axis)."""
-    return np.array([p_WS[0], p_WS[1], p_WS[2], np.arctan2(R_WS[1, 0], R_WS[0, 0])])
+    return np.array([p_WS[0], p_WS[1], p_WS[2], yaw_of_rotation(R_WS)])
 
 
 def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig, stance_poses=None,

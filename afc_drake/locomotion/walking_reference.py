@@ -98,6 +98,7 @@ from afc_drake.balance.com_reference import septic_blend
 from afc_drake.locomotion.contact_schedule import ContactDetectionConfig
 from afc_drake.locomotion.swing_foot import SwingFootConfig, pose_xyz_yaw
 from afc_drake.numerics.constants import GRAVITY_MPS2
+from afc_drake.numerics.planar import heading_xy, lateral_xy, mean_yaw, planar_rotation, wrap_angle
 
 FEET = ("left", "right")
 
@@ -246,22 +247,6 @@ class SwingPhase:
     phase: float
 
 
-def wrap_angle(angle: float) -> float:
-    """``angle`` wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def yaw_rotation(yaw: float) -> np.ndarray:
-    """The 2 x 2 rotation of ``yaw`` (rad) about world z."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s], [s, c]])
-
-
-def mean_yaw(yaw_a: float, yaw_b: float) -> float:
-    """The mean of two headings (rad), the shorter way round."""
-    return math.atan2(math.sin(yaw_a) + math.sin(yaw_b), math.cos(yaw_a) + math.cos(yaw_b))
-
-
 def _xy_yaw(pose) -> np.ndarray:
     pose = np.asarray(pose, dtype=float)
     if pose.shape != (3,):
@@ -282,7 +267,7 @@ def plan_footsteps(config: WalkingPlanConfig, left_sole_xy_yaw, right_sole_xy_ya
     left, right = _xy_yaw(left_sole_xy_yaw), _xy_yaw(right_sole_xy_yaw)
     yaw = mean_yaw(left[2], right[2])
     centre = 0.5 * (left[:2] + right[:2])
-    lateral = np.array([-math.sin(yaw), math.cos(yaw)])
+    lateral = lateral_xy(yaw)
     width = config.step_width_m
     if width is None:
         width = float((left[:2] - right[:2]) @ lateral)
@@ -297,10 +282,10 @@ def plan_footsteps(config: WalkingPlanConfig, left_sole_xy_yaw, right_sole_xy_ya
     for k in range(config.steps):
         foot = FEET[(first + k) % 2]
         if k < config.steps - 1:  # advance along the heading, then turn
-            centre = centre + config.step_length_m * np.array([math.cos(yaw), math.sin(yaw)])
+            centre = centre + config.step_length_m * heading_xy(yaw)
             yaw = yaw + config.turn_rad
         side = 0.5 * width if foot == "left" else -0.5 * width
-        xy = centre + yaw_rotation(yaw) @ np.array([0.0, side])
+        xy = centre + planar_rotation(yaw) @ np.array([0.0, side])
         touchdown = liftoff + config.step_duration_s
         footsteps.append(Footstep(foot, float(xy[0]), float(xy[1]), float(yaw), touchdown, liftoff))
         liftoff = touchdown + config.double_support_s
