@@ -21,6 +21,7 @@ from matplotlib.patches import Polygon  # noqa: E402
 
 from afc_drake.analysis.figures import joint_label, legend_outside, paper_figure, save_figure  # noqa: E402
 from afc_drake.analysis.metrics import plan_omega, swing_ends, true_com_and_velocity  # noqa: E402
+from afc_drake.numerics.planar import planar_rotation, yaw_of_rotation  # noqa: E402
 
 #: The log key whose presence means the run walked.
 WALKING_KEY = "controller_walking_swing_foot_index_unitless"
@@ -31,8 +32,7 @@ def _footprint(ax, rectangle, x, y, yaw, **style):
     """The sole rectangle ``(x_min, x_max, y_min, y_max)`` (sole frame) at ``(x, y, yaw)``."""
     x0, x1, y0, y1 = rectangle
     corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-    c, s = np.cos(yaw), np.sin(yaw)
-    world = corners @ np.array([[c, s], [-s, c]]) + [x, y]
+    world = corners @ planar_rotation(yaw).T + [x, y]
     ax.add_patch(Polygon(world, closed=True, fill=False, **style))
 
 
@@ -66,7 +66,7 @@ def plot_walking(scenario, log, station, out: Path) -> list[Path]:
         color = "C0" if foot == 0 else "C3"
         _footprint(top, robot.sole_rectangles_m[foot], swing[k, 0], swing[k, 1], swing[k, 9],
                    edgecolor=color, ls="--", lw=1)
-        _footprint(top, robot.sole_rectangles_m[foot], actual[0], actual[1], np.arctan2(R[1, 0], R[0, 0]),
+        _footprint(top, robot.sole_rectangles_m[foot], actual[0], actual[1], yaw_of_rotation(R),
                    edgecolor=color, lw=1.5)
         placements.append(foot)
         errors.append(1e3 * np.linalg.norm(actual[:2] - swing[k, 0:2]))
@@ -74,7 +74,7 @@ def plot_walking(scenario, log, station, out: Path) -> list[Path]:
     for foot, sole in enumerate(soles):
         pose = sole.CalcPoseInWorld(context)
         R = pose.rotation().matrix()
-        _footprint(top, robot.sole_rectangles_m[foot], *pose.translation()[:2], np.arctan2(R[1, 0], R[0, 0]),
+        _footprint(top, robot.sole_rectangles_m[foot], *pose.translation()[:2], yaw_of_rotation(R),
                    edgecolor="0.5", lw=1)
     top.plot(ref[:, 0], ref[:, 1], "k--", lw=1, label="CoM plan")
     top.plot(com[:, 0], com[:, 1], "k", lw=1.5, label="CoM")
