@@ -17,7 +17,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from afc_drake.adaptation.model_adaptation import ModelAdaptationConfig, ModelErrorConfig
 from afc_drake.arm.task_space import ArmTaskConfig
-from afc_drake.balance.centroidal_pd import CentroidalPdConfig
+from afc_drake.balance.centroidal_config import CentroidalPdConfig
 from afc_drake.balance.com_reference import ComReferenceConfig
 from afc_drake.balance.tsid import TsidConfig
 from afc_drake.estimation.ekf import EkfConfig

@@ -9,17 +9,15 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
 from test_centroidal_pd import standing_state
 
-from afc_drake.balance.centroidal_pd import (
-    CentroidalPd,
-    CentroidalPdConfig,
-    ContactWrenchQp,
+from afc_drake.balance.centroidal_config import CentroidalPdConfig
+from afc_drake.balance.centroidal_pd import CentroidalPd, orientation_error, quaternion_multiply
+from afc_drake.balance.contact_wrenches import (
     centers_of_pressure,
     distribute_pseudoinverse,
     gravity_wrench,
-    orientation_error,
-    quaternion_multiply,
     wrench_map,
 )
+from afc_drake.balance.wrench_qp import ContactWrenchQp
 from afc_drake.kinematics.com_kinematics import compute_task_kinematics
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.robot.description import describe

@@ -9,19 +9,17 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from afc_drake.balance.centroidal_pd import (
-    CentroidalPd,
-    CentroidalPdConfig,
-    ContactWrenchQp,
+from afc_drake.balance.centroidal_config import CentroidalPdConfig
+from afc_drake.balance.centroidal_pd import CentroidalPd, centroidal_pd, com_gains
+from afc_drake.balance.contact_wrenches import (
     centers_of_pressure,
-    centroidal_pd,
-    com_gains,
     constraint_margins,
     corner_forces,
     distribute_pseudoinverse,
     gravity_wrench,
     wrench_map,
 )
+from afc_drake.balance.wrench_qp import ContactWrenchQp
 from afc_drake.kinematics.com_kinematics import CenterOfMassKinematics, compute_task_kinematics
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.robot.description import describe

@@ -14,11 +14,8 @@ import numpy as np
 import pytest
 from pydrake.math import RollPitchYaw
 
-from afc_drake.balance.centroidal_pd import (
-    CentroidalPdConfig,
-    contact_constraint_rows,
-    sole_constraint_rows,
-)
+from afc_drake.balance.centroidal_config import CentroidalPdConfig
+from afc_drake.balance.contact_wrenches import contact_constraint_rows, sole_constraint_rows
 from afc_drake.robot.description import describe
 
 REEMC = describe("reemc_c")

@@ -21,13 +21,13 @@ from hypothesis import strategies as st
 from hypothesis.configuration import set_hypothesis_home_dir
 from hypothesis.extra.numpy import arrays
 
-from afc_drake.balance.centroidal_pd import (
-    CentroidalPdConfig,
-    ContactWrenchQp,
+from afc_drake.balance.centroidal_config import CentroidalPdConfig
+from afc_drake.balance.contact_wrenches import (
     constraint_margins,
     distribute_pseudoinverse,
     wrench_map,
 )
+from afc_drake.balance.wrench_qp import ContactWrenchQp
 from afc_drake.estimation import ekf as E
 from afc_drake.friction.compensator import friction_regressor, projected_adaptation_step
 from afc_drake.plant.lugre import LuGreArrays, LuGreParams, lugre_step, steady_state_torque

@@ -14,15 +14,15 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.tree import MultibodyForces
 from stances import bent_knee_stance
 
-from afc_drake.balance.centroidal_pd import (
-    CentroidalPdConfig,
-    ContactWrenchQp,
+from afc_drake.balance.centroidal_config import CentroidalPdConfig
+from afc_drake.balance.contact_wrenches import (
     distribute_pseudoinverse,
     distribute_weighted,
     gravity_wrench,
     wrench_map,
 )
 from afc_drake.balance.tsid import solve_tsid, swing_sole_rows
+from afc_drake.balance.wrench_qp import ContactWrenchQp
 from afc_drake.kinematics.com_kinematics import compute_task_kinematics, paper_to_drake_order
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.locomotion.swing_foot import (

@@ -15,7 +15,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from stances import bent_knee_stance
 
-from afc_drake.balance.centroidal_pd import distribute_pseudoinverse, gravity_wrench, wrench_map
+from afc_drake.balance.contact_wrenches import distribute_pseudoinverse, gravity_wrench, wrench_map
 from afc_drake.balance.tsid import TsidConfig, TsidTorqueSolver, solve_tsid, tsid_torque
 from afc_drake.kinematics.com_kinematics import compute_task_kinematics, paper_to_drake_order
 from afc_drake.kinematics.model_plant import make_model_plant

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from stances import bent_knee_stance
 
-from afc_drake.balance.centroidal_pd import task_space_wrench, wrench_map
+from afc_drake.balance.contact_wrenches import wrench_map
+from afc_drake.balance.task_wrench import task_space_wrench
 from afc_drake.balance.tsid import solve_tsid, swing_sole_rows
 from afc_drake.kinematics.com_kinematics import compute_task_kinematics
 from afc_drake.kinematics.model_plant import make_model_plant
@@ -34,7 +35,7 @@ def test_the_task_wrench_gives_the_task_accelerations_through_the_tsid(in_contac
     tasks = rng.normal(0.0, 2.0, 12)
     w = task_space_wrench(kin.M, kin.h, kin.J_c, kin.Jcdot_v, kin.J_com, kin.com_bias_acceleration,
                           in_contact, tasks, a_com, alpha, X)
-    from afc_drake.balance.centroidal_pd import distribute_weighted
+    from afc_drake.balance.contact_wrenches import distribute_weighted
     F = distribute_weighted(X, w, in_contact)
     F_d, Jcdot_v = swing_sole_rows(F, kin.Jcdot_v, tasks, in_contact)
     sol = solve_tsid(kin.M, kin.h, kin.J_c, Jcdot_v, F_d, kin.qdot_j, 0.0)

@@ -63,7 +63,8 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
 from afc_drake.adaptation.model_adaptation import ModelCorrectedCommand, ModelParameterEstimator
-from afc_drake.balance.centroidal_pd import CentroidalPd, CentroidalPdConfig
+from afc_drake.balance.centroidal_config import CentroidalPdConfig
+from afc_drake.balance.centroidal_pd import CentroidalPd
 from afc_drake.balance.com_reference import ComReference
 from afc_drake.balance.tsid import TsidTorqueSolver
 from afc_drake.estimation.ekf import EkfConfig, FloatingBaseEkf

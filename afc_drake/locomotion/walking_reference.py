@@ -128,7 +128,7 @@ class WalkingPlanConfig:
     #: Touch-downs from the estimated sole wrench (`contact_schedule.ContactScheduler`).
     contact_detection: ContactDetectionConfig = field(default_factory=ContactDetectionConfig)
     #: The base orientation as an angular-acceleration task while walking
-    #: (`centroidal_pd.task_space_wrench`): K_p, 1/s^2, and K_d, 1/s.
+    #: (`task_wrench.task_space_wrench`): K_p, 1/s^2, and K_d, 1/s.
     base_kp_per_s2: float = 100.0
     base_kd_per_s: float = 20.0
 
@@ -330,7 +330,7 @@ def load_shares(t: float, footsteps, config, schedule=None) -> np.ndarray:
     and through each double support a linear hand-over that follows the CoP: the sole that has
     just landed goes 0 -> 1 while the one about to lift goes 1 -> 0 (the first shift only
     unloads the first swing foot, the last only loads the last footstep's). The shares are
-    continuous, so the distributed wrenches are too (`centroidal_pd.distribute_weighted`).
+    continuous, so the distributed wrenches are too (`contact_wrenches.distribute_weighted`).
     ``schedule``: `contact_schedule` at ``t`` if the caller has it already (None: computed)."""
     shares = np.ones(2)
     _, _, swing = contact_schedule(t, footsteps) if schedule is None else schedule
