@@ -26,7 +26,7 @@ from afc_drake.friction.compensator import CompensatorConfig
 from afc_drake.friction.identification import ExcitationConfig
 from afc_drake.lcm.config import LcmConfig
 from afc_drake.locomotion.recovery_steps import RecoveryStepConfig
-from afc_drake.locomotion.walking_reference import WalkingPlanConfig
+from afc_drake.locomotion.walking_config import WalkingPlanConfig
 from afc_drake.plant.config import PlantConfig
 from afc_drake.plant.sensors import samples_per_output
 from afc_drake.robot.description import DescriptionError, RobotDescription, describe

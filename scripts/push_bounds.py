@@ -58,8 +58,8 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 
+from afc_drake.locomotion.footsteps import sole_pose_xyz_yaw
 from afc_drake.locomotion.recovery_steps import convex_hull, distance_beyond_edges, sole_corners_xy
-from afc_drake.locomotion.walking_reference import sole_pose_xyz_yaw
 from afc_drake.numerics.planar import planar_rotation as yaw_rotation
 from afc_drake.robot.description import describe
 from afc_drake.robot.models import add_robot, standing_positions

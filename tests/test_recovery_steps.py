@@ -22,7 +22,8 @@ from afc_drake.locomotion.recovery_steps import (
     sole_corners_xy,
     swing_foot,
 )
-from afc_drake.locomotion.walking_reference import SAMPLE_LAYOUT, WalkingPlanConfig
+from afc_drake.locomotion.walking_config import WalkingPlanConfig
+from afc_drake.locomotion.walking_reference import SAMPLE_LAYOUT
 from afc_drake.scenario import ScenarioError, load_scenario
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"

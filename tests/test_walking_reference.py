@@ -9,21 +9,16 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from afc_drake.locomotion.walking_reference import (
-    FEET,
-    SAMPLE_LAYOUT,
-    WalkingPlanConfig,
-    WalkingReference,
+from afc_drake.locomotion.dcm_plan import cop_knots, cop_reference, dcm_plan
+from afc_drake.locomotion.footsteps import (
     contact_schedule,
-    cop_knots,
-    cop_reference,
-    dcm_plan,
     final_midpoint,
     load_shares,
     plan_footsteps,
-    plan_walk,
     swing_foot_trajectory,
 )
+from afc_drake.locomotion.walking_config import FEET, WalkingPlanConfig
+from afc_drake.locomotion.walking_reference import SAMPLE_LAYOUT, WalkingReference, plan_walk
 from afc_drake.numerics.planar import wrap_angle
 
 LEFT, RIGHT = (0.0, 0.1, 0.0), (0.0, -0.1, 0.0)

@@ -1,6 +1,6 @@
 """The contact schedule a walk uses: the plan's, corrected by the estimated sole wrenches.
 
-The plan (`walking_reference.load_shares`) says when each sole swings. A real foot lands when it
+The plan (`footsteps.load_shares`) says when each sole swings. A real foot lands when it
 touches the ground, which is not exactly then: a heel that meets the floor 20 ms early, a
 floor a few millimetres high. The controller has no force sensor; what it has is the wrench the
 joint torques imply at each sole, the generalized-momentum residual of the momentum observer

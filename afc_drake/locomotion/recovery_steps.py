@@ -2,7 +2,7 @@
 
 The counterpart of `walking_reference` for a robot that is not told to walk: a thin Drake
 `LeafSystem`, `RecoveryStepReference`, with the walk's outputs, and pure kernels beside it
-(numpy only). Symbols as in `walking_reference` (world frame, xy unless said otherwise; xi the
+(numpy only). Symbols as in `dcm_plan` (world frame, xy unless said otherwise; xi the
 DCM ``c + cdot / omega``, p the CoP, omega ``sqrt(g / z0)``).
 
 Trigger (R1). While no step is under way, the estimated DCM is compared with the support
@@ -25,7 +25,7 @@ nearest xi (where a saturated CoP is); ``weight_shift_s`` later (the swing foot'
 stance CoP p_s, held through the swing T_ss; after the touch-down the CoP goes to the new foot's
 centre f in ``landing_shift_s`` (its load share goes to 1 meanwhile), and from there, in
 ``final_double_support_s``, to the midpoint of the new feet, where the DCM ends
-(``xi(T_end) = p(T_end)``, `walking_reference.DcmPlan`). The backward recursion makes the
+(``xi(T_end) = p(T_end)``, `dcm_plan.DcmPlan`). The backward recursion makes the
 plan's xi(t0) affine in the footstep f::
 
     xi_plan(t0) = b + A f,                                                                (R4)
@@ -69,16 +69,10 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from afc_drake.balance.com_reference import septic_blend
-from afc_drake.locomotion.walking_reference import (
-    FEET,
-    SAMPLE_SIZE,
-    DcmPlan,
-    Footstep,
-    WalkingPlan,
-    WalkingPlanConfig,
-    declare_sample_outputs,
-    sole_pose_xyz_yaw,
-)
+from afc_drake.locomotion.dcm_plan import DcmPlan
+from afc_drake.locomotion.footsteps import Footstep, sole_pose_xyz_yaw
+from afc_drake.locomotion.walking_config import FEET, WalkingPlanConfig
+from afc_drake.locomotion.walking_reference import SAMPLE_SIZE, WalkingPlan, declare_sample_outputs
 from afc_drake.numerics.constants import GRAVITY_MPS2
 from afc_drake.numerics.planar import lateral_xy, mean_yaw, planar_rotation
 from afc_drake.yaml_schema import check_numbers

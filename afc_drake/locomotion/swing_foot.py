@@ -3,7 +3,7 @@
 While a sole swings (its load share `TaskKinematics.in_contact` is 0) the TSID (Eq. (2b)) makes
 it move with the spatial acceleration this block asks for, with no wrench on it
 (`tsid.swing_sole_rows`). The request is a PD on the sole's pose about the planned trajectory
-(`walking_reference.swing_foot_trajectory`), world frame, sole origin:
+(`footsteps.swing_foot_trajectory`), world frame, sole origin:
 
     a^d     = a_ref + K_p (p_ref - p_WS) + K_d (v_ref - v_WS)                      (S1)
     alpha^d = alpha_ref + K_R Log(R_ref R_WS^T) + K_w (w_ref - w_WS)                (S2)
