@@ -38,10 +38,9 @@ Rule (C3), with ``release_speed_mps`` > 0: in double support (the plan has both 
 sole that moves is **released** (load share 0) until it is back on the ground. A lateral push
 puts the robot on one sole (rolled onto its outer edge); the other sole hovers a millimetre up,
 unloaded, and the stance torques the TSID computes for a sole it takes as fixed, with the wrench
-the distribution still asks of it, slide it and turn it about its normal (REEM-C on `push_step`
-at 45 N s: 7 cm inwards and 0.8 rad in 0.4 s, with the true state). The sign is the sole's
-horizontal speed: a loaded sole, even one rolling on its edge, moves its origin by ~1 mm/s; the
-hovering sole's passes 0.05 m/s within 10 ms of its lift. So a sole whose horizontal speed
+the distribution still asks of it, slide it and turn it about its normal. The sign is the
+sole's horizontal speed: a loaded sole, even one rolling on its edge, barely moves its origin,
+while the hovering sole's speeds up as soon as it lifts. So a sole whose horizontal speed
 (world, at its origin, the controller model's kinematics at the estimate) exceeds
 ``release_speed_mps`` while the other sole stays is released; it swings, held towards where it
 stood (`swing_foot` (S6)), and it is back (the plan's share again) once it has been released for
@@ -50,8 +49,7 @@ stood (`swing_foot` (S6)), and it is back (the plan's share again) once it has b
 its edge, its origin a centimetre up). One sole at a time: the other carries the robot. Only
 once the plan has had both soles at their full share for ``release_after_s``: in a weight
 transfer, and in the settling after a step, the load moves between the soles and a light sole
-slides a little while it is still needed (47.5 N s forward, after the recovery step: the rear
-sole, at the distribution's 100 N minimum, at 0.06 m/s).
+slides a little while it is still needed.
 
 The plan's lift-off is kept as planned: an unloaded sole lifts when it is told to.
 """
@@ -72,9 +70,9 @@ class ContactDetectionConfig:
 
     #: Declare touch-downs from the estimated sole wrench (false: the plan alone). Off by default
     #: (diagrams/walk.yaml turns it on, with a landing speed): a sole that approaches at rest
-    #: touches with 30-140 N, and the estimate of a swinging sole's normal force has a standard
-    #: deviation of 65-85 N (the friction the compensation misses, which the observer blames on
-    #: the soles), so a threshold low enough to see such a landing fires in mid-swing.
+    #: touches with less force than the spread of the estimate of a swinging sole's normal force
+    #: (the friction the compensation misses, which the observer blames on the soles), so a
+    #: threshold low enough to see such a landing fires in mid-swing.
     enabled: bool = False
     #: Estimated normal force (world z) above which a swinging sole has landed, N.
     touchdown_force_n: float = 60.0

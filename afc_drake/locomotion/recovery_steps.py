@@ -47,9 +47,8 @@ not start at the measured DCM; the CoM PD takes up the difference). With
 ``stand_while_inside`` such a step is not taken while the DCM is still inside the support
 polygon (within ``trigger_margin_m`` of its edge): the CoP at the edge can still bring it back,
 and a step that cannot reach where the capture point says is mostly a sidestep with the loaded
-foot, whose weight shift throws the DCM further out (REEM-C, 45 N s to the right: the step asks
-for 0.6 m and more; taken, it toppled the robot on 5 of 12 seeds, and standing held all 12).
-Once the DCM is out, the clamped step is the better chance.
+foot, whose weight shift throws the DCM further out. Once the DCM is out, the clamped step is
+the better chance.
 
 Step adjustment (R6). Through the swing, up to ``freeze_before_touchdown_s`` before its
 touch-down, (R4) is solved again at every tick from that tick's measured CoM and DCM (same foot,

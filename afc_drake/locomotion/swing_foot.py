@@ -27,7 +27,7 @@ only), added to the command. Discrete at the controller's rate, so the gains sta
 In double support a sole the plan has put down may still hover: the swing tracks a few
 millimetres high, the touch-down is planned, not detected, and the TSID's contact rows
 (zero acceleration, the small wrench of its load share) hold such a sole at whatever velocity it
-has, so it drifts until it lands (13 mm inwards on one footstep). So the lighter sole keeps the
+has, so it drifts until it lands. So the lighter sole keeps the
 impedance (S3) towards its planned pose, at rest (the reference's double-support value: the
 footstep that has just landed at its placement, later the next swing foot where it stands),
 while its load share is below ``hold_below_share``:
@@ -46,8 +46,8 @@ the first):
 On the ground where it stands it is ~0. It is for a sole that leaves the ground while the
 schedule has it down: a lateral push rolls the robot onto one sole's edge and the unloaded sole
 lifts, and the stance torques the TSID computes for a fixed sole (with the wrench the
-distribution still asks of it) then fling it, centimetres and up to 1 rad in yaw (REEM-C on
-`push_step`, 40 N s to the side). The hold brings it back where it stood.
+distribution still asks of it) then fling it, in position and in yaw. The hold brings it back
+where it stood.
 
 A sole the contact schedule releases (`contact_schedule` (C3): it moves while the plan has it
 down) swings with (S1)-(S4) towards that same pose, at rest, instead of the plan's swing
