@@ -17,7 +17,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from afc_drake.adaptation.model_adaptation import ModelAdaptationConfig, ModelErrorConfig
 from afc_drake.arm.task_space import ArmTaskConfig
-from afc_drake.balance.centroidal_pd import CentroidalPdConfig
+from afc_drake.balance.centroidal_config import CentroidalPdConfig
 from afc_drake.balance.com_reference import ComReferenceConfig
 from afc_drake.balance.tsid import TsidConfig
 from afc_drake.estimation.ekf import EkfConfig
@@ -26,7 +26,7 @@ from afc_drake.friction.compensator import CompensatorConfig
 from afc_drake.friction.identification import ExcitationConfig
 from afc_drake.lcm.config import LcmConfig
 from afc_drake.locomotion.recovery_steps import RecoveryStepConfig
-from afc_drake.locomotion.walking_reference import WalkingPlanConfig
+from afc_drake.locomotion.walking_config import WalkingPlanConfig
 from afc_drake.plant.config import PlantConfig
 from afc_drake.plant.sensors import samples_per_output
 from afc_drake.robot.description import DescriptionError, RobotDescription, describe

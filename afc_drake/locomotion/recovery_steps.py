@@ -2,7 +2,7 @@
 
 The counterpart of `walking_reference` for a robot that is not told to walk: a thin Drake
 `LeafSystem`, `RecoveryStepReference`, with the walk's outputs, and pure kernels beside it
-(numpy only). Symbols as in `walking_reference` (world frame, xy unless said otherwise; xi the
+(numpy only). Symbols as in `dcm_plan` (world frame, xy unless said otherwise; xi the
 DCM ``c + cdot / omega``, p the CoP, omega ``sqrt(g / z0)``).
 
 Trigger (R1). While no step is under way, the estimated DCM is compared with the support
@@ -25,7 +25,7 @@ nearest xi (where a saturated CoP is); ``weight_shift_s`` later (the swing foot'
 stance CoP p_s, held through the swing T_ss; after the touch-down the CoP goes to the new foot's
 centre f in ``landing_shift_s`` (its load share goes to 1 meanwhile), and from there, in
 ``final_double_support_s``, to the midpoint of the new feet, where the DCM ends
-(``xi(T_end) = p(T_end)``, `walking_reference.DcmPlan`). The backward recursion makes the
+(``xi(T_end) = p(T_end)``, `dcm_plan.DcmPlan`). The backward recursion makes the
 plan's xi(t0) affine in the footstep f::
 
     xi_plan(t0) = b + A f,                                                                (R4)
@@ -47,9 +47,8 @@ not start at the measured DCM; the CoM PD takes up the difference). With
 ``stand_while_inside`` such a step is not taken while the DCM is still inside the support
 polygon (within ``trigger_margin_m`` of its edge): the CoP at the edge can still bring it back,
 and a step that cannot reach where the capture point says is mostly a sidestep with the loaded
-foot, whose weight shift throws the DCM further out (REEM-C, 45 N s to the right: the step asks
-for 0.6 m and more; taken, it toppled the robot on 5 of 12 seeds, and standing held all 12).
-Once the DCM is out, the clamped step is the better chance.
+foot, whose weight shift throws the DCM further out. Once the DCM is out, the clamped step is
+the better chance.
 
 Step adjustment (R6). Through the swing, up to ``freeze_before_touchdown_s`` before its
 touch-down, (R4) is solved again at every tick from that tick's measured CoM and DCM (same foot,
@@ -69,19 +68,12 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from afc_drake.balance.com_reference import septic_blend
-from afc_drake.locomotion.walking_reference import (
-    FEET,
-    SAMPLE_SIZE,
-    DcmPlan,
-    Footstep,
-    WalkingPlan,
-    WalkingPlanConfig,
-    declare_sample_outputs,
-    mean_yaw,
-    sole_pose_xyz_yaw,
-    yaw_rotation,
-)
+from afc_drake.locomotion.dcm_plan import DcmPlan
+from afc_drake.locomotion.footsteps import Footstep, sole_pose_xyz_yaw
+from afc_drake.locomotion.walking_config import FEET, WalkingPlanConfig
+from afc_drake.locomotion.walking_reference import SAMPLE_SIZE, WalkingPlan, declare_sample_outputs
 from afc_drake.numerics.constants import GRAVITY_MPS2
+from afc_drake.numerics.planar import lateral_xy, mean_yaw, planar_rotation
 from afc_drake.yaml_schema import check_numbers
 
 
@@ -163,7 +155,7 @@ def sole_corners_xy(pose_xyz_yaw, rectangle) -> np.ndarray:
     ``(x_min, x_max, y_min, y_max)`` of its sole frame."""
     x0, x1, y0, y1 = rectangle
     local = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-    return np.asarray(pose_xyz_yaw, float)[:2] + local @ yaw_rotation(pose_xyz_yaw[3]).T
+    return np.asarray(pose_xyz_yaw, float)[:2] + local @ planar_rotation(pose_xyz_yaw[3]).T
 
 
 def convex_hull(points) -> np.ndarray:
@@ -201,7 +193,7 @@ def nearest_point_in_sole(point, pose_xyz_yaw, rectangle, margin_m: float, later
     my = margin_m if lateral_margin_m is None else lateral_margin_m
     lo = np.array([min(x0 + margin_m, 0.5 * (x0 + x1)), min(y0 + my, 0.5 * (y0 + y1))])
     hi = np.array([max(x1 - margin_m, 0.5 * (x0 + x1)), max(y1 - my, 0.5 * (y0 + y1))])
-    rotation = yaw_rotation(pose_xyz_yaw[3])
+    rotation = planar_rotation(pose_xyz_yaw[3])
     origin = np.asarray(pose_xyz_yaw, float)[:2]
     local = np.clip(rotation.T @ (np.asarray(point, float) - origin), lo, hi)
     return origin + rotation @ local
@@ -247,7 +239,7 @@ def swing_foot(dcm_xy, feet) -> str:
     """(R2): the foot on the side the DCM has gone to from the feet's midpoint."""
     left, right = np.asarray(feet["left"], float), np.asarray(feet["right"], float)
     yaw = mean_yaw(left[3], right[3])
-    lateral = np.array([-math.sin(yaw), math.cos(yaw)])
+    lateral = lateral_xy(yaw)
     return "left" if (np.asarray(dcm_xy) - 0.5 * (left[:2] + right[:2])) @ lateral >= 0.0 else "right"
 
 
@@ -275,7 +267,7 @@ def in_reach(footstep_xy, stance_pose, side: float, config: RecoveryStepConfig, 
         distance = float(np.linalg.norm(away))
         if distance > config.max_reach_m:
             step = np.asarray(com_xy, float) + away * (config.max_reach_m / distance)
-    rotation = yaw_rotation(stance_pose[3])
+    rotation = planar_rotation(stance_pose[3])
     local = rotation.T @ (step - stance_pose[:2])
     local[0] = np.clip(local[0], -config.max_backward_m, config.max_forward_m)
     local[1] = side * np.clip(side * local[1], config.min_width_m, config.max_width_m)

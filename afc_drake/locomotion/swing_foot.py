@@ -3,7 +3,7 @@
 While a sole swings (its load share `TaskKinematics.in_contact` is 0) the TSID (Eq. (2b)) makes
 it move with the spatial acceleration this block asks for, with no wrench on it
 (`tsid.swing_sole_rows`). The request is a PD on the sole's pose about the planned trajectory
-(`walking_reference.swing_foot_trajectory`), world frame, sole origin:
+(`footsteps.swing_foot_trajectory`), world frame, sole origin:
 
     a^d     = a_ref + K_p (p_ref - p_WS) + K_d (v_ref - v_WS)                      (S1)
     alpha^d = alpha_ref + K_R Log(R_ref R_WS^T) + K_w (w_ref - w_WS)                (S2)
@@ -27,7 +27,7 @@ only), added to the command. Discrete at the controller's rate, so the gains sta
 In double support a sole the plan has put down may still hover: the swing tracks a few
 millimetres high, the touch-down is planned, not detected, and the TSID's contact rows
 (zero acceleration, the small wrench of its load share) hold such a sole at whatever velocity it
-has, so it drifts until it lands (13 mm inwards on one footstep). So the lighter sole keeps the
+has, so it drifts until it lands. So the lighter sole keeps the
 impedance (S3) towards its planned pose, at rest (the reference's double-support value: the
 footstep that has just landed at its placement, later the next swing foot where it stands),
 while its load share is below ``hold_below_share``:
@@ -46,8 +46,8 @@ the first):
 On the ground where it stands it is ~0. It is for a sole that leaves the ground while the
 schedule has it down: a lateral push rolls the robot onto one sole's edge and the unloaded sole
 lifts, and the stance torques the TSID computes for a fixed sole (with the wrench the
-distribution still asks of it) then fling it, centimetres and up to 1 rad in yaw (REEM-C on
-`push_step`, 40 N s to the side). The hold brings it back where it stood.
+distribution still asks of it) then fling it, in position and in yaw. The hold brings it back
+where it stood.
 
 A sole the contact schedule releases (`contact_schedule` (C3): it moves while the plan has it
 down) swings with (S1)-(S4) towards that same pose, at rest, instead of the plan's swing
@@ -70,6 +70,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from afc_drake.estimation.ekf import so3_log
 from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
+from afc_drake.numerics.planar import yaw_of_rotation, yaw_rotation
 from afc_drake.systems.ports import declare_field_outputs
 from afc_drake.yaml_schema import check_numbers
 
@@ -112,12 +113,6 @@ class SwingFootConfig:
             "rotational_damping_nms_per_rad", "hold_below_share"))
         if not self.hold_below_share <= 1.0:
             raise ValueError(f"{where}.hold_below_share must be in [0, 1] (a load share), got {self.hold_below_share}")
-
-
-def yaw_rotation(yaw_rad: float) -> np.ndarray:
-    """``R_z(yaw)``: a flat sole turned to ``yaw_rad``."""
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def sole_errors(reference, p_WS, R_WS, twist_WS) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +183,7 @@ def stance_reference(pose_xyz_yaw) -> np.ndarray:
 
 def pose_xyz_yaw(p_WS, R_WS) -> np.ndarray:
     """``(x, y, z, yaw)`` of a sole at ``p_WS`` with rotation matrix ``R_WS`` (yaw of its x axis)."""
-    return np.array([p_WS[0], p_WS[1], p_WS[2], np.arctan2(R_WS[1, 0], R_WS[0, 0])])
+    return np.array([p_WS[0], p_WS[1], p_WS[2], yaw_of_rotation(R_WS)])
 
 
 def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig, stance_poses=None,
