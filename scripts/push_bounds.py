@@ -60,7 +60,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from afc_drake.locomotion.footsteps import sole_pose_xyz_yaw
 from afc_drake.locomotion.recovery_steps import convex_hull, distance_beyond_edges, sole_corners_xy
-from afc_drake.numerics.planar import planar_rotation as yaw_rotation
+from afc_drake.numerics.planar import planar_rotation
 from afc_drake.robot.description import describe
 from afc_drake.robot.models import add_robot, standing_positions
 
@@ -93,7 +93,7 @@ def least_outboard_m(dcm_xy, stance_xyz_yaw, stance_rectangle, crossing_rectangl
     if not within ``most_m``."""
     stance = np.asarray(stance_xyz_yaw, float)
     stance_corners = sole_corners_xy(stance, stance_rectangle)
-    rotation = yaw_rotation(stance[3])
+    rotation = planar_rotation(stance[3])
     for outboard in np.arange(-0.5, most_m + 1e-12, resolution_m):
         crossing = np.r_[stance[:2] + rotation @ [ahead_m, -outboard], stance[2], stance[3]]
         hull = convex_hull(np.vstack([stance_corners, sole_corners_xy(crossing, crossing_rectangle)]))
