@@ -20,10 +20,10 @@ from afc_drake.lcm.bridge import (
     make_lcm_station,
 )
 from afc_drake.lcm.protocol import make_command, make_status
-from afc_drake.lcm.robot import (
+from afc_drake.lcm.robot import LcmRobot
+from afc_drake.lcm.robot_rules import (
     RECEIVER_FIELDS,
     REJECTION_REASONS,
-    LcmRobot,
     damping_current,
     initial_receiver,
     receive_commands,

@@ -24,7 +24,8 @@ from afc_drake.analysis import metrics as metrics_mod
 from afc_drake.lcm.bridge import LcmControllerLoop
 from afc_drake.lcm.config import DEFAULT_LCM_URL
 from afc_drake.lcm.lcmtypes import afc_robot_command_t, afc_robot_status_t
-from afc_drake.lcm.robot import RECEIVER_FIELDS, LcmRobot
+from afc_drake.lcm.robot import LcmRobot
+from afc_drake.lcm.robot_rules import RECEIVER_FIELDS
 from afc_drake.lcm.transport import Transport, private_network_prefix
 from afc_drake.scenario import load_scenario
 from afc_drake.simulation import simulate

@@ -17,18 +17,8 @@ command answering status ``k``, and a run repeats the direct run; in real time i
 clock and takes what has arrived (the command answering status ``k - 1``, computed while it
 simulated tick ``k - 1``).
 
-The rules a command must pass (:func:`receive_commands`, ``docs/protocol.md``): it decodes
-exactly, names the robot's joints, is finite; it answers one of the last
-``lcm.command_timeout_ticks`` statuses the robot published (sequence and utime); its currents are
-plausible (within ``lcm.implausible_current_factor`` times the drive limits; within those, they
-are clamped to the limits); it comes from the session the robot obeys (the first valid session
-binds; the binding is released when the session has been silent for the time-out, and for
-``lcm.takeover_ticks`` more only the released session may bind again); and it is
-newer than that session's last command, by no more commands than statuses. Every command
-received is used or counted by its reason. With no valid command for
-``lcm.command_timeout_ticks`` ticks (and before the first one) the drives go to damping mode:
-``i = (-damping * qdot - stiffness * (q - q_hold)) / k_nom``, holding the joints where they were
-when the mode began (``lcm.hold_stiffness_nm_per_rad``; 0 for damping only).
+The rules a command must pass (session, staleness, echo of the status, plausibility,
+sequence) and the damping mode's drive law are in :mod:`afc_drake.lcm.robot_rules`.
 
 :func:`run_robot` writes the same ``metrics.json`` as a simulation run (``metrics.compute``),
 plus an ``lcm`` section with the counters and the link's timing.
@@ -51,6 +41,16 @@ from afc_drake.controllers.balance import initial_com_relative_to_soles
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.lcm.lcmtypes import afc_robot_status_t
 from afc_drake.lcm.protocol import IMU_AXES, answered_status, make_status, parse_command, tick_index
+from afc_drake.lcm.robot_rules import (
+    RECEIVER_FIELDS,
+    RECEIVER_INDEX,
+    REJECTION_REASONS,
+    damping_current,
+    initial_receiver,
+    receive_commands,
+    received_total,
+    simulated_utime,
+)
 from afc_drake.lcm.transport import make_transport
 from afc_drake.plant.station import initial_positions
 from afc_drake.realtime import frozen_heap, percentiles_ms
@@ -58,171 +58,6 @@ from afc_drake.scenario import robot_description
 from afc_drake.simulation import add_logger, add_station_loggers, make_station, write_log
 
 _log = logging.getLogger(__name__)
-
-# ------------------------------------------------------------------------------------------
-# Pure functions.
-
-#: Why a received command was not used; each has a counter ``<reason>_count``.
-REJECTION_REASONS = (
-    "malformed",  # does not decode exactly, wrong joints or lengths, non-finite, bad session_id
-    "future",  # answers a status the robot has not published
-    "stale",  # answers a status older than command_timeout_ticks
-    "status_mismatch",  # status_utime is not that status's utime
-    "implausible",  # a current beyond implausible_current_factor * limit
-    "other_session",  # from a session other than the bound one
-    "duplicate",  # not newer than the session's last command (sequence or answered status)
-    "sequence_jump",  # sequence ahead of the last by more than the statuses in between
-)
-
-#: Named entries of CommandReceiver's bookkeeping (state) and ``robot_interface`` output.
-RECEIVER_FIELDS = (
-    "bound_session_id",  # the session obeyed, 0 for none
-    "released_session_id",  # the last session released for silence, 0 for none
-    "last_command_sequence",  # of the last accepted command, -1 before one
-    "last_status_answered",  # status_sequence of that command, -1 before one
-    "ticks_without_command",  # ticks since the last accepted command
-    "damping",  # 1 in damping-only mode
-    "accepted_count",  # commands that drove a tick (at most one a tick)
-    "superseded_count",  # valid, but a newer valid command of the same tick drove it
-    *(f"{reason}_count" for reason in REJECTION_REASONS),
-    "commands_lost_count",  # gaps in the bound session's sequence
-    "binding_count",  # times the robot bound to a session
-    "clamped_count",  # joint currents clamped to the drive limit
-    "damping_tick_count",  # ticks spent in damping-only mode
-    "damping_episode_count",  # times damping-only mode was entered after a command
-    "damping_entered_s",  # time the last damping-only period began, -1 if none yet
-)
-_R = {name: i for i, name in enumerate(RECEIVER_FIELDS)}
-
-
-def initial_receiver(timeout_ticks: int) -> np.ndarray:
-    """Before the first command: no session, damping only (as after ``timeout_ticks`` silent ticks)."""
-    book = np.zeros(len(RECEIVER_FIELDS))
-    book[_R["last_command_sequence"]] = -1
-    book[_R["last_status_answered"]] = -1
-    book[_R["ticks_without_command"]] = timeout_ticks
-    book[_R["damping"]] = 1.0
-    book[_R["damping_entered_s"]] = -1.0
-    return book
-
-
-def received_total(book) -> int:
-    """Commands handed to :func:`receive_commands` so far: accepted, superseded or rejected."""
-    return int(sum(book[_R[f"{name}_count"]] for name in ("accepted", "superseded", *REJECTION_REASONS)))
-
-
-def damping_current(qdot, damping_nms_per_rad: float, torque_per_amp_nm, current_limit_a, *,
-                    stiffness_nm_per_rad: float = 0.0, position_error_rad=0.0) -> np.ndarray:
-    """Damping-mode drive law: the current of joint torque
-    ``-damping * qdot - stiffness * (q - q_hold)`` (``position_error_rad = q - q_hold``), limited."""
-    tau = -damping_nms_per_rad * np.asarray(qdot) - stiffness_nm_per_rad * np.asarray(position_error_rad)
-    return np.clip(tau / torque_per_amp_nm, -current_limit_a, current_limit_a)
-
-
-def command_rejection(msg, book, *, status_sequence: int, utime_of, current_limit_a, implausible_factor: float,
-                      timeout_ticks: int, takeover_ticks: int = 0):
-    """``(reason, text)`` if the decoded, well-formed command ``msg`` is not to be used now, else None.
-
-    ``utime_of(s)``: the utime the robot published with status ``s``."""
-    age = status_sequence - msg.status_sequence
-    if age < 0:
-        return "future", f"answers status {msg.status_sequence}, the robot is at {status_sequence}"
-    if age > timeout_ticks:
-        return "stale", f"answers status {msg.status_sequence}, {age} ticks old (limit {timeout_ticks})"
-    if msg.status_utime != utime_of(msg.status_sequence):
-        return "status_mismatch", (f"status_utime {msg.status_utime} is not status {msg.status_sequence}'s "
-                                   f"{utime_of(msg.status_sequence)}")
-    current = msg.motor_current_a
-    if np.any(np.abs(current) > implausible_factor * current_limit_a):
-        joint = int(np.argmax(np.abs(current) / current_limit_a))
-        return "implausible", (f"current {current[joint]:.4g} A on joint {joint} is beyond "
-                               f"{implausible_factor:g} x its limit {current_limit_a[joint]:.4g} A")
-    bound = book[_R["bound_session_id"]]
-    if bound == 0:
-        released = book[_R["released_session_id"]]
-        ticks_since_release = book[_R["ticks_without_command"]] + 1 - timeout_ticks  # this tick included
-        reserved = ticks_since_release < takeover_ticks
-        if released != 0 and msg.session_id != released and reserved:
-            return "other_session", (f"session {msg.session_id}: the robot keeps itself for session {int(released)} "
-                                     f"for {takeover_ticks} ticks after releasing it")
-        return None  # binds
-    if msg.session_id != bound:
-        return "other_session", f"session {msg.session_id}, the robot obeys session {int(bound)}"
-    last_seq, last_status = book[_R["last_command_sequence"]], book[_R["last_status_answered"]]
-    if msg.sequence <= last_seq or msg.status_sequence <= last_status:
-        return "duplicate", (f"sequence {msg.sequence} answering status {msg.status_sequence}; the last accepted "
-                             f"was {int(last_seq)} answering {int(last_status)}")
-    if msg.sequence - last_seq > msg.status_sequence - last_status:
-        return "sequence_jump", (f"sequence {msg.sequence} is {msg.sequence - last_seq:.0f} after the last "
-                                 f"accepted, over {msg.status_sequence - last_status:.0f} statuses")
-    return None
-
-
-def receive_commands(book, held_current, messages, *, status_sequence: int, utime_of, time_s: float, joint_names,
-                     current_limit_a, implausible_factor: float, timeout_ticks: int, takeover_ticks: int = 0):
-    """One robot tick of the command link.
-
-    ``messages``: the command bytes received for this tick, in arrival order. Each is checked
-    (module docstring); the newest accepted one sets the held current (clamped to the limits).
-    Returns (new book, new held current, list of ``(kind, text)`` events: a rejection reason,
-    ``"clamped"``, ``"bound"``, ``"damping"`` or ``"active"``).
-    """
-    book = np.array(book, float)
-    held = np.array(held_current, float)
-    limit = np.asarray(current_limit_a, float)
-    events = []
-    accepted = False
-    for data in messages:
-        msg, problem = parse_command(data, joint_names)
-        rejection = ("malformed", problem) if problem is not None else command_rejection(
-            msg, book, status_sequence=status_sequence, utime_of=utime_of, current_limit_a=limit,
-            implausible_factor=implausible_factor, timeout_ticks=timeout_ticks, takeover_ticks=takeover_ticks)
-        if rejection is not None:
-            book[_R[f"{rejection[0]}_count"]] += 1
-            events.append(rejection)
-            continue
-        if book[_R["bound_session_id"]] == 0:
-            book[_R["bound_session_id"]] = msg.session_id
-            book[_R["binding_count"]] += 1
-            events.append(("bound", f"obeying controller session {msg.session_id}"))
-        elif book[_R["last_command_sequence"]] >= 0:
-            book[_R["commands_lost_count"]] += msg.sequence - book[_R["last_command_sequence"]] - 1
-        current = msg.motor_current_a
-        clamped = np.abs(current) > limit
-        if clamped.any():
-            book[_R["clamped_count"]] += int(clamped.sum())
-            events.append(("clamped", f"command {msg.sequence}: {int(clamped.sum())} current(s) clamped to the limit"))
-        held = np.clip(current, -limit, limit)
-        book[_R["last_command_sequence"]] = msg.sequence
-        book[_R["last_status_answered"]] = msg.status_sequence
-        book[_R["superseded_count"]] += accepted  # the previous accepted one of this tick
-        accepted = True
-    if accepted:
-        book[_R["accepted_count"]] += 1
-        book[_R["ticks_without_command"]] = 0
-    else:
-        book[_R["ticks_without_command"]] += 1
-    damping = book[_R["ticks_without_command"]] >= timeout_ticks
-    if damping and not book[_R["damping"]]:
-        book[_R["damping_entered_s"]] = time_s
-        book[_R["damping_episode_count"]] += 1
-        events.append(("damping", f"no valid command for {int(book[_R['ticks_without_command']])} ticks: damping "
-                                  f"only; session {int(book[_R['bound_session_id']])} released"))
-    elif not damping and book[_R["damping"]]:
-        events.append(("active", "valid command: leaving damping-only mode"))
-    if damping:  # the session that went silent no longer holds the robot
-        if book[_R["bound_session_id"]] != 0:
-            book[_R["released_session_id"]] = book[_R["bound_session_id"]]
-        book[_R["bound_session_id"]] = 0
-        book[_R["damping_tick_count"]] += 1
-    book[_R["damping"]] = 1.0 if damping else 0.0
-    return book, held, events
-
-
-def simulated_utime(sequence: int, period_s: float) -> int:
-    """The simulated robot's status utime of tick ``sequence``: its time in microseconds."""
-    return round(sequence * period_s * 1e6)
-
 
 # ------------------------------------------------------------------------------------------
 # Systems.
@@ -288,7 +123,7 @@ class CommandReceiver(LeafSystem):
         discrete_state.set_value(self._hold, self._q.Eval(context))
 
     def _calc_current(self, context, output) -> None:
-        if context.get_discrete_state(self._book).value()[_R["damping"]]:
+        if context.get_discrete_state(self._book).value()[RECEIVER_INDEX["damping"]]:
             error = self._q.Eval(context) - context.get_discrete_state(self._hold).value()
             output.SetFromVector(damping_current(self._qdot.Eval(context), self._damping, self._k, self._i_max,
                                                  stiffness_nm_per_rad=self._stiffness, position_error_rad=error))
@@ -364,8 +199,8 @@ class StatusEncoder(LeafSystem):
         k = tick_index(context.get_time(), self._period)
         output.set_value(make_status(
             simulated_utime(k, self._period), k, self._joints, x[:n], x[n:2 * n], x[2 * n:3 * n],
-            x[3 * n:3 * n + 3], x[3 * n + 3:], bound_session_id=int(book[_R["bound_session_id"]]),
-            damping=bool(book[_R["damping"]]),
+            x[3 * n:3 * n + 3], x[3 * n + 3:], bound_session_id=int(book[RECEIVER_INDEX["bound_session_id"]]),
+            damping=bool(book[RECEIVER_INDEX["damping"]]),
         ))
 
 
