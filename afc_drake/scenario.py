@@ -23,7 +23,7 @@ from afc_drake.balance.tsid import TsidConfig
 from afc_drake.estimation.ekf import EkfConfig
 from afc_drake.estimation.momentum_observer import DisturbanceObserverConfig
 from afc_drake.friction.compensator import CompensatorConfig
-from afc_drake.friction.identification import ExcitationConfig
+from afc_drake.friction.excitation import ExcitationConfig
 from afc_drake.lcm.config import LcmConfig
 from afc_drake.locomotion.recovery_steps import RecoveryStepConfig
 from afc_drake.locomotion.walking_reference import WalkingPlanConfig

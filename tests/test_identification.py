@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from afc_drake.friction.excitation import excitation
 from afc_drake.friction.identification import (
-    excitation,
     fit_coulomb_viscous,
     fit_static_lugre,
     time_since_reversal,

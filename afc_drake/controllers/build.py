@@ -20,7 +20,7 @@ from afc_drake.controllers.balance import (
     start_from_measured_pose as balance_start_from_measured_pose,
 )
 from afc_drake.controllers.joint_hold import JointHoldController, static_holding_torque
-from afc_drake.friction.identification import ExcitationController
+from afc_drake.friction.excitation import ExcitationController
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.plant.station import initial_positions
 from afc_drake.robot import models
