@@ -22,7 +22,7 @@ SCENARIO = ROOT / "diagrams" / "manipulator_3dof.yaml"
 
 
 def measure(workers: int, runs: int, duration_s: float) -> dict:
-    from afc_drake.apps.sweep import local_cluster, sweep  # noqa: PLC0415
+    from afc_drake.apps.sweep.execution import local_cluster, sweep  # noqa: PLC0415
 
     cluster = local_cluster(workers)
     try:

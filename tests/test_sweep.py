@@ -19,15 +19,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from afc_drake.apps.sweep import (
+from afc_drake.apps.sweep.execution import sweep
+from afc_drake.apps.sweep.grammar import parse_param, plan_runs
+from afc_drake.apps.sweep.report import (
     JOURNAL,
     TIMING_METRICS,
-    parse_param,
-    plan_runs,
     read_journal,
     read_table,
     summary_markdown,
-    sweep,
     write_table,
 )
 from afc_drake.robot import resources
