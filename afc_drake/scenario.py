@@ -24,6 +24,7 @@ from afc_drake.estimation.ekf import EkfConfig
 from afc_drake.estimation.momentum_observer import DisturbanceObserverConfig
 from afc_drake.friction.compensator import CompensatorConfig
 from afc_drake.friction.excitation import ExcitationConfig
+from afc_drake.friction.modes import COMPENSATOR_MODES
 from afc_drake.lcm.config import LcmConfig
 from afc_drake.locomotion.recovery_steps import RecoveryStepConfig
 from afc_drake.locomotion.walking_reference import WalkingPlanConfig
@@ -63,7 +64,6 @@ class JointPdConfig:
 
 
 CONTROLLER_KINDS = ("joint_pd_hold", "gravity_hold", "arm_task_space", "balance", "identification")
-COMPENSATOR_MODES = ("none", "coulomb_viscous", "first_order", "hosm", "oracle")
 STATE_SOURCES = ("ekf", "ground_truth")
 DISTRIBUTIONS = ("pseudoinverse", "qp")
 

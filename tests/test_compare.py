@@ -16,7 +16,7 @@ from afc_drake import simulation
 from afc_drake.analysis.metrics import relative_to_soles, true_end_effector_positions
 from afc_drake.apps import compare as compare_mod
 from afc_drake.apps.common import EXIT_FAILED, EXIT_INTERRUPTED
-from afc_drake.friction.compensator import COMPENSATOR_MODES
+from afc_drake.friction.compensator import LUGRE_MODES as COMPENSATOR_MODES
 from afc_drake.robot import models, resources
 from afc_drake.scenario import load_scenario
 

@@ -13,12 +13,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from afc_drake.friction.compensator import (
-    COMPENSATOR_MODES,
-    CompensatorConfig,
-    TorqueSum,
-    add_compensated_torque,
-)
+from afc_drake.friction.compensator import LUGRE_MODES as COMPENSATOR_MODES
+from afc_drake.friction.compensator import CompensatorConfig, TorqueSum
+from afc_drake.friction.modes import add_compensated_torque
 
 PERIOD_S = 0.004  # not the default 0.005: the period must be passed on
 JOINTS = ("a", "b", "c")

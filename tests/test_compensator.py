@@ -15,8 +15,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from afc_drake.friction.compensator import LUGRE_MODES as COMPENSATOR_MODES
 from afc_drake.friction.compensator import (
-    COMPENSATOR_MODES,
     AdaptiveLuGreCompensator,
     CompensatorConfig,
     coulomb_viscous_torque,

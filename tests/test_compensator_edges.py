@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+from afc_drake.friction.compensator import LUGRE_ADAPTIVE_MODES as ADAPTIVE_MODES
+from afc_drake.friction.compensator import LUGRE_MODES as COMPENSATOR_MODES
 from afc_drake.friction.compensator import (
-    ADAPTIVE_MODES,
-    COMPENSATOR_MODES,
     AdaptiveLuGreCompensator,
     CompensatorConfig,
     projected_adaptation_step,

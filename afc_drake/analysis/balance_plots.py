@@ -28,7 +28,7 @@ from afc_drake.analysis.figures import (  # noqa: E402
     wrap,
 )
 from afc_drake.analysis.metrics import relative_to_soles  # noqa: E402
-from afc_drake.friction.compensator import ADAPTIVE_MODES  # noqa: E402
+from afc_drake.friction.modes import ADAPTIVE_MODES  # noqa: E402
 from afc_drake.robot.description import RobotDescription  # noqa: E402
 
 

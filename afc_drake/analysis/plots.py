@@ -18,7 +18,7 @@ from afc_drake.analysis.figures import (  # noqa: E402
 )
 from afc_drake.analysis.model_plots import BODY_KEY, plot_model_adaptation  # noqa: E402
 from afc_drake.analysis.walking_plots import WALKING_KEY, plot_walking  # noqa: E402
-from afc_drake.friction.compensator import ADAPTIVE_MODES  # noqa: E402
+from afc_drake.friction.modes import ADAPTIVE_MODES  # noqa: E402
 
 
 @paper_figure

@@ -35,7 +35,7 @@ from afc_drake.apps.common import (
     interrupted,
     output_folder,
 )
-from afc_drake.friction.compensator import ADAPTIVE_MODES, COMPENSATOR_MODES
+from afc_drake.friction.modes import ADAPTIVE_MODES, COMPENSATOR_MODES
 from afc_drake.scenario import Scenario, ScenarioError, robot_description, validate
 
 #: Columns of comparison.md: (metrics key, header, scale of the shown number). Only columns with
@@ -67,6 +67,14 @@ MODE_STYLES = {
 }
 #: Line style of the theta_c curves of each adaptive mode (colour = joint).
 THETA_STYLES = {"hosm": "-", "first_order": "--"}
+
+
+def mode_style(mode: str) -> dict:
+    """The overlay style of ``mode``: `MODE_STYLES`'s, or for a mode without one a colour of its
+    own (after those of `MODE_STYLES`, by its place in the registry) and a dotted line."""
+    if mode in MODE_STYLES:
+        return MODE_STYLES[mode]
+    return {"color": f"C{(len(MODE_STYLES) + COMPENSATOR_MODES.index(mode)) % 10}", "ls": ":"}
 
 #: Window of the running RMS of the arm's z error in the overlay (s).
 RMS_WINDOW_S = 0.1
@@ -196,8 +204,8 @@ def plot_overlays(scenario: Scenario, logs: dict, out: Path) -> list[Path]:
                 t = np.asarray(log["time_s"])
                 err = (true_end_effector_positions(plant, robot_description(scenario), log)[:, 2]
                        - np.asarray(log["controller_ee_position_desired_m"])[:, 2])
-                axes[0].plot(t, 1e3 * err, lw=0.8, label=mode, **MODE_STYLES[mode])
-                axes[1].plot(t, 1e3 * running_rms(t, err, RMS_WINDOW_S), lw=1.0, label=mode, **MODE_STYLES[mode])
+                axes[0].plot(t, 1e3 * err, lw=0.8, label=mode, **mode_style(mode))
+                axes[1].plot(t, 1e3 * running_rms(t, err, RMS_WINDOW_S), lw=1.0, label=mode, **mode_style(mode))
             axes[0].set_ylabel("z - z_d [mm]")
             axes[0].axhline(0.0, color="k", lw=0.5)
             figures.legend_outside(axes[0], title="mode")
@@ -208,7 +216,7 @@ def plot_overlays(scenario: Scenario, logs: dict, out: Path) -> list[Path]:
                     theta = np.asarray(log["controller_theta_hat_si"])
                     names = list(joint_names)[: theta.shape[1] // 2]
                     for i, name in enumerate(names):
-                        axes[2].plot(log["time_s"], theta[:, i], color=f"C{i}", ls=THETA_STYLES[mode],
+                        axes[2].plot(log["time_s"], theta[:, i], color=f"C{i}", ls=THETA_STYLES.get(mode, ":"),
                                      lw=0.9, label=f"{mode}: {name}")
                 axes[2].set_ylabel("theta_c [N m]")
                 figures.legend_outside(axes[2], title="theta_c")
@@ -224,7 +232,7 @@ def plot_overlays(scenario: Scenario, logs: dict, out: Path) -> list[Path]:
             fig, ax = plt.subplots(figsize=(8, 3.2), layout="constrained")
             for mode, log in humanoid.items():
                 t, _, e_z = com_z_error(plant, robot_description(scenario), log)
-                ax.plot(t, 1e3 * e_z, lw=0.9, label=mode, **MODE_STYLES[mode])
+                ax.plot(t, 1e3 * e_z, lw=0.9, label=mode, **mode_style(mode))
             ax.axhline(0.0, color="k", lw=0.5)
             ax.set_ylabel("CoM z error e_z [mm]")
             ax.set_xlabel("time [s]")
@@ -235,7 +243,7 @@ def plot_overlays(scenario: Scenario, logs: dict, out: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(8, 3.2), layout="constrained")
         for mode, log in logs.items():
             ax.plot(log["time_s"], np.linalg.norm(np.asarray(log["commanded_torque_nm"]), axis=1), lw=0.7,
-                    label=mode, **MODE_STYLES[mode])
+                    label=mode, **mode_style(mode))
         ax.set_ylabel("|tau command| [N m]")
         ax.set_xlabel("time [s]")
         ax.set_title(f"{scenario.name}: norm of the commanded joint torque per mode", loc="left")

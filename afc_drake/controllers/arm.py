@@ -9,7 +9,7 @@ from afc_drake.arm.task_space import (
     SineTaskReference,
     end_effector_kinematics,
 )
-from afc_drake.friction.compensator import add_compensated_torque
+from afc_drake.friction.modes import add_compensated_torque
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.plant.station import initial_positions
 from afc_drake.scenario import robot_description

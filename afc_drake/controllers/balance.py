@@ -68,8 +68,9 @@ from afc_drake.balance.com_reference import ComReference
 from afc_drake.balance.tsid import TsidTorqueSolver
 from afc_drake.estimation.ekf import EkfConfig, FloatingBaseEkf
 from afc_drake.estimation.momentum_observer import PelvisWrenchObserver
-from afc_drake.friction.compensator import CompensatorConfig, TorqueSum, add_compensated_torque
+from afc_drake.friction.compensator import CompensatorConfig, TorqueSum
 from afc_drake.friction.identification import load_fit
+from afc_drake.friction.modes import add_compensated_torque
 from afc_drake.friction.task_sliding import TaskSlidingVariable
 from afc_drake.kinematics.com_kinematics import (
     CenterOfMassKinematics,

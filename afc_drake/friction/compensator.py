@@ -18,7 +18,10 @@ the joints. Then ``u ~ -sign(s)`` and ``tau^c`` push against the error, and ``u_
 Friction opposes motion: the torque reaching a joint is ``tau_motor - tau^f``. A compensation
 that cancels friction therefore *adds* ``+tau^f`` (the ``oracle`` and ``coulomb_viscous`` modes).
 
-The math lives in plain functions; `AdaptiveLuGreCompensator` is a thin `LeafSystem` around them.
+The math lives in plain functions; `AdaptiveLuGreCompensator` is a thin `LeafSystem` around them,
+implementing the modes of `LUGRE_MODES`. Every mode (these and others, each in its own module) is
+registered in :mod:`afc_drake.friction.modes`, which also builds the compensator into a
+controller diagram (``add_compensated_torque``).
 """
 
 from collections.abc import Mapping, Sequence
@@ -37,15 +40,16 @@ from pydrake.systems.framework import (
 from afc_drake.jit import floats, kernel, warm_up
 from afc_drake.yaml_schema import check_numbers
 
-#: Compensator modes (the scenario's ``controller.compensator``).
+#: The compensator modes `AdaptiveLuGreCompensator` implements (each is registered, with the
+#: inputs it reads, in :mod:`afc_drake.friction.modes`, which lists every mode).
 #: ``none``: no compensation; ``coulomb_viscous``: fixed, identified feed-forward
 #: ``theta_c sign(qdot) + theta_s qdot``; ``first_order``: adaptive, ``u = -sign(s)``;
 #: ``hosm``: adaptive, super-twisting ``u`` of Eq. (16) (the paper);
 #: ``oracle``: the plant's true friction torque (comparison only, not realisable on a robot).
-COMPENSATOR_MODES = ("none", "coulomb_viscous", "first_order", "hosm", "oracle")
+LUGRE_MODES = ("none", "coulomb_viscous", "first_order", "hosm", "oracle")
 
-#: Modes that adapt ``theta_hat`` with Eq. (14b) and use the sliding term of Eq. (15).
-ADAPTIVE_MODES = ("first_order", "hosm")
+#: Those of them that adapt ``theta_hat`` with Eq. (14b) and use the sliding term of Eq. (15).
+LUGRE_ADAPTIVE_MODES = ("first_order", "hosm")
 
 
 @dataclass
@@ -85,10 +89,9 @@ class CompensatorConfig:
     #: No adaptation of joint i while |s_i| is below this (rad/s); 0 disables the dead zone.
     adaptation_dead_zone_rad_per_s: float = 0.0
     #: No adaptation of joint i while |s_i| is above this (rad/s); 0 = no limit (the paper's).
-    #: Friction leaves an error of bounded size (|s| <= ~0.13 rad/s through the squat); a push
-    #: leaves a larger one, and Eq. (14b) at its gain would read it as friction: theta_c went from
-    #: 2.6 to its bound 15 N m within 80 ms of a 30 N s push and the compensation, 2x the friction,
-    #: rolled the soles. Adaptation resumes once the error is back within the limit.
+    #: Friction leaves an error of bounded size; a push leaves a larger one, which Eq. (14b) at its
+    #: gain would read as friction, driving theta_c to its bound and the compensation beyond the
+    #: friction. Adaptation resumes once the error is back within the limit.
     adaptation_error_limit_rad_per_s: float = 0.0
     #: Evaluate the direction's proportional part, Eq. (16b), at the sliding variable it leads to
     #: (implicit, backward Euler) instead of the current one: ``s+ = s + h b (theta_c + theta_s
@@ -307,7 +310,7 @@ def coulomb_viscous_torque(
 
 
 class AdaptiveLuGreCompensator(LeafSystem):
-    """Adaptive friction compensator, Eq. (12)-(16), one of ``COMPENSATOR_MODES``.
+    """Adaptive friction compensator, Eq. (12)-(16), one of ``LUGRE_MODES``.
 
     Input ports:
       - ``sliding_variable`` (n, rad/s): ``s`` of Eq. (13), actual minus desired, per joint.
@@ -343,8 +346,8 @@ class AdaptiveLuGreCompensator(LeafSystem):
         joint_names = tuple(joint_names)
         if not joint_names or len(set(joint_names)) != len(joint_names):
             raise ValueError(f"joint_names must be non-empty and unique, got {joint_names}")
-        if mode not in COMPENSATOR_MODES:
-            raise ValueError(f"compensator mode must be one of {COMPENSATOR_MODES}, got {mode!r}")
+        if mode not in LUGRE_MODES:
+            raise ValueError(f"compensator mode must be one of {LUGRE_MODES}, got {mode!r}")
         if not (np.isfinite(period_s) and period_s > 0):
             raise ValueError(f"compensator period_s must be > 0, got {period_s}")
         config.validate(joint_names)
@@ -415,7 +418,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
             "theta_hat", 2 * n, self._calc_theta_hat, prerequisites_of_calc={xd}
         )
         self.DeclareVectorOutputPort("u", n, self._calc_u, prerequisites_of_calc=u_prerequisites)
-        if mode in ADAPTIVE_MODES:
+        if mode in LUGRE_ADAPTIVE_MODES:
             self.DeclarePeriodicDiscreteUpdateEvent(self._period_s, 0.0, self._update)
         warm_up(self, self._period_s)  # the kernels of a tick, compiled now, not in the first tick
 
@@ -485,7 +488,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
         output.SetFromVector(self._state(context)[0])
 
     def _calc_u(self, context: Context, output: BasicVector) -> None:
-        if self._mode not in ADAPTIVE_MODES:
+        if self._mode not in LUGRE_ADAPTIVE_MODES:
             output.SetFromVector(np.zeros(self._n))
             return
         output.SetFromVector(self._direction(self._direction_input(context), self._state(context)[1]))
@@ -527,45 +530,3 @@ class TorqueSum(LeafSystem):
             lambda context, out: out.SetFromVector(a.Eval(context) + b.Eval(context)),
             prerequisites_of_calc={a.ticket(), b.ticket()},
         )
-
-
-def add_compensated_torque(builder, *, joint_names, mode: str, config: CompensatorConfig, period_s: float,
-                           sliding_variable, joint_velocity, torque, command_stage=None, joint_mobility=None) -> None:
-    """Adds the compensator to a controller diagram and exports its command, Eq. (15).
-
-    ``tau = torque + tau^c + tau^s``: ``torque`` is the controller's own torque (the TSID tau^d
-    of Eq. (2), or the arm's Eq. (17) law), ``sliding_variable`` and ``joint_velocity`` the output
-    ports the compensator reads. For ``oracle`` the diagram gets an input
-    ``ground_truth_friction_torque`` (the comparison only), sampled at ``period_s`` like every
-    other signal the controller reads. Exports ``joint_torque`` and, for logging,
-    ``compensation_torque_nm``, ``theta_hat``, ``u`` and ``sliding_variable_radps``.
-    ``command_stage``: optional ``f(builder, port) -> port`` applied to the sum before it is
-    exported (the model adaptation's torque-factor correction and friction feed-forward).
-    ``joint_mobility``: the output port of each joint's mobility (`task_sliding.joint_mobility`),
-    which ``config.implicit_direction`` needs (ValueError without it).
-    """
-    from afc_drake.systems.sample_hold import add_sampled_inputs  # noqa: PLC0415
-
-    n = len(joint_names)
-    compensator = builder.AddNamedSystem(
-        "friction_compensator", AdaptiveLuGreCompensator(joint_names, mode, config, period_s)
-    )
-    builder.Connect(sliding_variable, compensator.GetInputPort("sliding_variable"))
-    builder.Connect(joint_velocity, compensator.GetInputPort("joint_velocity"))
-    if config.implicit_direction and mode == "hosm":
-        if joint_mobility is None:
-            raise ValueError("controller.compensator_gains.implicit_direction needs each joint's mobility from the "
-                             "controller's model; only controller.kind: balance provides it")
-        builder.Connect(joint_mobility, compensator.GetInputPort("joint_mobility"))
-    if mode == "oracle":
-        truth = add_sampled_inputs(builder, ["ground_truth_friction_torque"], [n], period_s)
-        builder.Connect(truth["ground_truth_friction_torque"], compensator.GetInputPort("true_friction_torque"))
-    total = builder.AddNamedSystem("torque_sum", TorqueSum(n))
-    builder.Connect(torque, total.GetInputPort("torque"))
-    builder.Connect(compensator.GetOutputPort("compensation_torque"), total.GetInputPort("compensation_torque"))
-    command = total.get_output_port() if command_stage is None else command_stage(builder, total.get_output_port())
-    builder.ExportOutput(command, "joint_torque")
-    builder.ExportOutput(compensator.GetOutputPort("compensation_torque"), "compensation_torque_nm")
-    builder.ExportOutput(compensator.GetOutputPort("theta_hat"), "theta_hat")
-    builder.ExportOutput(compensator.GetOutputPort("u"), "u")
-    builder.ExportOutput(sliding_variable, "sliding_variable_radps")
