@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pydrake.systems.framework import LeafSystem
 
 from afc_drake.friction.compensator import AdaptiveLuGreCompensator, CompensatorConfig, TorqueSum
+from afc_drake.friction.constant_coulomb import ConstantCoulombCompensator
 
 #: The inputs a mode's block may read, by the name of its input port: ``s`` of Eq. (13)
 #: (n, rad/s), the measured joint velocity (n, rad/s), and the plant's true friction torque
@@ -82,6 +83,7 @@ REGISTRY = _register(
     CompensatorMode("hosm", adapts=True, inputs=(SLIDING_VARIABLE, JOINT_VELOCITY), make=_lugre("hosm"),
                     needs_joint_mobility=_implicit),
     CompensatorMode("oracle", adapts=False, inputs=(TRUE_FRICTION,), make=_lugre("oracle")),
+    CompensatorMode("constant_coulomb", adapts=False, inputs=(JOINT_VELOCITY,), make=ConstantCoulombCompensator),
 )
 
 #: The names of the modes (the scenario's ``controller.compensator`` is one of them).
