@@ -78,8 +78,9 @@ from afc_drake.balance.tsid import TsidTorqueSolver
 from afc_drake.controllers.walking import add_walking
 from afc_drake.estimation.ekf import EkfConfig, FloatingBaseEkf
 from afc_drake.estimation.momentum_observer import PelvisWrenchObserver
-from afc_drake.friction.compensator import CompensatorConfig, add_compensated_torque
+from afc_drake.friction.compensator import CompensatorConfig
 from afc_drake.friction.identification import load_fit
+from afc_drake.friction.modes import add_compensated_torque
 from afc_drake.friction.task_sliding import TaskSlidingVariable
 from afc_drake.kinematics.com_kinematics import (
     CenterOfMassKinematics,
