@@ -35,7 +35,7 @@ from afc_drake.apps.common import (
     interrupted,
     output_folder,
 )
-from afc_drake.friction.modes import ADAPTIVE_MODES, COMPENSATOR_MODES
+from afc_drake.friction.modes import ADAPTIVE_MODES, COMPENSATOR_MODES, PAPER_MODES
 from afc_drake.scenario import Scenario, ScenarioError, robot_description, validate
 
 #: Columns of comparison.md: (metrics key, header, scale of the shown number). Only columns with
@@ -309,9 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run one scenario once per compensator mode and compare (comparison.json, "
                     "comparison.md, overlay plots).")
     add_scenario_arguments(parser)
-    parser.add_argument("--modes", default=",".join(COMPENSATOR_MODES),
+    parser.add_argument("--modes", default=",".join(PAPER_MODES),
                         help="comma-separated compensator modes, of: " + ", ".join(COMPENSATOR_MODES)
-                        + " (default: all)")
+                        + " (default: the paper's, " + ",".join(PAPER_MODES) + ")")
     parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>_comparison)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--no-plots", action="store_true", help="metrics and tables only")

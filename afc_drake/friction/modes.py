@@ -18,7 +18,12 @@ from dataclasses import dataclass
 
 from pydrake.systems.framework import LeafSystem
 
-from afc_drake.friction.compensator import AdaptiveLuGreCompensator, CompensatorConfig, TorqueSum
+from afc_drake.friction.compensator import (
+    LUGRE_MODES,
+    AdaptiveLuGreCompensator,
+    CompensatorConfig,
+    TorqueSum,
+)
 from afc_drake.friction.constant_coulomb import ConstantCoulombCompensator
 
 #: The inputs a mode's block may read, by the name of its input port: ``s`` of Eq. (13)
@@ -88,6 +93,8 @@ REGISTRY = _register(
 
 #: The names of the modes (the scenario's ``controller.compensator`` is one of them).
 COMPENSATOR_MODES = tuple(REGISTRY)
+#: The paper's five modes (Sec. IV's comparison): what ``afc-compare`` runs by default.
+PAPER_MODES = LUGRE_MODES
 #: The modes that adapt ``theta_hat`` with Eq. (14b) and use the sliding term of Eq. (15).
 ADAPTIVE_MODES = tuple(name for name, mode in REGISTRY.items() if mode.adapts)
 
