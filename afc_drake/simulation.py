@@ -27,7 +27,7 @@ from afc_drake.analysis import metrics as metrics_mod
 from afc_drake.analysis import plots as plots_mod
 from afc_drake.analysis.logs import STATION_LOG_UNITS, controller_log_key, log_key, save_log
 from afc_drake.controllers.build import build_controller, connect_by_name
-from afc_drake.estimation.ekf import ERROR_NAMES
+from afc_drake.estimation.ekf_layout import ERROR_NAMES
 from afc_drake.plant.contact_summary import ContactSummary
 from afc_drake.plant.station import make_simulated_station
 from afc_drake.realtime import frozen_heap

@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from afc_drake.estimation import ekf as E
+from afc_drake.numerics import rotations as SO3
 
 #: Gravity, world frame, m/s^2.
 G_W = np.array([0.0, 0.0, -9.81])
@@ -31,7 +31,7 @@ def exact_imu(base_pose, t, X_BI, h=1e-3) -> BaseMotion:
     R = [x.rotation().matrix() for x in X]
     p_I = [x.translation() + r @ p_BI for x, r in zip(X, R)]
     a_WI = (p_I[2] - 2 * p_I[1] + p_I[0]) / h**2
-    w_B = E.so3_log(R[0].T @ R[2]) / (2 * h)
+    w_B = SO3.so3_log(R[0].T @ R[2]) / (2 * h)
     return BaseMotion(R_WB=R[1], p_WB=X[1].translation(), w_WB_W=R[1] @ w_B,
                       v_WB=(X[2].translation() - X[0].translation()) / (2 * h),
                       omega_I=R_BI.T @ w_B, f_I=(R[1] @ R_BI).T @ (a_WI - G_W))

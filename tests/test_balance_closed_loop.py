@@ -19,7 +19,8 @@ from afc_drake.controllers.balance import (
     initial_com_relative_to_soles,
     reference_in_world,
 )
-from afc_drake.estimation.ekf import EkfConfig, process_noise
+from afc_drake.estimation.ekf import EkfConfig
+from afc_drake.estimation.ekf_math import process_noise
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.plant.station import initial_positions
 from afc_drake.robot.description import describe

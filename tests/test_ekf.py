@@ -20,7 +20,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 from afc_drake.estimation import ekf as E
+from afc_drake.estimation import ekf_layout as EL
+from afc_drake.estimation import ekf_math as EM
 from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.numerics import rotations as SO3
+from afc_drake.numerics import small_linalg
 from afc_drake.robot.description import describe
 from afc_drake.robot.models import standing_positions
 
@@ -141,7 +145,7 @@ def run(plant, traj, duration_s, *, config=None, gyro_bias=np.zeros(3), accel_bi
         log["t"].append(t)
         log["p"].append(x[4:7])
         log["v"].append(x[19 + 3:19 + 6])
-        log["R"].append(E.quat_to_rotation(x[0:4]))
+        log["R"].append(small_linalg.quat_to_rotation(x[0:4]))
         log["p_true"].append(p)
         log["v_true"].append(v)
         log["R_true"].append(R)
@@ -151,7 +155,7 @@ def run(plant, traj, duration_s, *, config=None, gyro_bias=np.zeros(3), accel_bi
 
 
 def tilt_errors(log):
-    return np.array([E.tilt_angle_rad(a, b) for a, b in zip(log["R"], log["R_true"])])
+    return np.array([SO3.tilt_angle_rad(a, b) for a, b in zip(log["R"], log["R_true"])])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -163,26 +167,26 @@ def test_rotation_helpers_are_consistent():
     rng = np.random.default_rng(1)
     for _ in range(20):
         phi = rng.normal(size=3) * rng.uniform(0.0, 1.0)
-        R = E.so3_exp(phi)
+        R = SO3.so3_exp(phi)
         assert np.allclose(R.T @ R, np.eye(3), atol=1e-12)
         assert np.isclose(np.linalg.det(R), 1.0)
-        assert np.allclose(E.so3_log(R), phi, atol=1e-10)
-        assert np.allclose(E.quat_to_rotation(E.rotation_to_quat(R)), R, atol=1e-12)
+        assert np.allclose(SO3.so3_log(R), phi, atol=1e-10)
+        assert np.allclose(small_linalg.quat_to_rotation(SO3.rotation_to_quat(R)), R, atol=1e-12)
         # Against Drake's own conversion.
         quat = RollPitchYaw(rng.normal(size=3)).ToQuaternion()
-        assert np.allclose(E.quat_to_rotation(quat.wxyz()), quat.rotation(), atol=1e-12)
+        assert np.allclose(small_linalg.quat_to_rotation(quat.wxyz()), quat.rotation(), atol=1e-12)
         # Right Jacobian: Exp(phi + d) = Exp(phi) Exp(J_r d) to first order.
         d = 1e-6 * rng.normal(size=3)
-        lhs = E.so3_log(E.so3_exp(phi).T @ E.so3_exp(phi + d))
-        assert np.allclose(lhs, E.so3_right_jacobian(phi) @ d, atol=1e-11)
-    assert np.allclose(E.skew(np.array([1.0, 2.0, 3.0])) @ [4.0, 5.0, 6.0], np.cross([1, 2, 3], [4, 5, 6]))
+        lhs = SO3.so3_log(SO3.so3_exp(phi).T @ SO3.so3_exp(phi + d))
+        assert np.allclose(lhs, SO3.so3_right_jacobian(phi) @ d, atol=1e-11)
+    assert np.allclose(small_linalg.skew(np.array([1.0, 2.0, 3.0])) @ [4.0, 5.0, 6.0], np.cross([1, 2, 3], [4, 5, 6]))
 
 
-def random_nominal(rng) -> E.EkfNominal:
-    return E.EkfNominal(
-        p_WI=rng.normal(size=3), v_WI=rng.normal(size=3), R_WB=E.so3_exp(rng.normal(size=3)),
+def random_nominal(rng) -> EL.EkfNominal:
+    return EL.EkfNominal(
+        p_WI=rng.normal(size=3), v_WI=rng.normal(size=3), R_WB=SO3.so3_exp(rng.normal(size=3)),
         p_WS=(rng.normal(size=3), rng.normal(size=3)),
-        R_WS=(E.so3_exp(rng.normal(size=3)), E.so3_exp(rng.normal(size=3))),
+        R_WS=(SO3.so3_exp(rng.normal(size=3)), SO3.so3_exp(rng.normal(size=3))),
         b_a=0.1 * rng.normal(size=3), b_g=0.01 * rng.normal(size=3),
     )
 
@@ -190,26 +194,26 @@ def random_nominal(rng) -> E.EkfNominal:
 def test_retract_and_difference_are_inverse():
     rng = np.random.default_rng(2)
     x = random_nominal(rng)
-    dx = 0.3 * rng.normal(size=E.ERROR_DIM)
-    assert np.allclose(E.local_difference(E.retract(x, dx), x), dx, atol=1e-10)
-    assert np.allclose(E.unpack_nominal(E.pack_nominal(x)).R_WS[1], x.R_WS[1], atol=1e-12)
+    dx = 0.3 * rng.normal(size=EL.ERROR_DIM)
+    assert np.allclose(EM.local_difference(EM.retract(x, dx), x), dx, atol=1e-10)
+    assert np.allclose(EL.unpack_nominal(EL.pack_nominal(x)).R_WS[1], x.R_WS[1], atol=1e-12)
 
 
 def test_predict_jacobian_matches_finite_differences():
     rng = np.random.default_rng(3)
-    R_BI = E.so3_exp([np.pi, 0.0, 0.0])
+    R_BI = SO3.so3_exp([np.pi, 0.0, 0.0])
     omega_I, f_I, dt = rng.normal(size=3) * 2.0, rng.normal(size=3) * 5.0, 0.005
     x = random_nominal(rng)
-    F = E.predict_jacobian(x, omega_I, f_I, dt, R_BI)
+    F = EM.predict_jacobian(x, omega_I, f_I, dt, R_BI)
     g = np.array([0.0, 0.0, -9.81])
-    x1 = E.predict(x, omega_I, f_I, dt, R_BI, g)
+    x1 = EM.predict(x, omega_I, f_I, dt, R_BI, g)
     eps = 1e-6
     F_num = np.zeros_like(F)
-    for i in range(E.ERROR_DIM):
-        d = np.zeros(E.ERROR_DIM)
+    for i in range(EL.ERROR_DIM):
+        d = np.zeros(EL.ERROR_DIM)
         d[i] = eps
-        plus = E.local_difference(E.predict(E.retract(x, d), omega_I, f_I, dt, R_BI, g), x1)
-        minus = E.local_difference(E.predict(E.retract(x, -d), omega_I, f_I, dt, R_BI, g), x1)
+        plus = EM.local_difference(EM.predict(EM.retract(x, d), omega_I, f_I, dt, R_BI, g), x1)
+        minus = EM.local_difference(EM.predict(EM.retract(x, -d), omega_I, f_I, dt, R_BI, g), x1)
         F_num[:, i] = (plus - minus) / (2 * eps)
     assert np.allclose(F, F_num, atol=1e-8)
 
@@ -218,23 +222,23 @@ def test_kinematics_jacobian_matches_finite_differences():
     rng = np.random.default_rng(4)
     x = random_nominal(rng)
     p_BI = np.array([0.02, -0.01, 0.05])  # a lever arm, to exercise it
-    poses = [E.kinematics_measurement(x, p_BI, k) for k in range(2)]
-    H = E.kinematics_jacobian(x, p_BI)
+    poses = [EM.kinematics_measurement(x, p_BI, k) for k in range(2)]
+    H = EM.kinematics_jacobian(x, p_BI)
     eps = 1e-6
-    for i in range(E.ERROR_DIM):
-        d = np.zeros(E.ERROR_DIM)
+    for i in range(EL.ERROR_DIM):
+        d = np.zeros(EL.ERROR_DIM)
         d[i] = eps
         # The residual is measurement minus prediction: its derivative is -H.
-        col = (E.kinematics_residual(E.retract(x, d), poses, p_BI)
-               - E.kinematics_residual(E.retract(x, -d), poses, p_BI)) / (2 * eps)
-        assert np.allclose(-col, H[:, i], atol=1e-8), E.ERROR_NAMES[i]
+        col = (EM.kinematics_residual(EM.retract(x, d), poses, p_BI)
+               - EM.kinematics_residual(EM.retract(x, -d), poses, p_BI)) / (2 * eps)
+        assert np.allclose(-col, H[:, i], atol=1e-8), EL.ERROR_NAMES[i]
     # One sole out of contact: its 6 rows are dropped.
-    assert E.kinematics_jacobian(x, p_BI, (True, False)).shape == (6, E.ERROR_DIM)
+    assert EM.kinematics_jacobian(x, p_BI, (True, False)).shape == (6, EL.ERROR_DIM)
 
 
 def test_prediction_of_imu_at_rest_and_in_free_fall():
     """At rest the accelerometer reads -g (in I) and nothing moves; in free fall it reads 0."""
-    R_BI = E.so3_exp([np.pi, 0.0, 0.0])
+    R_BI = SO3.so3_exp([np.pi, 0.0, 0.0])
     g = np.array([0.0, 0.0, -9.81])
     x = dataclasses.replace(random_nominal(np.random.default_rng(5)), v_WI=np.zeros(3),
                             b_a=np.zeros(3), b_g=np.zeros(3))
@@ -242,16 +246,16 @@ def test_prediction_of_imu_at_rest_and_in_free_fall():
     at_rest = x
     falling = x
     for _ in range(200):
-        at_rest = E.predict(at_rest, np.zeros(3), f_rest, DT, R_BI, g)
-        falling = E.predict(falling, np.zeros(3), np.zeros(3), DT, R_BI, g)
+        at_rest = EM.predict(at_rest, np.zeros(3), f_rest, DT, R_BI, g)
+        falling = EM.predict(falling, np.zeros(3), np.zeros(3), DT, R_BI, g)
     assert np.allclose(at_rest.p_WI, x.p_WI, atol=1e-12)
     assert np.allclose(falling.p_WI, x.p_WI + 0.5 * g * 1.0**2, atol=1e-9)
     assert np.allclose(falling.v_WI, g * 1.0, atol=1e-9)
     # Spinning about the IMU z axis (down) at 1 rad/s for 1 s yaws the base by -1 rad.
     spun = x
     for _ in range(200):
-        spun = E.predict(spun, np.array([0.0, 0.0, 1.0]), f_rest, DT, R_BI, g)
-    assert np.allclose(x.R_WB.T @ spun.R_WB, E.so3_exp([0.0, 0.0, -1.0]), atol=1e-12)
+        spun = EM.predict(spun, np.array([0.0, 0.0, 1.0]), f_rest, DT, R_BI, g)
+    assert np.allclose(x.R_WB.T @ spun.R_WB, SO3.so3_exp([0.0, 0.0, -1.0]), atol=1e-12)
 
 
 def test_config_validation_names_the_field():
@@ -291,7 +295,7 @@ def test_initialisation_puts_the_soles_flat_at_ground_level(plant):
     est = h.output("state_estimate")
     assert est.shape == (plant.num_positions() + plant.num_velocities(),)
     assert np.allclose(est[4:7], p, atol=1e-9)  # the truth starts at the standing pose
-    assert E.tilt_angle_rad(E.quat_to_rotation(est[0:4]), R) < 1e-9
+    assert SO3.tilt_angle_rad(small_linalg.quat_to_rotation(est[0:4]), R) < 1e-9
     assert np.allclose(est[7:19], q_j)
 
 
@@ -321,10 +325,10 @@ def test_initial_base_error_of_5cm_and_3deg_converges(plant):
     def disturb(h):
         x = h.ekf.nominal(h.context)
         bad = dataclasses.replace(x, p_WI=x.p_WI + np.array([0.03, -0.03, 0.0283]),
-                                  R_WB=x.R_WB @ E.so3_exp(np.array([3.0, 0.0, 0.0]) * DEG))
+                                  R_WB=x.R_WB @ SO3.so3_exp(np.array([3.0, 0.0, 0.0]) * DEG))
         P = h.ekf.covariance(h.context).copy()
-        P[E.ERR_P, E.ERR_P] = np.eye(3) * 0.05**2
-        P[E.ERR_THETA, E.ERR_THETA] = np.eye(3) * (3 * DEG) ** 2
+        P[EL.ERR_P, EL.ERR_P] = np.eye(3) * 0.05**2
+        P[EL.ERR_THETA, EL.ERR_THETA] = np.eye(3) * (3 * DEG) ** 2
         h.ekf.set_filter_state(h.context, bad, P)
 
     _, log = run(plant, Trajectory(plant), 2.0, before_first_tick=disturb)

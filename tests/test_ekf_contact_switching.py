@@ -21,7 +21,11 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from test_ekf import ACCEL_SIGMA, DT, GYRO_SIGMA, Harness
 
 from afc_drake.estimation import ekf as E
+from afc_drake.estimation import ekf_layout as EL
+from afc_drake.estimation import ekf_math as EM
 from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.numerics import rotations as SO3
+from afc_drake.numerics import small_linalg
 from afc_drake.robot.description import describe
 from afc_drake.robot.models import standing_positions
 
@@ -111,7 +115,7 @@ class StepTrajectory:
             self.plant.SetPositions(self.context, q)
             X = self.plant.CalcRelativeTransform(self.context, self.base, self.soles[1])
             err = np.concatenate([
-                E.so3_log(X_BR.rotation().matrix() @ X.rotation().matrix().T),
+                SO3.so3_log(X_BR.rotation().matrix() @ X.rotation().matrix().T),
                 X_BR.translation() - X.translation()])
             if np.linalg.norm(err) < 1e-13:
                 break
@@ -169,11 +173,11 @@ def run(plant, truth, schedule=scheduled, *, config=None, seed=0, start=0):
         est = h.output("state_estimate")
         log["t"].append(t)
         log["p_WB"].append(est[4:7])
-        log["R_WB"].append(E.quat_to_rotation(est[0:4]))
+        log["R_WB"].append(small_linalg.quat_to_rotation(est[0:4]))
         log["p_WL"].append(x.p_WS[0])
         log["p_WR"].append(x.p_WS[1])
-        log["sigma_p_WR"].append(np.sqrt(h.output("covariance_diagonal")[E.ERR_SOLE_P[1]]))
-        log["x"].append(E.pack_nominal(x))
+        log["sigma_p_WR"].append(np.sqrt(h.output("covariance_diagonal")[EL.ERR_SOLE_P[1]]))
+        log["x"].append(EL.pack_nominal(x))
         log["P"].append(h.ekf.covariance(h.context).copy())
         log["outliers"].append(h.output("sole_outlier_count")[0])
         log["p_BI"] = h.ekf.X_BI[1]
@@ -187,7 +191,7 @@ def errors(log):
     to the stance sole (m), each as the norm of estimate minus truth."""
     base = (log["p_WB"] - log["p_WL"]) - (log["true_p_WB"] - log["true_p_WL"])
     right = (log["p_WR"] - log["p_WL"]) - (log["true_p_WR"] - log["true_p_WL"])
-    tilt = np.array([E.tilt_angle_rad(a, b) for a, b in zip(log["R_WB"], log["true_R_WB"])])
+    tilt = np.array([SO3.tilt_angle_rad(a, b) for a, b in zip(log["R_WB"], log["true_R_WB"])])
     return np.linalg.norm(base, axis=1), tilt, np.linalg.norm(right, axis=1)
 
 
@@ -206,7 +210,7 @@ def test_the_truth_is_a_step(truth):
     assert np.isclose(p_WR[-1, 0] - p_WR[0, 0], STEP_LENGTH_M)
     assert np.isclose(np.max(p_WR[:, 2] - p_WR[0, 2]), STEP_HEIGHT_M)
     assert np.ptp(p_WB[:, 0]) > 0.06 and np.ptp(p_WB[:, 1]) > 0.03
-    tilt = [E.tilt_angle_rad(s["R_WB"], truth[0]["R_WB"]) for s in truth]
+    tilt = [SO3.tilt_angle_rad(s["R_WB"], truth[0]["R_WB"]) for s in truth]
     assert np.max(tilt) > 0.01
 
 
@@ -252,7 +256,7 @@ def test_the_filter_knows_it_does_not_know_where_the_swinging_sole_is(plant, tru
     k = np.flatnonzero(landed)[0]
     right = (False, True)
     N = E.EkfConfig().measurement_covariance(right)
-    relative = [E.kinematics_jacobian(E.unpack_nominal(log["x"][i]), log["p_BI"], right)
+    relative = [EM.kinematics_jacobian(EL.unpack_nominal(log["x"][i]), log["p_BI"], right)
                 for i in (k, k + 1)]
     assert np.allclose(relative[0] @ log["P"][k] @ relative[0].T, N, rtol=1e-6, atol=1e-13)
     assert np.all(np.diag(relative[1] @ log["P"][k + 1] @ relative[1].T) < 0.75 * np.diag(N))
@@ -346,30 +350,30 @@ def test_reanchor_covariance_is_the_kinematics_of_the_base_error(plant):
     the re-anchor writes are those of this map, checked by finite differences of the re-anchor
     itself (base error in, sole error out), and its residual is zero."""
     rng = np.random.default_rng(7)
-    x = E.EkfNominal(p_WI=np.array([0.1, -0.05, 0.85]), v_WI=np.zeros(3),
-                     R_WB=E.so3_exp([0.05, -0.1, 0.3]),
+    x = EL.EkfNominal(p_WI=np.array([0.1, -0.05, 0.85]), v_WI=np.zeros(3),
+                     R_WB=SO3.so3_exp([0.05, -0.1, 0.3]),
                      p_WS=(np.array([0.0, 0.1, 0.0]), np.array([0.3, -0.1, 0.2])),
-                     R_WS=(np.eye(3), E.so3_exp([0.4, 0.0, 0.0])), b_a=np.zeros(3),
+                     R_WS=(np.eye(3), SO3.so3_exp([0.4, 0.0, 0.0])), b_a=np.zeros(3),
                      b_g=np.zeros(3))
     p_BI = np.array([0.06, -0.04, 0.15])
-    poses = [(np.array([0.02, 0.09, -0.8]), E.so3_exp([0.01, 0.02, 0.0])),
-             (np.array([0.15, -0.08, -0.7]), E.so3_exp([0.05, -0.1, 0.2]))]
+    poses = [(np.array([0.02, 0.09, -0.8]), SO3.so3_exp([0.01, 0.02, 0.0])),
+             (np.array([0.15, -0.08, -0.7]), SO3.so3_exp([0.05, -0.1, 0.2]))]
     landing = (False, True)
     config = E.EkfConfig()
-    A = rng.normal(size=(E.ERROR_DIM, E.ERROR_DIM))
+    A = rng.normal(size=(EL.ERROR_DIM, EL.ERROR_DIM))
     P = A @ A.T * 1e-4
-    x1, P1 = E.reanchor_soles(x, P, poses, p_BI, landing, config)
-    assert np.allclose(E.kinematics_residual(x1, poses, p_BI, landing), 0.0, atol=1e-12)
+    x1, P1 = EM.reanchor_soles(x, P, poses, p_BI, landing, config)
+    assert np.allclose(EM.kinematics_residual(x1, poses, p_BI, landing), 0.0, atol=1e-12)
     assert np.allclose(x1.p_WS[0], x.p_WS[0]) and np.allclose(P1[:9, :9], P[:9, :9])
     S, base = np.r_[15:21], np.r_[0:3, 6:9]
     J = np.zeros((6, 6))
     eps = 1e-6
     for i, j in enumerate(base):
-        d = np.zeros(E.ERROR_DIM)
+        d = np.zeros(EL.ERROR_DIM)
         d[j] = eps
-        plus = E.reanchor_soles(E.retract(x, d), P, poses, p_BI, landing, config)[0]
-        minus = E.reanchor_soles(E.retract(x, -d), P, poses, p_BI, landing, config)[0]
-        J[:, i] = (E.local_difference(plus, x1) - E.local_difference(minus, x1))[S] / (2 * eps)
+        plus = EM.reanchor_soles(EM.retract(x, d), P, poses, p_BI, landing, config)[0]
+        minus = EM.reanchor_soles(EM.retract(x, -d), P, poses, p_BI, landing, config)[0]
+        J[:, i] = (EM.local_difference(plus, x1) - EM.local_difference(minus, x1))[S] / (2 * eps)
     others = np.r_[0:15, 21:27]
     assert np.allclose(P1[S][:, others], J @ P[base][:, others], atol=1e-10)
     noise = np.diag([config.kinematics_position_sigma_m**2] * 3

@@ -15,6 +15,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from test_ekf import Trajectory, run, tilt_errors
 
 from afc_drake.estimation import ekf as E
+from afc_drake.estimation import ekf_layout as EL
+from afc_drake.estimation import ekf_math as EM
+from afc_drake.numerics import rotations as SO3
 from afc_drake.robot import models
 from afc_drake.robot.description import describe
 
@@ -48,17 +51,17 @@ class RigidBase:
 
     def __init__(self, seed=0):
         rng = np.random.default_rng(seed)
-        self.R_WB = E.so3_exp(rng.uniform(-0.4, 0.4, 3))
+        self.R_WB = SO3.so3_exp(rng.uniform(-0.4, 0.4, 3))
         self.p_WB = np.array([0.1, -0.2, 0.85])
         self.w_W = np.array([0.8, -0.5, 1.2])  # rad/s, world
         self.v_WB = np.array([0.3, 0.1, -0.2])
         self.a_WB = np.array([0.5, -1.0, 2.0])
         self.p_WS = (np.array([0.02, 0.08, 0.0]), np.array([-0.01, -0.09, 0.01]))
-        self.R_WS = (E.so3_exp([0.0, 0.0, 0.1]), E.so3_exp([0.02, -0.01, -0.05]))
+        self.R_WS = (SO3.so3_exp([0.0, 0.0, 0.1]), SO3.so3_exp([0.02, -0.01, -0.05]))
 
     def at(self, t):
         """(R_WB, p_WB, v_WB, p_WI, v_WI, a_WI) at time t (constant w, constant a_WB)."""
-        R = E.so3_exp(self.w_W * t) @ self.R_WB
+        R = SO3.so3_exp(self.w_W * t) @ self.R_WB
         p = self.p_WB + self.v_WB * t + 0.5 * self.a_WB * t**2
         v = self.v_WB + self.a_WB * t
         r = R @ P_BI
@@ -71,9 +74,9 @@ class RigidBase:
         R_WI = R @ R_BI
         return R_WI.T @ self.w_W, R_WI.T @ (a_WI - G_W)
 
-    def nominal(self, t) -> E.EkfNominal:
+    def nominal(self, t) -> EL.EkfNominal:
         R, _, _, p_WI, v_WI, _ = self.at(t)
-        return E.EkfNominal(p_WI=p_WI, v_WI=v_WI, R_WB=R, p_WS=self.p_WS, R_WS=self.R_WS,
+        return EL.EkfNominal(p_WI=p_WI, v_WI=v_WI, R_WB=R, p_WS=self.p_WS, R_WS=self.R_WS,
                             b_a=np.zeros(3), b_g=np.zeros(3))
 
     def sole_poses_in_base(self, t):
@@ -81,7 +84,7 @@ class RigidBase:
         return [(R.T @ (p_S - p), R.T @ R_S) for p_S, R_S in zip(self.p_WS, self.R_WS)]
 
 
-def state_estimate_of(plant, x: E.EkfNominal, omega_I):
+def state_estimate_of(plant, x: EL.EkfNominal, omega_I):
     """The filter's ``state_estimate`` output when its nominal state is ``x`` and the last gyro
     sample ``omega_I``: (p_WB, w_WB, v_WB)."""
     ekf = E.FloatingBaseEkf(plant, "reemc_c")
@@ -110,10 +113,10 @@ def test_predicted_sole_poses_are_those_of_the_true_base(offset_plant):
     x = truth.nominal(0.0)
     poses = truth.sole_poses_in_base(0.0)
     for k in range(2):
-        p_BS, R_BS = E.kinematics_measurement(x, P_BI, k)
+        p_BS, R_BS = EM.kinematics_measurement(x, P_BI, k)
         np.testing.assert_allclose(p_BS, poses[k][0], atol=1e-12)
         np.testing.assert_allclose(R_BS, poses[k][1], atol=1e-12)
-    np.testing.assert_allclose(E.kinematics_residual(x, poses, P_BI), 0.0, atol=1e-12)
+    np.testing.assert_allclose(EM.kinematics_residual(x, poses, P_BI), 0.0, atol=1e-12)
 
 
 def test_output_converts_the_imu_point_to_the_base_origin(offset_plant):
@@ -137,13 +140,13 @@ def test_initial_states_put_the_imu_point_on_the_lever_arm(offset_plant):
     poses = truth.sole_poses_in_base(0.0)
     config = E.EkfConfig(initialization="given", initial_base_position_m=list(p_WB),
                          initial_base_rpy_rad=list(RollPitchYaw(RotationMatrix(R)).vector()))
-    given = E.initial_state_from_base_pose(poses, (R_BI, P_BI), config)
+    given = EM.initial_state_from_base_pose(poses, (R_BI, P_BI), config)
     np.testing.assert_allclose(given.p_WI, p_WB + R @ P_BI, atol=1e-12)
     for k in range(2):
         np.testing.assert_allclose(given.p_WS[k], truth.p_WS[k], atol=1e-12)
-    from_legs = E.initial_state_from_legs(poses, (R_BI, P_BI), E.EkfConfig())
+    from_legs = EM.initial_state_from_legs(poses, (R_BI, P_BI), E.EkfConfig())
     for x in (given, from_legs):
-        np.testing.assert_allclose(E.kinematics_residual(x, poses, P_BI), 0.0, atol=1e-12)
+        np.testing.assert_allclose(EM.kinematics_residual(x, poses, P_BI), 0.0, atol=1e-12)
     p, _, _ = state_estimate_of(offset_plant, from_legs, np.zeros(3))
     np.testing.assert_allclose(p, from_legs.p_WI - from_legs.R_WB @ P_BI, atol=1e-12)
     # The legs' initialisation puts the sole midpoint at the origin, whatever the lever arm.
@@ -160,9 +163,9 @@ def test_prediction_from_the_imu_at_its_lever_arm_follows_the_turning_base(offse
     x = truth.nominal(0.0)
     for k in range(steps):
         omega_I, f_I = truth.imu(k * dt)
-        x = E.predict(x, omega_I, f_I, dt, R_BI, G_W)
+        x = EM.predict(x, omega_I, f_I, dt, R_BI, G_W)
     R, p_WB, v_WB, *_ = truth.at(steps * dt)
-    assert E.tilt_angle_rad(x.R_WB, R) < 1e-9 and np.linalg.norm(E.so3_log(x.R_WB.T @ R)) < 1e-9
+    assert SO3.tilt_angle_rad(x.R_WB, R) < 1e-9 and np.linalg.norm(SO3.so3_log(x.R_WB.T @ R)) < 1e-9
     p, _, v = state_estimate_of(offset_plant, x, truth.imu(steps * dt)[0])
     assert np.linalg.norm(p - p_WB) < 2e-3
     assert np.linalg.norm(v - v_WB) < 5e-3

@@ -28,15 +28,15 @@ from pydrake.systems.analysis import Simulator
 from afc_drake.balance import centroidal_pd
 from afc_drake.kinematics import com_kinematics
 from afc_drake.friction import compensator
-from afc_drake.estimation import ekf
+from afc_drake.estimation import ekf_math
 from afc_drake.plant import lugre
 from afc_drake.plant import sensors as sensor_noise
-from afc_drake.numerics import small_linalg
+from afc_drake.numerics import rotations, small_linalg
 from afc_drake.balance import tsid
 from afc_drake.scenario import load_scenario
 from afc_drake.simulation import build_diagram
 
-modules = (centroidal_pd, com_kinematics, compensator, ekf, lugre, sensor_noise, small_linalg, tsid)
+modules = (centroidal_pd, com_kinematics, compensator, ekf_math, lugre, rotations, sensor_noise, small_linalg, tsid)
 
 def versions():
     return {f"{m.__name__}.{name}": len(obj.signatures) for m in modules
@@ -61,7 +61,7 @@ def test_no_kernel_is_compiled_inside_the_control_loop():
     counts = json.loads(result.stdout.strip().splitlines()[-1])
     used = {name for name, n in counts["built"].items() if n > 0}
     # The blocks of the squat's loop: the EKF's tick, the PD, the TSID, the LuGre step, the noise.
-    assert {"afc_drake.estimation.ekf.filter_step", "afc_drake.balance.tsid.solve_tsid_kernel",
+    assert {"afc_drake.estimation.ekf_math.filter_step", "afc_drake.balance.tsid.solve_tsid_kernel",
             "afc_drake.balance.centroidal_pd.task_error", "afc_drake.plant.lugre.lugre_step_rows",
             "afc_drake.plant.sensors.corrupt"} <= used
     grown = {name: (counts["built"][name], n) for name, n in counts["ran"].items()

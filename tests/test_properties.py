@@ -28,8 +28,10 @@ from afc_drake.balance.centroidal_pd import (
     distribute_pseudoinverse,
     wrench_map,
 )
-from afc_drake.estimation import ekf as E
+from afc_drake.estimation import ekf_layout as EL
+from afc_drake.estimation import ekf_math as EM
 from afc_drake.friction.compensator import friction_regressor, projected_adaptation_step
+from afc_drake.numerics import rotations as SO3
 from afc_drake.plant.lugre import LuGreArrays, LuGreParams, lugre_step, steady_state_torque
 from afc_drake.robot.description import describe
 
@@ -74,7 +76,7 @@ def contact_qp() -> ContactWrenchQp:
 
 
 def rotation(rpy):
-    return E.so3_exp(np.asarray(rpy))
+    return SO3.so3_exp(np.asarray(rpy))
 
 
 @st.composite
@@ -194,15 +196,15 @@ def test_bristle_deflection_never_exceeds_the_stiction_deflection(params, start,
 @st.composite
 def nominals(draw):
     def rot():
-        return E.so3_exp(draw(vectors(3, -0.55, 0.55)))  # |phi| < 1 rad
+        return SO3.so3_exp(draw(vectors(3, -0.55, 0.55)))  # |phi| < 1 rad
 
-    return E.EkfNominal(
+    return EL.EkfNominal(
         p_WI=draw(vectors(3, -5.0, 5.0)), v_WI=draw(vectors(3, -3.0, 3.0)), R_WB=rot(),
         p_WS=(draw(vectors(3, -5.0, 5.0)), draw(vectors(3, -5.0, 5.0))), R_WS=(rot(), rot()),
         b_a=draw(vectors(3, -0.5, 0.5)), b_g=draw(vectors(3, -0.05, 0.05)))
 
 
-def assert_same_nominal(a: E.EkfNominal, b: E.EkfNominal, atol=1e-10):
+def assert_same_nominal(a: EL.EkfNominal, b: EL.EkfNominal, atol=1e-10):
     for name in ("p_WI", "v_WI", "R_WB", "b_a", "b_g"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=atol, err_msg=name)
     for k in range(2):
@@ -211,12 +213,12 @@ def assert_same_nominal(a: E.EkfNominal, b: E.EkfNominal, atol=1e-10):
 
 
 @FIXED
-@given(x=nominals(), dx=vectors(E.ERROR_DIM, -1.5, 1.5))
+@given(x=nominals(), dx=vectors(EL.ERROR_DIM, -1.5, 1.5))
 def test_local_difference_undoes_retract(x, dx):
     """(x [+] dx) [-] x = dx, rotation errors up to |dtheta| = 2.6 rad (below pi, where Log is
     unique); the retracted rotations stay rotations."""
-    y = E.retract(x, dx)
-    np.testing.assert_allclose(E.local_difference(y, x), dx, rtol=0, atol=1e-9)
+    y = EM.retract(x, dx)
+    np.testing.assert_allclose(EM.local_difference(y, x), dx, rtol=0, atol=1e-9)
     for R in (y.R_WB, *y.R_WS):
         np.testing.assert_allclose(R.T @ R, np.eye(3), rtol=0, atol=1e-12)
         assert abs(np.linalg.det(R) - 1.0) < 1e-12
@@ -226,7 +228,7 @@ def test_local_difference_undoes_retract(x, dx):
 @given(a=nominals(), b=nominals())
 def test_retract_undoes_local_difference(a, b):
     """b [+] (a [-] b) = a for any two states (relative rotations below 2 rad)."""
-    assert_same_nominal(E.retract(b, E.local_difference(a, b)), a)
+    assert_same_nominal(EM.retract(b, EM.local_difference(a, b)), a)
 
 
 # --- Eq. (14b): the projection ------------------------------------------------------------------

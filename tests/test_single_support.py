@@ -162,7 +162,7 @@ def test_the_swing_pd_drives_a_sole_to_its_reference():
     p, v = reference[0:3] + [0.05, -0.03, 0.02], np.zeros(3)
     R, w = yaw_rotation(0.2), np.zeros(3)
     dt = 1e-4
-    from afc_drake.estimation.ekf import so3_exp, so3_log
+    from afc_drake.numerics.rotations import so3_exp, so3_log
     for _ in range(int(0.3 / dt)):
         acc = swing_sole_acceleration(reference, p, R, np.concatenate([v, w]), config)
         v = v + dt * acc[0:3]

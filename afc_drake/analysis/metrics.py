@@ -17,8 +17,9 @@ from pydrake.common.eigen_geometry import Quaternion
 
 from afc_drake.analysis.tick_timing import time_controller_ticks
 from afc_drake.balance.com_reference import squat_offset
-from afc_drake.estimation.ekf import quat_to_rotation, tilt_angle_rad
 from afc_drake.numerics.constants import GRAVITY_MPS2
+from afc_drake.numerics.rotations import tilt_angle_rad
+from afc_drake.numerics.small_linalg import quat_to_rotation
 from afc_drake.robot.description import describe
 
 #: Samples in the first instants after start (touch-down of the contact points) are not used

@@ -68,8 +68,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from afc_drake.estimation.ekf import so3_log
 from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
+from afc_drake.numerics.rotations import so3_log
 from afc_drake.systems.ports import declare_field_outputs
 from afc_drake.yaml_schema import check_numbers
 
