@@ -9,14 +9,13 @@ a sign fails here, not only in a closed loop.
 import numpy as np
 import pytest
 
-from afc_drake.adaptation.model_adaptation import (
-    ModelAdaptationConfig,
-    ModelErrorConfig,
+from afc_drake.adaptation.model_adaptation import ModelAdaptationConfig, ModelErrorConfig
+from afc_drake.adaptation.parameter_estimation import (
     ParameterLayout,
-    _motion_step,
     base_row_regression,
     consistent_body_parameters,
     kalman_parameter_update,
+    motion_step,
     prior,
     upper_body_regressor,
 )
@@ -206,7 +205,7 @@ def test_the_balance_diagram_runs_with_the_adaptation_wired_in(apply):
 def test_mirrored_joints_share_their_parameters():
     """``tie_matrix``: with joint 1 mirroring joint 0 (of 3), the full vector repeats joint 0's
     factor and friction for joint 1 and keeps joint 2's own."""
-    from afc_drake.adaptation.model_adaptation import tie_matrix  # noqa: PLC0415
+    from afc_drake.adaptation.parameter_estimation import tie_matrix  # noqa: PLC0415
 
     T, keep = tie_matrix(3, [(0, 1)])
     L = ParameterLayout(3)
@@ -268,21 +267,21 @@ def test_a_joint_that_never_moves_learns_its_factor_from_those_that_do():
 
 
 def test_a_sliding_joint_slowing_to_reverse_stops_the_updates_and_a_resting_joint_that_dithers_does_not():
-    """The motion classes of `_motion_step` (still below 0.02 rad/s, sliding above 0.05): a joint
+    """The motion classes of `motion_step` (still below 0.02 rad/s, sliding above 0.05): a joint
     that slides and slows into the band between is reversing (its friction is neither Coulomb nor
     static: no update); a joint at rest whose velocity wanders into the band (noise, or a
     feed-forward that rocks it) stays at rest, its friction static, and does not stop the
     others' updates; crossing a threshold changes the class (the hold-off starts)."""
     still, slide = 0.02, 0.05
-    sliding, unsettled = _motion_step(np.array([0.03, 0.03]), np.array([1.0, 0.0]), still, slide)
+    sliding, unsettled = motion_step(np.array([0.03, 0.03]), np.array([1.0, 0.0]), still, slide)
     np.testing.assert_array_equal(sliding, [1.0, 0.0])
     assert unsettled
-    sliding, unsettled = _motion_step(np.array([0.0, 0.04]), np.array([0.0, 0.0]), still, slide)
+    sliding, unsettled = motion_step(np.array([0.0, 0.04]), np.array([0.0, 0.0]), still, slide)
     np.testing.assert_array_equal(sliding, [0.0, 0.0])
     assert not unsettled
-    sliding, unsettled = _motion_step(np.array([0.0, -0.06]), np.array([0.0, 0.0]), still, slide)
+    sliding, unsettled = motion_step(np.array([0.0, -0.06]), np.array([0.0, 0.0]), still, slide)
     np.testing.assert_array_equal(sliding, [0.0, 1.0])
     assert unsettled
-    sliding, unsettled = _motion_step(np.array([0.0, 0.01]), np.array([0.0, 1.0]), still, slide)
+    sliding, unsettled = motion_step(np.array([0.0, 0.01]), np.array([0.0, 1.0]), still, slide)
     np.testing.assert_array_equal(sliding, [0.0, 0.0])
     assert unsettled

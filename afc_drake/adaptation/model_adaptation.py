@@ -9,48 +9,36 @@ estimates: the upper body's mass and CoM go into its model (`CenterOfMassKinemat
 command is divided by its estimated torque factor, and the identified friction is added as a
 feed-forward, leaving the paper's compensator (Eq. (12)-(16)) only what the model still misses.
 
-The prediction error (docs/equations.md, "Model adaptation"). In double support the sole wrenches
-F are unknown (no force sensor). The joint rows of (1a) give them from the joint torques,
-``F = J_cj^-T (M_j. vdot + h_j - tau)``, and the base rows, which hold no torque, must then balance:
-
-    M_b. vdot + h_b - P (M_j. vdot + h_j) + P tau = 0,      P = J_cb^T J_cj^-T   (6 x n)
-
-with ``tau = kappa * tau_cmd - (theta_c sign(qdot) + theta_s qdot)`` (the torque the drives
-deliver: true-over-nominal factor times the command, less the sliding friction). The upper body's mass m and
-first moment ``h_B = m p_BoBcm`` (base frame) enter the base rows only (the base body is the root
-of the tree, so it is in no joint's subtree), linearly:
-
-    [tau_Bo; f_Bo] = [-[a - g]x R h_B;  m (a - g) + ([alpha]x + [omega]x^2) R h_B]
-
-(its rotational inertia aside). So the six equations are linear in the 4 + 3n parameters
-``phi = [m; h_B; kappa; theta_c; theta_s]``: ``Y phi = z``. Both sides are low-passed with the
-same filter (the acceleration is a finite difference of the estimated velocity), and a Kalman
-filter on phi (a random walk: parameters that drift, like friction that heats) fuses them with a
-prior (the controller's nominal model). Directions the motion does not excite keep their prior;
-the estimates are clipped into physically consistent bounds after each update.
-
-Identifiability (docs/equations.md): six equations per sample for 4 + 3n unknowns; joint-torque
-errors that only squeeze the feet together (the internal wrenches) never show. A uniform torque
-factor error and an upper-body mass error give nearly the same torques in statics (only the legs'
-own weight tells them apart), so the squat alone identifies their ratio, not each.
+The estimator's math (the prediction error ``Y phi = z``, the Kalman filter on ``phi``, the prior,
+the bounds and the ties of mirrored joints) is in `parameter_estimation`, whose docstring derives
+it; this module holds the configs and the two Drake systems.
 """
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from afc_drake.adaptation.parameter_estimation import (
+    NUM_BODY_PARAMETERS,
+    PHI_H_B,
+    PHI_MASS,
+    ParameterLayout,
+    base_row_regression,
+    estimate_step,
+    friction_feedforward_torque,
+    group_offsets,
+    low_pass,
+    motion_step,
+    prior,
+    tie_matrix,
+)
 from afc_drake.jit import floats, kernel
 from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
-from afc_drake.numerics.constants import GRAVITY_MPS2, GRAVITY_W
-from afc_drake.numerics.small_linalg import quat_to_rotation_kernel, skew
+from afc_drake.numerics.small_linalg import quat_to_rotation_kernel
 from afc_drake.yaml_schema import check_numbers
-
-#: Gravity in world, m/s^2.
-GRAVITY = GRAVITY_W
-#: Number of upper-body parameters: mass (kg), first moment h_B (kg m, base frame).
-NUM_BODY_PARAMETERS = 4
 
 
 @dataclass
@@ -99,8 +87,7 @@ class ModelAdaptationConfig:
     #: ``torque_factor`` of ``controller.friction_fit``): the squat alone cannot tell a common
     #: factor from the upper body's mass; the hung robot's joint rows can (no upper body in them).
     #: A joint whose fitted factor has a standard error above ``fit_max_std`` keeps no fitted
-    #: factor (on REEM-C's excitation: the hip yaw and ankle roll, 0.006-0.008, which came out
-    #: 35-40 % low; the others 0.001-0.0034, within 5 %).
+    #: factor (a joint the hung excitation barely moves comes out with a large error and biased).
     torque_factors_from_fit: bool = False
     fitted_torque_factor_std: float = 0.03
     fit_max_std: float = 0.004
@@ -122,15 +109,15 @@ class ModelAdaptationConfig:
     torque_factor_random_walk: float = 0.0
     coulomb_random_walk_nm: float = 4.0
     viscous_random_walk_nms_per_rad: float = 4.0
-    #: Standard deviation of the filtered prediction error: torque rows (N m), force rows (N). Five
-    #: times what it is at the true parameters (0.03-2 N m, 0.2-6 N away from reversals on the
-    #: squat): the filtered samples are correlated over ~16 ticks and the friction model is not
-    #: LuGre, and a filter that believes each sample is independent chases both.
+    #: Standard deviation of the filtered prediction error: torque rows (N m), force rows (N).
+    #: Larger than the error at the true parameters: the filtered samples are correlated over many
+    #: ticks and the friction model is not LuGre, and a filter that believes each sample is
+    #: independent chases both.
     torque_residual_std_nm: float = 10.0
     force_residual_std_n: float = 30.0
     #: Standard deviation of the static friction a joint at rest may hold, N m (it enters the
     #: noise of the rows that joint's torque reaches). It holds whatever the compensator pushes
-    #: into it too: on the squat, 5 N m let the estimate drift 10 % in mass, 15 N m 3 %.
+    #: into it too: too small a value lets the mass estimate drift.
     static_friction_std_nm: float = 15.0
     #: The Kalman update runs every this many controller ticks (the filtered samples in between
     #: are nearly the same sample; the low-pass runs every tick).
@@ -188,226 +175,91 @@ class ModelAdaptationConfig:
                              f"got {self.viscous_prior_nms_per_rad}")
 
 
+
 # --------------------------------------------------------------------------------------------
-# Pure math.
+# The named data of the estimator's tick (`_estimator_tick`).
 # --------------------------------------------------------------------------------------------
 
 
-@kernel
-def upper_body_regressor(R_WB, a_WBo, alpha_WB, w_WB):
-    """The base rows (Drake's ``[torque about Bo; force]``, world) of the base body's own
-    Newton-Euler wrench, as a 6 x 4 matrix on ``[m; h_B]`` (``h_B = m p_BoBcm`` in the base frame;
-    rotational inertia left out): gravity and the base's acceleration, see the module docstring."""
-    Y = np.zeros((6, 4))
-    a_minus_g = a_WBo.copy()
-    a_minus_g[2] += GRAVITY_MPS2
-    Y[0:3, 1:4] = -skew(a_minus_g) @ R_WB
-    Y[3:6, 0] = a_minus_g
-    W = skew(w_WB)
-    Y[3:6, 1:4] = (skew(alpha_WB) + W @ W) @ R_WB
-    return Y
+class StateLayout(NamedTuple):
+    """Where each segment of `ModelParameterEstimator`'s discrete state starts (and ``end``), in
+    this order: ``phi`` (p), ``phi_r`` (r: the tied parameters the filter estimates),
+    ``applied`` (p: the estimate low-passed, what the controller uses), ``P`` (r r: the
+    covariance of ``phi_r``, row-major), ``Y`` (6 p) and ``z`` (6): the low-passed regression,
+    ``v_prev`` (nv), ``sliding`` (n: each joint's motion class), ``changed_at`` (1: when a joint
+    last changed class, s), ``tick`` (1: the tick count), ``ready`` (1: a previous sample
+    exists), ``std`` (p: the posterior standard deviation of ``phi``)."""
+
+    phi: int
+    phi_r: int
+    applied: int
+    P: int
+    Y: int
+    z: int
+    v_prev: int
+    sliding: int
+    changed_at: int
+    tick: int
+    ready: int
+    std: int
+    end: int
+
+    def segment(self, name: str) -> slice:
+        """The slice of segment ``name``."""
+        k = self._fields.index(name)
+        return slice(self[k], self[k + 1])
 
 
-@kernel
-def base_row_regression(M, h, J_c, vdot, tau_cmd, qdot_j, R_WB, w_WB, body_parameters, sliding, kappa_rest):
-    """``(Y, z, P)`` of ``Y phi = z`` (6 rows, 4 + 3n columns) at one sample, and the map ``P``
-    (6 x n) of joint torques onto the base rows; see the module docstring.
-
-    ``M``, ``h``: the controller model's mass matrix and ``C v - tau_g`` at the estimate, its
-    upper body at ``body_parameters`` (``[m; h_B]``); ``J_c``: the stacked sole Jacobians (12 x nv);
-    ``vdot``: the generalized acceleration; ``tau_cmd``: the joint command (n, N m); ``qdot_j``:
-    the joint velocities; ``R_WB``, ``w_WB``: the base orientation and angular velocity (world);
-    ``sliding``: 1.0 for each joint that slides (its friction is ``theta_c sign(qdot) + theta_s
-    qdot``), 0.0 for one at rest: its static friction, anywhere within the stiction and constant
-    while it rests, is not modelled (the sample's noise), and it hides the joint's torque factor
-    too (a factor error on a steady torque is one more steady torque), so that column goes as well;
-    the joint's torque enters ``z`` at the factor ``kappa_rest`` (the current estimate).
-    """
-    nb = 6
-    n = M.shape[0] - nb
-    J_cb, J_cj = J_c[:, :nb].copy(), J_c[:, nb:].copy()
-    # P^T = J_cj^-1 J_cb, i.e. P = J_cb^T J_cj^-T (J_cj: square, one 6 x 6 block per leg).
-    P = np.linalg.solve(J_cj, J_cb).T.copy()
-    joint_rows = M[nb:, :].copy() @ vdot + h[nb:]
-    y0 = M[:nb, :].copy() @ vdot + h[:nb] - P @ joint_rows
-    Y_body = upper_body_regressor(R_WB, vdot[3:6].copy(), vdot[0:3].copy(), w_WB)
-    Y = np.zeros((nb, 4 + 3 * n))
-    Y[:, 0:4] = Y_body
-    for i in range(n):
-        Y[:, 4 + i] = P[:, i] * tau_cmd[i] * sliding[i]
-        Y[:, 4 + n + i] = -P[:, i] * np.sign(qdot_j[i]) * sliding[i]
-        Y[:, 4 + 2 * n + i] = -P[:, i] * qdot_j[i] * sliding[i]
-    # A joint at rest delivers its command at the factor estimated so far.
-    z = Y_body @ body_parameters - y0 - P @ (kappa_rest * tau_cmd * (1.0 - sliding))
-    return Y, z, P
+#: The estimator's state segments, in order.
+STATE_SEGMENTS = StateLayout._fields[:-1]
 
 
-@kernel
-def kalman_parameter_update(phi, P, Y, z, R, Q_diag, P_max_diag, lo, hi):
-    """One Kalman update of the parameters ``phi`` (random walk ``Q``, measurement ``Y phi = z``
-    with noise covariance ``R``, 6 x 6), then the bounds: ``phi`` clipped into ``[lo, hi]`` and each variance capped
-    at its prior (``D P D`` with a diagonal ``D <= 1``: it stays positive semi-definite; a
-    direction the motion never excites neither learns nor forgets). Returns ``(phi, P)``."""
-    P = P + np.diag(Q_diag)
-    PYt = P @ Y.T
-    S = Y @ PYt + R
-    K = np.linalg.solve(S, PYt.T).T
-    phi = phi + K @ (z - Y @ phi)
-    P = P - K @ S @ K.T
-    P = 0.5 * (P + P.T)
-    d = np.sqrt(np.minimum(1.0, P_max_diag / np.maximum(np.diag(P).copy(), 1e-300)))
-    P = (P * d).T * d
-    return np.minimum(np.maximum(phi, lo), hi), P
+def state_layout(p: int, r: int, nv: int, n: int) -> StateLayout:
+    """The `StateLayout` of ``p`` parameters, ``r`` tied ones, ``nv`` velocities, ``n`` joints."""
+    sizes = dict(phi=p, phi_r=r, applied=p, P=r * r, Y=6 * p, z=6, v_prev=nv, sliding=n,
+                 changed_at=1, tick=1, ready=1, std=p)
+    offsets, start = [], 0
+    for name in STATE_SEGMENTS:
+        offsets.append(start)
+        start += sizes[name]
+    return StateLayout(*offsets, start)
 
 
-@kernel
-def _motion_step(qdot, sliding_before, still_below, sliding_above):
-    """Each joint's motion class, 1.0 where it slides (``|qdot| >= sliding_above``), 0.0 where it
-    rests (``< still_below``) and, in between, what it was; and whether any joint is reversing (a
-    sliding joint slowed into the band between) or changed class (one tick). A joint at rest
-    whose velocity wanders into the band without reaching ``sliding_above`` (estimate noise, or a
-    friction feed-forward that rocks it) still rests: its friction is static, not a reversal's."""
-    speed = np.abs(qdot)
-    sliding = np.where(speed >= sliding_above, 1.0, np.where(speed < still_below, 0.0, sliding_before))
-    reversing = np.any((speed >= still_below) & (speed < sliding_above) & (sliding_before > 0.5))
-    return sliding, reversing or np.any(sliding != sliding_before)
+class EstimatorModel(NamedTuple):
+    """The estimator's constants, fixed at construction (`ModelParameterEstimator`)."""
+
+    period_s: float  # h, s
+    alpha: float  # the low-pass's pole, exp(-2 pi f_c h)
+    blend: float  # the applied estimate's step toward the estimate, 1 - exp(-h / tau)
+    still_below: float  # rad/s (`ModelAdaptationConfig.still_velocity_rad_per_s`)
+    sliding_above: float  # rad/s (`ModelAdaptationConfig.sliding_velocity_rad_per_s`)
+    update_every_ticks: float
+    start_time_s: float
+    hold_off_s: float
+    static_friction_std_nm: float
+    com_bound_m: float
+    T: np.ndarray  # p x r, phi = T phi_r (`tie_matrix`)
+    R: np.ndarray  # 6, the prediction error's variances (torque rows, then force rows)
+    Q: np.ndarray  # r, the random walk's variance per tick
+    P_max: np.ndarray  # r, each variance's cap (the prior's)
+    lo: np.ndarray  # r, lower bounds of phi_r
+    hi: np.ndarray  # r, upper bounds of phi_r
+    com0: np.ndarray  # 3, the model's upper-body CoM (base frame, m)
+    body_keep: np.ndarray  # int64, the upper-body entries of phi that phi_r keeps
 
 
-@kernel
-def _low_pass(Y_f, z_f, Y, z, alpha):
-    """One step of the first-order low-pass on both sides of the regression."""
-    return alpha * Y_f + (1.0 - alpha) * Y, alpha * z_f + (1.0 - alpha) * z
+class TickSample(NamedTuple):
+    """One tick's inputs: the controller's model at the estimate and the measured motion."""
 
-
-def consistent_body_parameters(parameters, com_m, com_bound_m: float) -> np.ndarray:
-    """``[m; h_B]`` with its CoM ``h_B / m`` clipped into the box ``com_m +- com_bound_m`` (the
-    mass is bounded by the update; see `prior`)."""
-    return _consistent_body_parameters(floats(parameters), floats(com_m), float(com_bound_m))
-
-
-@kernel
-def _consistent_body_parameters(parameters, com_m, com_bound_m):
-    out = parameters.copy()
-    com = np.minimum(np.maximum(parameters[1:4] / parameters[0], com_m - com_bound_m), com_m + com_bound_m)
-    out[1:4] = parameters[0] * com
-    return out
-
-
-@kernel
-def _estimate_step(phi_r, P, Y_f, z_f, T, W, still_variance, R_diag, Q, P_max, lo, hi, com0, com_bound, body_keep):
-    """One update of the tied parameters ``phi_r`` (`kalman_parameter_update` on ``Y_f T``, the
-    joints at rest's static friction ``W diag(still_variance) W^T`` added to the noise), then the
-    upper body made consistent (`consistent_body_parameters`). Returns ``(phi_r, P, phi = T phi_r,
-    the standard deviation of phi)``."""
-    R = np.diag(R_diag) + (W * still_variance) @ W.T
-    phi_r, P = kalman_parameter_update(phi_r, P, Y_f @ T, z_f, R, Q, P_max, lo, hi)
-    phi = T @ phi_r
-    phi[0:4] = _consistent_body_parameters(phi[0:4].copy(), com0, com_bound)
-    for k in range(body_keep.size):
-        phi_r[k] = phi[body_keep[k]]
-    phi = T @ phi_r
-    std = np.sqrt(np.maximum(np.sum((T @ P) * T, axis=1), 0.0))
-    return phi_r, P, phi, std
-
-
-def friction_feedforward_torque(theta_c, theta_s, qdot, band):
-    """The identified friction, ``theta_c tanh(qdot / b) + theta_s qdot`` (N m, along the motion:
-    the torque the joint loses and the command adds back)."""
-    return _friction_feedforward(floats(theta_c), floats(theta_s), floats(qdot), float(band))
-
-
-@kernel
-def _friction_feedforward(theta_c, theta_s, qdot, band):
-    return theta_c * np.tanh(qdot / band) + theta_s * qdot
-
-
-@dataclass(frozen=True)
-class ParameterLayout:
-    """Where each group sits in ``phi`` for ``n`` joints: ``[m; h_B (3); kappa (n); theta_c (n); theta_s (n)]``."""
-
-    n: int
-
-    @property
-    def size(self) -> int:
-        return NUM_BODY_PARAMETERS + 3 * self.n
-
-    @property
-    def kappa(self) -> slice:
-        return slice(4, 4 + self.n)
-
-    @property
-    def theta_c(self) -> slice:
-        return slice(4 + self.n, 4 + 2 * self.n)
-
-    @property
-    def theta_s(self) -> slice:
-        return slice(4 + 2 * self.n, 4 + 3 * self.n)
-
-
-def prior(config: ModelAdaptationConfig, mass_kg: float, com_m, n: int, fitted_factors=None):
-    """``(phi_0, P_0, Q diagonal per s, lo, hi)`` from the config and the model's upper body
-    (``mass_kg``, ``com_m`` in the base frame). The torque factors' prior is correlated: a factor
-    common to every drive (``torque_factor_prior_std``) and each joint's own spread about it
-    (``torque_factor_spread_std``): a joint the motion never moves then learns its factor from the
-    joints that do.
-
-    ``fitted_factors`` (n, NaN where there is none): factors identified on the hung robot
-    (``afc-identify``): those joints start there with ``fitted_torque_factor_std``; the others at
-    the fitted joints' median with ``torque_factor_spread_std`` (their common factor is known)."""
-    c = config
-    L = ParameterLayout(n)
-    com_m = np.asarray(com_m, dtype=float)
-    phi = np.zeros(L.size)
-    phi[0], phi[1:4] = mass_kg, mass_kg * com_m
-    phi[L.kappa], phi[L.theta_c], phi[L.theta_s] = 1.0, c.coulomb_prior_nm, c.viscous_prior_nms_per_rad
-    std = np.zeros(L.size)
-    walk = np.zeros(L.size)
-    std[0], walk[0] = c.mass_prior_std_fraction * mass_kg, c.mass_random_walk_fraction * mass_kg
-    # h_B = m p: its spread from the CoM's (the mass's share is second order).
-    std[1:4], walk[1:4] = mass_kg * np.asarray(c.com_prior_std_m, dtype=float), mass_kg * c.com_random_walk_m
-    std[L.kappa], walk[L.kappa] = np.hypot(c.torque_factor_prior_std, c.torque_factor_spread_std), c.torque_factor_random_walk
-    std[L.theta_c], walk[L.theta_c] = c.coulomb_prior_std_nm, c.coulomb_random_walk_nm
-    std[L.theta_s], walk[L.theta_s] = c.viscous_prior_std_nms_per_rad, c.viscous_random_walk_nms_per_rad
-    m_lo, m_hi = (1.0 - c.mass_bound_fraction) * mass_kg, (1.0 + c.mass_bound_fraction) * mass_kg
-    # h_B is bounded through the CoM it implies (`consistent_body_parameters`), not here.
-    lo = np.concatenate([[m_lo], np.full(3, -np.inf), np.full(n, c.torque_factor_min), np.zeros(2 * n)])
-    hi = np.concatenate([[m_hi], np.full(3, np.inf), np.full(n, c.torque_factor_max),
-                         np.full(n, c.coulomb_max_nm), np.full(n, c.viscous_max_nms_per_rad)])
-    fitted = np.full(n, np.nan) if fitted_factors is None else np.asarray(fitted_factors, dtype=float)
-    known = np.isfinite(fitted)
-    if known.any():
-        phi[L.kappa] = np.where(known, fitted, np.median(fitted[known]))
-        std[L.kappa] = np.where(known, c.fitted_torque_factor_std, c.torque_factor_spread_std)
-    P0 = np.diag(std**2)
-    if not known.any():
-        P0[L.kappa, L.kappa] += c.torque_factor_prior_std**2 * (np.ones((n, n)) - np.eye(n))
-    return phi, P0, walk**2, lo, hi
-
-
-def tie_matrix(n: int, mirror_pairs=(), fixed_com_axes=(), com_m=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """``(T, keep)``: ``phi = T phi_r`` with one reduced parameter for each mirrored pair of joints
-    ``(i, j)`` (``j``'s torque factor and friction are ``i``'s), the first moment along each of
-    ``fixed_com_axes`` (0, 1, 2 = x, y, z) following the mass (``h_a = m com_m[a]``: the CoM
-    stays where the model has it), and ``phi_r = phi[keep]``."""
-    L = ParameterLayout(n)
-    follows = {j: i for i, j in mirror_pairs}
-    keep = [0] + [1 + a for a in range(3) if a not in fixed_com_axes]
-    for group in (L.kappa, L.theta_c, L.theta_s):
-        keep += [group.start + i for i in range(n) if i not in follows]
-    keep = np.array(keep)
-    column = {int(k): c for c, k in enumerate(keep)}
-    T = np.zeros((L.size, len(keep)))
-    for k in range(L.size):
-        if k < 4:
-            if k in column:
-                T[k, column[k]] = 1.0
-            else:
-                T[k, column[0]] = float(com_m[k - 1])
-            continue
-        group_start = 4 + ((k - 4) // n) * n
-        i = k - group_start
-        T[k, column[group_start + follows.get(i, i)]] = 1.0
-    return T, keep
+    M: np.ndarray  # nv x nv, the mass matrix
+    h: np.ndarray  # nv, C v - tau_g
+    J_c: np.ndarray  # 12 x nv, the stacked sole Jacobians
+    v: np.ndarray  # nv, the estimated generalized velocity
+    tau: np.ndarray  # n, the joint command (N m, nominal factors)
+    qdot_j: np.ndarray  # n, the joint velocities
+    quat_WB: np.ndarray  # 4, the base orientation [w, x, y, z]
+    w_WB: np.ndarray  # 3, the base angular velocity (world)
+    now: float  # s
 
 
 # --------------------------------------------------------------------------------------------
@@ -432,9 +284,7 @@ class ModelParameterEstimator(LeafSystem):
         friction_feedforward: n, `friction_feedforward_torque` at the model's joint velocities
             (zero unless ``friction_feedforward``).
 
-    Discrete state ``[phi; phi_r (the tied parameters the filter estimates); phi_applied; P (of
-    phi_r, row-major); Y_f; z_f; v_prev; sliding; changed_at;
-    initialized]`` at ``period_s``.
+    Discrete state: the segments of `StateLayout`, at ``period_s``.
     """
 
     def __init__(self, num_positions: int, num_velocities: int, mass_kg: float, com_m,
@@ -448,37 +298,35 @@ class ModelParameterEstimator(LeafSystem):
         phi0, P0, Q, lo, hi = prior(config, mass_kg, com_m, n, fitted_factors)
         fixed = [a for a in range(3) if config.com_prior_std_m[a] == 0.0]
         self._T, keep = tie_matrix(n, mirror_pairs if config.mirror_legs else (), fixed, com_m)
-        self._body_keep = np.array([k for k in keep if k < 4], dtype=np.int64)
-        self._lo, self._hi, self._Q = lo[keep], hi[keep], Q[keep] * period_s
         P0 = P0[np.ix_(keep, keep)]
-        self._P_max = np.diag(P0).copy()
-        self._com0 = np.asarray(com_m, dtype=float).copy()
-        r = len(keep)
-        self._R = np.concatenate([np.full(3, config.torque_residual_std_nm**2),
-                                  np.full(3, config.force_residual_std_n**2)])
-        self._alpha = float(np.exp(-2.0 * np.pi * config.filter_cutoff_hz * period_s))
+        c = config
+        alpha = float(np.exp(-2.0 * np.pi * c.filter_cutoff_hz * period_s))
+        blend = 1.0 - float(np.exp(-period_s / c.apply_time_constant_s))
+        self._model = EstimatorModel(
+            period_s=float(period_s), alpha=alpha, blend=blend,
+            still_below=float(c.still_velocity_rad_per_s), sliding_above=float(c.sliding_velocity_rad_per_s),
+            update_every_ticks=float(c.update_every_ticks), start_time_s=float(c.start_time_s),
+            hold_off_s=float(c.hold_off_s), static_friction_std_nm=float(c.static_friction_std_nm),
+            com_bound_m=float(c.com_bound_m), T=self._T,
+            R=np.concatenate([np.full(3, c.torque_residual_std_nm**2), np.full(3, c.force_residual_std_n**2)]),
+            Q=Q[keep] * period_s, P_max=np.diag(P0).copy(), lo=lo[keep], hi=hi[keep],
+            com0=np.asarray(com_m, dtype=float).copy(),
+            body_keep=np.array([k for k in keep if k < NUM_BODY_PARAMETERS], dtype=np.int64))
         p = L.size
-        sizes = dict(phi=p, phi_r=r, applied=p, P=r * r, Y=6 * p, z=6, v_prev=num_velocities, sliding=n,
-                     changed_at=1, tick=1, ready=1, std=p)
-        self._slices, start = {}, 0
-        for name in STATE_SEGMENTS:
-            self._slices[name] = slice(start, start + sizes[name])
-            start += sizes[name]
-        #: Where each segment starts (and the end): `_estimator_tick`'s ``o``.
-        self._offsets = np.array([self._slices[name].start for name in STATE_SEGMENTS] + [start], dtype=np.int64)
-        x0 = np.zeros(start)
-        x0[self._slices["phi"]] = x0[self._slices["applied"]] = phi0
-        self._blend = 1.0 - float(np.exp(-period_s / config.apply_time_constant_s))
-        x0[self._slices["phi_r"]] = phi0[keep]
-        x0[self._slices["P"]] = P0.ravel()
-        x0[self._slices["std"]] = np.sqrt(np.diag(self._T @ P0 @ self._T.T))
+        self._state_layout = S = state_layout(p, len(keep), num_velocities, n)
+        x0 = np.zeros(S.end)
+        x0[S.segment("phi")] = x0[S.segment("applied")] = phi0
+        x0[S.segment("phi_r")] = phi0[keep]
+        x0[S.segment("P")] = P0.ravel()
+        x0[S.segment("std")] = np.sqrt(np.diag(self._T @ P0 @ self._T.T))
         self._state_index = self.DeclareDiscreteState(x0)
 
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._state = self.DeclareVectorInputPort("state_estimate", num_positions + num_velocities)
         self._torque = self.DeclareVectorInputPort("joint_torque", n)
         xd = {self.xd_ticket()}
-        self.DeclareVectorOutputPort("upper_body_parameters", 4, self._calc_body, prerequisites_of_calc=xd)
+        self.DeclareVectorOutputPort("upper_body_parameters", NUM_BODY_PARAMETERS, self._calc_body,
+                                     prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("torque_factors", n, self._calc_factors, prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("friction_parameters", 2 * n, self._calc_friction, prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("parameter_std", p, self._calc_std, prerequisites_of_calc=xd)
@@ -486,10 +334,6 @@ class ModelParameterEstimator(LeafSystem):
             "friction_feedforward", n, self._calc_feedforward,
             prerequisites_of_calc={self.xd_ticket(), self._kinematics.ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
-        c = config
-        self._tick_scalars = np.array([period_s, self._alpha, self._blend, c.still_velocity_rad_per_s,
-                                       c.sliding_velocity_rad_per_s, c.update_every_ticks, c.start_time_s,
-                                       c.hold_off_s, c.static_friction_std_nm, c.com_bound_m])
         self._compile_kernel(x0)
 
     def _compile_kernel(self, x0: np.ndarray) -> None:
@@ -499,9 +343,9 @@ class ModelParameterEstimator(LeafSystem):
         J_c = np.hstack([np.eye(12, NUM_BASE_VELOCITIES), np.eye(12, n)])
         state = x0.copy()
         state.flags.writeable = False
-        _estimator_tick(state, self._offsets, np.eye(nv), np.zeros(nv), J_c, np.zeros(nv), np.zeros(n), np.zeros(n),
-                        np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), 0.0, self._tick_scalars, self._T, self._R,
-                        self._Q, self._P_max, self._lo, self._hi, self._com0, self._body_keep)
+        sample = TickSample(np.eye(nv), np.zeros(nv), J_c, np.zeros(nv), np.zeros(n), np.zeros(n),
+                            np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), 0.0)
+        _estimator_tick(state, self._state_layout, sample, self._model)
 
     @property
     def layout(self) -> ParameterLayout:
@@ -509,11 +353,11 @@ class ModelParameterEstimator(LeafSystem):
 
     def _phi(self, context) -> np.ndarray:
         """The parameters the controller uses: the estimate, low-passed (``apply_time_constant_s``)."""
-        return context.get_discrete_state(self._state_index).get_value()[self._slices["applied"]]
+        return context.get_discrete_state(self._state_index).get_value()[self._state_layout.segment("applied")]
 
     def _calc_body(self, context, output: BasicVector) -> None:
-        body = self._phi(context)[0:4].copy()
-        body[1:4] /= body[0]  # [m; h_B] -> [m; p_BoBcm] (kg, m in the base frame)
+        body = self._phi(context)[0:NUM_BODY_PARAMETERS].copy()
+        body[PHI_H_B:PHI_H_B + 3] /= body[PHI_MASS]  # [m; h_B] -> [m; p_BoBcm] (kg, m in the base frame)
         output.SetFromVector(body)
 
     def _calc_factors(self, context, output: BasicVector) -> None:
@@ -524,7 +368,7 @@ class ModelParameterEstimator(LeafSystem):
         output.SetFromVector(np.concatenate([phi[self._layout.theta_c], phi[self._layout.theta_s]]))
 
     def _calc_std(self, context, output: BasicVector) -> None:
-        output.SetFromVector(context.get_discrete_state(self._state_index).get_value()[self._slices["std"]])
+        output.SetFromVector(context.get_discrete_state(self._state_index).get_value()[self._state_layout.segment("std")])
 
     def _calc_feedforward(self, context, output: BasicVector) -> None:
         if not self._config.friction_feedforward:
@@ -538,64 +382,60 @@ class ModelParameterEstimator(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         kin: TaskKinematics = self._kinematics.Eval(context)
-        x = _estimator_tick(
-            context.get_discrete_state(self._state_index).get_value(), self._offsets, kin.M, kin.h, kin.J_c,
-            self._state.Eval(context)[self._nq:], floats(self._torque.Eval(context)), kin.qdot_j,
-            kin.base_quaternion_wxyz, kin.base_angular_velocity_rps, context.get_time(), self._tick_scalars,
-            self._T, self._R, self._Q, self._P_max, self._lo, self._hi, self._com0, self._body_keep)
+        sample = TickSample(kin.M, kin.h, kin.J_c, self._state.Eval(context)[self._nq:],
+                            floats(self._torque.Eval(context)), kin.qdot_j, kin.base_quaternion_wxyz,
+                            kin.base_angular_velocity_rps, context.get_time())
+        x = _estimator_tick(context.get_discrete_state(self._state_index).get_value(), self._state_layout,
+                            sample, self._model)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(x)
 
 
-#: The estimator's state segments, in order (`ModelParameterEstimator`; offsets in `_estimator_tick`).
-STATE_SEGMENTS = ("phi", "phi_r", "applied", "P", "Y", "z", "v_prev", "sliding", "changed_at", "tick", "ready", "std")
-
-
 @kernel
-def _estimator_tick(x0, o, M, h, J_c, v, tau, qdot_j, quat_WB, w_WB, now, c, T, R, Q, P_max, lo, hi, com0, body_keep):
-    """One tick of `ModelParameterEstimator` on its state ``x0`` (segment ``k`` of
-    `STATE_SEGMENTS` at ``o[k]:o[k + 1]``): the motion class, the regression of this sample
-    low-passed, every ``update_every_ticks`` the Kalman update (unless nothing slides, a joint
-    reverses or changed class less than ``hold_off_s`` ago, or before ``start_time_s``), and the
-    applied estimate blended toward the estimate. ``c``: ``[h (s), alpha (low-pass), blend,
-    still_below, sliding_above (rad/s), update_every_ticks, start_time_s, hold_off_s,
-    static_friction_std_nm, com_bound_m]``. A sample with a non-finite velocity or torque leaves
-    the state as it is. Returns the new state."""
+def _estimator_tick(x0, o, s, m):
+    """One tick of `ModelParameterEstimator` on its state ``x0`` (segments at the offsets ``o``, a
+    `StateLayout`), with the sample ``s`` (`TickSample`) and the constants ``m``
+    (`EstimatorModel`): the motion class, the regression of this sample low-passed, every
+    ``update_every_ticks`` the Kalman update (unless nothing slides, a joint reverses or changed
+    class less than ``hold_off_s`` ago, or before ``start_time_s``), and the applied estimate
+    blended toward the estimate. A sample with a non-finite velocity or torque leaves the state
+    as it is. Returns the new state."""
     x = x0.copy()
+    v, tau, now = s.v, s.tau, s.now
     if not (np.isfinite(v).all() and np.isfinite(tau).all()):
         return x
-    phi, phi_r, applied, Pk, Yk, zk, vprev, sl, chg, tick, ready = (
-        o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8], o[9], o[10])
-    p, r, n = o[1] - o[0], o[2] - o[1], o[8] - o[7]
-    sliding, changed = _motion_step(qdot_j, x[sl:sl + n].copy(), c[3], c[4])
+    p, r, n = o.phi_r - o.phi, o.applied - o.phi_r, o.changed_at - o.sliding
+    sliding, changed = motion_step(s.qdot_j, x[o.sliding:o.sliding + n].copy(), m.still_below, m.sliding_above)
     if changed:
-        x[chg] = now
-    x[sl:sl + n] = sliding
-    if x[ready] > 0.0:
-        vdot = (v - x[vprev:vprev + v.size]) / c[0]
-        kappa = x[phi + 4:phi + 4 + n].copy()
-        Y, z, W = base_row_regression(M, h, J_c, vdot, tau, qdot_j, quat_to_rotation_kernel(quat_WB), w_WB,
-                                      x[applied:applied + 4].copy(), sliding, kappa)
-        Y_f, z_f = _low_pass(x[Yk:Yk + 6 * p].copy().reshape(6, p), x[zk:zk + 6].copy(), Y, z, c[1])
-        x[Yk:Yk + 6 * p] = Y_f.ravel()
-        x[zk:zk + 6] = z_f
-        x[tick] += 1.0
-        due = int(x[tick]) % int(c[5]) == 0
+        x[o.changed_at] = now
+    x[o.sliding:o.sliding + n] = sliding
+    if x[o.ready] > 0.0:
+        vdot = (v - x[o.v_prev:o.v_prev + v.size]) / m.period_s
+        kappa0 = o.phi + group_offsets(n)[0]
+        kappa = x[kappa0:kappa0 + n].copy()
+        Y, z, W = base_row_regression(s.M, s.h, s.J_c, vdot, tau, s.qdot_j, quat_to_rotation_kernel(s.quat_WB),
+                                      s.w_WB, x[o.applied:o.applied + NUM_BODY_PARAMETERS].copy(), sliding, kappa)
+        Y_f, z_f = low_pass(x[o.Y:o.Y + 6 * p].copy().reshape(6, p), x[o.z:o.z + 6].copy(), Y, z, m.alpha)
+        x[o.Y:o.Y + 6 * p] = Y_f.ravel()
+        x[o.z:o.z + 6] = z_f
+        x[o.tick] += 1.0
+        due = int(x[o.tick]) % int(m.update_every_ticks) == 0
         # A robot at rest cannot tell its load from its static friction: no update unless a
         # joint slides.
-        if due and sliding.any() and now >= c[6] and now - x[chg] >= c[7]:
+        if due and sliding.any() and now >= m.start_time_s and now - x[o.changed_at] >= m.hold_off_s:
             # A joint at rest holds whatever its static friction takes (anywhere within its
             # stiction): noise on the rows it reaches, W diag(sigma^2) W^T.
-            phi_r_new, P_new, phi_new, std = _estimate_step(
-                x[phi_r:phi_r + r].copy(), x[Pk:Pk + r * r].copy().reshape(r, r), Y_f, z_f, T, W,
-                (1.0 - sliding) * c[8] ** 2, R, Q * c[5], P_max, lo, hi, com0, c[9], body_keep)
-            x[phi_r:phi_r + r] = phi_r_new
-            x[Pk:Pk + r * r] = P_new.ravel()
-            x[phi:phi + p] = phi_new
-            x[o[11]:o[11] + p] = std
+            phi_r_new, P_new, phi_new, std = estimate_step(
+                x[o.phi_r:o.phi_r + r].copy(), x[o.P:o.P + r * r].copy().reshape(r, r), Y_f, z_f, m.T, W,
+                (1.0 - sliding) * m.static_friction_std_nm ** 2, m.R, m.Q * m.update_every_ticks, m.P_max,
+                m.lo, m.hi, m.com0, m.com_bound_m, m.body_keep)
+            x[o.phi_r:o.phi_r + r] = phi_r_new
+            x[o.P:o.P + r * r] = P_new.ravel()
+            x[o.phi:o.phi + p] = phi_new
+            x[o.std:o.std + p] = std
     # The controller follows the estimate (also while updates pause).
-    x[applied:applied + p] += c[2] * (x[phi:phi + p] - x[applied:applied + p])
-    x[vprev:vprev + v.size] = v
-    x[ready] = 1.0
+    x[o.applied:o.applied + p] += m.blend * (x[o.phi:o.phi + p] - x[o.applied:o.applied + p])
+    x[o.v_prev:o.v_prev + v.size] = v
+    x[o.ready] = 1.0
     return x
 
 
