@@ -55,6 +55,13 @@ from afc_drake.numerics.small_linalg import skew
 from afc_drake.realtime import log_at_doubling
 from afc_drake.systems.ports import declare_field_outputs
 
+#: A wrench in the paper's order (`WRENCH_ORDER`): force, then moment.
+WRENCH_FORCE, WRENCH_MOMENT = slice(0, 3), slice(3, 6)
+#: The base's rows of Drake's generalized velocity (and of its residual): angular, then linear.
+BASE_ANGULAR, BASE_LINEAR = slice(0, 3), slice(3, 6)
+#: The base position in Drake's floating-base q: ``[quat_wxyz (4), p_WB (3), ...]``.
+Q_BASE_POSITION = slice(4, 7)
+
 _log = logging.getLogger(__name__)
 
 
@@ -121,15 +128,15 @@ def split_base_wrench(
     except np.linalg.LinAlgError:
         F_hat = np.linalg.lstsq(J_cj.T, r_j, rcond=None)[0]
     rest = r_b - J_cb.T @ F_hat  # [n_B; f_B] (Drake order of the base velocity)
-    return F_hat, np.concatenate([rest[3:6], rest[0:3]])
+    return F_hat, np.concatenate([rest[BASE_LINEAR], rest[BASE_ANGULAR]])
 
 
 def base_wrench_generalized_force(w_B: np.ndarray, nv: int) -> np.ndarray:
     """The generalized force (nv) of a world-frame wrench ``[f; n]`` on the base at its origin:
     ``[n; f; 0]`` (the base's v is ``[w_WB; v_WBo]``, world; no joint feels it directly)."""
     tau = np.zeros(nv)
-    tau[0:3] = w_B[3:6]
-    tau[3:6] = w_B[0:3]
+    tau[BASE_ANGULAR] = w_B[WRENCH_MOMENT]
+    tau[BASE_LINEAR] = w_B[WRENCH_FORCE]
     return tau
 
 
@@ -137,7 +144,7 @@ def wrench_about_com(w_B: np.ndarray, base_position_m: np.ndarray, com_position_
     """A wrench ``[f; n]`` at the base origin expressed about the CoM, as in Eq. (4):
     ``[f; n + (p_B - r_C) x f]``."""
     out = np.array(w_B, dtype=float, copy=True)
-    out[3:6] += skew(np.asarray(base_position_m) - com_position_m) @ out[0:3]
+    out[WRENCH_MOMENT] += skew(np.asarray(base_position_m) - com_position_m) @ out[WRENCH_FORCE]
     return out
 
 
@@ -273,7 +280,7 @@ class PelvisWrenchObserver(LeafSystem):
             context.get_abstract_state(self._sample).get_value(),
             kin,
             x[self._nq:],
-            x[4:7],
+            x[Q_BASE_POSITION],
             self._period,
             self._config.time_constant_s,
         )
