@@ -267,8 +267,8 @@ class FloatingBaseEkf(LeafSystem):
     Contact schedule: the optional ``contact_schedule`` input says which soles are in contact;
     unconnected, both are (double support), with results identical to a schedule held at [1, 1].
     The four ``Q`` and ``N`` of the contact combinations are computed at construction. The
-    schedule is not a sensor but a plan (the walking reference): a value other than exactly 0.0
-    or 1.0 (NaN, inf, 0.5, ...) or a schedule with both soles swinging is a bug upstream, and
+    schedule is not a sensor but a plan (the walking reference): a load share outside [0, 1]
+    (NaN, inf, -0.1, ...) or a schedule with both soles swinging is a bug upstream, and
     raises a ValueError naming the port, the value and the time rather than being guessed at:
     taking a swinging sole for a stance sole is the one mistake that corrupts the estimate (its
     motion is read as base motion), and a flight phase is outside what this filter models.
