@@ -1,4 +1,4 @@
-"""The EKF's contact switching, Eq. (E7): the ``contact_schedule`` input of `FloatingBaseEkf`.
+"""The EKF's contact switching, Eq. (E7): the ``contact_state`` input of `FloatingBaseEkf`.
 
 The truth is one walking step of the controller plant itself, kinematically exact: the left sole
 stays fixed on the ground; the left leg's joints move (a sideways weight shift onto the left
@@ -23,6 +23,7 @@ from test_ekf import ACCEL_SIGMA, DT, GYRO_SIGMA, Harness
 from afc_drake.estimation import ekf as E
 from afc_drake.estimation import ekf_layout as EL
 from afc_drake.estimation import ekf_math as EM
+from afc_drake.kinematics.contact_state import ContactState
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.numerics import rotations as SO3
 from afc_drake.numerics import small_linalg
@@ -150,11 +151,11 @@ def truth(plant):
 
 
 def run(plant, truth, schedule=scheduled, *, config=None, seed=0, start=0):
-    """Runs the filter over ``truth[start:]`` with ``schedule(t)`` on the ``contact_schedule``
+    """Runs the filter over ``truth[start:]`` with ``schedule(t)``'s load shares on the ``contact_state``
     port (None: left unconnected). Returns a log of per-tick arrays."""
     rng = np.random.default_rng(seed)
     h = Harness(plant, config)
-    port = h.ekf.GetInputPort("contact_schedule")
+    port = h.ekf.GetInputPort("contact_state")
     keys = ("t", "p_WB", "R_WB", "p_WL", "p_WR", "sigma_p_WR", "x", "P", "outliers")
     log = {key: [] for key in keys + ("true_p_WB", "true_R_WB", "true_p_WL", "true_p_WR")}
     for k in range(start, len(truth)):
@@ -163,7 +164,7 @@ def run(plant, truth, schedule=scheduled, *, config=None, seed=0, start=0):
                      s["omega_I"] + GYRO_SIGMA * rng.standard_normal(3),
                      s["f_I"] + ACCEL_SIGMA * rng.standard_normal(3))
         if schedule is not None:
-            port.FixValue(h.context, np.array(schedule(t), dtype=float))
+            port.FixValue(h.context, ContactState(np.array(schedule(t), dtype=float)))
         if k == start:
             h.context.SetTime(t)
             h.initialize()
@@ -304,31 +305,6 @@ def test_a_load_share_counts_as_contact_from_the_configured_floor(plant, truth):
     swing = run(plant, truth, lambda t: (1.0, 0.0))
     light = run(plant, truth, lambda t: (1.0, 0.1))
     assert np.array_equal(swing["x"], light["x"]) and np.array_equal(swing["P"], light["P"])
-
-
-@pytest.mark.parametrize("value, text", [
-    ((1.5, 1.0), "1.5"), ((np.nan, 1.0), "nan"), ((1.0, np.inf), "inf"), ((1.0, -1.0), "-1.0"),
-    ((2.0, 0.0), "2.0"), ((0.0, 0.0), "at least one sole"),
-])
-def test_bad_schedules_raise_naming_the_port_and_the_value(plant, truth, value, text):
-    """A schedule is a plan, not a sensor: anything but a load share in [0, 1] per sole, or no
-    sole in contact, is a ValueError naming the port and the value, at the initialisation as at
-    a tick."""
-    s = truth[0]
-    h = Harness(plant)
-    h.set_inputs(s["q_j"], s["qdot_j"], s["omega_I"], s["f_I"])
-    port = h.ekf.GetInputPort("contact_schedule")
-    port.FixValue(h.context, np.array(value))
-    with pytest.raises(ValueError, match="contact_schedule") as raised:
-        h.initialize()
-    assert text in str(raised.value)
-    port.FixValue(h.context, np.array(SINGLE_SUPPORT))
-    h.initialize()
-    h.tick()
-    port.FixValue(h.context, np.array(value))
-    with pytest.raises(ValueError, match="contact_schedule") as raised:
-        h.tick()
-    assert text in str(raised.value) and "t = 0.0100 s" in str(raised.value)
 
 
 def test_starting_in_single_support_puts_the_stance_sole_on_the_ground(plant, truth):

@@ -24,6 +24,7 @@ from afc_drake.balance.contact_wrenches import (
 from afc_drake.balance.tsid import solve_tsid, swing_sole_rows
 from afc_drake.balance.wrench_qp import ContactWrenchQp
 from afc_drake.kinematics.com_kinematics import compute_task_kinematics, paper_to_drake_order
+from afc_drake.kinematics.contact_state import ContactState
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.locomotion.swing_foot import (
     SwingFootConfig,
@@ -44,10 +45,10 @@ def model():
     return make_model_plant("reemc_c")
 
 
-def kinematics(plant, seed, in_contact):
+def kinematics(plant, seed, load_share):
     rng = np.random.default_rng(seed)
     q, v, ctx = bent_knee_stance(plant, rng, joint_sigma_rad=0.05, velocity_sigma=1.0)
-    return compute_task_kinematics(plant, ctx, np.concatenate([q, v]), "reemc_c", in_contact), ctx, rng
+    return compute_task_kinematics(plant, ctx, np.concatenate([q, v]), "reemc_c", load_share), ctx, rng
 
 
 @pytest.mark.parametrize("swinging", [0, 1])
@@ -55,15 +56,15 @@ def test_the_torque_moves_the_swinging_sole_as_asked_and_keeps_the_stance_sole_f
     """Drake's inverse dynamics at Eq. (2)'s accelerations, with only the stance sole's wrench
     applied, needs no base force and exactly the TSID torque (+ damping); the swinging sole's
     acceleration is the requested one, the stance sole's zero."""
-    in_contact = np.ones(2)
-    in_contact[swinging] = 0.0
-    kin, ctx, rng = kinematics(model, 3 + swinging, in_contact)
+    load_share = np.ones(2)
+    load_share[swinging] = 0.0
+    kin, ctx, rng = kinematics(model, 3 + swinging, load_share)
     X = wrench_map(kin.sole_positions_m, kin.com_position_m)
-    F_request = distribute_weighted(X, -gravity_wrench(kin.mass_kg), in_contact) + 5.0 * rng.standard_normal(12)
+    F_request = distribute_weighted(X, -gravity_wrench(kin.mass_kg), load_share) + 5.0 * rng.standard_normal(12)
     a_swing = np.concatenate([rng.uniform(-3.0, 3.0, 3), rng.uniform(-5.0, 5.0, 3)])
     task = np.zeros(12)
     task[6 * swinging:6 * swinging + 6] = a_swing
-    F_d, Jcdot_v = swing_sole_rows(F_request, kin.Jcdot_v, task, in_contact)
+    F_d, Jcdot_v = swing_sole_rows(F_request, kin.Jcdot_v, task, load_share)
     assert np.all(F_d[6 * swinging:6 * swinging + 6] == 0.0)
     sol = solve_tsid(kin.M, kin.h, kin.J_c, Jcdot_v, F_d, kin.qdot_j, DAMPING)
     vdot = np.concatenate([sol.vdot_base, sol.qddot_j])
@@ -145,9 +146,9 @@ def test_the_stance_task_jacobian_predicts_the_com_velocity_with_one_sole_fixed(
 
 
 def test_contact_schedules_that_leave_the_robot_without_support_are_refused(model):
-    with pytest.raises(ValueError, match="contact_schedule"):
+    with pytest.raises(ValueError, match="load_share"):
         kinematics(model, 9, np.zeros(2))
-    with pytest.raises(ValueError, match="contact_schedule"):
+    with pytest.raises(ValueError, match="load_share"):
         kinematics(model, 9, np.array([1.0, 1.5]))
 
 
@@ -189,7 +190,7 @@ def test_the_stacked_sliding_variable_recovers_the_joint_velocity_error_in_singl
     sole_sigma = np.zeros(12)
     sole_sigma[6:12] = kin.J_swing_bar[6:12] @ dq
     np.testing.assert_allclose(stacked_sliding_variable(kin.J_s_bar, sigma, kin.J_swing_bar, sole_sigma,
-                                                        kin.in_contact), dq, atol=1e-9)
+                                                        kin.load_share), dq, atol=1e-9)
     # The swinging sole's rows are its twist when only the joints move, the stance sole fixed.
     J_cb, J_cj = kin.J_c[0:6, :6], kin.J_c[0:6, 6:]
     v = np.concatenate([-np.linalg.solve(J_cb, J_cj @ dq), dq])
@@ -316,7 +317,8 @@ def test_the_stance_hold_captures_where_the_soles_stand_when_both_come_to_full_s
             kin = compute_task_kinematics(model, ctx, np.concatenate([q, v]), "reemc_c", np.array(shares))
             port.FixValue(context, AbstractValue.Make(kin))
             if released_per_tick is not None:
-                task.GetInputPort("released").FixValue(context, np.array(released_per_tick[tick], float))
+                task.GetInputPort("contact_state").FixValue(
+                    context, ContactState(np.array(shares), np.array(released_per_tick[tick], bool)))
             simulator.AdvanceTo(0.005 * tick + 1e-4)  # the tick at 0.005 tick
             poses.append(task.stance_poses(context).copy())
             q = q.copy()

@@ -63,10 +63,10 @@ def test_system_wraps_the_function(kinematics):
     )
 
 
-def constrained_joint_acceleration(kin, tau_j, in_contact):
+def constrained_joint_acceleration(kin, tau_j, load_share):
     """vdot of ``M vdot + J^T f = S^T tau`` with the soles in contact held (``J vdot = 0``),
     from the full KKT system (zero velocity)."""
-    rows = [r for k in range(2) if in_contact[k] > 0.0 for r in range(6 * k, 6 * k + 6)]
+    rows = [r for k in range(2) if load_share[k] > 0.0 for r in range(6 * k, 6 * k + 6)]
     J = kin.J_c[rows]
     nv, m = kin.M.shape[0], len(rows)
     kkt = np.block([[kin.M, J.T], [J, np.zeros((m, m))]])
@@ -74,21 +74,21 @@ def constrained_joint_acceleration(kin, tau_j, in_contact):
     return np.linalg.solve(kkt, rhs)[6:nv]
 
 
-@pytest.mark.parametrize("in_contact", [(1.0, 1.0), (0.0, 1.0), (1.0, 0.0)])
-def test_joint_mobility_is_the_held_robots_response_to_a_unit_torque(in_contact):
+@pytest.mark.parametrize("load_share", [(1.0, 1.0), (0.0, 1.0), (1.0, 0.0)])
+def test_joint_mobility_is_the_held_robots_response_to_a_unit_torque(load_share):
     """b_i: the acceleration of joint i per N m at joint i alone, the soles in contact held; a
     swinging foot's ankle moves ~10x more per N m than the same ankle standing."""
     plant = make_model_plant("reemc_c")
     context = plant.CreateDefaultContext()
     q = models.standing_positions(plant, context, "reemc_c", hip_pitch_rad=-0.3, knee_rad=0.6)
     x = np.concatenate([q, np.zeros(plant.num_velocities())])
-    kin = compute_task_kinematics(plant, context, x, "reemc_c", np.array(in_contact))
-    b = joint_mobility(kin.M, kin.J_c, kin.in_contact)
+    kin = compute_task_kinematics(plant, context, x, "reemc_c", np.array(load_share))
+    b = joint_mobility(kin.M, kin.J_c, kin.load_share)
     n = b.size
-    expected = [constrained_joint_acceleration(kin, np.eye(n)[i], in_contact)[i] for i in range(n)]
+    expected = [constrained_joint_acceleration(kin, np.eye(n)[i], load_share)[i] for i in range(n)]
     np.testing.assert_allclose(b, expected, rtol=1e-9)
     assert (b > 0.0).all()
     ankle_pitch = [REEMC.joint_names.index(REEMC.leg_joint(side, "ankle_pitch")) for side in ("left", "right")]
-    swinging = [k for k in range(2) if in_contact[k] == 0.0]
+    swinging = [k for k in range(2) if load_share[k] == 0.0]
     for k in swinging:
         assert b[ankle_pitch[k]] > 10.0 * b[ankle_pitch[1 - k]]

@@ -20,31 +20,31 @@ from afc_drake.simulation import run
 WALK = "diagrams/walk.yaml"
 
 
-@pytest.mark.parametrize("in_contact", [(1.0, 1.0), (1.0, 0.0), (0.0, 1.0), (0.7, 0.3)])
-def test_the_task_wrench_gives_the_task_accelerations_through_the_tsid(in_contact):
+@pytest.mark.parametrize("load_share", [(1.0, 1.0), (1.0, 0.0), (0.0, 1.0), (0.7, 0.3)])
+def test_the_task_wrench_gives_the_task_accelerations_through_the_tsid(load_share):
     """task_space_wrench's wrench, split over the soles in contact and handed to the TSID with
     the swing task, yields the CoM acceleration, the base angular acceleration and the swinging
     sole's acceleration it was computed for (the stance soles fixed)."""
     plant = make_model_plant("reemc_c")
     rng = np.random.default_rng(11)
     q, v, ctx = bent_knee_stance(plant, rng, joint_sigma_rad=0.05, velocity_sigma=0.5)
-    in_contact = np.array(in_contact)
-    kin = compute_task_kinematics(plant, ctx, np.concatenate([q, v]), "reemc_c", in_contact)
+    load_share = np.array(load_share)
+    kin = compute_task_kinematics(plant, ctx, np.concatenate([q, v]), "reemc_c", load_share)
     X = wrench_map(kin.sole_positions_m, kin.com_position_m)
     a_com, alpha = rng.normal(0.0, 0.5, 3), rng.normal(0.0, 2.0, 3)
     tasks = rng.normal(0.0, 2.0, 12)
     w = task_space_wrench(kin.M, kin.h, kin.J_c, kin.Jcdot_v, kin.J_com, kin.com_bias_acceleration,
-                          in_contact, tasks, a_com, alpha, X)
+                          load_share, tasks, a_com, alpha, X)
     from afc_drake.balance.contact_wrenches import distribute_weighted
-    F = distribute_weighted(X, w, in_contact)
-    F_d, Jcdot_v = swing_sole_rows(F, kin.Jcdot_v, tasks, in_contact)
+    F = distribute_weighted(X, w, load_share)
+    F_d, Jcdot_v = swing_sole_rows(F, kin.Jcdot_v, tasks, load_share)
     sol = solve_tsid(kin.M, kin.h, kin.J_c, Jcdot_v, F_d, kin.qdot_j, 0.0)
     vdot = np.concatenate([sol.vdot_base, sol.qddot_j])
     np.testing.assert_allclose(kin.J_com @ vdot + kin.com_bias_acceleration, a_com, atol=1e-7)
     np.testing.assert_allclose(vdot[0:3], alpha, atol=1e-7)
     for k in range(2):
         rows = slice(6 * k, 6 * k + 6)
-        expected = tasks[rows] if in_contact[k] == 0.0 else np.zeros(6)
+        expected = tasks[rows] if load_share[k] == 0.0 else np.zeros(6)
         np.testing.assert_allclose(kin.J_c[rows] @ vdot + kin.Jcdot_v[rows], expected, atol=1e-7)
 
 

@@ -10,7 +10,7 @@ from typing import Optional
 
 import numpy as np
 
-from afc_drake.kinematics.com_kinematics import NUM_SOLES
+from afc_drake.kinematics.contact_state import NUM_SOLES
 
 DISTRIBUTIONS = ("pseudoinverse", "qp")
 QP_SOLVERS = ("osqp", "clarabel")

@@ -41,7 +41,8 @@ from afc_drake.balance.contact_wrenches import (
 from afc_drake.balance.task_wrench import task_space_wrench
 from afc_drake.balance.wrench_qp import ContactWrenchQp
 from afc_drake.jit import floats, kernel
-from afc_drake.kinematics.com_kinematics import NUM_SOLES, TaskKinematics
+from afc_drake.kinematics.com_kinematics import TaskKinematics
+from afc_drake.kinematics.contact_state import NUM_SOLES
 from afc_drake.systems.ports import declare_field_outputs
 
 
@@ -271,7 +272,7 @@ class CentroidalPd(LeafSystem):
             target = self._walking_target(context, kin, orientation_ref, X, e_d)
         if self._external_port.HasValue(context):
             target = target - self._external_port.Eval(context)
-        load = kin.in_contact
+        load = kin.load_share
         if self._qp is None:
             F = distribute_weighted(X, target, floats(load))
         else:
@@ -289,4 +290,4 @@ class CentroidalPd(LeafSystem):
         tasks = (self._sole_task_port.Eval(context) if self._sole_task_port.HasValue(context)
                  else np.zeros(6 * NUM_SOLES))
         return task_space_wrench(kin.M, kin.h, kin.J_c, kin.Jcdot_v, kin.J_com, kin.com_bias_acceleration,
-                                 floats(kin.in_contact), floats(tasks), e_d[0:3] / kin.mass_kg, alpha, X)
+                                 floats(kin.load_share), floats(tasks), e_d[0:3] / kin.mass_kg, alpha, X)

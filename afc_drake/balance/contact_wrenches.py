@@ -20,7 +20,7 @@ import numpy as np
 
 from afc_drake.balance.centroidal_config import CentroidalPdConfig
 from afc_drake.jit import floats, kernel
-from afc_drake.kinematics.com_kinematics import NUM_SOLES
+from afc_drake.kinematics.contact_state import NUM_SOLES
 from afc_drake.numerics.constants import GRAVITY_W
 
 

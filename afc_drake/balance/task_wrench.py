@@ -11,7 +11,7 @@ from afc_drake.jit import kernel
 
 
 @kernel
-def task_space_wrench(M, h, J_c, Jcdot_v, J_com, com_bias_acceleration, in_contact, sole_task_acceleration,
+def task_space_wrench(M, h, J_c, Jcdot_v, J_com, com_bias_acceleration, load_share, sole_task_acceleration,
                       com_acceleration, base_angular_acceleration, X):
     """The wrench about the CoM (``[f; n]``, world, paper order) that gives the robot the task
     accelerations, for walking: the centroidal moment that the pelvis and the swinging leg need
@@ -28,13 +28,13 @@ def task_space_wrench(M, h, J_c, Jcdot_v, J_com, com_bias_acceleration, in_conta
     contact, and ``X F`` (``X``: `wrench_map`) the wrench about the CoM, the same for every split.
     """
     nv = M.shape[0]
-    ns = in_contact.size
+    ns = load_share.size
     A = np.zeros((6 * ns + 6, nv))
     b = np.zeros(6 * ns + 6)
     A[0:6 * ns] = J_c
     b[0:6 * ns] = -Jcdot_v
     for k in range(ns):
-        if in_contact[k] <= 0.0:
+        if load_share[k] <= 0.0:
             b[6 * k:6 * k + 6] += sole_task_acceleration[6 * k:6 * k + 6]
     A[6 * ns:6 * ns + 3] = J_com
     b[6 * ns:6 * ns + 3] = com_acceleration - com_bias_acceleration
@@ -45,7 +45,7 @@ def task_space_wrench(M, h, J_c, Jcdot_v, J_com, com_bias_acceleration, in_conta
     base_force = M[0:6] @ vdot + h[0:6]
     J_cb = J_c[:, 0:6].copy()
     for k in range(ns):
-        if in_contact[k] <= 0.0:
+        if load_share[k] <= 0.0:
             J_cb[6 * k:6 * k + 6] = 0.0
     F = np.linalg.lstsq(J_cb.T.copy(), base_force)[0]
     return X @ F

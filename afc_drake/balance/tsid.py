@@ -14,7 +14,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.jit import floats, kernel
-from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
+from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
+from afc_drake.kinematics.contact_state import NUM_SOLES
 from afc_drake.numerics.small_linalg import min_norm_solution_kernel
 
 
@@ -122,14 +123,14 @@ def tsid_torque(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base=NUM_BASE_VELOCITIES, q
     return solve_tsid(M, h, Jc, Jcdot_v, F_d, qdot_j, D, n_base, qddot_j0, tau_ext).tau
 
 
-def swing_sole_rows(F_d, Jcdot_v, sole_task_acceleration, in_contact):
-    """``(F^d, Jdot_c v - a^d)`` for `solve_tsid` with the swinging soles (``in_contact`` 0) as
+def swing_sole_rows(F_d, Jcdot_v, sole_task_acceleration, load_share):
+    """``(F^d, Jdot_c v - a^d)`` for `solve_tsid` with the swinging soles (``load_share`` 0) as
     acceleration tasks: their wrench rows zero and their constraint rows ``J vdot = a^d - Jdot v``;
     the soles in contact keep their rows (``J vdot = -Jdot v``, the requested wrench)."""
     F_d = np.array(F_d, dtype=float)
     Jcdot_v = np.array(Jcdot_v, dtype=float)
     for k in range(NUM_SOLES):
-        if in_contact[k] <= 0.0:
+        if load_share[k] <= 0.0:
             rows = slice(6 * k, 6 * k + 6)
             F_d[rows] = 0.0
             Jcdot_v[rows] -= sole_task_acceleration[rows]
@@ -146,7 +147,7 @@ class TsidTorqueSolver(LeafSystem):
             besides the soles (`solve_tsid`'s ``tau_ext``; the disturbance observer's estimate).
             Unconnected: zero, the paper's Eq. (2).
         sole_task_acceleration (optional): 12, the desired spatial acceleration of each sole
-            that swings (``kinematics.in_contact`` 0), ``[a; alpha]`` per sole, world, m/s^2 and
+            that swings (``kinematics.load_share`` 0), ``[a; alpha]`` per sole, world, m/s^2 and
             rad/s^2 (a swing-foot task, `swing_foot`). A swinging sole is one more row block of
             the constraint of Eq. (2b), ``J_c vdot + Jdot_c v = a^d``, with ``F^d = 0``: the
             torque then moves it as asked while the stance sole stays fixed. Rows of soles in
@@ -207,7 +208,7 @@ class TsidTorqueSolver(LeafSystem):
         )
         F_d, Jcdot_v = self._wrench_port.Eval(context), kin.Jcdot_v
         if self._sole_task_port.HasValue(context):
-            F_d, Jcdot_v = swing_sole_rows(F_d, Jcdot_v, self._sole_task_port.Eval(context), kin.in_contact)
+            F_d, Jcdot_v = swing_sole_rows(F_d, Jcdot_v, self._sole_task_port.Eval(context), kin.load_share)
         tau, _, _ = solve_tsid_kernel(
             kin.M, kin.h, kin.J_c, Jcdot_v, F_d, kin.qdot_j,
             self._damping, NUM_BASE_VELOCITIES, self._null_space_qddot, tau_ext,

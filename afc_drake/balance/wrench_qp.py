@@ -20,7 +20,7 @@ from afc_drake.balance.contact_wrenches import (
     load_weights,
 )
 from afc_drake.jit import floats
-from afc_drake.kinematics.com_kinematics import NUM_SOLES
+from afc_drake.kinematics.contact_state import NUM_SOLES
 
 
 class ContactWrenchQp:

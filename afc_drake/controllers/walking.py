@@ -5,8 +5,8 @@
 (`ContactScheduler`, docs/equations.md (C1)-(C3)) and the swing-foot task (`SwingFootTask`,
 (S1)-(S6)) to a balance chain (`afc_drake.controllers.balance.BalanceChain`) and wires them:
 
-    plan --contact_schedule, swing_fraction--> ContactScheduler --contact_schedule--> CoM kinematics, EKF (E7)
-      |                                              +--released--> SwingFootTask
+    plan --contact_schedule, swing_fraction--> ContactScheduler --contact_state--> CoM kinematics,
+      |                                                                          EKF (E7), SwingFootTask
       +--swing_foot_reference--> SwingFootTask --sole_task_acceleration--> centroidal PD, TSID (Eq. (2b))
       |                                        --sole_sliding_sigma--> task sliding variable (Eq. (13))
       |                                        --swing_joint_torque--> + TSID torque (S3)
@@ -59,15 +59,15 @@ def add_walking(builder, c, chain, com_and_soles, sole_rectangles_m) -> Walk:
     builder.Connect(reference.GetOutputPort("swing_fraction"), scheduler.GetInputPort("swing_fraction"))
     num_joints = chain.tsid.get_output_port().size()
     swing = builder.AddNamedSystem("swing_foot_task", SwingFootTask(num_joints, c.walking.swing_foot, period_s))
-    schedule = scheduler.GetOutputPort("contact_schedule")
-    builder.Connect(schedule, kinematics.GetInputPort("contact_schedule"))
-    if chain.ekf is not None:
-        builder.Connect(schedule, chain.ekf.GetInputPort("contact_schedule"))
+    # The one contact state every block reads (afc_drake.kinematics.contact_state).
+    contact = scheduler.GetOutputPort("contact_state")
+    consumers = (kinematics, swing) if chain.ekf is None else (kinematics, swing, chain.ekf)
+    for block in consumers:
+        builder.Connect(contact, block.GetInputPort("contact_state"))
     kin = kinematics.GetOutputPort("kinematics")
     builder.Connect(kin, swing.GetInputPort("kinematics"))
     # The soles' heights and speeds for (C1)'s height gate and (C3) (read in the update only).
     builder.Connect(kin, scheduler.GetInputPort("kinematics"))
-    builder.Connect(scheduler.GetOutputPort("released"), swing.GetInputPort("released"))
     builder.Connect(reference.GetOutputPort("swing_foot_reference"), swing.GetInputPort("swing_foot_reference"))
     for block in (chain.tsid, chain.centroidal):
         builder.Connect(swing.GetOutputPort("sole_task_acceleration"), block.GetInputPort("sole_task_acceleration"))
@@ -75,7 +75,7 @@ def add_walking(builder, c, chain, com_and_soles, sole_rectangles_m) -> Walk:
     for name in ("swing_foot_reference", "swing_foot_index", "dcm_reference", "cop_reference"):
         builder.ExportOutput(reference.GetOutputPort(name), f"walking_{name}")
     builder.ExportOutput(reference.GetOutputPort("contact_schedule"), "walking_planned_contact_schedule")
-    builder.ExportOutput(schedule, "walking_contact_schedule")
+    builder.ExportOutput(scheduler.GetOutputPort("contact_schedule"), "walking_contact_schedule")
     for name in ("early_touchdown", "late_touchdown", "released"):
         builder.ExportOutput(scheduler.GetOutputPort(name), f"walking_{name}")
     builder.Connect(swing.GetOutputPort("sole_sliding_sigma"), chain.sliding.GetInputPort("sole_sliding_sigma"))

@@ -89,6 +89,7 @@ import logging
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
@@ -131,6 +132,7 @@ from afc_drake.estimation.ekf_math import (
     within,
 )
 from afc_drake.jit import warm_up
+from afc_drake.kinematics.contact_state import DOUBLE_SUPPORT
 from afc_drake.realtime import log_at_doubling
 from afc_drake.robot.description import RobotDescription, describe
 
@@ -189,7 +191,7 @@ class EkfConfig:
     initial_yaw_rad: float = 0.0
     initial_base_position_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.85])
     initial_base_rpy_rad: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    #: With a ``contact_schedule``: a sole anchors the filter only while its load share is at
+    #: With a ``contact_state``: a sole anchors the filter only while its load share is at
     #: least this (0 = whenever it is in contact at all). A sole that is being unloaded rolls
     #: onto its toe before it lifts, and one that has just landed is not yet flat: taking it for
     #: fixed corrupts the velocity estimate at every step.
@@ -264,14 +266,14 @@ class FloatingBaseEkf(LeafSystem):
     (Eq. (E4)-(E6)), re-anchor a sole that has just touched down (Eq. (E7)). The outputs are
     computed from the discrete state only (a clean sample-and-hold of the tick).
 
-    Contact schedule: the optional ``contact_schedule`` input says which soles are in contact;
-    unconnected, both are (double support), with results identical to a schedule held at [1, 1].
-    The four ``Q`` and ``N`` of the contact combinations are computed at construction. The
-    schedule is not a sensor but a plan (the walking reference): a load share outside [0, 1]
-    (NaN, inf, -0.1, ...) or a schedule with both soles swinging is a bug upstream, and
-    raises a ValueError naming the port, the value and the time rather than being guessed at:
-    taking a swinging sole for a stance sole is the one mistake that corrupts the estimate (its
-    motion is read as base motion), and a flight phase is outside what this filter models.
+    Contact state: the optional ``contact_state`` input (`ContactState`) says which soles are in
+    contact; unconnected, both are (`DOUBLE_SUPPORT`), with results identical to a state held at
+    [1, 1]. The four ``Q`` and ``N`` of the contact combinations are computed at construction.
+    The contact state is not a sensor but a plan (the walking reference's, corrected by the
+    contact schedule), and a `ContactState` cannot hold a load share outside [0, 1] or both soles
+    swinging: taking a swinging sole for a stance sole is the one mistake that corrupts the
+    estimate (its motion is read as base motion), and a flight phase is outside what this filter
+    models.
 
     Invalid samples (non-finite, or beyond the gyro / accelerometer range) are rejected for that
     tick: a bad IMU sample is replaced by the last valid one (the filter keeps predicting), bad
@@ -286,10 +288,10 @@ class FloatingBaseEkf(LeafSystem):
         joint_velocity: 12 (rad/s).
         imu_angular_velocity: 3 (rad/s), in the IMU frame.
         imu_linear_acceleration: 3 (m/s^2), specific force ``a - g`` in the IMU frame.
-        contact_schedule (optional): 2, [left, right] load shares in [0, 1] (the walking
-            controller's `contact_schedule`): a sole at ``config.contact_min_load_share`` or
-            more (and above 0) anchors the filter, one below it is treated as swinging;
-            unconnected = [1, 1].
+        contact_state (optional): abstract `ContactState` (the walking controller's contact
+            schedule): a sole whose load share is ``config.contact_min_load_share`` or more (and
+            above 0) anchors the filter, one below it is treated as swinging; unconnected:
+            `DOUBLE_SUPPORT`.
     Output ports:
         state_estimate: 37, ``[quat_wxyz(4), p_WB(3), q_j(12), w_WB(3), v_WB(3), qdot_j(12)]``
             (Drake's ordering; base twist in world).
@@ -343,7 +345,7 @@ class FloatingBaseEkf(LeafSystem):
         self._v_port = self.DeclareVectorInputPort("joint_velocity", n)
         self._gyro_port = self.DeclareVectorInputPort("imu_angular_velocity", 3)
         self._accel_port = self.DeclareVectorInputPort("imu_linear_acceleration", 3)
-        self._schedule_port = self.DeclareVectorInputPort("contact_schedule", NUM_SOLES)
+        self._contact_port = self.DeclareAbstractInputPort("contact_state", AbstractValue.Make(DOUBLE_SUPPORT))
 
         # Default state: identity pose, the at-rest IMU reading, not initialised.
         x0 = state_from_base_pose(np.eye(3), np.zeros(3), [(np.zeros(3), np.eye(3))] * NUM_SOLES,
@@ -444,21 +446,11 @@ class FloatingBaseEkf(LeafSystem):
         self._on_tick(context, discrete_state)
 
     def _contact_mask(self, context) -> int:
-        """The schedule as a mask of soles (`sole_mask`; all if unconnected); raises on a bad one."""
-        if self._warming_up or not self._schedule_port.HasValue(context):
+        """The contact state as a mask of the soles that anchor the estimate (`sole_mask`; all
+        if unconnected)."""
+        if self._warming_up or not self._contact_port.HasValue(context):
             return ALL_SOLES
-        c = self._schedule_port.Eval(context)
-        left, right = c[0], c[1]
-        if not (0.0 <= left <= 1.0 and 0.0 <= right <= 1.0):
-            raise ValueError(
-                f"FloatingBaseEkf: input port 'contact_schedule' must hold a load share in [0, 1] "
-                f"per sole [left, right] (0.0 swinging), got [{left}, {right}] at t = "
-                f"{context.get_time():.4f} s")
-        if left == 0.0 and right == 0.0:
-            raise ValueError(
-                f"FloatingBaseEkf: input port 'contact_schedule' is [0.0, 0.0] at t = "
-                f"{context.get_time():.4f} s: at least one sole must be in contact (no flight "
-                f"phases)")
+        left, right = self._contact_port.Eval(context).load_share
         # A sole at a share below contact_min_load_share is not an anchor: swinging, as far as the
         # filter is concerned (but never both: the more loaded one stays).
         floor = self._config.contact_min_load_share

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from afc_drake.jit import kernel
-from afc_drake.kinematics.com_kinematics import NUM_SOLES
+from afc_drake.kinematics.contact_state import NUM_SOLES
 
 #: The soles, in the description's ``feet`` order.
 SOLE_NAMES = ("left", "right")

@@ -26,13 +26,13 @@ def joint_sliding_variable(J_s_bar: np.ndarray, sigma: np.ndarray, qdot_d: np.nd
     return small_linalg.min_norm_solution(J_s_bar, sigma, qdot_d)
 
 
-def stacked_sliding_variable(J_s_bar, sigma, J_swing_bar, sole_sigma, in_contact) -> np.ndarray:
+def stacked_sliding_variable(J_s_bar, sigma, J_swing_bar, sole_sigma, load_share) -> np.ndarray:
     """Eq. (13) for a walk: the CoM and base rows stacked with each swinging sole's (S4)
     (`swing_foot`), ``s = [J_s_bar; J_S_bar]^# [sigma; sigma_S]``; in double support Eq. (13)."""
     rows = [J_s_bar]
     errors = [sigma]
-    for k in range(len(in_contact)):
-        if in_contact[k] <= 0.0:
+    for k in range(len(load_share)):
+        if load_share[k] <= 0.0:
             rows.append(J_swing_bar[6 * k:6 * k + 6])
             errors.append(sole_sigma[6 * k:6 * k + 6])
     if len(rows) == 1:
@@ -40,9 +40,9 @@ def stacked_sliding_variable(J_s_bar, sigma, J_swing_bar, sole_sigma, in_contact
     return min_norm_solution_kernel(np.vstack(rows), np.concatenate(errors), np.zeros(J_s_bar.shape[1]))
 
 
-def joint_mobility(M: np.ndarray, J_c: np.ndarray, in_contact: np.ndarray, n_base: int = 6) -> np.ndarray:
+def joint_mobility(M: np.ndarray, J_c: np.ndarray, load_share: np.ndarray, n_base: int = 6) -> np.ndarray:
     """Each joint's velocity change per unit torque impulse at that joint alone, 1/(kg m^2)
-    (rad/s per N m s), with the soles in contact (``in_contact > 0``) held still:
+    (rad/s per N m s), with the soles in contact (``load_share > 0``) held still:
 
     ``b_i = [M^-1 - M^-1 J^T (J M^-1 J^T)^-1 J M^-1]_ii`` over the joint rows (n), ``J`` the rows
     of `J_c` (12 x nv) of the soles in contact (none in contact: ``M^-1``). It is the inverse of
@@ -50,7 +50,7 @@ def joint_mobility(M: np.ndarray, J_c: np.ndarray, in_contact: np.ndarray, n_bas
     stance leg (the whole body). `AdaptiveLuGreCompensator`'s implicit direction reads it.
     """
     M_inv = np.linalg.inv(M)
-    rows = [r for k in range(len(in_contact)) if in_contact[k] > 0.0 for r in range(6 * k, 6 * k + 6)]
+    rows = [r for k in range(len(load_share)) if load_share[k] > 0.0 for r in range(6 * k, 6 * k + 6)]
     mobility = M_inv
     if rows:
         J = J_c[rows]
@@ -84,10 +84,10 @@ class TaskSlidingVariable(LeafSystem):
         sigma = self.get_input_port(1).Eval(context)
         if self._sole_sigma.HasValue(context) and kin.J_swing_bar is not None:
             output.SetFromVector(stacked_sliding_variable(kin.J_s_bar, sigma, kin.J_swing_bar,
-                                                          self._sole_sigma.Eval(context), kin.in_contact))
+                                                          self._sole_sigma.Eval(context), kin.load_share))
             return
         output.SetFromVector(min_norm_solution_kernel(kin.J_s_bar, sigma, self._zeros))
 
     def _calc_mobility(self, context, output):
         kin: TaskKinematics = self.get_input_port(0).Eval(context)
-        output.SetFromVector(joint_mobility(kin.M, kin.J_c, kin.in_contact))
+        output.SetFromVector(joint_mobility(kin.M, kin.J_c, kin.load_share))

@@ -29,6 +29,7 @@ from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, SpatialInerti
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from afc_drake.jit import floats, kernel
+from afc_drake.kinematics.contact_state import DOUBLE_SUPPORT, NUM_SOLES, read_contact_state
 from afc_drake.numerics.constants import GRAVITY_W
 from afc_drake.numerics.small_linalg import cross3, quat_to_rotation_kernel, skew
 from afc_drake.robot.description import RobotDescription, describe
@@ -36,7 +37,6 @@ from afc_drake.robot.description import RobotDescription, describe
 #: Order of the 6 rows of one sole's wrench (and twist) everywhere in the balance controller.
 WRENCH_ORDER = ("fx", "fy", "fz", "nx", "ny", "nz")
 #: Number of stacked sole wrenches (double support: left, right; the description's ``feet``).
-NUM_SOLES = 2
 #: Rows of the base (floating joint) in v: Drake's `[w (3); v (3)]`, world frame.
 NUM_BASE_VELOCITIES = 6
 
@@ -57,7 +57,7 @@ def paper_to_drake_order(spatial6: np.ndarray) -> np.ndarray:
 
 
 @kernel
-def fixed_sole_task_jacobian(J_s, J_c, in_contact, n_base=6):
+def fixed_sole_task_jacobian(J_s, J_c, load_share, n_base=6):
     """Joint-space task Jacobian with the soles in contact fixed, Eq. (13).
 
     With the soles in contact fixed (their rows of `J_c v = 0`) the base velocity is `v_b =
@@ -68,7 +68,7 @@ def fixed_sole_task_jacobian(J_s, J_c, in_contact, n_base=6):
     Args:
         J_s: task Jacobian (k x nv), here the stacked CoM and base angular-velocity Jacobians.
         J_c: stacked sole Jacobians (6 NUM_SOLES x nv).
-        in_contact: NUM_SOLES load shares; a sole above 0 is in contact (at least one).
+        load_share: NUM_SOLES load shares; a sole above 0 is in contact (at least one).
         n_base: number of base velocities (the first columns of v).
 
     The base block of the soles in contact (6 per sole x n_base) has full column rank (each
@@ -77,8 +77,8 @@ def fixed_sole_task_jacobian(J_s, J_c, in_contact, n_base=6):
     """
     J_sb, J_sj = J_s[:, :n_base].copy(), J_s[:, n_base:].copy()
     J_cb, J_cj = J_c[:, :n_base].copy(), J_c[:, n_base:].copy()
-    for k in range(in_contact.size):
-        if in_contact[k] <= 0.0:
+    for k in range(load_share.size):
+        if load_share[k] <= 0.0:
             J_cb[6 * k:6 * k + 6] = 0.0
             J_cj[6 * k:6 * k + 6] = 0.0
     J_cb_T = J_cb.T.copy()
@@ -86,13 +86,11 @@ def fixed_sole_task_jacobian(J_s, J_c, in_contact, n_base=6):
 
 
 #: Both soles in contact (double support): the default of every contact-dependent block.
-DOUBLE_SUPPORT = np.ones(NUM_SOLES)
-DOUBLE_SUPPORT.flags.writeable = False
 
 
 def double_support_task_jacobian(J_s, J_c, n_base=6):
     """`fixed_sole_task_jacobian` with both soles in contact (the paper's Eq. (13))."""
-    return fixed_sole_task_jacobian(J_s, J_c, DOUBLE_SUPPORT, n_base)
+    return fixed_sole_task_jacobian(J_s, J_c, DOUBLE_SUPPORT.load_share, n_base)
 
 
 @dataclass(frozen=True)
@@ -125,7 +123,7 @@ class TaskKinematics:
     #: (12, n) each swinging sole's joint-space Jacobian with the soles in contact fixed (Eq. (13)
     #: for the swing-foot task, `fixed_sole_task_jacobian` of its rows); zero rows for soles in contact.
     J_swing_bar: np.ndarray | None = None
-    in_contact: np.ndarray = field(default_factory=lambda: np.ones(NUM_SOLES))  # (2,) each sole's load share, 0 swinging .. 1 full contact
+    load_share: np.ndarray = field(default_factory=lambda: np.ones(NUM_SOLES))  # (2,) each sole's load share, 0 swinging .. 1 full contact
 
     @property
     def num_joints(self) -> int:
@@ -339,10 +337,10 @@ _ORIGIN.flags.writeable = False
 
 def compute_task_kinematics(
     plant: MultibodyPlant, plant_context, x: np.ndarray, handles: "ModelHandles | RobotDescription | str",
-    in_contact: np.ndarray = DOUBLE_SUPPORT, upper_body: "UpperBodyChange | None" = None,
+    load_share: np.ndarray = DOUBLE_SUPPORT.load_share, upper_body: "UpperBodyChange | None" = None,
 ) -> TaskKinematics:
     """Evaluates the `TaskKinematics` of ``plant`` at the state ``x = [q; v]`` (Drake ordering),
-    with the soles flagged in ``in_contact`` (NUM_SOLES, 1.0 = in contact) fixed in `J_s_bar`.
+    with the soles whose ``load_share`` (NUM_SOLES, in [0, 1]) is above 0 fixed in `J_s_bar`.
 
     ``upper_body``: the model's base body is evaluated as `UpperBodyChange.new` instead of the
     one ``plant_context`` holds (`UpperBodyChange.built`; `change_upper_body`), without touching
@@ -367,11 +365,11 @@ def compute_task_kinematics(
     if not quat_norm > 0.0:
         raise ValueError("state_estimate: base quaternion must be finite and non-zero")
     q[0:4] /= quat_norm
-    in_contact = np.array(in_contact, dtype=float)
-    if in_contact.shape != (NUM_SOLES,) or not ((in_contact >= 0.0) & (in_contact <= 1.0)).all() \
-            or not (in_contact > 0.0).any():
-        raise ValueError(f"contact_schedule must be {NUM_SOLES} load shares in [0, 1], at least one sole in "
-                         f"contact, got {in_contact}")
+    load_share = np.array(load_share, dtype=float)
+    if load_share.shape != (NUM_SOLES,) or not ((load_share >= 0.0) & (load_share <= 1.0)).all() \
+            or not (load_share > 0.0).any():
+        raise ValueError(f"load_share must be {NUM_SOLES} load shares in [0, 1], at least one sole in "
+                         f"contact, got {load_share}")
     v = x[nq:]
     plant.SetPositions(plant_context, q)
     plant.SetVelocities(plant_context, v)
@@ -417,9 +415,9 @@ def compute_task_kinematics(
             v[0:3].copy(), handles.gravity_W, upper_body.built, upper_body.new, upper_body.unit_inertia)
     J_swing_bar = np.zeros((6 * NUM_SOLES, nv - NUM_BASE_VELOCITIES))
     for k in range(NUM_SOLES):
-        if in_contact[k] <= 0.0:
+        if load_share[k] <= 0.0:
             rows = slice(6 * k, 6 * k + 6)
-            J_swing_bar[rows] = fixed_sole_task_jacobian(np.ascontiguousarray(J_c[rows]), J_c, in_contact,
+            J_swing_bar[rows] = fixed_sole_task_jacobian(np.ascontiguousarray(J_c[rows]), J_c, load_share,
                                                          NUM_BASE_VELOCITIES)
     J_s = np.empty((6, nv))
     J_s[0:3], J_s[3:6] = J_com, J_base_angular
@@ -438,13 +436,13 @@ def compute_task_kinematics(
         sole_rotations=sole_R,
         M=np.ascontiguousarray(M),  # C order, as the kernels
         h=h,
-        J_s_bar=fixed_sole_task_jacobian(J_s, J_c, in_contact, n_base),
+        J_s_bar=fixed_sole_task_jacobian(J_s, J_c, load_share, n_base),
         q_j=q[7:],
         qdot_j=x[nq + n_base :].copy(),
         com_bias_acceleration=com_bias,
         sole_twists=J_c @ v,
         J_swing_bar=J_swing_bar,
-        in_contact=in_contact,
+        load_share=load_share,
     )
 
 
@@ -456,10 +454,9 @@ class CenterOfMassKinematics(LeafSystem):
         upper_body_parameters (optional): 4, the base body's mass (kg) and CoM (m, base frame),
             from the model adaptation (`model_adaptation.ModelParameterEstimator`). Unconnected:
             the model's own (with ``model_error``).
-        contact_schedule (optional): 2, each sole's load share in [0, 1]: 0.0 swinging, 1.0 in
-            full contact, in between loading or unloading (double support). `J_s_bar` of Eq. (13)
-            fixes the soles with a share above 0; the distribution weights the soles with it
-            (`TaskKinematics.in_contact`). Unconnected: double support.
+        contact_state (optional): abstract `ContactState`, each sole's load share. `J_s_bar` of
+            Eq. (13) fixes the soles with a share above 0; the distribution weights the soles with
+            it (`TaskKinematics.load_share`). Unconnected: `DOUBLE_SUPPORT`.
     Output ports:
         kinematics: abstract `TaskKinematics`, computed once per input change.
         com_position_m: 3, CoM position in world (for logging).
@@ -513,7 +510,7 @@ class CenterOfMassKinematics(LeafSystem):
         nx = plant.num_positions() + plant.num_velocities()
         self._state_port = self.DeclareVectorInputPort("state_estimate", nx)
         self._body_port = self.DeclareVectorInputPort("upper_body_parameters", 4)
-        self._contact_port = self.DeclareVectorInputPort("contact_schedule", NUM_SOLES)
+        self._contact_port = self.DeclareAbstractInputPort("contact_state", AbstractValue.Make(DOUBLE_SUPPORT))
         on_input = {self.input_port_ticket(self._state_port.get_index()), self._body_port.ticket(),
                     self._contact_port.ticket()}
         x0 = np.concatenate([plant.GetDefaultPositions(), np.zeros(plant.num_velocities())])
@@ -589,8 +586,8 @@ class CenterOfMassKinematics(LeafSystem):
             if not (body.shape == (4,) and np.isfinite(body).all() and body[0] > 0.0):
                 raise ValueError(f"upper_body_parameters must be a mass > 0 (kg) and a finite CoM (m), got {body}")
             upper_body = UpperBodyChange(self._upper_body, floats(body), self._unit_inertia)
-        in_contact = self._contact_port.Eval(context) if self._contact_port.HasValue(context) else DOUBLE_SUPPORT
-        output.set_value(compute_task_kinematics(self._plant, self._plant_context, x, self._handles, in_contact,
+        load_share = read_contact_state(self._contact_port, context).load_share
+        output.set_value(compute_task_kinematics(self._plant, self._plant_context, x, self._handles, load_share,
                                                  upper_body))
 
     def _calc_com_position(self, context, output: BasicVector) -> None:

@@ -60,7 +60,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from afc_drake.kinematics.com_kinematics import NUM_SOLES
+from afc_drake.kinematics.contact_state import DOUBLE_SUPPORT, NUM_SOLES, ContactState
 from afc_drake.robot.description import rectangle_corners
 
 
@@ -284,6 +284,8 @@ class ContactScheduler(LeafSystem):
         kinematics (optional): abstract `TaskKinematics`, for ``touchdown_height_m`` (read in the
             update only: the schedule does not feed through from it).
     Output ports:
+        contact_state: abstract `ContactState`, what every block reads: the load shares of
+            ``contact_schedule`` and the soles ``released``.
         contact_schedule: 2, the load shares the controller uses: the plan's, with each latched
             sole at least at ``early_share`` and each held one at 0 (no delay on the plan).
         early_touchdown: 2, 1.0 for a sole latched by (C1).
@@ -310,6 +312,9 @@ class ContactScheduler(LeafSystem):
         self._state = self.DeclareDiscreteState(ScheduleState.initial().to_vector())
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         xd = {self.xd_ticket()}
+        self.DeclareAbstractOutputPort("contact_state", lambda: AbstractValue.Make(DOUBLE_SUPPORT),
+                                       self._calc_contact_state,
+                                       prerequisites_of_calc={self._plan.ticket(), self.xd_ticket()})
         self.DeclareVectorOutputPort("contact_schedule", NUM_SOLES, self._calc_schedule,
                                      prerequisites_of_calc={self._plan.ticket(), self.xd_ticket()})
         self.DeclareVectorOutputPort(
@@ -327,6 +332,10 @@ class ContactScheduler(LeafSystem):
 
     def _schedule_state(self, context) -> ScheduleState:
         return ScheduleState.from_vector(context.get_discrete_state(self._state).get_value())
+
+    def _calc_contact_state(self, context, output) -> None:
+        state = self._schedule_state(context)
+        output.set_value(ContactState(scheduled_shares(self._plan.Eval(context), state, self._config), state.released))
 
     def _calc_schedule(self, context, output: BasicVector) -> None:
         output.SetFromVector(scheduled_shares(self._plan.Eval(context), self._schedule_state(context), self._config))

@@ -1,6 +1,6 @@
 """The swing-foot task of the walking controller: a PD on the swinging sole's pose.
 
-While a sole swings (its load share `TaskKinematics.in_contact` is 0) the TSID (Eq. (2b)) makes
+While a sole swings (its load share `TaskKinematics.load_share` is 0) the TSID (Eq. (2b)) makes
 it move with the spatial acceleration this block asks for, with no wrench on it
 (`tsid.swing_sole_rows`). The request is a PD on the sole's pose about the planned trajectory
 (`footsteps.swing_foot_trajectory`), world frame, sole origin:
@@ -68,7 +68,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, NUM_SOLES, TaskKinematics
+from afc_drake.kinematics.com_kinematics import NUM_BASE_VELOCITIES, TaskKinematics
+from afc_drake.kinematics.contact_state import DOUBLE_SUPPORT, NUM_SOLES, read_contact_state
 from afc_drake.numerics.planar import yaw_of_rotation, yaw_rotation
 from afc_drake.numerics.rotations import so3_log
 from afc_drake.systems.ports import declare_field_outputs
@@ -208,15 +209,15 @@ def swing_foot_task(kin: TaskKinematics, reference, config: SwingFootConfig, sta
         return rows, pose, twist
 
     for k in range(NUM_SOLES):
-        if kin.in_contact[k] <= 0.0:
+        if kin.load_share[k] <= 0.0:
             target = stance_reference(stance_poses[k]) if released[k] and stood[k] else reference
             rows, pose, twist = impedance(k, target)
             acceleration[rows] = _acceleration(target, pose, twist, config)
             sigma[rows] = _sigma(pose, twist, config)
-    lighter = int(np.argmin(kin.in_contact))
-    if np.all(kin.in_contact > 0.0) and kin.in_contact[lighter] < config.hold_below_share:  # (S5)
+    lighter = int(np.argmin(kin.load_share))
+    if np.all(kin.load_share > 0.0) and kin.load_share[lighter] < config.hold_below_share:  # (S5)
         impedance(lighter)
-    if stance_poses is not None and np.all((kin.in_contact >= 1.0) | released):  # (S6)
+    if stance_poses is not None and np.all((kin.load_share >= 1.0) | released):  # (S6)
         for k in range(NUM_SOLES):
             if stood[k] and not released[k]:
                 impedance(k, stance_reference(stance_poses[k]))
@@ -227,10 +228,11 @@ class SwingFootTask(LeafSystem):
     """Swing-foot task: the TSID's ``sole_task_acceleration`` from (S1)/(S2).
 
     Input ports:
-        kinematics: abstract `TaskKinematics` (its `in_contact` says which sole swings).
+        kinematics: abstract `TaskKinematics` (its `load_share` says which sole swings).
         swing_foot_reference: `SWING_REFERENCE_SIZE`, the swinging sole's planned trajectory.
-        released (optional): NUM_SOLES, 1.0 for a sole the contact schedule released (C3);
-            unconnected: none. Used with ``stance_hold`` only.
+        contact_state (optional): abstract `ContactState`; its ``released`` soles (C3) swing
+            towards their stance poses. Unconnected: `DOUBLE_SUPPORT` (none released). Used with
+            ``stance_hold`` only.
     Output ports:
         sole_task_acceleration: 12, ``[a^d; alpha^d]`` per sole (`WRENCH_ORDER` rows), zero for
             the soles in contact.
@@ -251,9 +253,9 @@ class SwingFootTask(LeafSystem):
         self._config.validate()
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._reference = self.DeclareVectorInputPort("swing_foot_reference", SWING_REFERENCE_SIZE)
-        self._released = self.DeclareVectorInputPort("released", NUM_SOLES)
+        self._contact = self.DeclareAbstractInputPort("contact_state", AbstractValue.Make(DOUBLE_SUPPORT))
         model = AbstractValue.Make(SwingFootResult(np.zeros(6 * NUM_SOLES), np.zeros(num_joints), np.zeros(6 * NUM_SOLES)))
-        prerequisites = {self._kinematics.ticket(), self._reference.ticket(), self._released.ticket()}
+        prerequisites = {self._kinematics.ticket(), self._reference.ticket(), self._contact.ticket()}
         self._stance = None
         if self._config.stance_hold:
             if period_s is None or not period_s > 0.0:
@@ -282,15 +284,13 @@ class SwingFootTask(LeafSystem):
 
     def _released_soles(self, context) -> np.ndarray:
         """(C3): which soles the schedule released (bool, NUM_SOLES; none if unconnected)."""
-        if not self._released.HasValue(context):
-            return np.zeros(NUM_SOLES, bool)
-        return self._released.Eval(context) > 0.5
+        return read_contact_state(self._contact, context).released
 
     def _capture_stance(self, context, discrete_state) -> None:
         kin = self._kinematics.Eval(context)
         state = context.get_discrete_state(self._stance).get_value().copy()
         # A released sole (C3) is still standing: its release is no new stance to capture.
-        full = bool(np.all((kin.in_contact >= 1.0) | self._released_soles(context)))
+        full = bool(np.all((kin.load_share >= 1.0) | self._released_soles(context)))
         if full and not state[4 * NUM_SOLES] > 0.5:  # the first tick, or both have come to full shares
             for k in range(NUM_SOLES):
                 state[4 * k:4 * k + 4] = pose_xyz_yaw(kin.sole_positions_m[k], kin.sole_rotations[k])
