@@ -8,13 +8,14 @@ from pydrake.systems.primitives import ConstantVectorSource
 from stances import bent_knee_stance
 
 from afc_drake.kinematics import com_kinematics as ck
+from afc_drake.kinematics import upper_body as ub
 from afc_drake.kinematics.com_kinematics import (
     CenterOfMassKinematics,
     compute_task_kinematics,
     double_support_task_jacobian,
-    scale_body_masses,
 )
 from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.kinematics.upper_body import scale_body_masses
 from afc_drake.robot import models
 from afc_drake.robot.description import describe
 
@@ -258,7 +259,7 @@ def test_upper_body_anchor_is_drakes_com_with_the_upper_body_changed(plant):
     other = np.r_[1.2 * m, p + [-0.02, 0.01, 0.05]]
     context = plant.CreateDefaultContext()
     base = plant.GetBodyByName(REEMC.base_body)
-    ck.set_body_mass_and_com(base, context, other[0], other[1:4])
+    ub.set_body_mass_and_com(base, context, other[0], other[1:4])
     expected = ck.com_relative_to_soles(plant, context, [plant.GetFrameByName(f) for f in REEMC.sole_frames], q)[0]
     np.testing.assert_allclose(anchor.com_m(other), expected, atol=1e-12)
     # A heavier upper body than the one built lifts the CoM at a standing pose (it sits above the legs).
@@ -276,13 +277,13 @@ def test_a_changed_upper_body_gives_drakes_model_with_that_body(plant, seed):
     x = np.concatenate([q, v])
     built_context = plant.CreateDefaultContext()
     base = plant.GetBodyByName(REEMC.base_body)
-    built = np.r_[ck.body_mass_and_com(base, built_context)]
-    unit = ck.central_unit_inertia(base, built_context)
+    built = np.r_[ub.body_mass_and_com(base, built_context)]
+    unit = ub.central_unit_inertia(base, built_context)
     new = np.r_[1.3 * built[0], built[1:4] + [0.04, -0.02, 0.06]]
     truth_context = plant.CreateDefaultContext()
-    ck.set_body_mass_and_com(base, truth_context, new[0], new[1:4])
+    ub.set_body_mass_and_com(base, truth_context, new[0], new[1:4])
     expected = ck.compute_task_kinematics(plant, truth_context, x, REEMC)
-    got = ck.compute_task_kinematics(plant, built_context, x, REEMC, upper_body=ck.UpperBodyChange(
+    got = ck.compute_task_kinematics(plant, built_context, x, REEMC, upper_body=ub.UpperBodyChange(
         built, new, unit.CopyToFullMatrix3()))
     for name in ("M", "h", "com_position_m", "com_velocity_mps", "J_com", "com_bias_acceleration", "J_s_bar"):
         np.testing.assert_allclose(getattr(got, name), getattr(expected, name), rtol=1e-10, atol=1e-10,
@@ -308,7 +309,7 @@ def test_the_block_evaluates_the_estimated_upper_body_without_changing_its_model
     fk.GetInputPort("upper_body_parameters").FixValue(context, new)
     got = fk.GetOutputPort("kinematics").Eval(context)
     truth_context = plant.CreateDefaultContext()
-    ck.set_body_mass_and_com(plant.GetBodyByName(REEMC.base_body), truth_context, new[0], new[1:4])
+    ub.set_body_mass_and_com(plant.GetBodyByName(REEMC.base_body), truth_context, new[0], new[1:4])
     expected = ck.compute_task_kinematics(plant, truth_context, np.concatenate([q, v]), REEMC)
     np.testing.assert_allclose(got.M, expected.M, atol=1e-10)
     np.testing.assert_allclose(got.com_position_m, expected.com_position_m, atol=1e-12)

@@ -26,7 +26,7 @@ import json, sys
 import numba
 from pydrake.systems.analysis import Simulator
 from afc_drake.balance import centroidal_pd, contact_wrenches, task_wrench
-from afc_drake.kinematics import com_kinematics
+from afc_drake.kinematics import com_kinematics, upper_body
 from afc_drake.friction import compensator
 from afc_drake.estimation import ekf_math
 from afc_drake.plant import lugre
@@ -37,7 +37,7 @@ from afc_drake.scenario import load_scenario
 from afc_drake.simulation import build_diagram
 
 modules = (centroidal_pd, com_kinematics, compensator, contact_wrenches, ekf_math, lugre, rotations, sensor_noise,
-           small_linalg, task_wrench, tsid)
+           small_linalg, task_wrench, tsid, upper_body)
 
 def versions():
     return {f"{m.__name__}.{name}": len(obj.signatures) for m in modules

@@ -519,7 +519,7 @@ def test_the_upper_body_share_of_the_displacement_is_the_model_s_com_against_dra
     and bends the knees (the squat), the model's upper body changing along it. A model whose upper
     body is the plant's has none; a light one, whose CoM moves less than the robot's, gives a
     negative share that grows with the depth."""
-    from afc_drake.kinematics.com_kinematics import body_mass_and_com, set_body_mass_and_com
+    from afc_drake.kinematics.upper_body import body_mass_and_com, set_body_mass_and_com
 
     q0 = stance[0]
     base = plant.GetBodyByName(REEMC.base_body)

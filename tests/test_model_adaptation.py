@@ -19,12 +19,9 @@ from afc_drake.adaptation.parameter_estimation import (
     prior,
     upper_body_regressor,
 )
-from afc_drake.kinematics.com_kinematics import (
-    body_mass_and_com,
-    compute_task_kinematics,
-    set_body_mass_and_com,
-)
+from afc_drake.kinematics.com_kinematics import compute_task_kinematics
 from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.kinematics.upper_body import body_mass_and_com, set_body_mass_and_com
 from afc_drake.numerics.small_linalg import quat_to_rotation
 from afc_drake.robot.description import describe
 from afc_drake.robot.models import standing_positions

@@ -197,7 +197,7 @@ def humanoid_metrics(scenario, log, station) -> dict:
             m["com_z_displacement_rmse_m"] = rmse(moved[:, 2])
             split = {}
             if "controller_model_upper_body_parameters_si" in log:
-                from afc_drake.kinematics.com_kinematics import body_mass_and_com  # noqa: PLC0415
+                from afc_drake.kinematics.upper_body import body_mass_and_com  # noqa: PLC0415
 
                 base_mass, base_com = body_mass_and_com(plant.GetBodyByName(robot.base_body), context)
                 geometry = upper_body_displacement_error(com_z, X, log["controller_model_upper_body_parameters_si"],
@@ -397,7 +397,7 @@ def model_truth(scenario, station, at_time_s: float) -> dict:
     body (mass kg, CoM m in the base frame), true-over-nominal torque factors, and the plant's
     friction: stiction ``alpha_0 + alpha_1`` and Coulomb ``alpha_0`` (N m), viscous ``sigma_2``
     (N m s/rad), with ``plant.friction_change`` applied after its time."""
-    from afc_drake.kinematics.com_kinematics import body_mass_and_com  # noqa: PLC0415
+    from afc_drake.kinematics.upper_body import body_mass_and_com  # noqa: PLC0415
     from afc_drake.plant.config import joint_friction  # noqa: PLC0415
 
     plant = station.plant

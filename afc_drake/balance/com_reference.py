@@ -100,7 +100,7 @@ class ComReference(LeafSystem):
         config: the squat profile.
         initial_com_m: the initial CoM (3, world); None = latch it from `com_position_m`.
         anchor: the model's CoM at the initial pose as a function of its upper body
-            (`com_kinematics.UpperBodyAnchor`); None = the initial CoM is fixed.
+            (`upper_body.UpperBodyAnchor`); None = the initial CoM is fixed.
         sample_period_s: None = the output follows time continuously (it then changes at every
             plant step and makes every downstream block recompute at the plant rate); a period
             (the controller's, e.g. 1 / 200 Hz) = the reference is evaluated at each sample time
