@@ -5,84 +5,22 @@
 "State Estimation for a Humanoid Robot" (IROS 2014): the state holds the base, both soles (position
 AND orientation) and the IMU biases; the IMU drives the prediction and the leg forward kinematics
 (sole pose relative to the base, from the encoders) is the measurement. The paper ([13] in
-Sec. II-A) uses such a filter but prints no equations for it, so this docstring numbers them (E1)-(E8)
-(``docs/equations.md`` restates them) and the functions cite those numbers.
+Sec. II-A) prints no equations for it; ``docs/equations.md`` ("Floating-base EKF") defines and
+numbers them (E1)-(E8), with the frames, the states, the observability and the reasons, and the
+code cites those numbers:
 
-Frames and symbols: W world (z up), B the base (pelvis) body, I the IMU frame (the description's
-``imu_frame``, fixed to the base, any pose; ``X_BI`` comes from the controller plant),
-S_L / S_R the sole frames. ``g`` is the world gravity vector (0, 0, -9.81). Gyro ``omega_I`` and
-accelerometer ``f_I`` are in I; ``f_I = R_IW (a_WI - g)`` (specific force, Drake's
-`Accelerometer`).
+    (E1)        the IMU sample in the base frame, bias-corrected;
+    (E2), (E3)  the prediction over one period and its error transition ``F`` and noise ``Q``;
+    (E4)-(E6)   each anchored sole's kinematic measurement, residual, Jacobian ``H`` and the
+                Joseph-form Kalman update;
+    (E7)        contact switching: which soles are measured, the touch-down re-anchor;
+    (E8)        the outlier gate on each sole's normalized innovation squared.
 
-Nominal state x (`EkfNominal`, world frame unless noted):
-    p_WI, v_WI   position and velocity of the IMU origin (not of the base origin: filtering the
-                 IMU point makes the lever arm ``p_BI`` exact without an angular acceleration;
-                 the output converts to the base origin),
-    R_WB         base orientation (a rotation matrix, 9 numbers row by row in the context),
-    p_WS, R_WS   each sole's position and orientation (stationary while in contact),
-    b_a, b_g     accelerometer and gyro biases, in I.
-Error state (27): ``[dp, dv, dtheta, dp_L, dtheta_L, dp_R, dtheta_R, db_a, db_g]``, rotations
-local (right) errors: ``R = R_hat Exp(dtheta)`` (`ekf_math.retract`). Both packed vectors (the
-nominal state's in the context, the error state's) are defined once, in `ekf_layout`; the
-math of (E1)-(E8) is in `ekf_math`; this module holds the config and the Drake system.
-
-    (E1) IMU in the base: ``omega_B = R_BI (omega_I - b_g)``, ``f_B = R_BI (f_I - b_a)``,
-         ``a_WI = R_WB f_B + g``.
-    (E2) prediction over dt: ``p += v dt + a dt^2 / 2``, ``v += a dt``, ``R_WB <- R_WB Exp(omega_B
-         dt)``; soles and biases constant (random walks).
-    (E3) error transition ``F`` (`predict_jacobian`) and process noise ``Q`` (`process_noise`):
-         white IMU noise, bias random walks, sole random walks (small in contact, large in swing).
-    (E4) kinematic measurement per sole S (`kinematics_measurement`): ``p_BS = R_WB^T (p_WS -
-         p_WI) + p_BI`` and ``R_BS = R_WB^T R_WS``, compared with forward kinematics of the
-         encoder readings on the controller's own plant.
-    (E5) residual (`kinematics_residual`): ``p_BS_meas - p_BS``, ``Log(R_BS^T R_BS_meas)``; its
-         Jacobian ``H`` (`kinematics_jacobian`).
-    (E6) update (`kalman_update`): ``K = P H^T (H P H^T + N)^-1``, ``x <- x [+] K r``, Joseph form
-         ``P <- (I - K H) P (I - K H)^T + K N K^T`` (the small reset Jacobian of the rotation
-         errors is neglected, as in Bloesch et al.).
-    (E7) contact switching, per tick, from the schedule ``c_S`` (1 for a load share of at least
-         ``contact_min_load_share``, 0 below it or swinging) and the
-         flag ``a_S`` "sole S anchored" (kept in the state; both 1 after an initialisation in
-         double support):
-           * ``Q`` of (E3) is the one of ``c = (c_L, c_R)`` (the swing random walk for a sole with
-             ``c_S = 0``);
-           * the update (E5), (E6) uses the soles with ``c_S a_S = 1`` only (``N`` of those): a
-             swinging sole's kinematics never enter it;
-           * touch-down (``c_S = 1``, ``a_S = 0``, valid encoders), after the update of the
-             other sole: re-anchor S at the forward kinematics from the updated base,
-             ``p_WS = p_WI + R_WB (p_BS_meas - p_BI)``, ``R_WS = R_WB R_BS_meas``, and replace
-             its rows and columns of P by those of this function of the base error and the
-             kinematic noise n: ``dp_S = dp - R_WB [p_BS_meas - p_BI]x dtheta - R_WB n_p``,
-             ``dtheta_S = R_BS_meas^T dtheta + n_theta``, i.e. with ``J`` that 6 x 6 map of
-             ``(dp, dtheta)``: ``P_SS = J P_bb J^T + diag(s_p^2 I, s_theta^2 I)``, ``P_S* = J P_b*``
-             (``s_p``, ``s_theta`` the kinematic sigmas of (E6)). The touch-down sample is spent
-             on the re-anchor (its residual would be zero, its information counted twice): S
-             enters the update from the next tick; then ``a_S = 1``;
-           * lift-off (``c_S = 0``): ``a_S = 0``; nothing else changes, the sole state is left to
-             its random walk until the next touch-down.
-    (E8) outlier gate (``sole_outlier_gate`` g > 0): before the update, each sole to be measured
-         gets its normalized innovation squared ``d_S = r_S^T (H_S P H_S^T + N_S)^-1 r_S`` (its
-         6 rows of (E5)). A sole with ``d_S > g`` has moved although the schedule has it down
-         (an unloaded foot lifted by a push, a slipping or rolling sole): it is left out of the
-         update (of two such soles the one with the smaller ``d_S`` stays in) and taken as
-         lifted, ``a_S = 0``: scheduled down, it touches down again at the next tick, re-anchored
-         where its kinematics put it (E7), and is measured from the tick after. A foot that goes on
-         moving fails the gate again within a few ticks, so its motion barely reaches the base.
-         A sole swinging at the initialisation is initialised from the kinematics but not
-         anchored (``a_S = 0``), and the level-ground prior uses the soles in contact only.
-
-Observability (standing, both soles in contact): relative base-sole pose and base velocity
-(through the stationary soles) are measured directly; the gyro bias is fully observable (the
-sole orientations are stationary states, so even the yaw-rate bias shows up as relative rotation);
-of the accelerometer bias only the component along gravity is observable from the IMU and the
-kinematics alone, its horizontal components are indistinguishable from base tilt. What separates
-them is the prior that the ground is level: the default initialisation (`initial_state_from_legs`)
-puts both soles flat on z = 0 with a tight orientation covariance, so the tilt stays anchored to
-the soles and the horizontal accelerometer bias converges too. Absolute x, y and yaw are not
-observable (they are conventions of the initialisation: sole midpoint at ``initial_sole_midpoint
-_xy_m``, base yaw ``initial_yaw_rad``). In single support the stance sole alone does the same
-(relative pose, velocity, gyro bias, tilt through its orientation); the swinging sole's state is
-unobserved and its covariance grows until the re-anchor of (E7).
+Nominal state (`EkfNominal`): the IMU origin's position and velocity ``p_WI``, ``v_WI`` (world),
+the base orientation ``R_WB``, each sole's ``p_WS``, ``R_WS``, and the biases ``b_a``, ``b_g``
+(in the IMU frame); error state (27) ``[dp, dv, dtheta, dp_L, dtheta_L, dp_R, dtheta_R, db_a,
+db_g]``. Both packed vectors are defined once, in `ekf_layout`; the math of (E1)-(E8) is in
+`ekf_math`; this module holds the config and the Drake system.
 """
 
 import logging

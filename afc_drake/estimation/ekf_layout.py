@@ -60,7 +60,7 @@ def _blocks(spec) -> tuple[Block, ...]:
     return tuple(blocks)
 
 
-#: The filter's state, in the order of both packed vectors (see the module docstring of `ekf`).
+#: The filter's state, in the order of both packed vectors (docs/equations.md, (E1)-(E8)).
 BLOCKS = _blocks(
     [("p_WI", None, "p", VECTOR), ("v_WI", None, "v", VECTOR), ("R_WB", None, "theta", ROTATION)]
     + [entry for k, side in enumerate(SOLE_NAMES)
@@ -106,7 +106,12 @@ MEAS_P, MEAS_THETA, MEAS_DIM = 0, 3, 6
 
 @dataclass(frozen=True)
 class EkfNominal:
-    """The filter's nominal state (see the module docstring of `ekf`); arrays are not to be mutated."""
+    """The filter's nominal state (docs/equations.md, (E1)-(E8)); arrays are not to be mutated.
+
+    ``p_WI``, ``v_WI``: the IMU origin's position and velocity (world, m, m/s); ``R_WB``: the base
+    orientation; ``p_WS``, ``R_WS``: each sole's pose (world, tuples in `SOLE_NAMES` order);
+    ``b_a``, ``b_g``: the accelerometer and gyro biases (IMU frame, m/s^2, rad/s).
+    """
 
     p_WI: np.ndarray
     v_WI: np.ndarray

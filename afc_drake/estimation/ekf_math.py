@@ -1,5 +1,5 @@
-"""The EKF's math, Eq. (E1)-(E8) of `ekf`'s module docstring: plain functions and the kernels a
-tick runs.
+"""The EKF's math, Eq. (E1)-(E8) of docs/equations.md: plain functions and the kernels a tick
+runs.
 
 The kernels (`afc_drake.jit`) work on the packed nominal state and the error state of
 `ekf_layout` and index them only by its offsets (``X_*``, ``E_*``); the plain functions take and
