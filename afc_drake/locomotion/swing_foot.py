@@ -1,65 +1,20 @@
 """The swing-foot task of the walking controller: a PD on the swinging sole's pose.
 
-While a sole swings (its load share `TaskKinematics.load_share` is 0) the TSID (Eq. (2b)) makes
-it move with the spatial acceleration this block asks for, with no wrench on it
-(`tsid.swing_sole_rows`). The request is a PD on the sole's pose about the planned trajectory
-(`footsteps.swing_foot_trajectory`), world frame, sole origin:
+Rules (S1)-(S6), defined in docs/equations.md ("The swing-foot task"):
 
-    a^d     = a_ref + K_p (p_ref - p_WS) + K_d (v_ref - v_WS)                      (S1)
-    alpha^d = alpha_ref + K_R Log(R_ref R_WS^T) + K_w (w_ref - w_WS)                (S2)
-
-with ``R_ref = R_z(yaw_ref)`` (the sole kept flat, turned to the planned heading), ``w_ref =
-[0, 0, yaw rate]``, ``alpha_ref = [0, 0, yaw acceleration]``, and ``Log`` the rotation vector
-(world). Soles in contact get zero: their rows of Eq. (2b) keep them fixed.
-
-A sole weighs little: the torques (S1)/(S2) ask of the swinging leg's joints are small against
-their friction (an ankle's few N m move a foot of ~0.02 kg m^2 at hundreds of rad/s^2), and
-the paper's compensator sees only the CoM and base errors. So the block adds an impedance in
-the swinging leg's joints, in physical units that do not shrink with the foot's inertia:
-
-    tau_sw = J_S,j^T [K_f (p_ref - p_WS) + D_f (v_ref - v_WS);
-                      K_n Log(R_ref R_WS^T) + D_n (w_ref - w_WS)]                     (S3)
-
-(``J_S,j``: the sole's Jacobian wrt the joints, world; it reaches the swinging leg's joints
-only), added to the command. Discrete at the controller's rate, so the gains stay below what a
-5 ms sample allows on a foot's inertia (see `SwingFootConfig`).
-
-In double support a sole the plan has put down may still hover: the swing tracks a few
-millimetres high, the touch-down is planned, not detected, and the TSID's contact rows
-(zero acceleration, the small wrench of its load share) hold such a sole at whatever velocity it
-has, so it drifts until it lands. So the lighter sole keeps the
-impedance (S3) towards its planned pose, at rest (the reference's double-support value: the
-footstep that has just landed at its placement, later the next swing foot where it stands),
-while its load share is below ``hold_below_share``:
-
-    tau_hold = J_S,j^T [K_f (p_ref - p_WS) - D_f v_WS; K_n Log(R_ref R_WS^T) - D_n w_WS]    (S5)
-
-On the ground where it was planned its errors are ~0 and so is tau_hold.
-
-(S6) Stance hold (``stance_hold``, off by default): while both soles carry their full share (1:
-standing, not in a weight transfer) each gets the same impedance towards the pose it stood at
-when they came to it (its position, and flat at its heading; both captured at that tick, or at
-the first):
-
-    tau_stance = J_S,j^T [K_f (p_0 - p_WS) - D_f v_WS; K_n Log(R_z(psi_0) R_WS^T) - D_n w_WS]   (S6)
-
-On the ground where it stands it is ~0. It is for a sole that leaves the ground while the
-schedule has it down: a lateral push rolls the robot onto one sole's edge and the unloaded sole
-lifts, and the stance torques the TSID computes for a fixed sole (with the wrench the
-distribution still asks of it) then fling it, in position and in yaw. The hold brings it back
-where it stood.
-
-A sole the contact schedule releases (`contact_schedule` (C3): it moves while the plan has it
-down) swings with (S1)-(S4) towards that same pose, at rest, instead of the plan's swing
-reference, and the other sole keeps (S6)'s hold meanwhile.
-
-The adaptive compensator (Eq. (12)-(16)) learns the swinging leg's friction from that leg's own
-error: the sliding variable of the swing-foot task, actual minus desired as in Eq. (13),
-
-    sigma_S = [(v_WS - v_ref) + K_p/K_d (p_WS - p_ref); (w_WS - w_ref) - K_R/K_w Log(R_ref R_WS^T)]   (S4)
-
-is stacked under the CoM and base rows (`task_sliding.TaskSlidingVariable`), with the sole's
-Jacobian at the stance sole fixed.
+    (S1)/(S2)  a PD on the swinging sole's pose about the plan: the spatial acceleration
+               ``[a^d; alpha^d]`` (world, sole origin) the TSID gives a swinging sole
+               (`tsid.swing_sole_rows`); zero for the soles in contact;
+    (S3)       the swinging leg's joint impedance ``tau_sw = J_S,j^T [K_f e_p + D_f de_p;
+               K_n e_R + D_n de_R]`` (N m), added to the command: a foot is too light for (S1)/(S2)
+               alone to move it against its joints' friction;
+    (S4)       the swinging sole's sliding variable, actual minus desired like Eq. (13)'s,
+               stacked under the CoM and base rows (`task_sliding.TaskSlidingVariable`);
+    (S5)       in double support, the (S3) impedance at rest on the lighter sole towards its
+               planned pose while its load share is below ``hold_below_share``;
+    (S6)       stance hold (``stance_hold``): while both soles carry their full share, each gets
+               the (S3) impedance towards the pose it stood at when they came to it; a sole the
+               contact schedule releases ((C3)) swings with (S1)-(S4) towards that pose.
 """
 
 from dataclasses import dataclass
