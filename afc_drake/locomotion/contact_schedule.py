@@ -1,57 +1,22 @@
 """The contact schedule a walk uses: the plan's, corrected by the estimated sole wrenches.
 
-The plan (`footsteps.load_shares`) says when each sole swings. A real foot lands when it
-touches the ground, which is not exactly then: a heel that meets the floor 20 ms early, a
-floor a few millimetres high. The controller has no force sensor; what it has is the wrench the
-joint torques imply at each sole, the generalized-momentum residual of the momentum observer
-(`momentum_observer.observe`, ``F_hat = J_cj^-T r_j``): it stays near zero on a swinging sole
-(only the leg's unmodelled friction shows) and jumps when the sole meets the ground.
+The plan (`footsteps.load_shares`) says when each sole swings; a real foot lands when it touches
+the ground. The controller has no force sensor: it reads each sole's normal force ``f_z`` (world,
+N) from the momentum observer's estimate of the sole wrenches (`momentum_observer.observe`), as
+its rise ``f_z - b`` over a low-pass ``b`` of its own swing values when
+``baseline_time_constant_s`` > 0. Rules, defined in docs/equations.md ("Touch-downs from the
+estimated sole wrench"):
 
-Rule (C1), per sole, each tick:
+    (C1)  early touch-down: a swinging sole past ``earliest_touchdown_fraction`` of its swing whose
+          force exceeds ``touchdown_force_n`` is **landed** (share ``max(plan, early_share)``)
+          until the plan has it in contact again;
+    (C2)  late touch-down (``late_hold_s`` > 0): a sole the plan puts down is **held** swinging
+          (share 0) until its force shows the landing, for at most ``late_hold_s``;
+    (C3)  released sole (``release_speed_mps`` > 0): in double support a sole that moves while
+          the plan has it down is **released** (share 0), held towards where it stood
+          (`swing_foot` (S6)), until it is slow and back on the ground.
 
-- a sole the plan lets swing is declared **landed** when its estimated normal force
-  ``f_z = F_hat_z`` (world) exceeds ``touchdown_force_n`` while its swing is past
-  ``earliest_touchdown_fraction`` of the planned swing time (so the lift-off's own transient,
-  and a heavy-footed lift, are not mistaken for a landing);
-- a landed sole stays in contact (a bouncing heel does not switch it back), with load share
-  ``max(plan, early_share)``: it is fixed in the TSID and Eq. (13), and carries a small share of
-  the load until the plan's transfer takes it to 1;
-- the latch clears when the plan itself has the sole in contact again.
-
-Rule (C2), with ``late_hold_s`` > 0: a sole the plan puts down is **held** swinging (load share
-0) until its estimated normal force shows the landing, for at most ``late_hold_s`` after the
-planned touch-down. A swing that tracks a few millimetres high lands late; without the hold the
-plan would fix a sole that still hovers (the TSID's contact rows, the distribution's load, the
-EKF's sole state), and the robot would lean on a foot that is not yet down. The walking reference
-keeps the sole descending at ``walking.landing_speed_mps`` below the ground for as long
-(`walking_reference.WalkingPlan.sample`), so that it lands moving and the landing shows in the
-estimate at once (a sole that approaches at rest touches with tens of N, under the estimate's
-noise).
-
-The force both rules compare with ``touchdown_force_n`` is the estimate's rise over its own
-recent swing value when ``baseline_time_constant_s`` > 0 (``f_z - b``, ``b`` a first-order
-low-pass of ``f_z`` over the ticks before, while the sole swings): on a swinging sole the estimate
-carries a slowly varying offset of the leg's unmodelled friction (tens of N), which a landing's
-jump stands out from, and an absolute threshold above that offset would wait for more load.
-
-Rule (C3), with ``release_speed_mps`` > 0: in double support (the plan has both soles down), a
-sole that moves is **released** (load share 0) until it is back on the ground. A lateral push
-puts the robot on one sole (rolled onto its outer edge); the other sole hovers a millimetre up,
-unloaded, and the stance torques the TSID computes for a sole it takes as fixed, with the wrench
-the distribution still asks of it, slide it and turn it about its normal. The sign is the
-sole's horizontal speed: a loaded sole, even one rolling on its edge, barely moves its origin,
-while the hovering sole's speeds up as soon as it lifts. So a sole whose horizontal speed
-(world, at its origin, the controller model's kinematics at the estimate) exceeds
-``release_speed_mps`` while the other sole stays is released; it swings, held towards where it
-stood (`swing_foot` (S6)), and it is back (the plan's share again) once it has been released for
-``release_min_s`` and its speed is below ``reland_speed_mps`` with its lowest corner at most
-``reland_height_m`` above the other sole's (`lowest_corner_heights`: the other sole may stand on
-its edge, its origin a centimetre up). One sole at a time: the other carries the robot. Only
-once the plan has had both soles at their full share for ``release_after_s``: in a weight
-transfer, and in the settling after a step, the load moves between the soles and a light sole
-slides a little while it is still needed.
-
-The plan's lift-off is kept as planned: an unloaded sole lifts when it is told to.
+The plan's lift-off is kept as planned.
 """
 
 from dataclasses import dataclass
@@ -66,7 +31,7 @@ from afc_drake.robot.description import rectangle_corners
 
 @dataclass
 class ContactDetectionConfig:
-    """``controller.walking.contact_detection``: (C1)."""
+    """``controller.walking.contact_detection``: the thresholds of (C1)-(C3) (docs/equations.md)."""
 
     #: Declare touch-downs from the estimated sole wrench (false: the plan alone). Off by default
     #: (diagrams/walk.yaml turns it on, with a landing speed): a sole that approaches at rest
