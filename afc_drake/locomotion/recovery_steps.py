@@ -3,59 +3,24 @@
 The counterpart of `walking_reference` for a robot that is not told to walk: a thin Drake
 `LeafSystem`, `RecoveryStepReference`, with the walk's outputs, and pure kernels beside it
 (numpy only). Symbols as in `dcm_plan` (world frame, xy unless said otherwise; xi the
-DCM ``c + cdot / omega``, p the CoP, omega ``sqrt(g / z0)``).
+DCM ``c + cdot / omega``, p the CoP, omega ``sqrt(g / z0)``). Rules, defined in
+docs/equations.md ("Recovery steps"):
 
-Trigger (R1). While no step is under way, the estimated DCM is compared with the support
-polygon (the convex hull of both soles' rectangles): a step starts at the first tick at which
+    (R1)  trigger: a step starts when the estimated DCM comes within ``trigger_margin_m`` of the
+          support polygon's edge, ``max_e n_e . (xi - a_e) > -trigger_margin_m``
+          (`distance_beyond_edges`);
+    (R2)  which foot: the one on the side the DCM has gone to swings; the other stands with its
+          CoP at the point of its sole nearest xi (`nearest_point_in_sole`);
+    (R3)  the plan: CoP knots from the trigger to the new feet's midpoint, the DCM and CoM in
+          `dcm_plan`'s closed form, the CoM lowered by ``crouch_m`` for the swing;
+    (R4)  the capture step: the plan's ``xi(t0) = b + A f`` is affine in the footstep f, and
+          ``f = A^-1 (xi - b)`` starts it at the measured DCM;
+    (R5)  timing: the longest of ``swing_durations_s`` whose footstep is in reach (`in_reach`),
+          else the shortest, clamped, and with ``stand_while_inside`` not while the DCM is still
+          inside the polygon;
+    (R6)  step adjustment: (R4) re-solved at every tick of the swing from the measured state.
 
-    d(xi) = max_e n_e . (xi - a_e) > -trigger_margin_m,                                  (R1)
-
-the largest signed distance of xi beyond an edge line (n_e the edge's outward unit normal, a_e a
-point on it; negative inside, the exact distance to the boundary while inside). A robot whose
-DCM stays inside the polygon can stop over it without a step (the CoP goes under xi); one whose
-DCM leaves it cannot.
-
-Which foot (R2). The foot on the side the DCM has gone to, laterally from the feet's midpoint
-in the feet's frame (left if it has gone left): it is the foot that has to go there. The other
-stands, its CoP `nearest_point_in_sole` to xi (``cop_margin_m`` inside its edges), where it
-slows the DCM most.
-
-The plan (R3), from the tick t0 of the trigger. CoP knots: at t0 the point of the soles
-nearest xi (where a saturated CoP is); ``weight_shift_s`` later (the swing foot's lift-off) the
-stance CoP p_s, held through the swing T_ss; after the touch-down the CoP goes to the new foot's
-centre f in ``landing_shift_s`` (its load share goes to 1 meanwhile), and from there, in
-``final_double_support_s``, to the midpoint of the new feet, where the DCM ends
-(``xi(T_end) = p(T_end)``, `dcm_plan.DcmPlan`). The backward recursion makes the
-plan's xi(t0) affine in the footstep f::
-
-    xi_plan(t0) = b + A f,                                                                (R4)
-
-(f enters through the last knot only), so the footstep that makes the plan start at the
-measured DCM is ``f = A^{-1} (xi - b)``: the plan's CoM starts at the measured CoM with the
-measured velocity, and the robot ends at rest over its new feet. This is the capture point
-of Pratt et al. (2006), "Capture point: a step toward humanoid push recovery", and of
-Englsberger et al. (2015), with the stance CoP held over the swing.
-
-Timing (R5). The swing lasts the longest of ``swing_durations_s`` whose footstep (R4) lies
-within reach: within ``max_reach_m`` of the CoM the plan predicts at the touch-down, and
-``max_forward_m`` ahead, ``max_backward_m`` behind, and between ``min_width_m`` and
-``max_width_m`` to the side of the stance foot (stance sole frame). The CoM goes down by
-``crouch_m`` over the swing (and back up after it), which lengthens the stepping leg's reach. A longer swing
-lets the DCM run further from p_s, so the step grows with it: a hard push gets a quick step.
-If none reaches, the shortest swing and its footstep clamped into reach (the plan then does
-not start at the measured DCM; the CoM PD takes up the difference). With
-``stand_while_inside`` such a step is not taken while the DCM is still inside the support
-polygon (within ``trigger_margin_m`` of its edge): the CoP at the edge can still bring it back,
-and a step that cannot reach where the capture point says is mostly a sidestep with the loaded
-foot, whose weight shift throws the DCM further out. Once the DCM is out, the clamped step is
-the better chance.
-
-Step adjustment (R6). Through the swing, up to ``freeze_before_touchdown_s`` before its
-touch-down, (R4) is solved again at every tick from that tick's measured CoM and DCM (same foot,
-timing and stance CoP): the plan starts at the measured state, and the footstep follows the DCM.
-
-After the touch-down (once ``min_double_support_s`` has passed) (R1) is checked again on the
-new feet, so a push too hard for one step gets another, up to ``max_steps``. When a plan is
+After the touch-down (R1) is checked again on the new feet, up to ``max_steps``; when a plan is
 over the robot stands where it ended, over its new feet (crouched, unless ``rise``).
 """
 
@@ -82,7 +47,7 @@ class RecoveryStepConfig:
     """``controller.recovery_steps``: with ``enabled: true`` (and
     ``controller.walking.enabled``) the robot does not walk the footstep plan of
     ``controller.walking``: it stands, and steps when a push moves its DCM out of the support
-    polygon (module docstring, (R1)-(R6)). The swing-foot task, touch-down detection, step
+    polygon ((R1)-(R6) of docs/equations.md). The swing-foot task, touch-down detection, step
     height and landing speed are ``controller.walking``'s."""
 
     enabled: bool = False
