@@ -4,8 +4,8 @@ CPython's cyclic collector runs when enough container objects (tuples, lists, da
 been allocated, and a collection of the oldest generation walks every tracked object in the
 process: after importing pydrake, NumPy and matplotlib and building a diagram, that is some
 10^5 objects, all of them alive until the run ends. A collection that lands inside a controller
-tick makes that tick the slowest of the run (the squat's p99 tick: 1.05-1.35 ms without the
-freeze below, 0.84-0.88 ms with it, p50 unchanged at ~0.78 ms; ``scripts/benchmark_controller.py``).
+tick makes that tick the slowest of the run (the p99 tick; ``scripts/benchmark_controller.py``
+measures it, docs/results.md).
 
 :func:`frozen_heap` moves everything alive when the loop starts (the imports, the diagram, its
 contexts) into the collector's permanent generation for the length of the loop, Python's own

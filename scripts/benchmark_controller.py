@@ -123,7 +123,7 @@ def time_ticks_versus(scenario, other, log, max_ticks: int) -> dict:
     """`time_ticks` of two controllers (``scenario``'s and ``other``'s) on the same measurements,
     their ticks interleaved (one of each, in turn), so that both meet the same machine: the
     ratio of their figures is what the difference between them costs, whatever the machine's
-    speed at the hour (a shared machine drifts by up to 2x; tick by tick both drift alike)."""
+    speed at the hour (a shared machine's speed drifts; tick by tick both drift alike)."""
     first, second = _Replay(scenario, log), _Replay(other, log)
     a, b = [], []
     with frozen_heap():
@@ -231,8 +231,8 @@ def main() -> None:
                  for name in rounds[0]["tick"]},
     }
     # The best round of each figure: what the code costs when no burst of interference from the
-    # shared machine's other tenants (a few consecutive ticks 2-3x slower, with Python's collector
-    # off too) fell into the round; the median shows what such bursts do.
+    # shared machine's other tenants (a few consecutive ticks slower, with Python's collector off
+    # too) fell into the round; the median shows what such bursts do.
     result["best"] = {
         "closed_loop_realtime_factor": max(r["closed_loop"]["realtime_factor"] for r in rounds),
         "closed_loop_without_loggers_realtime_factor_cpu": max(

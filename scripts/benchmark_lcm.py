@@ -10,8 +10,8 @@ publish p50/p99/max and deadline misses. Also the direct simulation's CoM z RMSE
 the ratio over LCM can be read.
 
 The machine's load average is printed before and after: on a shared machine the timing is only
-as good as the share of the two cores the processes got (the controller's time grows by ~1.5x
-when the robot's simulation keeps the other core busy).
+as good as the share of the two cores the processes got (the controller's time grows when the
+robot's simulation keeps the other core busy).
 
 Usage: ``python scripts/benchmark_lcm.py [SCENARIO] [--rounds 3] [--out runs/benchmark_lcm]``.
 """

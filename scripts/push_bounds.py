@@ -8,12 +8,9 @@ loaded one, and its outer edge the furthest the CoP can go. Every bound is optim
 jumps to the edge when the push starts and stays there; no tilt of the base, no friction, no
 torque limit), so a controller that misses one of these misses physics, not tuning:
 
-1. Standing, no step. With the CoP at the edge, d from the CoM, from the push's start, the DCM
-   xi = c + cdot / omega ends the push inside the support polygon iff
-
-       J <= d m omega^2 tau e^(omega tau) / (e^(omega tau) - 1)                         (B1)
-
-   (-> d m omega as tau -> 0; the standing bound of the capture point, Pratt et al. 2006).
+1. Standing, no step, (B1) of docs/equations.md: the largest impulse after which the DCM
+   xi = c + cdot / omega is still inside the edge the CoP stands at from the push's start
+   (`standing_bound_ns`).
 2. Side step with the loaded foot. It can lift only once the CoP is under the other foot (its
    inner edge, the nearest point to the DCM); the DCM runs away from that point meanwhile, and
    the new sole's outer edge must reach xi at its touch-down T.
@@ -32,9 +29,8 @@ kept ``--clearance`` apart (the model files have no collision geometry of the le
 ours and the radius is a guess: REEM-C's thighs are about 0.1 m across). The least time to the
 landing pose is the slowest joint's quintic rest-to-rest move, ``1.875 |dq| / v_max`` (a lower
 bound: the swing path around the stance leg is longer), after ``--lift-delay`` from the push's
-start. Torque limits are not checked, and they bind: a prototype of the cross-over on the full
-stack (REEM-C, 55 and 60 N s) fell, its TSID asking the hips and ankles for several times their
-effort limits in a 0.3-0.4 s swing.
+start. Torque limits are not checked, and they bind (docs/results.md: the cross-over prototype on
+the full stack).
 
 Usage: ``python scripts/push_bounds.py [--robot reemc_c] [--impulse 60] [--duration 0.1]
 [--leg-radius 0.05]``; prints the bounds and the cross-over table (m, s, N s).

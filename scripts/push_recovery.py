@@ -9,8 +9,8 @@ impulse is bisected for two thresholds:
   more than 1 mm (``min_active_contacts == 8``, ``foot_slip_max_m <= 0.001``).
 
 The bisection assumes the outcome is monotone in the impulse. Survival need not be: with a
-soft horizontal CoM a large push can be survived on a rolled sole that a smaller one is not (with
-4 rad/s, 30 N s survived and 22.5 N s fell), so "largest survived" is the bisection's answer, not
+soft horizontal CoM a large push can be survived on a rolled sole that a smaller one is not
+(docs/results.md), so "largest survived" is the bisection's answer, not
 a guarantee for every smaller impulse.
 
 Usage: ``python scripts/push_recovery.py [--max-impulse 40] [--resolution 0.5] [--set YAML]
@@ -20,7 +20,7 @@ e.g. ``--set "{controller: {centroidal: {cop_region: corners, min_corner_force_n
 QP keeps every sole corner loaded), with ``kp_com_horizontal_n_per_m: 774, kd_com_horizontal_ns_per_m:
 464.4`` added (a soft horizontal CoM, 3 rad/s, that gives way under the push) and
 ``regularization: 0.01`` (a saturated split that stays off the light sole's limits: the settings
-of tests/test_balance_closed_loop.py's push test, 31.9 N s with the feet flat), or ``--set "{controller: {disturbance_observer: {enabled:
+of tests/test_balance_closed_loop.py's push test), or ``--set "{controller: {disturbance_observer: {enabled:
 true, time_constant_s: 0.002}}}"`` (the pelvis-wrench estimate in the distribution and the TSID).
 """
 

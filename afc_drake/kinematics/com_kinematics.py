@@ -182,8 +182,8 @@ def compute_task_kinematics(
 
     ``upper_body``: the model's base body is evaluated as `UpperBodyChange.new` instead of the
     one ``plant_context`` holds (`UpperBodyChange.built`; `change_upper_body`), without touching
-    the context: resetting a body's inertia invalidates the context's caches, which cost ~50 us a
-    tick to recompute.
+    the context: resetting a body's inertia invalidates the context's caches, which are costly to
+    recompute every tick.
 
     The base quaternion in ``x`` is normalised first (an estimator's quaternion need not be).
     ``handles``: `ModelHandles.of(plant, robot)` (a system keeps its own, to skip the frame

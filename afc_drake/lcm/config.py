@@ -42,8 +42,7 @@ class LcmConfig:
     #: inside LCM; the sequence gaps count them).
     queue_capacity: int = 256
     #: The controller polls LCM without sleeping while it waits for a status: its core stays
-    #: awake and it answers sooner (measured on 2 cores, the squat in real time: receive to
-    #: publish p50 1.67 -> 0.98 ms, p99 2.53 -> 1.66 ms). It keeps one core busy: pin the
+    #: awake and it answers sooner. It keeps one core busy: pin the
     #: controller and the robot to different cores (``--cpu``). False: it waits in ``select``.
     controller_spin_wait: bool = True
     #: Controller side: no new valid status for more than this many ticks -> zero current.

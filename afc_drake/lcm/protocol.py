@@ -107,8 +107,8 @@ class JointLayout:
     ending with ``num_joints``), the joint names (length-prefixed, NUL-terminated) and the float
     arrays, big-endian. For a fixed joint list all of it but the values is known in advance, so
     a message is decoded by comparing the names' bytes and reading the doubles in one call, and
-    encoded by joining pre-built bytes: some ten times faster than the generated code, on a
-    control loop's path. A message that does not fit the layout is left to the generated
+    encoded by joining pre-built bytes: faster than the generated code, on a control loop's
+    path. A message that does not fit the layout is left to the generated
     decoder, which says what is wrong with it (:func:`parse_status`, :func:`parse_command`).
     """
 

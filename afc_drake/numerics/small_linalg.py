@@ -2,10 +2,10 @@
 
 The per-tick math runs in compiled kernels (`afc_drake.jit`), which call LAPACK directly:
 `min_norm_solution_kernel`, `skew`, `cross3` and `quat_to_rotation_kernel` serve them. `solve` is for the math that stays in Python
-(the disturbance observer): for matrices this small ``numpy.linalg.solve`` spends ~90 % of its
-~25 us in its Python wrapper (argument checks, an error-state context, the gufunc dispatch);
-Eigen's LU inverse through ``pydrake.math.inv`` costs ~6 us, and the product with the
-right-hand side ~2 us more. The inverse is the LU solve of the identity, so for the
+(the disturbance observer): for matrices this small ``numpy.linalg.solve`` spends most of its
+time in its Python wrapper (argument checks, an error-state context, the gufunc dispatch), and
+Eigen's LU inverse through ``pydrake.math.inv`` and the product with the right-hand side cost
+less. The inverse is the LU solve of the identity, so for the
 well-conditioned matrices met here the result agrees with ``solve`` to rounding
 (tests/test_small_linalg.py).
 """

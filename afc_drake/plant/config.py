@@ -26,8 +26,8 @@ class ImuConfig:
     #: Each accelerometer reading is the mean of its samples since the controller's last tick
     #: (an IMU's decimation filter, or its delta-velocity over the tick), not its latest sample
     #: (`afc_drake.plant.sensors.SampleMean`). The latest sample aliases what is faster than the
-    #: controller: a sole landing at 0.15 m/s jolts the pelvis for a few ms, and one 1 ms sample of
-    #: five taken for the tick's acceleration left the EKF's vertical velocity 14 mm/s off. The gyro
+    #: controller: a sole landing jolts the pelvis for a few ms, shorter than a tick, and the
+    #: tick's latest sample taken for its acceleration biases the EKF's vertical velocity. The gyro
     #: stays the latest sample (its mean lags the controller's angular-velocity feedback by half a
     #: tick). Needs ``rate_hz`` a whole multiple of ``controller.rate_hz``.
     accelerometer_mean_over_tick: bool = False

@@ -69,7 +69,7 @@ class SensorNoise(LeafSystem):
         self._bias = config.bias + config.bias_sigma * noise_sample(seed, stream, -1, size)
         # Memo of `noise_sample` for the latest sample index: a pure function of (seed, stream,
         # k), so this holds no simulation state (any context, any order, gives the same noise);
-        # it saves re-seeding a generator (~50 us) when a sample is read twice at one time, e.g.
+        # it saves re-seeding a generator (costly) when a sample is read twice at one time, e.g.
         # by the controller's update and by a logger after the plant step.
         self._memo_k, self._memo_white = None, None
         self._no_white = np.zeros(size)
@@ -118,8 +118,8 @@ class SampleMean(LeafSystem):
     to and including the one at ``t``, with that one taken from the input directly (no delay).
     Read at the multiples of ``output_period_s`` (a controller's ticks) it is the mean of the
     ``output_period_s / sample_period_s`` samples of the tick. A point sample instead aliases
-    what is faster than the reader: a foot's impact lasts a few ms, and one 1 ms sample of five
-    taken as the tick's acceleration left REEM-C's estimated vertical velocity 14 mm/s off.
+    what is faster than the reader: a foot's impact lasts a few ms, shorter than a controller's
+    tick, and the tick's latest sample taken as its acceleration biases the estimated velocity.
 
     Discrete state ``[sum (n); count]``, updated every ``sample_period_s``.
     """
