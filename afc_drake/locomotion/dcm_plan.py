@@ -8,14 +8,14 @@ Pure kernels (numpy only), world frame, xy. Symbols:
     omega           ``sqrt(g / z0)``, 1/s; g = gravity, m/s^2.
 The footsteps and their timing (T_end, the stance feet) are those of `footsteps`.
 
-CoP (`cop_knots`, `cop_reference`): piecewise linear in time through the knots: the initial CoP
+CoP, (W1) of docs/equations.md (`cop_knots`, `cop_reference`): piecewise linear in time through the knots: the initial CoP
 (the initial CoM's ground projection, i.e. the feet's midpoint for a robot standing centred:
 a robot at rest has its CoP under its CoM) while standing; linearly to the first stance foot's
 centre (its sole frame's origin) during the initial double support; held there in single support;
 linearly to the next stance foot during each double support; linearly to the final midpoint in
 the final double support; held afterwards.
 
-DCM (`dcm_plan`; Takenaka et al. 2009, Englsberger et al. 2015, "Three-dimensional bipedal
+DCM and CoM, (W2)-(W3) (`dcm_plan`; Takenaka et al. 2009, Englsberger et al. 2015, "Three-dimensional bipedal
 walking control based on divergent component of motion", IEEE T-RO). The linear inverted
 pendulum ``cddot = omega^2 (c - p)`` splits into a stable and an unstable first-order part::
 

@@ -29,7 +29,7 @@ weight back to the feet's midpoint. End time::
 
     T_end = start_delay + T_ids + steps T_ss + (steps - 1) T_ds + T_fds.
 
-Swing foot (`swing_foot_trajectory`), with ``tau = (t - t_lo) / T_ss`` in [0, 1] and the
+Swing foot, (W4) of docs/equations.md (`swing_foot_trajectory`), with ``tau = (t - t_lo) / T_ss`` in [0, 1] and the
 rest-to-rest `septic_blend` s(tau): xy and yaw go ``start + (end - start) s(tau)`` (yaw along the
 shorter way round), and::
 
@@ -154,8 +154,8 @@ def contact_schedule(t: float, footsteps) -> tuple:
 
 
 def load_shares(t: float, footsteps, config, schedule=None) -> np.ndarray:
-    """Each sole's load share ``[left, right]`` at time ``t`` (the balance blocks'
-    ``contact_schedule``): 0.0 while it swings, 1.0 while it stands alone or both stand still,
+    """Each sole's load share ``[left, right]`` at time ``t``, (W5) of docs/equations.md (the
+    balance blocks' ``contact_schedule``): 0.0 while it swings, 1.0 while it stands alone or both stand still,
     and through each double support a linear hand-over that follows the CoP: the sole that has
     just landed goes 0 -> 1 while the one about to lift goes 1 -> 0 (the first shift only
     unloads the first swing foot, the last only loads the last footstep's). The shares are
