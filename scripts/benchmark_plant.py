@@ -77,7 +77,7 @@ def bare_plant(scenario):
     plant.Finalize()
     q0 = initial_positions(plant, scenario.plant, robot.joint_names)
     plant.SetDefaultPositions(q0)
-    # The PD alone sags under gravity and the robot tips over within ~1 s (then most corners
+    # The PD alone sags under gravity and the robot tips over (then most corners
     # leave the ground and the contact solve gets cheap): feed the static holding torque
     # forward, as the station's hold does, so that both set-ups simulate a standing robot.
     qj, tau_ff = joint_hold_setpoint(scenario, make_model_plant(robot), robot.joint_names)

@@ -53,19 +53,18 @@ class LcmConfig:
     #: Robot side: after releasing a silent session the robot keeps itself for that session this
     #: many more ticks (it may come back at once; another may not): a controller that stalls
     #: for a moment is not replaced by a second one started by mistake. A restarted controller
-    #: (a new session, back after ~2 s) takes over after them.
+    #: (a new session) takes over after them.
     takeover_ticks: int = 40
     #: Robot side: a command with a current beyond this factor times the drive's limit is
     #: rejected as implausible; within it, currents are clamped to the limit.
     implausible_current_factor: float = 1.5
-    #: Robot side, damping-only mode: joint torque -damping * qdot, N m s/rad. 400 lets the
-    #: humanoid sink and tip slowly (~3 cm, 0.26 rad in 2 s from the bent-knee stance); 30 lets
-    #: it collapse in 1 s. Too high for light links (the law is explicit at the plant step).
+    #: Robot side, damping-only mode: joint torque -damping * qdot, N m s/rad: enough that the
+    #: humanoid sinks and tips slowly instead of collapsing. Too high for light links (the law is
+    #: explicit at the plant step).
     damping_nms_per_rad: float = 400.0
     #: Robot side, damping mode: stiffness (N m/rad) holding the joint positions of the moment
-    #: the mode began, as the drives' own position loop would. Measured on the humanoid stopped
-    #: mid-squat: 3000 settles at 0.037 rad of tilt within 0.5 s and keeps it standing through a
-    #: controller restart (~2 s); 600 lets it tip over in 2.5 s; 0 (damping only) in ~1.5 s.
+    #: the mode began, as the drives' own position loop would: stiff enough to keep the humanoid,
+    #: stopped mid-squat, standing through a controller restart.
     hold_stiffness_nm_per_rad: float = 3000.0
     #: Real-time robot: if the command answering the last status has not arrived when a tick
     #: starts, it waits up to this fraction of a tick for it (the simulated robot needs the rest
@@ -77,7 +76,7 @@ class LcmConfig:
     #: Robot, while it waits for a command: the current status is re-sent at this wall period (s).
     resend_period_s: float = 0.05
     #: Robot: wall time it waits, at tick 0, for the first valid command (the controller compiles
-    #: its kernels before it listens: 45-90 s on a cold cache); the controller: wall time it
+    #: its kernels before it listens, which takes long on a cold cache); the controller: wall time it
     #: waits for the first status.
     startup_timeout_s: float = 600.0
     #: Controller: its budget from receiving a status to publishing the command, as a fraction of
