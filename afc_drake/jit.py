@@ -2,7 +2,7 @@
 
 The controller's blocks are Python `LeafSystem`s, and their math works on 3-vectors and matrices
 of 6 to 27 rows. For arrays this small NumPy spends most of each call in its wrapper (argument
-checks, dispatch, a new array): a tick of the EKF alone was ~130 NumPy calls. A function
+checks, dispatch, a new array), and a tick makes many such calls. A function
 decorated with :func:`kernel` is compiled by numba on first use to machine code that does the
 same arithmetic without the per-call overhead (BLAS and LAPACK still do the matrix products and
 solves, through SciPy's bindings).
