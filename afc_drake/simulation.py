@@ -27,6 +27,7 @@ from afc_drake.analysis import metrics as metrics_mod
 from afc_drake.analysis import plots as plots_mod
 from afc_drake.analysis.logs import STATION_LOG_UNITS, controller_log_key, log_key, save_log
 from afc_drake.controllers.build import build_controller, connect_by_name
+from afc_drake.controllers.gains import derived_gains, resolve_gains, scenario_facts
 from afc_drake.estimation.ekf_layout import ERROR_NAMES
 from afc_drake.plant.contact_summary import ContactSummary
 from afc_drake.plant.station import make_simulated_station
@@ -34,6 +35,10 @@ from afc_drake.realtime import frozen_heap
 from afc_drake.scenario import Scenario
 
 _log = logging.getLogger(__name__)
+
+
+#: The controller kinds whose gains `afc_drake.controllers.gains.resolve_gains` derives.
+GAIN_CONTROLLERS = ("balance", "arm_task_space")
 
 
 def add_logger(builder, loggers: dict, port, key: str, period_s: float) -> None:
@@ -201,8 +206,15 @@ def run(scenario: Scenario, out_dir, *, meshcat=None, progress: bool = True, plo
 
     log, wall, diagram, station, _ = simulate(scenario, meshcat=meshcat, progress=progress)
     metrics = metrics_mod.compute(scenario, log, wall, station)
+    as_run = scenario
+    if scenario.controller.kind in GAIN_CONTROLLERS:
+        # The numbers the controller used for the gains it derived from the robot (and the robot
+        # facts they came from); scenario.json holds them as the scenario was run.
+        facts = scenario_facts(scenario)
+        metrics["derived_gains"] = derived_gains(scenario, facts)
+        as_run = resolve_gains(scenario, facts)
     write_text("metrics.json", json.dumps(metrics, indent=2) + "\n")
-    write_text("scenario.json", json.dumps(asdict(scenario), indent=2) + "\n")
+    write_text("scenario.json", json.dumps(asdict(as_run), indent=2) + "\n")
     files.append(write_log(out / "log.npz", log, station))
     write_text("diagram.dot", diagram.GetGraphvizString(max_depth=2))
     if meshcat is not None:

@@ -26,7 +26,9 @@ controller:
     k_p_per_s2: 400.0
     k_d_per_s: 40.0
   compensator_gains:
-    # Adaptive modes (first_order, hosm), Eq. (14b), (16); theta_hat(0) = 0.
+    # Adaptive modes (first_order, hosm), Eq. (14b), (16); theta_hat(0) = 0. The rates and the
+    # bounds are this scenario's tuning (chosen together, at 1 kHz on the arm's fast sine), set
+    # in absolute units over the drive table's rule.
     gamma_c: 6000.0
     gamma_s: 100.0
     gamma_1: 3.0
@@ -36,6 +38,8 @@ controller:
     gamma_2: 150.0
     lambda_: 100.0
     s_0: 1.0
+    theta_c_max_nm: 15.0
+    theta_s_max: 20.0
     # ~4 sigma of the encoder velocity noise (2e-3 rad/s): noise alone hardly pumps theta_hat.
     adaptation_dead_zone_rad_per_s: 0.0075
     # coulomb_viscous: values "as from a datasheet", not the plant's truth (true Coulomb

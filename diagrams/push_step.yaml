@@ -20,14 +20,14 @@ controller:
   rate_hz: 200.0
   state_source: ekf
   compensator: hosm
-  # The standing-push settings: every sole corner loaded, a soft horizontal CoM (3 rad/s) that
-  # gives way under the push, and a split that stays off the light sole's limits.
+  # The standing-push settings: every sole corner loaded (3 % of the weight each), a soft
+  # horizontal CoM (3 rad/s) that gives way under the push, and a split that stays off the light
+  # sole's limits.
   centroidal:
     distribution: qp
     cop_region: corners
-    min_corner_force_n: 25.0
-    kp_com_horizontal_n_per_m: 774.0
-    kd_com_horizontal_ns_per_m: 464.4
+    min_corner_force_fraction_of_weight: 0.03
+    com_horizontal_frequency_radps: 3.0
     regularization: 0.01
     # The angular rows 5x the linear ones: on one sole the base's orientation holds, and the
     # robot stands harder sideways pushes than with equal or lower angular weights.
@@ -63,15 +63,16 @@ controller:
   ekf:
     contact_min_load_share: 0.5
   compensator_gains:
-    gamma_c: 1000.0
-    gamma_s: 100.0
+    # theta_c_max, theta_s_max, gamma_c, gamma_s: from the drive table (docs/equations.md,
+    # "Gains from the robot description").
     gamma_1: 1.0
     gamma_2: 5.0
     lambda_: 200.0
     s_0: 1.0
     # The push is a task error too: with walk.yaml's larger bound the compensator answers it with
     # torques beyond the friction on the hips before the step, and the soles lose corners.
-    # 5 is within the robot's Coulomb range (2.5-7.5 N m).
+    # 5 is within the robot's Coulomb range (2.5-7.5 N m): a deliberate tuning of this scenario,
+    # set in N m over the drive table's rule.
     theta_c_max_nm: 5.0
     theta_s_max: 8.0
     coulomb_nm: 4.0

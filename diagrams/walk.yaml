@@ -43,13 +43,12 @@ controller:
     # still carries part of the load: it anchors the estimate ((E7)) only down to half the load.
     contact_min_load_share: 0.5
   compensator_gains:
-    gamma_c: 1000.0
-    gamma_s: 100.0
+    # theta_c_max, theta_s_max, gamma_c, gamma_s: from the drive table (docs/equations.md,
+    # "Gains from the robot description").
     gamma_1: 1.0
     gamma_2: 5.0
     lambda_: 200.0
     s_0: 1.0
-    theta_c_max_nm: 15.0
     # The squat's 20 let theta_s run to its bound, and theta_s |qdot| of the ankle of a sole that
     # is being unloaded (it turns fast as the heel lifts) rolled the stance sole at lift-off;
     # 8 is the top of the robot's viscous range (3-8 N m s/rad).

@@ -4,12 +4,12 @@ of hand-made wrenches, the QP's fallback, and the block's construction checks.""
 
 import numpy as np
 import pytest
+from gains import centroidal
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
 from test_centroidal_pd import standing_state
 
-from afc_drake.balance.centroidal_config import CentroidalPdConfig
 from afc_drake.balance.centroidal_pd import CentroidalPd, orientation_error, quaternion_multiply
 from afc_drake.balance.contact_wrenches import (
     centers_of_pressure,
@@ -105,7 +105,7 @@ def test_a_failed_solve_falls_back_to_the_pseudoinverse_and_says_so():
 
     X = wrench_map(np.array([[0.0, 0.1, 0.0], [0.0, -0.1, 0.0]]), np.array([0.0, 0.0, 0.8]))
     request = np.array([10.0, -5.0, 800.0, 1.0, 2.0, 0.5])
-    qp = ContactWrenchQp(CentroidalPdConfig(distribution="qp"), REEMC.sole_rectangles_m)
+    qp = ContactWrenchQp(centroidal(distribution="qp"), REEMC.sole_rectangles_m)
     qp._solver = FailingSolver()
     F, ok = qp.solve(X, request, np.tile(np.eye(3), (2, 1, 1)))
     assert ok is False
@@ -114,7 +114,7 @@ def test_a_failed_solve_falls_back_to_the_pseudoinverse_and_says_so():
 
 
 def test_default_configuration_and_ports():
-    system = CentroidalPd(sole_rectangles_m=REEMC.sole_rectangles_m)
+    system = CentroidalPd(centroidal(), sole_rectangles_m=REEMC.sole_rectangles_m)
     inputs = [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
     assert inputs == ["kinematics", "com_reference", "orientation_reference", "external_wrench", "sole_task_acceleration"]
     outputs = {system.get_output_port(i).get_name(): system.get_output_port(i).size()
@@ -125,11 +125,11 @@ def test_default_configuration_and_ports():
 @pytest.mark.parametrize("hold", [(1.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0, 0.0)])
 def test_the_held_orientation_must_be_a_non_zero_quaternion(hold):
     with pytest.raises(ValueError, match=r"^hold_orientation_wxyz must be a non-zero quaternion \[w, x, y, z\]$"):
-        CentroidalPd(hold_orientation_wxyz=hold, sole_rectangles_m=REEMC.sole_rectangles_m)
+        CentroidalPd(centroidal(), hold_orientation_wxyz=hold, sole_rectangles_m=REEMC.sole_rectangles_m)
 
 
 def test_a_non_unit_held_orientation_is_accepted():
-    CentroidalPd(hold_orientation_wxyz=(0.0, 0.0, 0.0, 2.0), sole_rectangles_m=REEMC.sole_rectangles_m)
+    CentroidalPd(centroidal(), hold_orientation_wxyz=(0.0, 0.0, 0.0, 2.0), sole_rectangles_m=REEMC.sole_rectangles_m)
 
 
 @pytest.fixture(scope="module")
@@ -142,7 +142,7 @@ def standing():
 def test_the_soles_deliver_the_request_less_the_known_external_wrench(standing, distribution):
     """Holding the stance (e^d = 0) with a known external wrench W about the CoM: X F = -F_g - W,
     Eq. (5) with the extra term; with ``pseudoinverse`` F is exactly Eq. (7)'s split."""
-    system = CentroidalPd(CentroidalPdConfig(distribution=distribution), sole_rectangles_m=REEMC.sole_rectangles_m)
+    system = CentroidalPd(centroidal(distribution=distribution), sole_rectangles_m=REEMC.sole_rectangles_m)
     assert system.GetInputPort("external_wrench").size() == 6
     context = system.CreateDefaultContext()
     system.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(standing))

@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from gains import centroidal
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
@@ -78,7 +79,7 @@ def test_wrench_map_is_the_wrench_about_the_com():
 @pytest.mark.parametrize("distribution", ["pseudoinverse", "qp"])
 def test_static_equilibrium_carries_the_weight(standing, distribution):
     """At rest on the reference, e^d = 0 and the soles carry m g with no moment about the CoM."""
-    config = CentroidalPdConfig(distribution=distribution)
+    config = centroidal(distribution=distribution)
     error = centroidal_pd(config, standing, holding_reference(standing), UPRIGHT)
     np.testing.assert_allclose(error.e_d, 0.0, atol=1e-9)
     np.testing.assert_allclose(error.sigma, 0.0, atol=1e-12)
@@ -98,7 +99,7 @@ def test_static_equilibrium_carries_the_weight(standing, distribution):
 
 def test_qp_equals_pseudoinverse_when_no_limit_binds(standing):
     """With no contact limit active, the regularised QP is the minimum-norm split of Eq. (7)."""
-    config = CentroidalPdConfig(distribution="qp")
+    config = centroidal(distribution="qp")
     X = wrench_map(standing.sole_positions_m, standing.com_position_m)
     target = np.array([5.0, -8.0, 20.0, 3.0, -2.0, 1.0]) - gravity_wrench(standing.mass_kg)
     F_pinv = distribute_pseudoinverse(X, target)
@@ -115,7 +116,7 @@ def test_qp_equals_pseudoinverse_when_no_limit_binds(standing):
 def test_pelvis_roll_is_rotated_back(plant, roll_rad):
     """A rolled pelvis (held upright by the reference) gets a centroidal angular momentum rate
     about x of the opposite sign, Eq. (6) with Q_e = Q Q_d^{-1}, and the soles deliver it."""
-    config = CentroidalPdConfig()
+    config = centroidal()
     x = standing_state(plant, roll_rad)
     kin = compute_task_kinematics(plant, plant.CreateDefaultContext(), x, "reemc_c")
     assert kin.base_quaternion_wxyz[1] * roll_rad > 0.0  # really rolled that way
@@ -136,7 +137,7 @@ def test_pelvis_roll_is_rotated_back(plant, roll_rad):
 def test_rolling_back_reduces_the_error(plant):
     """Integrating the commanded Ldot about a pure roll axis decreases the roll: Ldot opposes the
     error and, with the pelvis rolling at the speed Ldot pushes towards, the damping opposes it."""
-    config = CentroidalPdConfig()
+    config = centroidal()
     kin = compute_task_kinematics(plant, plant.CreateDefaultContext(), standing_state(plant, 0.05), "reemc_c")
     moving = dataclasses.replace(kin, base_angular_velocity_rps=np.array([0.2, 0.0, 0.0]))
     e = centroidal_pd(config, moving, holding_reference(kin), UPRIGHT).e_d
@@ -147,7 +148,7 @@ def test_rolling_back_reduces_the_error(plant):
 def test_com_pd_and_sigma_are_consistent(standing):
     """CoM error restores (N per m of K_PC), feed-forward adds m a_d, and the feedback part of
     e^d is -K_D sigma, Eq. (6) and (13)."""
-    config = CentroidalPdConfig()
+    config = centroidal()
     ref = holding_reference(standing)
     offset = np.array([0.01, -0.02, 0.005])
     ref[0:3] -= offset  # actual is above/beside the desired by `offset`
@@ -174,7 +175,7 @@ def test_every_row_of_sigma_is_the_velocity_error_plus_kd_inverse_kp_times_the_p
     by row. The truth is built independently: the desired orientation is the actual one turned back
     by a known angle theta about a known axis a (world), so Q_e = Q Q_d^-1 = (cos theta/2,
     sin theta/2 a) and 2 eta eps = sin(theta) a exactly; K_PC, K_DC differ per axis."""
-    config = CentroidalPdConfig(kp_orientation_nm_per_rad=kp_o, kd_orientation_nms_per_rad=kd_o,
+    config = centroidal(kp_orientation_nm_per_rad=kp_o, kd_orientation_nms_per_rad=kd_o,
                                 kp_com_horizontal_n_per_m=774.0, kd_com_horizontal_ns_per_m=464.4)
     axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
     theta = 0.4  # rad: large enough that sin(theta) != theta
@@ -202,7 +203,7 @@ def test_horizontal_com_gains_soften_x_and_y_only(standing):
     """K_PC = diag(kp_h, kp_h, kp), K_DC likewise (Eq. (6) with diagonal gain matrices): the
     horizontal restoring force is the soft gain's, the vertical the default's, and the feedback
     is still -K_DC sigma per axis with K_DC^{-1} K_PC of Eq. (13)."""
-    stiff = CentroidalPdConfig()
+    stiff = centroidal()
     soft = dataclasses.replace(stiff, kp_com_horizontal_n_per_m=774.0, kd_com_horizontal_ns_per_m=464.4)
     kp, kd = com_gains(soft)
     np.testing.assert_array_equal(kp, [774.0, 774.0, stiff.kp_com_n_per_m])
@@ -235,7 +236,7 @@ def test_soft_horizontal_com_delivers_the_push_recovery_wrench_with_every_corner
     ref[1] -= drift_m
     X = wrench_map(standing.sole_positions_m, standing.com_position_m)
     R = standing.sole_rotations
-    corners = CentroidalPdConfig(distribution="qp", cop_region="corners", min_corner_force_n=25.0)
+    corners = centroidal(distribution="qp", cop_region="corners", min_corner_force_n=25.0)
     soft = dataclasses.replace(corners, kp_com_horizontal_n_per_m=774.0, kd_com_horizontal_ns_per_m=464.4)
     delivered = {}
     for name, config in (("stiff", corners), ("soft", soft)):
@@ -267,7 +268,7 @@ def test_a_costly_internal_wrench_keeps_the_saturated_split_off_the_light_soles_
     target = np.array([0.0, -139.0, 0.0, 0.0, 0.0, 0.0]) - gravity_wrench(m)
     split = {}
     for rho in (1e-5, 1e-2):
-        config = CentroidalPdConfig(distribution="qp", cop_region="corners", min_corner_force_n=25.0,
+        config = centroidal(distribution="qp", cop_region="corners", min_corner_force_n=25.0,
                                     regularization=rho)
         F, ok = ContactWrenchQp(config, REEMC.sole_rectangles_m).solve(X, target, R)
         assert ok
@@ -301,7 +302,7 @@ def cop_inside(cops, margin):
 
 
 def test_qp_keeps_cop_in_the_sole_where_the_pseudoinverse_does_not(standing):
-    config = CentroidalPdConfig(distribution="qp")
+    config = centroidal(distribution="qp")
     X, target = roll_moment_request(standing, 80.0)
     F_pinv = distribute_pseudoinverse(X, target)
     F_qp, ok = ContactWrenchQp(config, REEMC.sole_rectangles_m).solve(X, target, standing.sole_rotations)
@@ -324,7 +325,7 @@ def test_qp_keeps_cop_in_the_sole_where_the_pseudoinverse_does_not(standing):
 def test_qp_respects_unilateral_and_friction_when_the_request_is_infeasible(standing):
     """A request that would need a pulling foot and too much tangential force: the QP stays within
     the minimum normal force and the friction pyramid, and does its best on the rest."""
-    config = CentroidalPdConfig(distribution="qp", torsion_coefficient_m=0.02)
+    config = centroidal(distribution="qp", torsion_coefficient_m=0.02)
     X = wrench_map(standing.sole_positions_m, standing.com_position_m)
     target = np.array([600.0, 0.0, 0.0, 400.0, 0.0, 50.0]) - gravity_wrench(standing.mass_kg)
     F, ok = ContactWrenchQp(config, REEMC.sole_rectangles_m).solve(X, target, standing.sole_rotations)
@@ -345,7 +346,7 @@ def test_solver_clarabel_agrees_with_osqp(standing):
     X, target = roll_moment_request(standing, 80.0)
     solutions = {}
     for solver in ("osqp", "clarabel"):
-        qp = ContactWrenchQp(CentroidalPdConfig(distribution="qp", qp_solver=solver), REEMC.sole_rectangles_m)
+        qp = ContactWrenchQp(centroidal(distribution="qp", qp_solver=solver), REEMC.sole_rectangles_m)
         solutions[solver], ok = qp.solve(X, target, standing.sole_rotations)
         assert ok
     F_o, F_c = solutions["osqp"], solutions["clarabel"]
@@ -361,7 +362,7 @@ def test_system_in_a_diagram(plant, distribution):
     x = standing_state(plant, roll_rad=0.03)
     builder = DiagramBuilder()
     fk = builder.AddSystem(CenterOfMassKinematics(plant, "reemc_c"))
-    pd = builder.AddSystem(CentroidalPd(CentroidalPdConfig(distribution=distribution), sole_rectangles_m=REEMC.sole_rectangles_m))
+    pd = builder.AddSystem(CentroidalPd(centroidal(distribution=distribution), sole_rectangles_m=REEMC.sole_rectangles_m))
     state = builder.AddSystem(ConstantVectorSource(x))
     kin0 = compute_task_kinematics(plant, plant.CreateDefaultContext(), x, "reemc_c")
     ref = builder.AddSystem(ConstantVectorSource(holding_reference(kin0)))
@@ -376,7 +377,7 @@ def test_system_in_a_diagram(plant, distribution):
     status = pd.GetOutputPort("constraint_status").Eval(ctx)
     assert e_d[3] < 0.0 and sigma[3] > 0.0  # upright held when no orientation reference is wired
     np.testing.assert_allclose((F[0:3] + F[6:9])[2], kin0.mass_kg * G + e_d[2], rtol=1e-5)
-    expected = constraint_margins(CentroidalPdConfig(), REEMC.sole_rectangles_m, kin0.sole_rotations, F)
+    expected = constraint_margins(centroidal(), REEMC.sole_rectangles_m, kin0.sole_rotations, F)
     np.testing.assert_allclose(status, expected)
     if distribution == "qp":
         assert np.all(status > -1e-6)
@@ -408,7 +409,7 @@ def test_system_in_a_diagram(plant, distribution):
 )
 def test_config_validation_names_field(field, value):
     with pytest.raises(ValueError, match=f"centroidal_pd.{field}"):
-        CentroidalPd(CentroidalPdConfig(**{field: value}), sole_rectangles_m=REEMC.sole_rectangles_m)
+        CentroidalPd(centroidal(**{field: value}), sole_rectangles_m=REEMC.sole_rectangles_m)
 
 
 def test_config_loads_from_yaml():
@@ -468,10 +469,10 @@ def test_qp_with_corner_limits_keeps_every_corner_loaded(standing):
             weakest = min(weakest, corner_forces(REEMC.sole_rectangles_m[k], f_S[2], n_S[0], n_S[1]).min())
         return weakest
 
-    rectangle = CentroidalPdConfig(distribution="qp")
+    rectangle = centroidal(distribution="qp")
     F_rect, ok = ContactWrenchQp(rectangle, REEMC.sole_rectangles_m).solve(X, target, R)
     assert ok and weakest_corner(F_rect) < 0.0
-    corners = CentroidalPdConfig(distribution="qp", cop_region="corners", min_corner_force_n=25.0)
+    corners = centroidal(distribution="qp", cop_region="corners", min_corner_force_n=25.0)
     F_corn, ok = ContactWrenchQp(corners, REEMC.sole_rectangles_m).solve(X, target, R)
     assert ok and weakest_corner(F_corn) >= 25.0 - 1e-4
     assert constraint_margins(corners, REEMC.sole_rectangles_m, R, F_corn)[2] >= 25.0 - 1e-4  # margin = weakest corner, N

@@ -9,12 +9,13 @@ import math
 
 import numpy as np
 import pytest
+from gains import compensator
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from afc_drake.friction.compensator import LUGRE_MODES as COMPENSATOR_MODES
-from afc_drake.friction.compensator import CompensatorConfig, TorqueSum
+from afc_drake.friction.compensator import TorqueSum
 from afc_drake.friction.modes import add_compensated_torque
 
 PERIOD_S = 0.004  # not the default 0.005: the period must be passed on
@@ -22,7 +23,7 @@ JOINTS = ("a", "b", "c")
 S = np.array([0.1, -0.2, 0.0])  # sliding variable, rad/s
 QDOT = np.array([0.5, -1.0, 0.02])  # joint velocity, rad/s
 TORQUE = np.array([10.0, -3.0, 0.5])  # the controller's own torque, N m
-CONFIG = CompensatorConfig(
+CONFIG = compensator(
     theta_c0_nm=2.0, theta_c0_nm_by_joint={"c": 4.0}, theta_s0=3.0, k_p=0.5, gamma_1=0.8, lambda_=50.0,
     s_0=0.05, coulomb_nm=1.5, coulomb_nm_by_joint={"b": 2.5}, viscous_nm_s_per_rad=0.4,
     coulomb_velocity_band_rad_per_s=0.04)
@@ -108,7 +109,7 @@ def test_the_oracle_samples_the_true_friction_at_the_controller_period():
 def test_the_adaptive_mode_updates_theta_at_the_controller_period():
     """First order, held inputs: each update moves theta by -h Gamma Y^T s, Eq. (14b):
     theta_c by -h gamma_c u_i s_i = +h gamma_c |s_i|, theta_s by |qdot_i| times that (gamma_s)."""
-    config = CompensatorConfig(theta_c0_nm=2.0, theta_s0=3.0, gamma_c=10.0, gamma_s=4.0)
+    config = compensator(theta_c0_nm=2.0, theta_s0=3.0, gamma_c=10.0, gamma_s=4.0)
     diagram = build("first_order", config)
     simulator = Simulator(diagram)
     simulator.Initialize()

@@ -10,6 +10,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from gains import FRICTION_FACTS, compensator
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -25,6 +26,7 @@ from afc_drake.friction.compensator import (
     friction_regressor,
     implicit_sliding_prediction,
     projected_adaptation_step,
+    resolve_compensator,
     super_twisting_direction,
     super_twisting_step,
 )
@@ -37,7 +39,7 @@ class Harness:
     """One compensator and one context, stepped like the simulator does at each tick."""
 
     def __init__(self, mode, config=None, joints=JOINTS, system=None):
-        self.system = system or AdaptiveLuGreCompensator(joints, mode, config, PERIOD_S)
+        self.system = system or AdaptiveLuGreCompensator(joints, mode, compensator() if config is None else config, PERIOD_S)
         self.context = self.system.CreateDefaultContext()
         self.n = len(self.system.joint_names)
         self.set_inputs(np.zeros(self.n), np.zeros(self.n))
@@ -121,7 +123,7 @@ def test_coulomb_viscous_feedforward_adds_friction_along_motion():
 @pytest.mark.parametrize("mode", ["first_order", "hosm"])
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_theta_grows_while_error_held_and_stops_at_projection_bound(mode, sign):
-    config = CompensatorConfig()
+    config = compensator()
     harness = Harness(mode, config)
     s, qdot = sign * np.array([0.2, 0.1]), np.array([0.5, -0.6])
     history = np.array([harness.tick(s, qdot)["theta_hat"] for _ in range(int(4.0 / PERIOD_S))])
@@ -154,7 +156,7 @@ def test_super_twisting_overshoot_lowers_theta_to_its_bound_and_no_further():
     """hosm: with the integral term u_2 still at +1 from a past error, u and a small positive s
     share a sign (u s > 0), so Eq. (14b) lowers theta every tick; theta_c and theta_s come down
     to their lower bounds (0.2 N m, 0.1 N m s/rad here) and stay exactly there."""
-    config = CompensatorConfig(theta_c_min_nm=0.2, theta_s_min=0.1, theta_c0_nm=0.3, theta_s0=0.15)
+    config = compensator(theta_c_min_nm=0.2, theta_s_min=0.1, theta_c0_nm=0.3, theta_s0=0.15)
     harness = Harness("hosm", config, joints=("j1",))
     harness.context.SetDiscreteState(np.array([0.3, 0.15, 1.0]))  # [theta_c, theta_s, u_2]
     s, qdot = np.array([1e-3]), np.array([0.5])
@@ -174,7 +176,7 @@ def test_theta_does_not_adapt_without_error_or_in_fixed_modes():
     for _ in range(100):
         out = harness.tick(np.zeros(2), np.array([1.0, -1.0]))
     np.testing.assert_array_equal(out["theta_hat"], np.zeros(4))
-    config = CompensatorConfig(theta_c0_nm=3.0, theta_s0_by_joint={"j2": 1.5})
+    config = compensator(theta_c0_nm=3.0, theta_s0_by_joint={"j2": 1.5})
     for mode in ("none", "coulomb_viscous", "oracle"):
         fixed = Harness(mode, config)
         fixed.set_inputs(np.full(2, 0.3), np.ones(2), tau_f=np.ones(2))
@@ -205,7 +207,7 @@ def test_hosm_u_is_continuous_across_zero_while_first_order_switches_abruptly():
 )
 def test_hosm_u_stays_within_unit_band(level, converges):
     """Held errors of any size (and a sudden reversal) keep |u| near 1: u is a direction."""
-    config = CompensatorConfig()
+    config = compensator()
     harness = Harness("hosm", config, joints=("j",))
     s_profile = np.concatenate([np.full(600, level), np.full(600, -level)])
     u = np.array([harness.tick([s], [0.0])["u"][0] for s in s_profile])
@@ -232,7 +234,7 @@ def test_super_twisting_integral_term_recovers_from_saturation():
 @pytest.mark.parametrize("mode", ["first_order", "hosm"])
 def test_compensation_torque_opposes_the_error(mode):
     # s = actual minus desired: joint 1 too fast (s > 0), joint 2 too slow (s < 0).
-    config = CompensatorConfig(theta_c0_nm=2.0, theta_s0=1.0)
+    config = compensator(theta_c0_nm=2.0, theta_s0=1.0)
     harness = Harness(mode, config)
     s, qdot = np.array([0.1, -0.1]), np.array([0.4, 0.4])
     for _ in range(100):  # 0.5 s: long enough for the super-twisting u to reach |u| = 1
@@ -244,7 +246,7 @@ def test_compensation_torque_opposes_the_error(mode):
 
 
 def test_sliding_term_restores():
-    harness = Harness("hosm", CompensatorConfig(k_p=10.0, gamma_c=0.0, gamma_s=0.0))
+    harness = Harness("hosm", compensator(k_p=10.0, gamma_c=0.0, gamma_s=0.0))
     harness.set_inputs(np.array([0.1, -0.2]), np.zeros(2))
     # theta_hat = 0, so only tau^s = -K_P s remains (Eq. (15)).
     np.testing.assert_allclose(harness.outputs()["compensation_torque"], [-1.0, 2.0])
@@ -270,7 +272,7 @@ def test_none_compensates_nothing():
 
 
 def test_two_contexts_of_one_system_evolve_independently():
-    system = AdaptiveLuGreCompensator(JOINTS, "hosm", CompensatorConfig(), PERIOD_S)
+    system = AdaptiveLuGreCompensator(JOINTS, "hosm", compensator(), PERIOD_S)
     a, b = Harness("hosm", system=system), Harness("hosm", system=system)
     for _ in range(50):
         a.tick(np.array([0.1, -0.05]), np.array([0.5, 0.5]))
@@ -289,7 +291,7 @@ def test_two_contexts_of_one_system_evolve_independently():
 
 @pytest.mark.parametrize("mode", COMPENSATOR_MODES)
 def test_feedthrough_is_declared_narrowly(mode):
-    system = AdaptiveLuGreCompensator(JOINTS, mode, CompensatorConfig(), PERIOD_S)
+    system = AdaptiveLuGreCompensator(JOINTS, mode, compensator(), PERIOD_S)
     port = {
         name: system.GetInputPort(name).get_index()
         for name in ("sliding_variable", "joint_velocity", "true_friction_torque")
@@ -307,7 +309,7 @@ def test_feedthrough_is_declared_narrowly(mode):
 def test_periodic_update_runs_at_the_period_in_a_simulator():
     """Held error, first-order law: theta_c grows at exactly Gamma_c |s| (Eq. (14b))."""
     builder = DiagramBuilder()
-    config = CompensatorConfig(theta_c_max_nm=1e3)
+    config = compensator(theta_c_max_nm=1e3)
     comp = builder.AddSystem(AdaptiveLuGreCompensator(("j",), "first_order", config, PERIOD_S))
     s_abs = 0.01
     builder.Connect(
@@ -338,9 +340,9 @@ def test_config_loads_from_yaml_with_per_joint_overrides():
         schema=CompensatorConfig,
         data="gamma_c: 500.0\ntheta_c0_nm: 1.0\ntheta_c0_nm_by_joint: {j2: 4.0}\n",
     )
-    harness = Harness("hosm", config)
+    harness = Harness("hosm", resolve_compensator(config, FRICTION_FACTS))
     np.testing.assert_array_equal(harness.outputs()["theta_hat"][:2], [1.0, 4.0])
-    assert config.gamma_c == 500.0 and config.gamma_s == CompensatorConfig().gamma_s
+    assert config.gamma_c == 500.0 and config.gamma_s is None
 
 
 @pytest.mark.parametrize(
@@ -362,18 +364,18 @@ def test_config_loads_from_yaml_with_per_joint_overrides():
     ],
 )
 def test_bad_config_raises_naming_the_field(changes, field_name):
-    config = dataclasses.replace(CompensatorConfig(), **changes)
+    config = dataclasses.replace(compensator(), **changes)
     with pytest.raises(ValueError, match=rf"compensator\.{field_name}".replace("[", r"\[")):
         AdaptiveLuGreCompensator(JOINTS, "hosm", config, PERIOD_S)
 
 
 def test_bad_mode_or_period_raises():
     with pytest.raises(ValueError, match="mode"):
-        AdaptiveLuGreCompensator(JOINTS, "hsom", CompensatorConfig(), PERIOD_S)
+        AdaptiveLuGreCompensator(JOINTS, "hsom", compensator(), PERIOD_S)
     with pytest.raises(ValueError, match="period_s"):
-        AdaptiveLuGreCompensator(JOINTS, "hosm", CompensatorConfig(), 0.0)
+        AdaptiveLuGreCompensator(JOINTS, "hosm", compensator(), 0.0)
     with pytest.raises(ValueError, match="joint_names"):
-        AdaptiveLuGreCompensator(("a", "a"), "hosm", CompensatorConfig(), PERIOD_S)
+        AdaptiveLuGreCompensator(("a", "a"), "hosm", compensator(), PERIOD_S)
 
 
 # --- Closed loop: 1-DoF inertia with Coulomb friction, PD tracking a slow sine ---------------
@@ -428,7 +430,7 @@ def test_hosm_tracks_much_better_than_no_compensation_late_in_the_run():
 def test_tracking_error_shrinks_as_theta_adapts():
     """With a slower Gamma_c the adaptation is visible: late error well below early error."""
     errors_none, _ = track_sine("none")
-    errors_hosm, theta = track_sine("hosm", CompensatorConfig(gamma_c=100.0))
+    errors_hosm, theta = track_sine("hosm", compensator(gamma_c=100.0))
     assert rms_over(errors_hosm, 6.0, 8.0) < 0.5 * rms_over(errors_hosm, 0.0, 2.0)
     # Without compensation there is nothing to learn: the error does not shrink.
     assert rms_over(errors_none, 6.0, 8.0) > 0.9 * rms_over(errors_none, 0.0, 2.0)
@@ -451,7 +453,7 @@ def test_implicit_prediction_solves_its_equation_and_is_the_explicit_law_without
 
 def implicit_config(**changes):
     settings = dict(gamma_c=1000.0, gamma_2=5.0, lambda_=200.0, implicit_direction=True, implicit_response_factor=1.0)
-    return CompensatorConfig(**(settings | changes))
+    return compensator(**(settings | changes))
 
 
 def test_on_a_heavy_joint_the_implicit_direction_is_the_papers():
@@ -515,7 +517,7 @@ def test_on_a_light_joint_the_explicit_law_chatters_and_the_implicit_one_compens
     print(f"late RMS: none {none_rms:.4f}, explicit {explicit_rms:.4f}, implicit {implicit_rms:.4f} rad; "
           f"torque TV explicit {explicit_tv:.0f}, implicit {implicit_tv:.1f} N m/s; peaks {explicit_peak:.1f} / "
           f"{implicit_peak:.1f} N m")
-    assert explicit_peak > CompensatorConfig().theta_c_max_nm and implicit_peak < 0.3 * explicit_peak
+    assert explicit_peak > compensator().theta_c_max_nm and implicit_peak < 0.3 * explicit_peak
     assert implicit_tv < 0.01 * explicit_tv
     assert implicit_rms < 0.2 * explicit_rms and implicit_rms < 0.1 * none_rms
     _, _, with_viscous_peak = track_on_a_light_joint("hosm", implicit_config())

@@ -6,12 +6,12 @@ import dataclasses
 
 import numpy as np
 import pytest
+from gains import compensator
 
 from afc_drake.friction.compensator import LUGRE_ADAPTIVE_MODES as ADAPTIVE_MODES
 from afc_drake.friction.compensator import LUGRE_MODES as COMPENSATOR_MODES
 from afc_drake.friction.compensator import (
     AdaptiveLuGreCompensator,
-    CompensatorConfig,
     projected_adaptation_step,
     super_twisting_step,
 )
@@ -20,7 +20,7 @@ JOINTS = ("j1", "j2")
 
 
 def test_the_default_period_is_the_robots_200_hz():
-    system = AdaptiveLuGreCompensator(JOINTS, "hosm")
+    system = AdaptiveLuGreCompensator(JOINTS, "hosm", compensator())
     assert system.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 0.005
 
 
@@ -28,7 +28,7 @@ def test_the_default_period_is_the_robots_200_hz():
 def test_u_reads_the_sliding_variable_only_in_the_adaptive_modes(mode):
     """``u`` is the direction of Eq. (16) or -sign(s): it depends on s (and the state), never on
     the joint velocity or the true friction; zero in the other modes."""
-    system = AdaptiveLuGreCompensator(JOINTS, mode, CompensatorConfig(), 0.005)
+    system = AdaptiveLuGreCompensator(JOINTS, mode, compensator(), 0.005)
     u = system.GetOutputPort("u").get_index()
     feeds = {name: system.HasDirectFeedthrough(system.GetInputPort(name).get_index(), u)
              for name in ("sliding_variable", "joint_velocity", "true_friction_torque")}
@@ -77,7 +77,7 @@ def test_errors_above_the_limit_do_not_adapt_and_a_zero_limit_is_no_limit():
     {"theta_c0_nm_by_joint": {"j2": 15.0}, "theta_s0_by_joint": {"j1": 0.0}},
 ])
 def test_bounds_and_initial_values_on_the_edge_are_accepted(changes):
-    config = dataclasses.replace(CompensatorConfig(), **changes)
+    config = dataclasses.replace(compensator(), **changes)
     system = AdaptiveLuGreCompensator(JOINTS, "hosm", config, 0.005)
     context = system.CreateDefaultContext()
     theta = system.GetOutputPort("theta_hat").Eval(context)

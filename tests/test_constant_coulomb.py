@@ -9,10 +9,10 @@ added to the controller's own (TSID) torque in ``joint_torque``.
 
 import numpy as np
 import pytest
+from gains import compensator
 from pydrake.systems.analysis import Simulator
 
 from afc_drake.controllers.build import build_controller
-from afc_drake.friction.compensator import CompensatorConfig
 from afc_drake.friction.constant_coulomb import ConstantCoulombCompensator
 from afc_drake.friction.modes import ADAPTIVE_MODES, COMPENSATOR_MODES, compensator_mode
 from afc_drake.kinematics.model_plant import make_model_plant
@@ -21,7 +21,7 @@ from afc_drake.robot import models, resources
 from afc_drake.scenario import ScenarioError, load_scenario, robot_description
 
 JOINTS = ("a", "b", "c")
-CONFIG = CompensatorConfig(coulomb_nm=1.5, coulomb_nm_by_joint={"b": 2.5},
+CONFIG = compensator(coulomb_nm=1.5, coulomb_nm_by_joint={"b": 2.5},
                            theta_c0_nm=7.0, viscous_nm_s_per_rad=0.9)  # neither is read by this mode
 
 
@@ -58,7 +58,7 @@ def test_it_adapts_nothing_and_reads_only_the_joint_velocity():
 
 def test_a_negative_coulomb_level_is_refused():
     with pytest.raises(ValueError, match="coulomb_nm"):
-        ConstantCoulombCompensator(JOINTS, CompensatorConfig(coulomb_nm=-1.0))
+        ConstantCoulombCompensator(JOINTS, compensator(coulomb_nm=-1.0))
     with pytest.raises(ScenarioError, match="compensator_gains.coulomb_nm"):
         load_scenario(resources.scenario_path("squat"),
                       "{controller: {compensator: constant_coulomb, compensator_gains: {coulomb_nm: -1.0}}}")

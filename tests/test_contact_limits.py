@@ -12,6 +12,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from gains import centroidal
 from pydrake.math import RollPitchYaw
 
 from afc_drake.balance.centroidal_config import CentroidalPdConfig
@@ -24,7 +25,7 @@ REEMC = describe("reemc_c")
 #: contact points (tests/test_models.py checks those against the description).
 RECTANGLES = {0: (-0.08, 0.13, -0.06, 0.08), 1: (-0.08, 0.13, -0.08, 0.06)}
 SOLES = np.array([RECTANGLES[0], RECTANGLES[1]])
-CONFIG = CentroidalPdConfig(distribution="qp", min_normal_force_n=15.0, friction_coefficient=0.6,
+CONFIG = centroidal(distribution="qp", min_normal_force_n=15.0, friction_coefficient=0.6,
                             cop_margin_m=0.02, torsion_coefficient_m=0.05, min_corner_force_n=5.0)
 #: Sole wrenches [f_x, f_y, f_z, n_x, n_y, n_z] (N, N m): inside every limit, and outside some.
 WRENCHES = [
@@ -112,21 +113,21 @@ HALF_WIDTH = 0.5 * (RECTANGLES[0][3] - RECTANGLES[0][2])  # 7 cm; half the lengt
 
 @pytest.mark.parametrize("margin", [0.0, 0.03, 0.05, HALF_WIDTH - 1e-6])
 def test_a_margin_under_half_the_sole_width_is_accepted(margin):
-    CentroidalPdConfig(cop_margin_m=margin).validate_for_soles(SOLES)
+    centroidal(cop_margin_m=margin).validate_for_soles(SOLES)
 
 
 @pytest.mark.parametrize("margin", [HALF_WIDTH, 0.08, 0.11])
 def test_a_margin_of_half_the_sole_width_or_more_raises(margin):
     with pytest.raises(ValueError, match=r"centroidal_pd\.cop_margin_m must be < 0\.07"):
-        CentroidalPdConfig(cop_margin_m=margin).validate_for_soles(SOLES)
+        centroidal(cop_margin_m=margin).validate_for_soles(SOLES)
 
 
 def test_the_margin_is_checked_against_the_robots_own_soles():
     """A narrower foot (TALOS-like, 10 cm wide) lowers the largest margin to 5 cm."""
     narrow = np.array([[-0.1, 0.1, -0.05, 0.05]] * 2)
-    CentroidalPdConfig(cop_margin_m=0.06).validate_for_soles(SOLES)
+    centroidal(cop_margin_m=0.06).validate_for_soles(SOLES)
     with pytest.raises(ValueError, match=r"cop_margin_m must be < 0\.05"):
-        CentroidalPdConfig(cop_margin_m=0.06).validate_for_soles(narrow)
+        centroidal(cop_margin_m=0.06).validate_for_soles(narrow)
 
 
 @pytest.mark.parametrize("name", ["kp_com_horizontal_n_per_m", "kd_com_horizontal_ns_per_m"])

@@ -16,12 +16,12 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from gains import centroidal
 from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.configuration import set_hypothesis_home_dir
 from hypothesis.extra.numpy import arrays
 
-from afc_drake.balance.centroidal_config import CentroidalPdConfig
 from afc_drake.balance.contact_wrenches import (
     constraint_margins,
     distribute_pseudoinverse,
@@ -72,7 +72,7 @@ def test_pseudoinverse_wrenches_sum_to_the_requested_wrench(soles, com, wrench):
 
 @functools.cache
 def contact_qp() -> ContactWrenchQp:
-    return ContactWrenchQp(CentroidalPdConfig(distribution="qp"), REEMC.sole_rectangles_m)
+    return ContactWrenchQp(centroidal(distribution="qp"), REEMC.sole_rectangles_m)
 
 
 def rotation(rpy):
@@ -84,7 +84,7 @@ def feasible_requests(draw):
     """A double-support stance (soles ~0.2 m apart, small tilt and yaw, CoM above them) and a
     wrench about the CoM made of sole wrenches that satisfy every contact limit of the QP with
     room to spare (so the request is feasible)."""
-    config = CentroidalPdConfig(distribution="qp")
+    config = centroidal(distribution="qp")
     positions, rotations, F = np.zeros((2, 3)), np.zeros((2, 3, 3)), np.zeros(12)
     for k, y in enumerate((0.1, -0.1)):
         positions[k] = [draw(floats(-0.05, 0.05)), y + draw(floats(-0.03, 0.03)), draw(floats(0.0, 0.03))]
@@ -105,7 +105,7 @@ def feasible_requests(draw):
 #: wrench w, the interior-point solver stopped at a relative duality gap of 1e-9 of the ~3e5
 #: optimum and delivered it 0.01 N off, though its least-norm split is feasible with room.
 _YAWED_SOLE = (
-    CentroidalPdConfig(distribution="qp"),
+    centroidal(distribution="qp"),
     np.array([[1, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0],
               [0, 0, 1, 0, 0, 0, 0, 0, 1, 0, 0, 0], [0, 0.75, 0.1, 1, 0, 0, 0, 0.75, -0.1, 1, 0, 0],
               [-0.75, 0, -0.03125, 0, 1, 0, -0.75, 0, 0, 0, 1, 0],

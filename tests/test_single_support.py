@@ -10,11 +10,11 @@ zero.
 
 import numpy as np
 import pytest
+from gains import centroidal
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.tree import MultibodyForces
 from stances import bent_knee_stance
 
-from afc_drake.balance.centroidal_config import CentroidalPdConfig
 from afc_drake.balance.contact_wrenches import (
     distribute_pseudoinverse,
     distribute_weighted,
@@ -113,7 +113,7 @@ def test_the_weighted_split_delivers_the_wrench_at_every_share_and_hands_the_loa
 @pytest.mark.parametrize("solver", ["clarabel", "osqp"])
 def test_the_qp_gives_a_swinging_sole_nothing_and_keeps_the_stance_sole_inside_its_limits(model, solver):
     kin, _, _ = kinematics(model, 7, np.array([1.0, 0.0]))
-    config = CentroidalPdConfig(distribution="qp", qp_solver=solver)
+    config = centroidal(distribution="qp", qp_solver=solver)
     qp = ContactWrenchQp(config, REEMC.sole_rectangles_m)
     X = wrench_map(kin.sole_positions_m, kin.com_position_m)
     # Standing on the left sole: the weight through the left sole's centre is feasible.

@@ -46,6 +46,7 @@ class ContactWrenchQp:
     """
 
     def __init__(self, config: CentroidalPdConfig, sole_rectangles_m: np.ndarray):
+        config.require_resolved()
         self._config = config
         self._rectangles = np.asarray(sole_rectangles_m, dtype=float)
         self._W = np.diag(config.wrench_weights)

@@ -9,6 +9,7 @@ from afc_drake.arm.task_space import (
     SineTaskReference,
     end_effector_kinematics,
 )
+from afc_drake.controllers.gains import resolve_gains
 from afc_drake.friction.modes import add_compensated_torque
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.plant.station import initial_positions
@@ -27,7 +28,7 @@ def build_arm_controller(scenario):
     robot = robot_description(scenario)
     if robot.floating:
         raise ValueError(f"controller.kind: arm_task_space needs a fixed_base robot, got {robot.name}")
-    c = scenario.controller
+    c = resolve_gains(scenario).controller
     period_s = 1.0 / c.rate_hz
     joints = robot.joint_names
     n = len(joints)

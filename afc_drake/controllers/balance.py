@@ -75,6 +75,7 @@ from afc_drake.adaptation.model_adaptation import ModelCorrectedCommand, ModelPa
 from afc_drake.balance.centroidal_pd import CentroidalPd
 from afc_drake.balance.com_reference import ComReference
 from afc_drake.balance.tsid import TsidTorqueSolver
+from afc_drake.controllers.gains import resolve_gains
 from afc_drake.controllers.walking import add_walking
 from afc_drake.estimation.ekf import EkfConfig, FloatingBaseEkf
 from afc_drake.estimation.momentum_observer import PelvisWrenchObserver
@@ -414,6 +415,8 @@ def build_balance_controller(scenario):
     robot = robot_description(scenario)
     if not robot.floating:
         raise ValueError(f"controller.kind: balance needs a humanoid, got {robot.name} ({robot.kind})")
+    # The derived gains as numbers for this robot (afc_drake.controllers.gains).
+    scenario = resolve_gains(scenario)
     c = scenario.controller
     period_s = 1.0 / c.rate_hz
     joints = robot.joint_names

@@ -25,7 +25,8 @@ controller diagram (``add_compensated_torque``).
 """
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -38,6 +39,7 @@ from pydrake.systems.framework import (
 )
 
 from afc_drake.jit import floats, kernel, warm_up
+from afc_drake.kinematics.robot_facts import RobotFacts
 from afc_drake.yaml_schema import check_numbers
 
 #: The compensator modes `AdaptiveLuGreCompensator` implements (each is registered, with the
@@ -57,13 +59,27 @@ class CompensatorConfig:
     """Gains and bounds of the adaptive compensator, Eq. (12)-(16) (defaults: docs/equations.md).
 
     Per-joint values are a scalar default plus an optional ``*_by_joint`` mapping from joint
-    name to an override (loadable by ``yaml_load_typed``).
+    name to an override (loadable by ``yaml_load_typed``). The upper bounds and the adaptation
+    rates are given relative to the robot's drive table and turned into numbers by
+    `resolve_compensator` at build time (docs/equations.md, "Gains from the robot
+    description"); an absolute key, where set, wins over its rule.
     """
 
-    #: Gamma for theta_c in Eq. (14b), (N m) / (rad/s) / s.
-    gamma_c: float = 1000.0
-    #: Gamma for theta_s in Eq. (14b), (N m s/rad) / (rad^2/s^2) / s.
-    gamma_s: float = 100.0
+    #: theta_c_max = this x the drive table's largest Coulomb level.
+    theta_c_max_over_coulomb: float = 2.0
+    #: theta_s_max = theta_c_max / this: at this joint speed the viscous bound gives the Coulomb
+    #: bound's torque, rad/s.
+    theta_s_max_speed_radps: float = 0.75
+    #: gamma_c = theta_c_max / this: the integral of |s| (rad) that takes theta_c across its
+    #: whole range in Eq. (14b).
+    theta_c_range_angle_rad: float = 0.015
+    #: gamma_s = theta_s_max / this: the integral of |s qdot| (rad^2/s) that takes theta_s
+    #: across its whole range.
+    theta_s_range_integral_rad2_per_s: float = 0.2
+    #: Gamma for theta_c in Eq. (14b), (N m) / (rad/s) / s; empty (None): derived.
+    gamma_c: Optional[float] = None
+    #: Gamma for theta_s in Eq. (14b), (N m s/rad) / (rad^2/s^2) / s; empty (None): derived.
+    gamma_s: Optional[float] = None
     #: Super-twisting proportional gain gamma_1 of Eq. (16) (u is dimensionless).
     gamma_1: float = 1.0
     #: Super-twisting integral gain gamma_2 of Eq. (16), 1/s.
@@ -74,12 +90,12 @@ class CompensatorConfig:
     s_0: float = 1.0
     #: Sliding-term gain K_P of Eq. (15), tau^s = -K_P s, N m s/rad (keep small or zero).
     k_p: float = 0.0
-    #: Projection bounds of theta_c (N m) in Eq. (14b).
+    #: Projection bounds of theta_c (N m) in Eq. (14b); the upper one empty (None): derived.
     theta_c_min_nm: float = 0.0
-    theta_c_max_nm: float = 15.0
-    #: Projection bounds of theta_s (N m s/rad) in Eq. (14b).
+    theta_c_max_nm: Optional[float] = None
+    #: Projection bounds of theta_s (N m s/rad) in Eq. (14b); the upper one empty (None): derived.
     theta_s_min: float = 0.0
-    theta_s_max: float = 20.0
+    theta_s_max: Optional[float] = None
     #: Initial theta_c (N m), all joints, and per-joint overrides.
     theta_c0_nm: float = 0.0
     theta_c0_nm_by_joint: dict[str, float] = field(default_factory=dict)
@@ -116,10 +132,9 @@ class CompensatorConfig:
     def validate(self, joint_names: Sequence[str] = (), *, where: str = "compensator") -> None:
         """Raises ValueError naming the offending field (prefixed by ``where``)."""
         positive = ("gamma_1", "gamma_2", "lambda_", "s_0", "coulomb_velocity_band_rad_per_s",
-                    "implicit_response_factor")
+                    "implicit_response_factor", "theta_c_max_over_coulomb", "theta_s_max_speed_radps",
+                    "theta_c_range_angle_rad", "theta_s_range_integral_rad2_per_s")
         non_negative = (
-            "gamma_c",
-            "gamma_s",
             "k_p",
             "theta_c_min_nm",
             "theta_s_min",
@@ -128,17 +143,19 @@ class CompensatorConfig:
             "coulomb_nm",
             "viscous_nm_s_per_rad",
         )
-        check_numbers(self, where, positive=positive, non_negative=non_negative,
-                      finite=("theta_c_max_nm", "theta_s_max"))
+        given = [name for name in DERIVED_KEYS if getattr(self, name) is not None]
+        check_numbers(self, where, positive=positive,
+                      non_negative=non_negative + tuple(n for n in ("gamma_c", "gamma_s") if n in given),
+                      finite=tuple(n for n in ("theta_c_max_nm", "theta_s_max") if n in given))
         for lo, hi in (("theta_c_min_nm", "theta_c_max_nm"), ("theta_s_min", "theta_s_max")):
-            if not getattr(self, lo) <= getattr(self, hi):
+            if getattr(self, hi) is not None and not getattr(self, lo) <= getattr(self, hi):
                 raise ValueError(
                     f"{where}.{hi} must be >= {where}.{lo} ({getattr(self, lo)}), "
                     f"got {getattr(self, hi)}"
                 )
         bounds = {
-            "theta_c0_nm": (self.theta_c_min_nm, self.theta_c_max_nm),
-            "theta_s0": (self.theta_s_min, self.theta_s_max),
+            "theta_c0_nm": (self.theta_c_min_nm, np.inf if self.theta_c_max_nm is None else self.theta_c_max_nm),
+            "theta_s0": (self.theta_s_min, np.inf if self.theta_s_max is None else self.theta_s_max),
             "coulomb_nm": (0.0, np.inf),
             "viscous_nm_s_per_rad": (0.0, np.inf),
         }
@@ -156,6 +173,39 @@ class CompensatorConfig:
                         f"{where}.{name}_by_joint names unknown joints {unknown}; "
                         f"known: {list(joint_names)}"
                     )
+
+    def require_resolved(self, where: str = "compensator") -> None:
+        """Raises ValueError unless every derived key holds a number (`resolve_compensator`)."""
+        missing = [name for name in DERIVED_KEYS if getattr(self, name) is None]
+        if missing:
+            raise ValueError(f"{where}: {missing} are empty; resolve the config for the robot first "
+                             "(afc_drake.friction.compensator.resolve_compensator)")
+
+
+#: The keys `resolve_compensator` derives from the robot when they are empty.
+DERIVED_KEYS = ("theta_c_max_nm", "theta_s_max", "gamma_c", "gamma_s")
+
+
+def resolve_compensator(config: CompensatorConfig, facts: RobotFacts) -> CompensatorConfig:
+    """``config`` with every empty derived key set from the robot's drive table (``facts``,
+    docs/equations.md, "Gains from the robot description"); the keys already set are kept.
+
+    With ``F_c`` the table's largest Coulomb level: ``theta_c_max = k_c F_c``, ``theta_s_max =
+    k_c F_c / v_s``, ``gamma_c = k_c F_c / A_c`` and ``gamma_s = k_c F_c / (v_s A_s)``. The rates
+    scale with the table's friction as the bounds do; a bound the scenario gives does not
+    change them.
+    """
+    theta_c = config.theta_c_max_over_coulomb * facts.max_coulomb_nm
+    theta_s = theta_c / config.theta_s_max_speed_radps
+    derived = {
+        "theta_c_max_nm": theta_c,
+        "theta_s_max": theta_s,
+        "gamma_c": theta_c / config.theta_c_range_angle_rad,
+        "gamma_s": theta_s / config.theta_s_range_integral_rad2_per_s,
+    }
+    resolved = replace(config, **{k: v for k, v in derived.items() if getattr(config, k) is None})
+    resolved.validate(facts.joint_names)
+    return resolved
 
 
 def per_joint_values(
@@ -343,6 +393,7 @@ class AdaptiveLuGreCompensator(LeafSystem):
     ):
         super().__init__()
         config = CompensatorConfig() if config is None else config
+        config.require_resolved()
         joint_names = tuple(joint_names)
         if not joint_names or len(set(joint_names)) != len(joint_names):
             raise ValueError(f"joint_names must be non-empty and unique, got {joint_names}")
