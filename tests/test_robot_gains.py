@@ -166,3 +166,20 @@ def test_a_light_robot_stands_frictionless_on_ground_truth_with_no_gain_keys(tmp
     m = metrics_mod.compute(scenario, log, wall, station)
     assert m["complete"] and not m["fell"]
     assert m["base_tilt_max_rad"] <= 0.01 and m["foot_slip_max_m"] <= 0.001
+
+
+def test_a_run_writes_the_numbers_it_used(tmp_path):
+    """metrics.json lists the derived gains under derived_gains; scenario.json holds them."""
+    import json  # noqa: PLC0415
+
+    from afc_drake.simulation import run  # noqa: PLC0415
+
+    scenario = load_scenario(SQUAT, "{duration: 0.02, logging: {baseline_compensator: ''}}")
+    run(scenario, tmp_path, progress=False, plots=False)
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    as_run = json.loads((tmp_path / "scenario.json").read_text())
+    derived = metrics["derived_gains"]
+    assert derived["centroidal"]["kp_com_n_per_m"] == pytest.approx(19350.0)
+    assert derived["compensator_gains"]["theta_c_max_nm"] == 15.0 and derived["given"] == []
+    assert as_run["controller"]["centroidal"]["kp_orientation_nm_per_rad"] == derived["centroidal"][
+        "kp_orientation_nm_per_rad"]
