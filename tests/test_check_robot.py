@@ -34,7 +34,7 @@ def test_the_shipped_robots_pass_the_static_checks(capsys, robot):
     code, checks = report(capsys, robot, "--static-only")
     assert code == 0, checks
     assert [name for name, line in checks.items() if line.startswith("PASS")] == [
-        "load", "sole frames", "standing pose", "support", "standing torques", "loop margins"]
+        "load", "sole frames", "standing pose", "support", "standing torques", "gains", "loop margins"]
 
 
 def test_a_sole_frame_off_the_foot_fails_naming_the_frame_and_the_foot(tmp_path, capsys):

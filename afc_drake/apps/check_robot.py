@@ -17,7 +17,8 @@ runs, in order:
 4. ``standing torques``: the torques that hold the pose at rest (the weight shared by the soles,
    Eq. (7)) as fractions of the effort limits; more than `MAX_STANDING_TORQUE_FRACTION` leaves too
    little for balance.
-5. ``loop margins``: each feedback loop the controller closes, sampled at ``controller.rate_hz``
+5. ``gains``: the gains the controller derives from the description (or the scenario sets);
+   ``loop margins``: each feedback loop the controller closes, sampled at ``controller.rate_hz``
    with the torque applied one plant step after the tick (`sampled_pd_spectral_radius`): the CoM
    (mass and ``controller.centroidal`` gains), the base orientation (the smallest principal
    centroidal inertia and its gains), the swing-foot task (acceleration-level gains) and the
@@ -43,6 +44,7 @@ from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
 
 from afc_drake.apps.common import EXIT_FAILED, EXIT_OK, EXIT_USAGE, configure_logging, fail
 from afc_drake.balance.contact_wrenches import distribute_pseudoinverse, wrench_map
+from afc_drake.controllers.gains import resolve_gains
 from afc_drake.friction.task_sliding import joint_mobility
 from afc_drake.kinematics.com_kinematics import compute_task_kinematics
 from afc_drake.kinematics.model_plant import make_model_plant
@@ -227,8 +229,20 @@ def static_checks(scenario) -> tuple[list[Check], bool]:
                         f"{detail}: more than {MAX_STANDING_TORQUE_FRACTION:.0%}; bend the legs less (standing:) "
                         "or check drives.<joint>.effort_limit_nm"))
 
+    scenario = resolve_gains(scenario)  # the model loads: its facts give the gains
+    checks.append(gains_used(scenario))
     checks.append(loop_margins(scenario, plant, context, mass))
     return checks, all(c.status == "PASS" for c in checks)
+
+
+def gains_used(scenario) -> Check:
+    """The gains the controller derives from the description (docs/equations.md, (G1)-(G4)),
+    or takes from the scenario where it sets them."""
+    g, k = scenario.controller.centroidal, scenario.controller.compensator_gains
+    return Check("gains", "PASS", f"CoM {g.kp_com_n_per_m:.0f} N/m, {g.kd_com_ns_per_m:.0f} N s/m; orientation "
+                 f"{g.kp_orientation_nm_per_rad:.0f} N m/rad, {g.kd_orientation_nms_per_rad:.0f} N m s/rad; "
+                 f"theta_c max {k.theta_c_max_nm:.1f} N m, theta_s max {k.theta_s_max:.1f} N m s/rad, "
+                 f"gamma_c {k.gamma_c:.0f}, gamma_s {k.gamma_s:.0f}")
 
 
 def loop_margins(scenario, plant, context, mass: float) -> Check:
