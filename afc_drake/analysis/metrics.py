@@ -20,6 +20,7 @@ from afc_drake.balance.com_reference import squat_offset
 from afc_drake.numerics.constants import GRAVITY_MPS2
 from afc_drake.numerics.rotations import tilt_angle_rad
 from afc_drake.numerics.small_linalg import quat_to_rotation
+from afc_drake.robot import models
 from afc_drake.robot.description import describe
 
 #: Samples in the first instants after start (touch-down of the contact points) are not used
@@ -199,7 +200,7 @@ def humanoid_metrics(scenario, log, station) -> dict:
             if "controller_model_upper_body_parameters_si" in log:
                 from afc_drake.kinematics.upper_body import body_mass_and_com  # noqa: PLC0415
 
-                base_mass, base_com = body_mass_and_com(plant.GetBodyByName(robot.base_body), context)
+                base_mass, base_com = body_mass_and_com(models.base_bodies(plant, robot), context)
                 geometry = upper_body_displacement_error(com_z, X, log["controller_model_upper_body_parameters_si"],
                                                          base_mass, base_com, float(plant.CalcTotalMass(context)))
                 split = {"com_z_displacement_from_upper_body_rmse_m": geometry,
@@ -402,7 +403,7 @@ def model_truth(scenario, station, at_time_s: float) -> dict:
 
     plant = station.plant
     robot = station.robot.description
-    mass, com = body_mass_and_com(plant.GetBodyByName(robot.base_body), plant.CreateDefaultContext())
+    mass, com = body_mass_and_com(models.base_bodies(plant, robot), plant.CreateDefaultContext())
     change = scenario.plant.friction_change
     scale = change.scale if change is not None and at_time_s >= change.time_s else 1.0
     friction = [f.scaled(scale) for f in joint_friction(scenario.plant, station.joint_names)]

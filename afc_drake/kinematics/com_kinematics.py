@@ -40,6 +40,7 @@ from afc_drake.kinematics.upper_body import (
 )
 from afc_drake.numerics.constants import GRAVITY_W
 from afc_drake.numerics.small_linalg import quat_to_rotation_kernel
+from afc_drake.robot import models
 from afc_drake.robot.description import RobotDescription, describe
 
 #: Order of the 6 rows of one sole's wrench (and twist) everywhere in the balance controller.
@@ -315,7 +316,8 @@ class CenterOfMassKinematics(LeafSystem):
         if not plant.is_finalized():
             raise ValueError("CenterOfMassKinematics: the controller plant must be finalized")
         robot = describe(robot)
-        base = plant.GetBodyByName(robot.base_body)
+        bodies = models.base_bodies(plant, robot)
+        base = bodies[0]
         if not base.is_floating_base_body() or base.floating_velocities_start_in_v() != 0:
             raise ValueError(
                 f"CenterOfMassKinematics: '{robot.base_body}' must be a floating base whose "
@@ -332,16 +334,16 @@ class CenterOfMassKinematics(LeafSystem):
         if not upper_body_mass_fraction > -1.0:
             raise ValueError(f"upper_body_mass_fraction must be > -1, got {upper_body_mass_fraction}")
         #: The base body's rotational inertia about its CoM per kg (its shape, kept as its mass changes).
-        unit_inertia = central_unit_inertia(base, self._plant_context)
+        unit_inertia = central_unit_inertia(bodies, self._plant_context)
         self._unit_inertia = np.ascontiguousarray(unit_inertia.CopyToFullMatrix3())
-        m, com = body_mass_and_com(base, self._plant_context)
+        m, com = body_mass_and_com(bodies, self._plant_context)
         #: The upper body as the model is built (and stays, without adaptation): [m; p_BoBcm].
         #: The scratch context keeps it; an estimated upper body (the ``upper_body_parameters``
         #: input) is applied to the evaluated terms (`change_upper_body`), not to the context.
         self._upper_body = np.concatenate([[m * (1.0 + upper_body_mass_fraction)],
                                            com + np.asarray(upper_body_com_offset_m, dtype=float)])
         self._upper_body.flags.writeable = False
-        set_body_mass_and_com(base, self._plant_context, self._upper_body[0], self._upper_body[1:4], unit_inertia)
+        set_body_mass_and_com(bodies, self._plant_context, self._upper_body[0], self._upper_body[1:4], unit_inertia)
         self._handles = ModelHandles.of(plant, robot)
         self._joint_names = tuple(robot.joint_names)
 

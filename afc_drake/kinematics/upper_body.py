@@ -37,27 +37,63 @@ def scale_body_masses(plant: MultibodyPlant, plant_context, scale: float) -> Non
         body.SetMass(plant_context, body.get_mass(plant_context) * scale)
 
 
+def _bodies(body_or_bodies) -> tuple:
+    return tuple(body_or_bodies) if isinstance(body_or_bodies, (tuple, list)) else (body_or_bodies,)
+
+
+def composite_spatial_inertia(body_or_bodies, plant_context) -> SpatialInertia:
+    """The spatial inertia of one body, or of rigidly welded bodies taken as one (the first
+    body's frame: about its origin, in its axes; `afc_drake.robot.models.base_bodies`), in
+    ``plant_context``. Massless bodies add nothing; a single massive first body is returned as is."""
+    bodies = _bodies(body_or_bodies)
+    base = bodies[0]
+    M = base.CalcSpatialInertiaInBodyFrame(plant_context)
+    others = [b for b in bodies[1:] if b.get_mass(plant_context) > 0.0]
+    if not others:
+        return M
+    X_WA = base.EvalPoseInWorld(plant_context)
+    total = M if M.get_mass() > 0.0 else None
+    for body in others:
+        X_AB = X_WA.InvertAndCompose(body.EvalPoseInWorld(plant_context))
+        M_B = body.CalcSpatialInertiaInBodyFrame(plant_context).ReExpress(X_AB.rotation()).Shift(-X_AB.translation())
+        if total is None:
+            total = M_B
+        else:
+            total += M_B
+    return total
+
+
 def body_mass_and_com(body, plant_context) -> tuple[float, np.ndarray]:
-    """``(mass kg, p_BoBcm m in the body frame)`` of ``body`` in ``plant_context``."""
-    M = body.CalcSpatialInertiaInBodyFrame(plant_context)
+    """``(mass kg, p_BoBcm m in the body frame)`` of ``body`` (or of welded bodies taken as one,
+    `composite_spatial_inertia`) in ``plant_context``."""
+    M = composite_spatial_inertia(body, plant_context)
     return float(M.get_mass()), np.array(M.get_com())
 
 
 def central_unit_inertia(body, plant_context):
-    """``body``'s rotational inertia about its CoM per kg (its shape), in ``plant_context``."""
-    M = body.CalcSpatialInertiaInBodyFrame(plant_context)
+    """``body``'s (or welded bodies', `composite_spatial_inertia`) rotational inertia about its CoM
+    per kg (its shape), in ``plant_context``."""
+    M = composite_spatial_inertia(body, plant_context)
     return M.Shift(M.get_com()).get_unit_inertia()
 
 
 def set_body_mass_and_com(body, plant_context, mass_kg: float, com_m, unit_inertia=None) -> None:
     """Gives ``body`` (in ``plant_context``) the mass ``mass_kg`` and the CoM ``com_m`` (body
     frame), its rotational inertia about the CoM scaled with the mass (its shape kept:
-    ``unit_inertia``, `central_unit_inertia` of the body as it is when not given)."""
+    ``unit_inertia``, `central_unit_inertia` of the body as it is when not given).
+
+    Welded bodies taken as one (a tuple, the first one's frame): the first body carries the whole
+    composite and the others none (rigidly welded, the dynamics are the same)."""
+    bodies = _bodies(body)
     if not (np.isfinite(mass_kg) and mass_kg > 0.0) or not np.isfinite(com_m).all():
-        raise ValueError(f"{body.name()}: mass must be > 0 and the CoM finite, got {mass_kg}, {com_m}")
-    G = central_unit_inertia(body, plant_context) if unit_inertia is None else unit_inertia
-    body.SetSpatialInertiaInBodyFrame(plant_context, SpatialInertia.MakeFromCentralInertia(
+        names = "+".join(b.name() for b in bodies)
+        raise ValueError(f"{names}: mass must be > 0 and the CoM finite, got {mass_kg}, {com_m}")
+    G = central_unit_inertia(bodies, plant_context) if unit_inertia is None else unit_inertia
+    bodies[0].SetSpatialInertiaInBodyFrame(plant_context, SpatialInertia.MakeFromCentralInertia(
         float(mass_kg), np.asarray(com_m, dtype=float), G * float(mass_kg)))
+    for other in bodies[1:]:
+        if other.get_mass(plant_context) > 0.0:
+            other.SetSpatialInertiaInBodyFrame(plant_context, SpatialInertia.Zero())
 
 
 @kernel

@@ -65,8 +65,16 @@ class LegsDescription:
 
 @dataclass
 class SoleDescription:
-    #: A frame of the model whose origin is on the sole surface, z along the sole's normal.
+    #: A body or frame of the model. With no offset, its origin is on the sole surface, z along
+    #: the sole's normal (the sole frame itself); with an offset, the sole frame is added to the
+    #: plant (in memory, the model file untouched) at that offset from it.
     frame: str = ""
+    #: The sole frame's position in ``frame``, m (e.g. ``[0, 0, -0.05]``: 5 cm below an ankle link).
+    offset_xyz_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    #: The sole frame's orientation in ``frame`` (roll, pitch, yaw), rad.
+    offset_rpy_rad: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    #: The added sole frame's name (only with an offset); empty: ``<side>_sole``.
+    name: str = ""
     #: The contact rectangle in that frame: x from, to and y from, to, m.
     x_m: list[float] = field(default_factory=lambda: [-0.1, 0.1])
     y_m: list[float] = field(default_factory=lambda: [-0.05, 0.05])
@@ -86,12 +94,46 @@ class FeetDescription:
     friction_coefficient: float = 1.0
 
 
+#: The bend of `PostureDescription` when it gives no key at all (hip pitch, knee), rad.
+DEFAULT_BEND_RAD = (-0.3, 0.6)
+
+
 @dataclass
 class PostureDescription:
-    """The standing posture: both legs bent alike, the ankle keeping the sole level."""
+    """The standing posture (`afc_drake.robot.standing`), in one of three forms:
 
-    hip_pitch_rad: float = -0.3
-    knee_rad: float = 0.6
+    - a bend, ``hip_pitch_rad`` and ``knee_rad``: both legs alike, the ankle pitch
+      ``-(hip + knee)`` keeping the sole level (for pitch axes that point the same way); none of
+      the keys at all: the bend `DEFAULT_BEND_RAD`;
+    - ``joint_positions_rad``: the angle of each controlled joint (those not listed at 0);
+    - ``com_height_m``: solved by inverse kinematics: soles flat and level on the ground, side by
+      side, the CoM over the centre of the soles at this height above them, the base as upright
+      as with every leg joint at 0; ``joint_positions_rad``, if given too, is where the solver
+      starts (it picks the knees' bending direction).
+
+    The pose is checked when a plant builds it (soles level at z = 0, CoM inside the soles)."""
+
+    hip_pitch_rad: Optional[float] = None
+    knee_rad: Optional[float] = None
+    joint_positions_rad: dict[str, float] = field(default_factory=dict)
+    com_height_m: Optional[float] = None
+
+    @property
+    def bend(self) -> bool:
+        return self.com_height_m is None and not self.joint_positions_rad
+
+    @property
+    def bend_rad(self) -> tuple[float, float]:
+        """(hip pitch, knee) of the bend form, rad."""
+        hip = DEFAULT_BEND_RAD[0] if self.hip_pitch_rad is None else self.hip_pitch_rad
+        return hip, DEFAULT_BEND_RAD[1] if self.knee_rad is None else self.knee_rad
+
+    @property
+    def key(self) -> str:
+        """The key that sets the posture (for error messages)."""
+        if self.com_height_m is not None:
+            return "standing.com_height_m"
+        return "standing.joint_positions_rad" if self.joint_positions_rad else "standing.hip_pitch_rad/knee_rad"
 
 
 @dataclass
@@ -149,9 +191,17 @@ class RobotDescription:
             return tuple(self.legs.left) + tuple(self.legs.right)
         return tuple(self.joints)
 
+    def sole_offset(self, side: str) -> bool:
+        """Whether the sole frame of ``side`` is added at an offset from ``feet.<side>.frame``."""
+        sole = getattr(self.feet, side)
+        return bool(sole.name) or any(v != 0.0 for v in list(sole.offset_xyz_m) + list(sole.offset_rpy_rad))
+
     @property
     def sole_frames(self) -> tuple[str, str]:
-        return (self.feet.left.frame, self.feet.right.frame)
+        """The names of the (left, right) sole frames every block uses: ``feet.<side>.frame``
+        itself, or the frame `afc_drake.robot.models.add_robot` adds at its offset."""
+        return tuple((getattr(self.feet, side).name or f"{side}_sole") if self.sole_offset(side)
+                     else getattr(self.feet, side).frame for side in SIDES)
 
     def leg_joint(self, side: str, role: str) -> str:
         """The joint of ``role`` (``hip_pitch``, ``knee``, ...) in the leg of ``side``."""
@@ -275,9 +325,14 @@ def validate_description(d: RobotDescription) -> None:
         for side in SIDES:
             sole = getattr(d.feet, side)
             _require(bool(sole.frame), d, f"feet.{side}.frame", "must name the sole frame")
+            for key in ("offset_xyz_m", "offset_rpy_rad"):
+                _require(len(getattr(sole, key)) == 3, d, f"feet.{side}.{key}",
+                         f"must have 3 elements, got {getattr(sole, key)}")
             for key, pair in (("x_m", sole.x_m), ("y_m", sole.y_m)):
                 _require(len(pair) == 2 and pair[0] < pair[1], d, f"feet.{side}.{key}",
                          f"must be [from, to] with from < to, m; got {pair}")
+        _require(d.sole_frames[0] != d.sole_frames[1], d, "feet.right.name",
+                 f"the two sole frames must differ, both are '{d.sole_frames[0]}'")
         _require(d.feet.contact in SOLE_CONTACTS, d, "feet.contact",
                  f"must be one of {list(SOLE_CONTACTS)}, got {d.feet.contact!r}")
         for key in ("contact_stiffness_n_per_m", "contact_relaxation_time_s", "friction_coefficient"):
@@ -285,6 +340,13 @@ def validate_description(d: RobotDescription) -> None:
         _require(d.feet.contact_dissipation_s_per_m >= 0, d, "feet.contact_dissipation_s_per_m", "must be >= 0")
         _require(bool(d.imu_frame), d, "imu_frame", "must name the IMU frame")
         _require(d.hung_base_height_m > 0, d, "hung_base_height_m", "must be > 0 m")
+        st = d.standing
+        _require(st.bend or (st.hip_pitch_rad is None and st.knee_rad is None), d, "standing",
+                 "give either hip_pitch_rad/knee_rad, or joint_positions_rad and/or com_height_m")
+        _require(st.com_height_m is None or st.com_height_m > 0, d, "standing.com_height_m", "must be > 0 m")
+        unknown = sorted(set(st.joint_positions_rad) - set(d.joint_names))
+        _require(not unknown, d, "standing.joint_positions_rad",
+                 f"joint(s) {unknown} are not controlled joints (legs.left, legs.right)")
         _require(d.squat.depth_m >= 0 and d.squat.period_s > 0, d, "squat",
                  f"depth_m must be >= 0 and period_s > 0, got {d.squat}")
     else:

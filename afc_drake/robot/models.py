@@ -23,6 +23,7 @@ transmissions are dropped), with the effort limit of the drive table or of the m
 
 from __future__ import annotations
 
+import functools
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from importlib import metadata
@@ -33,8 +34,9 @@ from pydrake.geometry import AddContactMaterial, ProximityProperties, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
+from pydrake.multibody.tree import FixedOffsetFrame
 
-from afc_drake.robot import resources
+from afc_drake.robot import resources, standing
 from afc_drake.robot.description import DescriptionError, RobotDescription, describe
 
 #: The installed robot models (the repository's ``models/``; see `afc_drake.robot.resources`).
@@ -163,6 +165,72 @@ def lock_position(joint: ET.Element, requested: float | None) -> float:
     return min(max(0.0, lower), upper)
 
 
+def _reroot(root: ET.Element, base_body: str, where: str, file_name: str) -> None:
+    """Makes the link ``base_body`` the root of the URDF tree ``root`` (so that Drake's floating
+    joint, which it gives the root link, moves it): every joint on the path from ``base_body`` up
+    to the model's root link is reversed (parent and child swapped, its origin inverted). Each must
+    be fixed (in the file, or a joint we lock): a welded subtree is one rigid body, whichever of
+    its links is named. Raises DescriptionError naming the model's floating base otherwise."""
+    links = {link.get("name") for link in root.findall("link")}
+    if base_body not in links:
+        raise DescriptionError(f"{where}: base_body: the model has no link '{base_body}'")
+    parent_joint = {j.find("child").get("link"): j for j in root.findall("joint") if j.find("child") is not None}
+    path, link = [], base_body
+    while link in parent_joint and len(path) <= len(parent_joint):
+        path.append(parent_joint[link])
+        link = path[-1].find("parent").get("link")
+    movable = [j.get("name") for j in path if j.get("type") != "fixed"]
+    if movable:
+        raise DescriptionError(
+            f"{where}: base_body: '{base_body}' is not the model's floating base nor welded to it: the "
+            f"floating base is '{link}' (the root link of {file_name}), and '{base_body}' hangs from it "
+            f"through the movable joint(s) {movable}; name '{link}' or a link welded to it")
+    for joint in path:
+        origin = joint.find("origin")
+        xyz = _floats(origin.get("xyz") if origin is not None else None, [0, 0, 0])
+        rpy = _floats(origin.get("rpy") if origin is not None else None, [0, 0, 0])
+        X_CP = RigidTransform(RollPitchYaw(rpy), xyz).inverse()
+        parent, child = joint.find("parent"), joint.find("child")
+        p_name, c_name = parent.get("link"), child.get("link")
+        parent.set("link", c_name)
+        child.set("link", p_name)
+        if origin is None:
+            origin = ET.SubElement(joint, "origin")
+        origin.set("xyz", " ".join(repr(float(v)) for v in X_CP.translation()))
+        origin.set("rpy", " ".join(repr(float(v)) for v in RollPitchYaw(X_CP.rotation()).vector()))
+
+
+@functools.lru_cache(maxsize=None)
+def _fixed_joints_of_file(path: str) -> frozenset:
+    return frozenset(j.get("name") for j in ET.parse(path).getroot().findall("joint") if j.get("type") == "fixed")
+
+
+def base_bodies(plant: MultibodyPlant, robot: "str | RobotDescription") -> tuple:
+    """The rigid base of ``robot`` in ``plant``: the base body (the floating one; `add_robot` makes
+    the description's ``base_body`` the root) first, then every body the model file welds to it
+    (its fixed joints, transitively; not the joints we lock, whose children are the upper body
+    lumped on the base). Wherever a block needs the base's mass, CoM or inertia it takes these
+    bodies' composite (`afc_drake.kinematics.upper_body.body_mass_and_com`)."""
+    d = describe(robot)
+    fixed = _fixed_joints_of_file(str(model_path(d)))
+    base = plant.GetBodyByName(d.base_body)
+    found = [base]
+    seen = {base.index()}
+    welds = [plant.get_joint(i) for i in plant.GetJointIndices() if plant.get_joint(i).name() in fixed
+             and plant.get_joint(i).type_name() == "weld"]
+    grown = True
+    while grown:
+        grown = False
+        for joint in welds:
+            ends = (joint.parent_body(), joint.child_body())
+            for a, b in (ends, ends[::-1]):
+                if a.index() in seen and b.index() not in seen and b.index() != plant.world_body().index():
+                    found.append(b)
+                    seen.add(b.index())
+                    grown = True
+    return tuple(found)
+
+
 @dataclass(frozen=True)
 class ModelJointFacts:
     """What the model file says of a controlled joint's drive (None where it says nothing)."""
@@ -219,6 +287,7 @@ def model_text(description: RobotDescription) -> tuple[str, dict[str, ModelJoint
         if joint is not None and joint.get("name") in controlled:
             rotor[joint.get("name")] = (_drake_value(transmission, "rotor_inertia"), _drake_value(transmission, "gear_ratio"))
     facts = {name: ModelJointFacts(efforts.get(name), *rotor.get(name, (None, None))) for name in d.joint_names}
+    _reroot(root, d.base_body, where, path.name)
     # Transmissions: actuators are ours (add_robot). Gazebo extensions: not Drake's.
     for tag in ("transmission", "gazebo"):
         for element in root.findall(tag):
@@ -271,13 +340,29 @@ def add_sole_contact_points(plant: MultibodyPlant, description: RobotDescription
                                             f"{side}_sole_contact_{k}", props)
 
 
+def add_sole_frames(plant: MultibodyPlant, d: RobotDescription, instance) -> None:
+    """Adds each sole frame given as a body or frame plus an offset (``feet.<side>``) to ``plant``."""
+    where = d.source or d.name
+    for side, name in zip(("left", "right"), d.sole_frames):
+        if not d.sole_offset(side):
+            continue
+        sole = getattr(d.feet, side)
+        if not plant.HasFrameNamed(sole.frame, instance):
+            raise DescriptionError(f"{where}: feet.{side}.frame: the model has no body or frame '{sole.frame}'")
+        if plant.HasFrameNamed(name, instance):
+            raise DescriptionError(f"{where}: feet.{side}.name: the model already has a frame '{name}'; "
+                                   "name the added sole frame otherwise")
+        X_PF = RigidTransform(RollPitchYaw(sole.offset_rpy_rad), np.asarray(sole.offset_xyz_m, dtype=float))
+        plant.AddFrame(FixedOffsetFrame(name, plant.GetFrameByName(sole.frame, instance), X_PF))
+
+
 def _check_frames(plant: MultibodyPlant, d: RobotDescription) -> None:
     where = d.source or d.name
     for key, name in [("base_body", d.base_body)]:
         if not plant.HasBodyNamed(name):
             raise DescriptionError(f"{where}: {key}: the model has no body '{name}'")
-    frames = [("imu_frame", d.imu_frame), ("feet.left.frame", d.feet.left.frame),
-              ("feet.right.frame", d.feet.right.frame)] if d.floating else [("end_effector_frame", d.end_effector_frame)]
+    frames = [("imu_frame", d.imu_frame), ("feet.left.frame", d.sole_frames[0]),
+              ("feet.right.frame", d.sole_frames[1])] if d.floating else [("end_effector_frame", d.end_effector_frame)]
     for key, name in frames:
         if not plant.HasFrameNamed(name):
             raise DescriptionError(f"{where}: {key}: the model has no frame '{name}'")
@@ -313,6 +398,8 @@ def add_robot(plant: MultibodyPlant, robot: "str | RobotDescription", *, hung: b
         if rotor_inertia > 0:
             actuator.set_default_rotor_inertia(rotor_inertia)
             actuator.set_default_gear_ratio(_first(drive.gear_ratio, model.gear_ratio, 1.0))
+    if d.floating:
+        add_sole_frames(plant, d, instance)
     _check_frames(plant, d)
     base = plant.GetFrameByName(d.base_body, instance)
     if not d.floating:
@@ -372,26 +459,29 @@ def standing_positions(
     knee_rad: float | None = None,
     ankle_pitch_rad: float | None = None,
 ) -> np.ndarray:
-    """Generalized positions of the humanoid standing level on flat ground (soles at z = 0).
+    """Generalized positions of the humanoid standing level on flat ground (soles at z = 0, their
+    midpoint at the world origin), as the description's ``standing`` gives it
+    (`afc_drake.robot.standing`), and checked there (`standing.check_standing`).
 
-    The legs are bent symmetrically (hip, knee, ankle pitch; by default the description's standing
-    posture; the ankle defaults to keeping the sole level: ``-(hip + knee)``, for pitch axes that
-    point the same way), then the base is lifted so that the soles touch z = 0 and moved in x, y so
-    that the midpoint of the soles is at the world origin.
+    ``hip_pitch_rad``, ``knee_rad``, ``ankle_pitch_rad``: a bend instead (hip, knee, ankle pitch
+    of both legs; the ankle defaults to ``-(hip + knee)``, for pitch axes that point the same way),
+    unchecked; only for a description whose standing is a bend. The pose is left in ``context``.
     """
     d = describe(robot)
-    hip = d.standing.hip_pitch_rad if hip_pitch_rad is None else hip_pitch_rad
-    knee = d.standing.knee_rad if knee_rad is None else knee_rad
-    ankle = -(hip + knee) if ankle_pitch_rad is None else ankle_pitch_rad
-    q = plant.GetDefaultPositions().copy()
-    for side in ("left", "right"):
-        for role, value in (("hip_pitch", hip), ("knee", knee), ("ankle_pitch", ankle)):
-            q[plant.GetJointByName(d.leg_joint(side, role)).position_start()] = value
+    st = d.standing
+    overrides = (hip_pitch_rad, knee_rad, ankle_pitch_rad) != (None, None, None)
+    if overrides and not st.bend:
+        raise DescriptionError(f"{d.source or d.name}: plant.initial.hip_pitch_rad/knee_rad: the standing pose of "
+                               f"'{d.name}' is given by {st.key}, not as a bend; use plant.initial.joint_positions_rad")
+    if st.bend:
+        hip, knee = st.bend_rad
+        q = standing.bend_positions(plant, context, d, hip if hip_pitch_rad is None else hip_pitch_rad,
+                                    knee if knee_rad is None else knee_rad, ankle_pitch_rad)
+    elif st.com_height_m is None:
+        q = standing.joint_positions(plant, context, d, st.joint_positions_rad)
+    else:
+        q = standing.solve_standing(plant, context, d)
+    if not overrides:
+        standing.check_standing(plant, d, q)
     plant.SetPositions(context, q)
-    soles = [plant.GetFrameByName(f).CalcPoseInWorld(context).translation() for f in d.sole_frames]
-    mid = 0.5 * (soles[0] + soles[1])
-    base = plant.GetBodyByName(d.base_body)
-    X_WB = plant.EvalBodyPoseInWorld(context, base)
-    p = X_WB.translation() - mid
-    plant.SetFreeBodyPose(context, base, RigidTransform(X_WB.rotation(), p))
-    return plant.GetPositions(context).copy()
+    return q
