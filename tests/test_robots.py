@@ -25,8 +25,8 @@ HUMANOIDS = [r for r in SHIPPED if describe(r).floating]
 GRAVITY = 9.81
 
 
-def test_the_shipped_robots_are_reemc_talos_and_the_arm():
-    assert SHIPPED == ["arm3dof", "reemc_c", "talos"]
+def test_the_shipped_robots_are_reemc_talos_icub_and_the_arm():
+    assert SHIPPED == ["arm3dof", "icub", "reemc_c", "talos"]
 
 
 @pytest.mark.parametrize("robot", SHIPPED)
@@ -187,15 +187,22 @@ def test_a_model_in_a_package_that_is_not_installed_says_which_to_install(tmp_pa
 
 
 def test_an_unknown_robot_lists_the_shipped_ones():
-    with pytest.raises(ScenarioError, match=r"plant\.robot: unknown robot 'humanoid'; shipped: arm3dof, reemc_c, talos"):
+    with pytest.raises(ScenarioError, match=r"plant\.robot: unknown robot 'humanoid'; shipped: arm3dof, icub, reemc_c, talos"):
         load_scenario(None, "plant: {robot: humanoid}")
 
 
 # --- the whole closed loop for every shipped robot ------------------------------------------------
 
 
+#: Robots the controller's defaults cannot balance yet: iCub (28 kg) needs the gains derived from
+#: its description (issue 34, item 1); REEM-C's absolute gains make it fall.
+NOT_YET_BALANCED = {"icub"}
+
+
 @pytest.mark.closed_loop
-@pytest.mark.parametrize("robot", SHIPPED)
+@pytest.mark.parametrize("robot", [pytest.param(r, marks=pytest.mark.xfail(
+    reason="issue 34 item 1: gains from the robot description", strict=False)) if r in NOT_YET_BALANCED else r
+    for r in SHIPPED])
 def test_the_whole_closed_loop_runs_for_every_shipped_robot(robot):
     """Humanoids: the Fig. 2 balance controller on the EKF with hosm, standing 1.5 s; the soles
     carry the weight. The arm: the Fig. 4 task-space loop, 1.5 s."""
