@@ -11,6 +11,7 @@ import re
 import numpy as np
 import pytest
 import yaml
+from pydrake.math import RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
@@ -280,7 +281,12 @@ def test_icub_stands_on_its_soles_within_its_effort_limits():
     q, soles, com, centre = standing_of(plant, d)
     for X in soles:
         assert X.translation()[2] == pytest.approx(0.0, abs=1e-9)
-        assert X.rotation().IsNearlyIdentity(1e-9)  # flat, toes along +x
+        # Flat, turned half a turn (to its URDF's 3.14159 rad): iCub's pelvis frame points backwards
+        # (x back, z up), and the base keeps the orientation the controller holds.
+        R = X.rotation().matrix()
+        assert R[2, 2] == pytest.approx(1.0, abs=1e-12)
+        np.testing.assert_allclose(R, RotationMatrix.MakeZRotation(np.pi).matrix(), atol=1e-5)
+    assert q[:4] == pytest.approx([1, 0, 0, 0], abs=1e-12)
     np.testing.assert_allclose(com, centre + [0, 0, d.standing.com_height_m], atol=1e-6)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)

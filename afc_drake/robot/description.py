@@ -107,9 +107,11 @@ class PostureDescription:
       the keys at all: the bend `DEFAULT_BEND_RAD`;
     - ``joint_positions_rad``: the angle of each controlled joint (those not listed at 0);
     - ``com_height_m``: solved by inverse kinematics: soles flat and level on the ground, side by
-      side, the CoM over the centre of the soles at this height above them, the base as upright
-      as with every leg joint at 0; ``joint_positions_rad``, if given too, is where the solver
-      starts (it picks the knees' bending direction).
+      side, the CoM over the centre of the soles at this height above them, the base at its
+      default orientation (the one the balance controller holds); ``joint_positions_rad``, if
+      given too, is where the solver starts (it picks the knees' bending direction).
+
+    The base keeps its default orientation in every form.
 
     The pose is checked when a plant builds it (soles level at z = 0, CoM inside the soles)."""
 

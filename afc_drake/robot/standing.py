@@ -6,12 +6,12 @@ at z = 0 and their frames' midpoint at the world origin (x, y):
 - a bend (`bend_positions`): hip pitch, knee and ankle pitch of both legs set (the ankle
   ``-(hip + knee)`` by default, the level sole of parallel pitch axes), the base at its default
   orientation, lifted onto the soles;
-- per-joint angles (`joint_positions`): the base oriented as when every leg joint is at 0 on
-  level soles (`upright_base_rotation`), lifted onto the soles;
-- inverse kinematics (`solve_standing`): both soles flat and level (R_WS = I) side by side at the
-  stance width of the start pose, the CoM over the centre of the two sole rectangles at
-  ``com_height_m`` above them, the base upright: 18 equations in the 6 base and 12 leg
-  velocities, solved by damped Gauss-Newton on the model's Jacobians.
+- per-joint angles (`joint_positions`): the base at its default orientation, lifted onto the soles;
+- inverse kinematics (`solve_standing`): both soles flat and level, turned as with straight legs
+  (`sole_heading`), side by side at the stance width of the start pose, the CoM over the centre
+  of the two sole rectangles at ``com_height_m`` above them, the base at its default orientation
+  (the one the balance controller holds): 18 equations in the 6 base and 12 leg velocities,
+  solved by damped Gauss-Newton on the model's Jacobians.
 
 `check_standing` verifies a pose: soles level on the ground, CoM inside their support polygon.
 """
@@ -79,15 +79,16 @@ def bend_positions(plant: MultibodyPlant, context, d: RobotDescription, hip: flo
     return plant.GetPositions(context).copy()
 
 
-def upright_base_rotation(plant: MultibodyPlant, context, d: RobotDescription) -> RotationMatrix:
-    """R_WB that makes the left sole level with its x along the world's x when every controlled
-    joint is at 0 (a URDF's straight-legged pose): the base's upright orientation."""
+def sole_heading(plant: MultibodyPlant, context, d: RobotDescription) -> RotationMatrix:
+    """The soles' level orientation in the world with the base at its default orientation (the
+    one the balance controller holds): the yaw about z of the left sole in the base frame when
+    every controlled joint is at 0 (a URDF's straight-legged pose)."""
     q = plant.GetDefaultPositions().copy()
     _set_joints(plant, q, {name: 0.0 for name in d.joint_names})
     plant.SetPositions(context, q)
     base = plant.GetBodyByName(d.base_body)
-    X_BS = plant.GetFrameByName(d.sole_frames[0]).CalcPose(context, base.body_frame())
-    return X_BS.rotation().inverse()
+    R_BS = plant.GetFrameByName(d.sole_frames[0]).CalcPose(context, base.body_frame()).rotation().matrix()
+    return RotationMatrix.MakeZRotation(float(np.arctan2(R_BS[1, 0], R_BS[0, 0])))
 
 
 def joint_positions(plant: MultibodyPlant, context, d: RobotDescription, angles: dict) -> np.ndarray:
@@ -95,7 +96,7 @@ def joint_positions(plant: MultibodyPlant, context, d: RobotDescription, angles:
     q = plant.GetDefaultPositions().copy()
     _set_joints(plant, q, {name: 0.0 for name in d.joint_names})
     _set_joints(plant, q, angles)
-    return _place_on_soles(plant, context, d, q, upright_base_rotation(plant, context, d))
+    return _place_on_soles(plant, context, d, q, None)
 
 
 def _start_angles(plant: MultibodyPlant, d: RobotDescription) -> dict:
@@ -119,16 +120,19 @@ def solve_standing(plant: MultibodyPlant, context, d: RobotDescription) -> np.nd
     """The inverse-kinematics form (module docstring) at ``standing.com_height_m``. Raises
     DescriptionError naming the key when it does not converge or leaves a joint's range."""
     key, height = d.standing.key, d.standing.com_height_m
-    R_WB = upright_base_rotation(plant, context, d)
+    R_WS = sole_heading(plant, context, d)
     q = joint_positions(plant, context, d, _start_angles(plant, d))
     plant.SetPositions(context, q)
+    R_WB = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName(d.base_body)).rotation()
     soles = [plant.GetFrameByName(f) for f in d.sole_frames]
-    y = [frame.CalcPoseInWorld(context).translation()[1] for frame in soles]
+    # Side by side at the start pose's stance width, across the soles' heading.
+    lateral = R_WS.matrix()[:, 1]
+    y = [float(lateral @ frame.CalcPoseInWorld(context).translation()) for frame in soles]
     half_width = 0.5 * (y[0] - y[1])
-    sole_targets = [np.array([0.0, half_width, 0.0]), np.array([0.0, -half_width, 0.0])]
-    centres = [p + [0.5 * (r[0] + r[1]), 0.5 * (r[2] + r[3]), 0.0] for p, r in zip(sole_targets, d.sole_rectangles_m)]
+    sole_targets = [half_width * lateral, -half_width * lateral]
+    centres = [p + R_WS.multiply([0.5 * (r[0] + r[1]), 0.5 * (r[2] + r[3]), 0.0])
+               for p, r in zip(sole_targets, d.sole_rectangles_m)]
     com_target = 0.5 * (centres[0] + centres[1]) + [0.0, 0.0, height]
-    identity = RotationMatrix()
     base = plant.GetBodyByName(d.base_body)
     world = plant.world_frame()
     start = base.floating_positions_start()
@@ -138,7 +142,7 @@ def solve_standing(plant: MultibodyPlant, context, d: RobotDescription) -> np.nd
         r, J = [], []
         for frame, target in zip(soles, sole_targets):
             X = frame.CalcPoseInWorld(context)
-            r += [_rotation_error(X.rotation(), identity), X.translation() - target]
+            r += [_rotation_error(X.rotation(), R_WS), X.translation() - target]
             J.append(plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world))
         r.append(plant.CalcCenterOfMassPositionInWorld(context) - com_target)
         J.append(plant.CalcJacobianCenterOfMassTranslationalVelocity(context, JacobianWrtVariable.kV, world, world))
