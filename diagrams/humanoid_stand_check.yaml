@@ -6,7 +6,6 @@ random_seed: 0
 plant:
   robot: reemc_c
   friction_scale: 1.0
-  initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
 controller:
   kind: joint_pd_hold
   rate_hz: 200.0

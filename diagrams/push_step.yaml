@@ -12,7 +12,6 @@ random_seed: 0
 plant:
   robot: reemc_c
   friction_scale: 1.0
-  initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
   imu: {accelerometer_mean_over_tick: true}
   pushes: [{start_s: 1.0, duration_s: 0.1, impulse_ns: [47.5, 0.0, 0.0]}]
 controller:

@@ -9,7 +9,6 @@ random_seed: 0
 plant:
   robot: reemc_c
   friction_scale: 1.0
-  initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
 controller:
   kind: balance
   rate_hz: 200.0

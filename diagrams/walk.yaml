@@ -8,7 +8,6 @@ random_seed: 0
 plant:
   robot: reemc_c
   friction_scale: 1.0
-  initial: {hip_pitch_rad: -0.3, knee_rad: 0.6}
   # The soles land moving (below): the accelerometer read as its latest 1 kHz sample misses the
   # few ms of each impact and leaves the EKF's vertical velocity off; read as the mean of the
   # tick's samples (an IMU's decimation filter) it does not.

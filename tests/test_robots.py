@@ -194,20 +194,17 @@ def test_an_unknown_robot_lists_the_shipped_ones():
 # --- the whole closed loop for every shipped robot ------------------------------------------------
 
 
-#: Robots the controller's defaults cannot balance yet: iCub (28 kg) needs the gains derived from
-#: its description (issue 34, item 1); REEM-C's absolute gains make it fall.
-NOT_YET_BALANCED = {"icub"}
+#: Each humanoid's own shipped squat scenario (its compensator tuning is the robot's).
+OWN_SQUAT = {"reemc_c": "squat.yaml", "talos": "talos_squat.yaml", "icub": "icub_squat.yaml"}
 
 
 @pytest.mark.closed_loop
-@pytest.mark.parametrize("robot", [pytest.param(r, marks=pytest.mark.xfail(
-    reason="issue 34 item 1: gains from the robot description", strict=False)) if r in NOT_YET_BALANCED else r
-    for r in SHIPPED])
+@pytest.mark.parametrize("robot", SHIPPED)
 def test_the_whole_closed_loop_runs_for_every_shipped_robot(robot):
     """Humanoids: the Fig. 2 balance controller on the EKF with hosm, standing 1.5 s; the soles
     carry the weight. The arm: the Fig. 4 task-space loop, 1.5 s."""
     if describe(robot).floating:
-        scenario = load_scenario(ROOT / "diagrams/talos_squat.yaml",  # standing: no squat cycle
+        scenario = load_scenario(ROOT / "diagrams" / OWN_SQUAT[robot],  # standing: no squat cycle
                                  f"duration: 1.5\nplant: {{robot: {robot}}}\ncontroller: {{reference: {{cycles: 0}}}}\n"
                                  "logging: {baseline_compensator: ''}")
     else:

@@ -186,7 +186,11 @@ def static_checks(scenario) -> tuple[list[Check], bool]:
                         f"floating base {robot.base_body}"))
 
     checks.append(sole_frames_on_feet(plant, robot))
-    q0 = initial_positions(plant, scenario.plant, robot.joint_names)
+    try:
+        q0 = initial_positions(plant, scenario.plant, robot.joint_names)
+    except DescriptionError as e:  # the loader's own check of the pose (afc_drake.robot.standing)
+        checks.append(Check("standing pose", "FAIL", f"{e}; check feet.<side>.frame and standing:"))
+        return checks, False
     plant.SetPositions(context, q0)
     soles = [plant.GetFrameByName(f).CalcPoseInWorld(context) for f in robot.sole_frames]
     heights = [X.translation()[2] for X in soles]
