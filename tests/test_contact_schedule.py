@@ -131,6 +131,53 @@ def test_bad_hold_settings_name_the_key(key, value):
         ContactDetectionConfig(**{key: value}).validate()
 
 
+# The threshold of (C1) and (C2), at both sides of it and at half of it: a sole whose estimated
+# normal force rises by less than ``touchdown_force_n`` above its swing baseline has not landed
+# (the leg's friction moves the estimate by tens of N in mid-swing); by more, it has.
+#: (the threshold itself, "exceeds", only against the estimate: the baseline is within 0.02 N
+#: of a steady offset, not at it.)
+THRESHOLD_FRACTIONS = [(0.5, False), (0.98, False), (1.02, True), (1.5, True)]
+
+
+@pytest.mark.parametrize("fraction, lands", [*THRESHOLD_FRACTIONS, (1.0, False)])
+def test_a_sole_lands_only_on_a_force_above_the_touchdown_threshold(fraction, lands):
+    force = fraction * CONFIG.touchdown_force_n
+    shares, landed = detect_touchdown(np.array([1.0, 0.0]), [np.nan, 0.9], [800.0, force], np.zeros(2, bool), CONFIG)
+    assert landed[1] == lands
+    np.testing.assert_array_equal(shares, [1.0, CONFIG.early_share if lands else 0.0])
+
+
+def swing_offset_then_rise(rise_n, n_swing, n_contact, rise_at, offset_n=150.0):
+    """The right sole's estimate: a steady ``offset_n`` through the swing (the leg's friction, which
+    the baseline learns), ``offset_n + rise_n`` from tick ``rise_at`` on."""
+    return [[800.0, offset_n]] * rise_at + [[500.0, offset_n + rise_n]] * (n_swing + n_contact - rise_at)
+
+
+@pytest.mark.parametrize("fraction, lands", THRESHOLD_FRACTIONS)
+def test_an_early_landing_needs_a_rise_above_the_threshold_over_the_swing_baseline(fraction, lands):
+    """(C1) with the baseline: after 90 ticks of a steady 150 N (the baseline has it to 0.02 N),
+    the estimate rises by ``fraction`` of the threshold at 90 % of the swing. Above the threshold
+    the sole is landed early at ``early_share``; below it, it swings on to the plan's touch-down."""
+    plans = swing_then_contact(100, 5)
+    forces = swing_offset_then_rise(fraction * HOLD.touchdown_force_n, 100, 5, rise_at=90)
+    shares = run_schedule(plans, forces)
+    np.testing.assert_array_equal(shares[:90, 1], 0.0)
+    np.testing.assert_array_equal(shares[90:100, 1], HOLD.early_share if lands else 0.0)
+
+
+@pytest.mark.parametrize("fraction, lands", THRESHOLD_FRACTIONS)
+def test_a_held_sole_lands_on_a_rise_above_the_threshold_and_not_below(fraction, lands):
+    """(C2): the plan puts the sole down at tick 100; its estimate rises by ``fraction`` of the
+    threshold at tick 102. Above the threshold the hold ends there (the plan's share); below it,
+    the sole is held to the end of ``late_hold_s``."""
+    plans = swing_then_contact(100, 20)
+    forces = swing_offset_then_rise(fraction * HOLD.touchdown_force_n, 100, 20, rise_at=102)
+    shares = run_schedule(plans, forces)
+    end_of_hold = 100 + (2 if lands else round(HOLD.late_hold_s / DT))
+    np.testing.assert_array_equal(shares[:end_of_hold, 1], 0.0)
+    np.testing.assert_array_equal(shares[end_of_hold:, 1], 0.1)
+
+
 RELEASE = ContactDetectionConfig(release_speed_mps=0.03, reland_speed_mps=0.01, reland_height_m=0.003,
                                  release_min_s=0.05, release_after_s=1.0)
 
