@@ -1,8 +1,12 @@
 """The contact schedule's rule (C1): a swinging sole is declared landed by its estimated normal
 force late in its swing, stays landed through a bounce, and the plan takes over at its touch-down."""
 
+import dataclasses
+import math
+
 import numpy as np
 import pytest
+from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
@@ -12,6 +16,7 @@ from afc_drake.locomotion.contact_schedule import (
     ContactScheduler,
     ScheduleState,
     detect_touchdown,
+    release_step,
     schedule_step,
     scheduled_shares,
 )
@@ -275,3 +280,238 @@ def test_the_release_needs_the_sole_rectangles_and_the_stance_hold():
     diagrams = Path(__file__).resolve().parents[1] / "diagrams"
     with pytest.raises(ScenarioError, match="release_speed_mps .* needs controller.walking.swing_foot.stance_hold"):
         load_scenario(diagrams / "walk.yaml", ["{controller: {walking: {contact_detection: {release_speed_mps: 0.03}}}}"])
+
+
+def test_a_landing_is_seen_when_the_load_builds_up_over_several_ticks():
+    """A foot loads over 10-20 ms, not in one tick: the estimate climbing 75 N a tick (under the
+    100 N threshold each tick) from its 150 N swing value to 450 N still lands the sole, as the
+    baseline is a low-pass (time constant 50 ms), not the last tick's value."""
+    plans = swing_then_contact(100, 5)
+    forces = [[800.0, 150.0]] * 90 + [[700.0, 150.0 + 75.0 * k] for k in range(1, 5)] + [[500.0, 450.0]] * 11
+    shares = run_schedule(plans, forces)
+    np.testing.assert_array_equal(shares[:91, 1], 0.0)
+    np.testing.assert_array_equal(shares[92:100, 1], HOLD.early_share)
+
+
+def test_the_swing_baseline_is_a_first_order_low_pass_reset_in_contact():
+    """After one time constant of a steady estimate the baseline has 1 - 1/e of it; in contact it
+    is the estimate itself."""
+    state, ticks = ScheduleState.initial(), round(HOLD.baseline_time_constant_s / DT)
+    for k in range(200 * ticks):
+        state = schedule_step(k * DT, [1.0, 0.0], [np.nan, 0.0], [300.0, 100.0], state, HOLD, DT)
+        if k + 1 == ticks:
+            np.testing.assert_allclose(state.baseline_n, [300.0, 100.0 * (1.0 - math.exp(-1.0))], rtol=1e-12)
+    np.testing.assert_allclose(state.baseline_n, [300.0, 100.0], rtol=1e-12)
+
+
+def test_a_held_sole_on_a_rise_exactly_at_the_threshold_is_still_held():
+    """(C2) "exceeds": against the estimate itself (no baseline), a rise to exactly
+    ``touchdown_force_n`` does not end the hold."""
+    config = ContactDetectionConfig(enabled=True, touchdown_force_n=100.0, earliest_touchdown_fraction=0.85,
+                                    late_hold_s=0.06)
+    plans = swing_then_contact(40, 20)
+    shares = run_schedule(plans, [[800.0, 20.0]] * 42 + [[700.0, 100.0]] * 18, config=config)
+    np.testing.assert_array_equal(shares[40:52, 1], 0.0)
+    np.testing.assert_array_equal(shares[52:, 1], 0.1)
+    shares = run_schedule(plans, [[800.0, 20.0]] * 42 + [[700.0, 100.5]] * 18, config=config)
+    np.testing.assert_array_equal(shares[40:42, 1], 0.0)
+    np.testing.assert_array_equal(shares[42:, 1], 0.1)
+
+
+def test_a_hold_never_lasts_longer_than_late_hold_s_whatever_the_other_sole_does():
+    """The plan puts the right sole down at tick 40 and lifts the left at tick 44, in the hold;
+    the right never shows its landing: it takes the plan's share ``late_hold_s`` after its
+    planned touch-down, though the left swings."""
+    plans = [[1.0, 0.0]] * 40 + [[1.0, 1.0]] * 4 + [[0.0, 1.0]] * 20
+    shares = run_schedule(plans, [[400.0, 20.0]] * 64)
+    hold = round(HOLD.late_hold_s / DT)
+    np.testing.assert_array_equal(shares[40:40 + hold, 1], 0.0)
+    np.testing.assert_array_equal(shares[40 + hold:, 1], 1.0)
+
+
+def test_the_height_gate_lets_a_sole_land_at_its_height_and_is_off_at_zero():
+    """``touchdown_height_m``: "at most this high" lands at exactly 3 mm; with 0 (no gate) a
+    sole 5 mm up lands on the jump of its estimate."""
+    plans = swing_then_contact(40, 20)
+    forces = [[800.0, 20.0]] * 42 + [[500.0, 400.0]] * 18
+    at_gate = run_schedule(plans, forces, [[0.0, HOLD.touchdown_height_m]] * 60)
+    assert (at_gate[42:, 1] == 0.1).all()
+    no_gate = dataclasses.replace(HOLD, touchdown_height_m=0.0)
+    high = run_schedule(plans, forces, [[0.0, 0.005]] * 60, config=no_gate)
+    assert (high[40:42, 1] == 0.0).all() and (high[42:, 1] == 0.1).all()
+
+
+def test_the_plan_of_this_tick_wins_over_the_latch_of_the_last():
+    """At the plan's touch-down tick a sole latched early takes the plan's share at once, and a
+    plan given in integers (a full sole, a swinging one) gets the early share all the same."""
+    state = ScheduleState.initial()
+    state.landed[1] = True
+    np.testing.assert_array_equal(scheduled_shares([0.9, 0.1], state, CONFIG), [0.9, 0.1])
+    np.testing.assert_array_equal(scheduled_shares([1, 0], state, CONFIG), [1.0, CONFIG.early_share])
+    shares, _ = detect_touchdown([1, 0], [np.nan, 0.9], [800.0, 100.0], [False, False], CONFIG)
+    np.testing.assert_array_equal(shares, [1.0, CONFIG.early_share])
+
+
+def test_the_schedule_state_survives_its_vector():
+    state = ScheduleState(np.array([False, True]), np.array([np.nan, 1.5]), np.array([20.0, 30.0]),
+                          np.array([1.0, 0.0]), np.array([2.0, np.nan]), np.array([-np.inf, 0.5]))
+    back = ScheduleState.from_vector(state.to_vector())
+    for name in ("landed", "held_since_s", "baseline_n", "plan_before", "released_since_s", "full_since_s"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(state, name))
+    assert back.to_vector().shape == (12,)
+
+
+@pytest.mark.parametrize("settings", [{"earliest_touchdown_fraction": 0.0}, {"earliest_touchdown_fraction": 1.0},
+                                      {"early_share": 1.0}, {"touchdown_force_n": 0.5}])
+def test_settings_at_the_ends_of_their_ranges_are_accepted(settings):
+    ContactDetectionConfig(**settings).validate()
+
+
+@pytest.mark.parametrize("key, value", [("early_share", 1.5), ("earliest_touchdown_fraction", -0.1)])
+def test_settings_beyond_the_ends_of_their_ranges_name_the_key(key, value):
+    with pytest.raises(ValueError, match=f"controller.walking.contact_detection.{key}"):
+        ContactDetectionConfig(**{key: value}).validate()
+
+
+def test_a_reland_speed_equal_to_the_release_speed_is_refused():
+    with pytest.raises(ValueError, match="reland_speed_mps .* must be < release_speed_mps"):
+        ContactDetectionConfig(release_speed_mps=0.03, reland_speed_mps=0.03).validate()
+
+
+def test_the_release_thresholds_at_their_edges():
+    """(C3) "exceeds" ``release_speed_mps``, "below" ``reland_speed_mps``, "at most"
+    ``reland_height_m``, after ``release_min_s`` (its end included), and the plan lifting a
+    sole ends every release."""
+    full = [-np.inf, -np.inf]
+
+    def step(released, speed, height, t=2.0, plan=(1.0, 1.0)):
+        return release_step(t, plan, released, speed, height, RELEASE, full)
+
+    np.testing.assert_array_equal(step([np.nan, np.nan], [0.0, 0.03], [0.0, 0.0]), [np.nan, np.nan])
+    np.testing.assert_array_equal(step([np.nan, np.nan], [0.0, 0.031], [0.0, 0.0]), [np.nan, 2.0])
+    back = step([np.nan, 2.0 - RELEASE.release_min_s], [0.0, 0.009], [0.0, RELEASE.reland_height_m])
+    np.testing.assert_array_equal(back, [np.nan, np.nan])
+    still_moving = step([np.nan, 1.9], [0.0, RELEASE.reland_speed_mps], [0.0, 0.0])
+    np.testing.assert_array_equal(still_moving, [np.nan, 1.9])
+    np.testing.assert_array_equal(step([np.nan, 1.9], [0.0, 0.0], [0.0, 0.0], plan=(0.0, 1.0)), [np.nan, np.nan])
+    # Settled exactly release_after_s after both came to full share.
+    settled = release_step(3.0, [1.0, 1.0], [np.nan, np.nan], [0.0, 0.1], [0.0, 0.0], RELEASE, [1.0, 2.0])
+    np.testing.assert_array_equal(settled, [np.nan, 3.0])
+    early = release_step(2.99, [1.0, 1.0], [np.nan, np.nan], [0.0, 0.1], [0.0, 0.0], RELEASE, [1.0, 2.0])
+    np.testing.assert_array_equal(early, [np.nan, np.nan])
+
+
+class Kinematics:
+    """What `ContactScheduler` reads of `TaskKinematics`: the soles' poses and twists."""
+
+    def __init__(self, z=(0.0, 0.0), speed=(0.0, 0.0)):
+        self.sole_positions_m = np.array([[0.0, 0.1, z[0]], [0.0, -0.1, z[1]]])
+        self.sole_rotations = np.array([np.eye(3), np.eye(3)])
+        self.sole_twists = np.zeros(12)
+        self.sole_twists[[0, 6]] = speed
+
+
+def block(config, plan, fraction, wrenches=None, kinematics=None, rectangles=None):
+    """A `ContactScheduler` with its inputs fixed, in a simulator; returns both."""
+    scheduler = ContactScheduler(config, DT, rectangles)
+    simulator = Simulator(scheduler)
+    context = simulator.get_mutable_context()
+    scheduler.GetInputPort("plan_contact_schedule").FixValue(context, np.asarray(plan, float))
+    scheduler.GetInputPort("swing_fraction").FixValue(context, np.asarray(fraction, float))
+    if wrenches is not None:
+        scheduler.GetInputPort("estimated_contact_wrenches").FixValue(context, np.asarray(wrenches, float))
+    if kinematics is not None:
+        scheduler.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(kinematics))
+    return scheduler, simulator
+
+
+def tick(scheduler, simulator, until_s=None):
+    """Runs the block's ticks up to ``until_s`` (None: the next one); its outputs then."""
+    context = simulator.get_context()
+    simulator.AdvanceTo(context.get_time() + 0.5 * DT if until_s is None else until_s)
+    return {name: scheduler.GetOutputPort(name).Eval(context)
+            for name in ("contact_schedule", "early_touchdown", "late_touchdown", "released")}
+
+
+def normal_forces(left_n, right_n):
+    wrenches = np.zeros(12)
+    wrenches[[2, 8]] = left_n, right_n
+    return wrenches
+
+
+def test_the_block_lands_a_sole_near_the_ground_and_not_one_high_in_the_air():
+    """The height gate in the block: each sole's height above the other from the kinematics input
+    (on a floor 5 cm up, the right sole 5 mm above the left does not land on the jump of its
+    estimate; 1 mm above it, it does)."""
+    for z, lands in ((0.005, False), (0.001, True)):
+        scheduler, simulator = block(HOLD, [1.0, 0.0], [np.nan, 0.9], normal_forces(800.0, 400.0),
+                                     Kinematics((0.05, 0.05 + z)))
+        out = tick(scheduler, simulator)
+        np.testing.assert_array_equal(out["early_touchdown"], [0.0, float(lands)])
+        np.testing.assert_array_equal(out["contact_schedule"], [1.0, HOLD.early_share if lands else 0.0])
+        np.testing.assert_array_equal(out["late_touchdown"], 0.0)
+
+
+def test_the_block_holds_a_sole_the_plan_puts_down_and_reports_it():
+    """(C2) in the block: a sole the plan puts down without a landing in its estimate shows in
+    ``late_touchdown`` (and at share 0); a swinging sole is not "held"."""
+    config = dataclasses.replace(HOLD, touchdown_height_m=0.0)
+    scheduler, simulator = block(config, [1.0, 0.0], [np.nan, 0.5], normal_forces(800.0, 20.0))
+    out = tick(scheduler, simulator)
+    np.testing.assert_array_equal(out["late_touchdown"], 0.0)
+    context = simulator.get_mutable_context()
+    scheduler.GetInputPort("plan_contact_schedule").FixValue(context, np.array([0.9, 0.1]))
+    scheduler.GetInputPort("swing_fraction").FixValue(context, np.array([np.nan, np.nan]))
+    out = tick(scheduler, simulator, DT + 0.5 * DT)
+    np.testing.assert_array_equal(out["late_touchdown"], [0.0, 1.0])
+    np.testing.assert_array_equal(out["contact_schedule"], [0.9, 0.0])
+
+
+def test_the_block_without_detection_or_without_a_swing_fraction_keeps_the_plan():
+    """``enabled: false``: the plan alone, whatever the estimate; a sole whose swing fraction is
+    unknown (NaN) is not landed."""
+    off = dataclasses.replace(CONFIG, enabled=False)
+    scheduler, simulator = block(off, [1.0, 0.0], [np.nan, 0.9], normal_forces(800.0, 500.0))
+    np.testing.assert_array_equal(tick(scheduler, simulator)["contact_schedule"], [1.0, 0.0])
+    scheduler, simulator = block(CONFIG, [1.0, 0.0], [np.nan, np.nan], normal_forces(800.0, 500.0))
+    np.testing.assert_array_equal(tick(scheduler, simulator)["contact_schedule"], [1.0, 0.0])
+
+
+RECTANGLES = np.array([[-0.08, 0.13, -0.06, 0.08], [-0.08, 0.13, -0.08, 0.06]])
+
+
+def test_the_block_releases_a_sole_that_slides_and_needs_its_kinematics():
+    """(C3) in the block: the right sole's origin moving 0.1 m/s (horizontal, from the kinematics'
+    sole twists) while the left stands is released (``released``, share 0); once still and down
+    after ``release_min_s`` it is back."""
+    def released(later):
+        """Slides at the tick at 0, then stands as ``later`` from the next tick on; the outputs
+        at the first tick and ``release_min_s`` after it."""
+        scheduler, simulator = block(RELEASE, [1.0, 1.0], [np.nan, np.nan], kinematics=Kinematics(speed=(0.0, 0.1)),
+                                     rectangles=RECTANGLES)
+        first = tick(scheduler, simulator)
+        scheduler.GetInputPort("kinematics").FixValue(simulator.get_mutable_context(), AbstractValue.Make(later))
+        return first, tick(scheduler, simulator, RELEASE.release_min_s + 0.5 * DT)
+
+    first, back = released(Kinematics())
+    np.testing.assert_array_equal(first["released"], [0.0, 1.0])
+    np.testing.assert_array_equal(first["contact_schedule"], [1.0, 0.0])
+    np.testing.assert_array_equal(back["released"], 0.0)
+    np.testing.assert_array_equal(back["contact_schedule"], [1.0, 1.0])
+    _, lifted = released(Kinematics(z=(0.0, 0.005)))  # its lowest corner 5 mm above the other's
+    np.testing.assert_array_equal(lifted["released"], [0.0, 1.0])
+    scheduler, simulator = block(RELEASE, [1.0, 1.0], [np.nan, np.nan], rectangles=RECTANGLES)
+    with pytest.raises(RuntimeError, match="release_speed_mps .* needs the kinematics input connected"):
+        tick(scheduler, simulator)
+    for rectangles in (None, RECTANGLES[:, :3]):
+        with pytest.raises(ValueError, match=r"needs the sole rectangles \(2 x 4\)"):
+            ContactScheduler(RELEASE, DT, rectangles)
+
+
+def test_the_block_has_the_documented_ports():
+    scheduler = ContactScheduler(CONFIG, DT)
+    inputs = {scheduler.get_input_port(k).get_name() for k in range(scheduler.num_input_ports())}
+    assert inputs == {"plan_contact_schedule", "swing_fraction", "estimated_contact_wrenches", "kinematics"}
+    outputs = {scheduler.get_output_port(k).get_name(): scheduler.get_output_port(k).size()
+               for k in range(scheduler.num_output_ports())}
+    assert outputs == {"contact_schedule": 2, "early_touchdown": 2, "late_touchdown": 2, "released": 2}
