@@ -474,3 +474,175 @@ def test_no_step_out_of_reach_while_the_dcm_is_inside_lets_reemc_stand_a_sideway
     assert m["base_tilt_max_rad"] < 0.1 and m["ekf_base_position_error_max_m"] < 0.01
     assert m_off["fell"] and steps[1] >= 1
 
+
+
+# ------------------------------------------------------------------------------------------
+# Geometry and the plan, at their edges (fast; mutation testing found these unchecked).
+
+ASYMMETRIC = np.array([-0.08, 0.13, -0.06, 0.08])  # its centre line 1 cm left of the origin
+
+
+@pytest.mark.parametrize("point", [(0.5, 0.5), (-0.5, -0.5)])
+def test_a_margin_wider_than_the_sole_leaves_its_centre(point):
+    """Shrunk by more than half its length and width, the sole is its centre point, on either side."""
+    centre = nearest_point_in_sole(point, FEET["left"], ASYMMETRIC, 0.2)
+    np.testing.assert_allclose(centre, [0.025, 0.11], atol=1e-12)
+
+
+def test_the_nearest_point_keeps_its_own_margins_at_the_sides_and_at_toe_and_heel():
+    toe_side = nearest_point_in_sole([0.5, 0.5], FEET["left"], ASYMMETRIC, 0.02, lateral_margin_m=0.05)
+    np.testing.assert_allclose(toe_side, [0.11, 0.1 + 0.03], atol=1e-12)
+    heel_side = nearest_point_in_sole([-0.5, -0.5], FEET["left"], ASYMMETRIC, 0.02, lateral_margin_m=0.05)
+    np.testing.assert_allclose(heel_side, [-0.06, 0.1 - 0.01], atol=1e-12)
+    # A sole turned to face +y: its toe (x_max) points along +y, its left side (y_max) along -x.
+    turned = nearest_point_in_sole([1.0, 3.0], [1.0, 2.0, 0.0, math.pi / 2], ASYMMETRIC, 0.02)
+    np.testing.assert_allclose(turned, [1.0, 2.11], atol=1e-12)
+    turned = nearest_point_in_sole([-3.0, 2.0], [1.0, 2.0, 0.0, math.pi / 2], ASYMMETRIC, 0.02)
+    np.testing.assert_allclose(turned, [1.0 - 0.06, 2.0], atol=1e-12)
+
+
+def test_the_hull_of_two_offset_turned_soles_is_scipys():
+    from scipy.spatial import ConvexHull
+
+    feet = [np.array([0.02, 0.11, 0.0, 0.3]), np.array([0.15, -0.09, 0.0, -0.2])]
+    points = np.vstack([sole_corners_xy(f, ASYMMETRIC) for f in feet] + [[[0.05, 0.0], [0.06, 0.01]]])
+    hull = convex_hull(points)
+    expected = points[ConvexHull(points).vertices]
+    assert len(hull) == len(expected)
+    assert {tuple(np.round(p, 12)) for p in hull} == {tuple(np.round(p, 12)) for p in expected}
+    edges = np.roll(hull, -1, axis=0) - hull
+    assert np.all(edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+                  > 0.0)  # counter-clockwise, no collinear vertex
+    # A point beyond the right sole's toe corner: its distance beyond the nearest edge, positive.
+    assert distance_beyond_edges(hull.mean(axis=0), hull) < 0.0
+    assert 0.0 < distance_beyond_edges(hull[np.argmax(hull[:, 0])] + [0.05, 0.0], hull) <= 0.05
+
+
+def test_the_swing_foot_is_chosen_about_the_feet_midpoint_and_heading():
+    feet = {"left": np.array([1.0, 2.1, 0.0, 0.0]), "right": np.array([1.0, 1.9, 0.0, 0.0])}
+    assert swing_foot([1.0, 2.05], feet) == "left" and swing_foot([1.0, 1.95], feet) == "right"
+    facing_y = {"left": np.array([-0.1, 0.0, 0.0, math.pi / 2]), "right": np.array([0.1, 0.0, 0.0, math.pi / 2])}
+    assert swing_foot([-0.05, 0.1], facing_y) == "left" and swing_foot([0.05, 0.1], facing_y) == "right"
+
+
+def test_a_footstep_is_clamped_behind_wide_and_to_the_reach_about_the_com():
+    config = RecoveryStepConfig(max_backward_m=0.2, max_width_m=0.3, max_reach_m=0.28)
+    behind = in_reach([-0.5, -0.15], FEET["left"], -1.0, config)
+    np.testing.assert_allclose(behind, [-0.2, -0.15], atol=1e-12)
+    wide = in_reach([0.0, -0.5], FEET["left"], -1.0, config)
+    np.testing.assert_allclose(wide, [0.0, 0.1 - 0.3], atol=1e-12)
+    # 0.3 m from a CoM at (0.1, -0.05) along -y: pulled back to 0.28 m from it, then inside the box.
+    wider = RecoveryStepConfig(max_backward_m=0.2, max_width_m=0.5, max_reach_m=0.28)
+    reached = in_reach([0.1, -0.35], FEET["left"], -1.0, wider, com_xy=[0.1, -0.05])
+    np.testing.assert_allclose(reached, [0.1, -0.05 - 0.28], atol=1e-12)
+
+
+def test_the_start_survives_its_vector():
+    start = RecoveryStart(2.0, np.array([0.01, 0.02]), np.array([0.1, -0.1]), FEET, trigger_s=1.9, foot=1.0,
+                          swing_s=0.4, stance_cop_xy=np.array([0.05, 0.06]))
+    back = RecoveryStart.from_vector(start.to_vector())
+    assert (back.time_s, back.trigger_s, back.foot, back.swing_s) == (2.0, 1.9, 1.0, 0.4)
+    for name in ("com_xy", "dcm_xy", "stance_cop_xy"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(start, name))
+    for foot in ("left", "right"):
+        np.testing.assert_array_equal(back.feet[foot], FEET[foot])
+
+
+def test_a_standing_sample_is_at_rest_over_the_com_with_both_soles_loaded():
+    from afc_drake.locomotion.recovery_steps import standing_sample
+
+    com, left = np.array([0.01, 0.02, 0.8]), np.array([0.0, 0.1, 0.003, 0.2])
+    out = standing_sample(com, left)
+
+    def part(name):
+        start, size = SAMPLE_LAYOUT[name]
+        return out[start:start + size]
+
+    np.testing.assert_array_equal(part("com_reference"), np.r_[com, np.zeros(6)])
+    np.testing.assert_array_equal(part("contact_schedule"), [1.0, 1.0])
+    swing = part("swing_foot_reference")
+    np.testing.assert_array_equal(swing[0:3], left[:3])
+    assert swing[9] == left[3] and not np.any(np.r_[swing[3:9], swing[10:]])
+    assert part("swing_foot_index")[0] == -1.0
+    np.testing.assert_array_equal(part("dcm_reference"), com[:2])
+    np.testing.assert_array_equal(part("cop_reference"), com[:2])
+    assert np.isnan(part("swing_fraction")).all() and out.size == 30
+
+
+def test_the_crouch_changes_only_the_com_height():
+    """With a crouch the CoM's height (and its rates) go down and up; everything else is the plan
+    without one: the CoM's horizontal motion, the load shares, the swing foot."""
+    plain, _ = _plan((0.1, -0.12), crouch_m=0.0)
+    step = plain.footsteps[0]
+    times = np.r_[np.linspace(1.9, step.touchdown_time_s + 3.0, 400), step.touchdown_time_s]
+    for rise, height_rows in ((True, [2, 5, 8]), (False, [2, 5, 8])):
+        crouched, _ = _plan((0.1, -0.12), crouch_m=0.05, rise=rise)
+        for t in times:
+            a, b = plain.sample(t), crouched.sample(t)
+            other = np.setdiff1d(np.arange(a.size), height_rows)
+            np.testing.assert_array_equal(np.nan_to_num(a[other], nan=-9.0), np.nan_to_num(b[other], nan=-9.0))
+        assert crouched.sample(step.touchdown_time_s)[2] == pytest.approx(Z0 - 0.05)
+        assert crouched.sample(step.touchdown_time_s)[5] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_rise_starts_once_the_cop_is_at_the_new_feet_midpoint():
+    plan, config = _plan((0.1, -0.12), crouch_m=0.05, rise=True)
+    step = plan.footsteps[0]
+    stance = FEET["left"][:2]
+    end = 0.5 * (stance + step.xy)
+    _, bottom, rise, up = plan.crouch_times_s
+    assert bottom == pytest.approx(step.touchdown_time_s)
+    assert np.allclose(plan.dcm.at(rise)[4], end) and not np.allclose(plan.dcm.at(rise - 0.05)[4], end)
+    assert up - rise == pytest.approx(config.final_double_support_s)
+    start, _ = SAMPLE_LAYOUT["com_reference"]
+    assert plan.sample(rise - 1e-6)[start + 2] == pytest.approx(Z0 - 0.05)
+    assert plan.sample(up)[start + 2] == pytest.approx(Z0)
+    assert plan.sample(0.5 * (rise + up))[start + 2] == pytest.approx(Z0 - 0.025)
+
+
+def test_the_steps_schedule_lift_off_swing_and_landing():
+    """Both soles carry the robot until the weight shift ends; the swing foot (the right here)
+    leaves from where it stood and lands on the footstep; the stance foot carries it meanwhile."""
+    plan, config = _plan((0.1, -0.12))
+    step = plan.footsteps[0]
+    assert step.foot == "right"
+    shares, swing = SAMPLE_LAYOUT["contact_schedule"][0], SAMPLE_LAYOUT["swing_foot_reference"][0]
+    assert step.liftoff_time_s == pytest.approx(2.0 + config.weight_shift_s)
+    assert np.all(plan.sample(2.0 + 0.5 * config.weight_shift_s)[shares:shares + 2] > 0.0)
+    in_swing = plan.sample(0.5 * (step.liftoff_time_s + step.touchdown_time_s))
+    np.testing.assert_array_equal(in_swing[shares:shares + 2], [1.0, 0.0])
+    assert in_swing[SAMPLE_LAYOUT["swing_foot_index"][0]] == 1.0
+    np.testing.assert_allclose(plan.sample(step.liftoff_time_s + 1e-9)[swing:swing + 2], FEET["right"][:2], atol=1e-6)
+    np.testing.assert_allclose(plan.sample(step.touchdown_time_s)[swing:swing + 3], [*step.xy, 0.0], atol=1e-9)
+    landed = plan.sample(step.touchdown_time_s + config.landing_shift_s + 0.01)[shares:shares + 2]
+    assert landed[1] == pytest.approx(1.0)
+
+
+def test_a_plan_re_solved_in_the_swing_keeps_its_foot_swing_and_stance_cop():
+    """(R6): re-solved 0.1 s into the swing from a DCM that has gone to the other side, the plan
+    keeps the trigger's swing foot, touch-down time and stance CoP, and starts on that CoP (its
+    footstep clamped into reach)."""
+    import dataclasses
+
+    plan, config = _plan((0.1, -0.12))
+    trigger = plan.start
+    start = dataclasses.replace(trigger, time_s=trigger.trigger_time_s + config.weight_shift_s + 0.1,
+                                dcm_xy=np.array([0.12, 0.15]))
+    again = plan_recovery(start, WalkingPlanConfig(enabled=True), config, RECTS, Z0, 0.0, Z0, OMEGA)
+    assert again.footsteps[0].foot == plan.footsteps[0].foot
+    assert again.footsteps[0].touchdown_time_s == pytest.approx(plan.footsteps[0].touchdown_time_s)
+    np.testing.assert_array_equal(again.start.stance_cop_xy, trigger.stance_cop_xy)
+    np.testing.assert_allclose(again.dcm.at(start.time_s)[4], trigger.stance_cop_xy, atol=1e-12)
+
+
+@pytest.mark.parametrize("settings, message", [
+    ({"min_width_m": 0.3, "max_width_m": 0.3}, "min_width_m"),
+    ({"swing_durations_s": [0.4, 0.0]}, "swing_durations_s"),
+    ({"max_steps": True}, "max_steps"),
+    ({"max_steps": 2.0}, "max_steps"),
+    ({"trigger_margin_m": -0.01}, "trigger_margin_m"),
+    ({"crouch_m": -0.01}, "crouch_m"),
+])
+def test_settings_at_and_past_their_bounds_name_the_key(settings, message):
+    with pytest.raises(ValueError, match=f"controller.recovery_steps.{message}"):
+        RecoveryStepConfig(**settings).validate()
