@@ -16,6 +16,20 @@ tests then run the mutated Python. Everything else is mutmut's own command line:
     python scripts/mutation_test.py summary                         # per module: killed, survived, score
     python scripts/mutation_test.py show afc_drake.plant.lugre.x_lugre_step_rows__mutmut_3
 
+Two options of this wrapper (not mutmut's), before or after the command, each repeatable or
+comma-separated, for modules that are not (yet) in ``[tool.mutmut]``::
+
+    --only afc_drake/locomotion/dcm_plan.py     # mutate these files instead of only_mutate
+    --tests tests/test_dcm_plan.py              # add these to the test selection
+
+    NUMBA_DISABLE_JIT=1 python scripts/mutation_test.py run --max-children 1 \
+        --only afc_drake/locomotion/dcm_plan.py --tests tests/test_dcm_plan.py
+    python scripts/mutation_test.py summary --only afc_drake/locomotion/dcm_plan.py
+
+``--only`` changes which mutants exist, not the verdicts of the others (mutmut keeps them);
+``results``/``summary`` list the modules of ``--only`` when given, else those of only_mutate.
+``--tests`` changes the test selection, after which mutmut judges every mutant again.
+
 Too slow for CI (an hour or more on 2 cores for every module); run it after changing the math.
 Configuration: ``[tool.mutmut]`` in pyproject.toml. Needs the ``mutation`` extra
 (``pip install -e ".[test,mutation]"``).
@@ -27,6 +41,7 @@ import sys
 from collections import Counter, defaultdict
 
 import libcst as cst
+from mutmut import configuration
 from mutmut.__main__ import cli
 from mutmut.mutation import file_mutation
 
@@ -63,10 +78,12 @@ def _allow_kernels() -> None:
 DETECTED = ("killed", "timeout")
 
 
-def summary() -> str:
-    """Per module: mutants, killed (or timed out), survived, with no test, and the score
-    (detected / all mutants; a mutant no test reaches counts against it)."""
-    listing = subprocess.run([sys.executable, __file__, "results", "--all", "true"], check=True,
+def summary(only: list[str] = ()) -> str:
+    """Per module (of ``only`` when given, else of only_mutate): mutants, killed (or timed out),
+    survived, with no test, and the score (detected / all mutants; a mutant no test reaches
+    counts against it)."""
+    only_args = [arg for path in only for arg in ("--only", path)]
+    listing = subprocess.run([sys.executable, __file__, "results", "--all", "true", *only_args], check=True,
                              capture_output=True, text=True).stdout
     counts = defaultdict(Counter)
     for line in listing.splitlines():
@@ -84,9 +101,55 @@ def summary() -> str:
     return "\n".join(rows)
 
 
+def take_option(argv: list[str], name: str) -> list[str]:
+    """Remove every ``name VALUE`` and ``name=VALUE`` from ``argv``: the values, comma-separated
+    lists split, in order."""
+    values, rest, k = [], [], 0
+    while k < len(argv):
+        arg = argv[k]
+        if arg == name:
+            if k + 1 >= len(argv):
+                sys.exit(f"scripts/mutation_test.py: {name} needs a value")
+            values.append(argv[k + 1])
+            k += 2
+            continue
+        if arg.startswith(name + "="):
+            values.append(arg[len(name) + 1:])
+        else:
+            rest.append(arg)
+        k += 1
+    argv[:] = rest
+    return [v for value in values for v in value.split(",") if v]
+
+
+def _override_config(only: list[str], tests: list[str]) -> None:
+    """Make mutmut's configuration mutate ``only`` (instead of only_mutate, when given) and run
+    ``tests`` besides the test selection, however often mutmut loads it (a forked worker
+    inherits the patch)."""
+    missing = [path for path in only + tests if not os.path.exists(path.split("::")[0])]
+    if missing:
+        sys.exit(f"scripts/mutation_test.py: no such file: {', '.join(missing)}")
+    load = configuration._load_config
+
+    def load_overridden():
+        loaded = load()
+        if only:
+            loaded.only_mutate = list(only)
+        loaded.pytest_add_cli_args_test_selection = (
+            loaded.pytest_add_cli_args_test_selection
+            + [t for t in tests if t not in loaded.pytest_add_cli_args_test_selection])
+        return loaded
+
+    configuration._load_config = load_overridden
+    configuration.reset_config()
+
+
 if __name__ == "__main__":
+    only, tests = take_option(sys.argv, "--only"), take_option(sys.argv, "--tests")
+    if only or tests:
+        _override_config(only, tests)
     if sys.argv[1:2] == ["summary"]:
-        print(summary())
+        print(summary(only))
         sys.exit(0)
     if sys.argv[1:2] == ["run"] and os.environ.get("NUMBA_DISABLE_JIT") != "1":
         sys.exit("scripts/mutation_test.py run: set NUMBA_DISABLE_JIT=1, so that the mutants of the "
