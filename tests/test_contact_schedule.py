@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, PortDataType
 from pydrake.systems.primitives import ConstantVectorSource
 
 from afc_drake.locomotion.contact_schedule import (
@@ -513,5 +513,8 @@ def test_the_block_has_the_documented_ports():
     inputs = {scheduler.get_input_port(k).get_name() for k in range(scheduler.num_input_ports())}
     assert inputs == {"plan_contact_schedule", "swing_fraction", "estimated_contact_wrenches", "kinematics"}
     outputs = {scheduler.get_output_port(k).get_name(): scheduler.get_output_port(k).size()
-               for k in range(scheduler.num_output_ports())}
+               for k in range(scheduler.num_output_ports())
+               if scheduler.get_output_port(k).get_data_type() == PortDataType.kVectorValued}
     assert outputs == {"contact_schedule": 2, "early_touchdown": 2, "late_touchdown": 2, "released": 2}
+    # ... and the one signal the other blocks read (afc_drake.kinematics.contact_state).
+    assert scheduler.GetOutputPort("contact_state").get_data_type() == PortDataType.kAbstractValued

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import PortDataType
 
+from afc_drake.kinematics.contact_state import ContactState
 from afc_drake.locomotion.swing_foot import (
     SWING_REFERENCE_SIZE,
     SwingFootConfig,
@@ -127,7 +129,7 @@ def test_the_block_has_the_documented_ports_and_needs_a_period_for_the_stance_ho
              for k in range(task.num_output_ports())}
     assert sizes == {"sole_task_acceleration": 12, "swing_joint_torque": 12, "sole_sliding_sigma": 12}
     assert task.GetInputPort("swing_foot_reference").size() == SWING_REFERENCE_SIZE
-    assert task.GetInputPort("released").size() == 2
+    assert task.GetInputPort("contact_state").get_data_type() == PortDataType.kAbstractValued
     assert task.stance_poses(task.CreateDefaultContext()) is None
     for period in (None, 0.0):
         with pytest.raises(ValueError, match="stance_hold needs the controller's period_s"):
@@ -144,8 +146,8 @@ class Kinematics:
 
     num_joints = 12
 
-    def __init__(self, in_contact, right_z=0.0):
-        self.in_contact = np.asarray(in_contact, float)
+    def __init__(self, load_share, right_z=0.0):
+        self.load_share = np.asarray(load_share, float)
         self.sole_positions_m = np.array([[0.0, 0.1, 0.0], [0.0, -0.1, right_z]])
         self.sole_rotations = np.array([np.eye(3), np.eye(3)])
         self.sole_twists = np.zeros(12)
@@ -159,7 +161,7 @@ def run_block(kinematics, ref, config=GAINS, period_s=None, released=None, ticks
     task.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(kinematics))
     task.GetInputPort("swing_foot_reference").FixValue(context, ref)
     if released is not None:
-        task.GetInputPort("released").FixValue(context, np.asarray(released, float))
+        task.GetInputPort("contact_state").FixValue(context, ContactState(np.asarray(kinematics.load_share), np.asarray(released, bool)))
     if ticks:
         simulator.AdvanceTo((ticks - 0.5) * period_s)
     return task, context, {name: task.GetOutputPort(name).Eval(context)
@@ -190,7 +192,7 @@ def test_the_stance_hold_captures_where_the_soles_stood_at_the_first_tick():
     task.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(Kinematics([1.0, 1.0], right_z=0.002)))
     torque = task.GetOutputPort("swing_joint_torque").Eval(context)
     np.testing.assert_allclose(torque, np.r_[np.zeros(6), 0, 0, -3000.0 * 0.002, 0, 0, 0], atol=1e-12)
-    task.GetInputPort("released").FixValue(context, np.array([0.0, 1.0]))
+    task.GetInputPort("contact_state").FixValue(context, ContactState(np.ones(2), np.array([False, True])))
     task.GetInputPort("kinematics").FixValue(context, AbstractValue.Make(Kinematics([1.0, 0.0], right_z=0.002)))
     acceleration = task.GetOutputPort("sole_task_acceleration").Eval(context)
     np.testing.assert_allclose(acceleration, np.r_[np.zeros(6), 0, 0, -400.0 * 0.002, 0, 0, 0], atol=1e-12)
