@@ -183,3 +183,23 @@ def test_a_run_writes_the_numbers_it_used(tmp_path):
     assert derived["compensator_gains"]["theta_c_max_nm"] == 15.0 and derived["given"] == []
     assert as_run["controller"]["centroidal"]["kp_orientation_nm_per_rad"] == derived["centroidal"][
         "kp_orientation_nm_per_rad"]
+
+
+def test_the_swing_impedance_closes_at_the_asked_frequency_on_the_foot_of_any_robot():
+    """(G5): K = Lambda w^2 and D = 2 zeta Lambda w on the sole's apparent mass and inertia, so
+    the impedance's natural frequency and damping ratio are the asked ones whatever the foot,
+    and REEM-C keeps its former gains within 10 %."""
+    from afc_drake.locomotion.swing_foot import SwingFootConfig, resolve_swing_foot  # noqa: PLC0415
+
+    config = SwingFootConfig(impedance_frequency_radps=20.0, impedance_damping_ratio=0.3)
+    for mass, inertia in ((5.0, 0.2), (0.5, 0.003)):
+        got = resolve_swing_foot(config, RobotFacts(mass_kg=30.0, swing_sole_mass_kg=mass, swing_sole_inertia_kgm2=inertia))
+        for k, d, m in ((got.stiffness_n_per_m, got.damping_ns_per_m, mass),
+                        (got.rotational_stiffness_nm_per_rad, got.rotational_damping_nms_per_rad, inertia)):
+            assert np.sqrt(k / m) == pytest.approx(20.0) and d / (2.0 * np.sqrt(k * m)) == pytest.approx(0.3)
+    reemc = resolve_swing_foot(SwingFootConfig(), robot_facts("reemc_c"))
+    for key, before in (("stiffness_n_per_m", 3000.0), ("damping_ns_per_m", 60.0),
+                        ("rotational_stiffness_nm_per_rad", 100.0), ("rotational_damping_nms_per_rad", 2.0)):
+        assert getattr(reemc, key) == pytest.approx(before, rel=0.10)
+    kept = resolve_swing_foot(SwingFootConfig(stiffness_n_per_m=123.0), robot_facts("reemc_c"))
+    assert kept.stiffness_n_per_m == 123.0

@@ -8,6 +8,7 @@ velocity of a motion that keeps only the stance sole fixed; the swing PD drives 
 zero.
 """
 
+import gains
 import numpy as np
 import pytest
 from gains import centroidal
@@ -156,7 +157,7 @@ def test_the_swing_pd_drives_a_sole_to_its_reference():
     """(S1)/(S2) on a free sole (a double integrator in position and in rotation): from 5 cm and
     0.2 rad off, the error falls below 0.1 mm and 1 mrad within 0.3 s, and a sole exactly on its
     reference gets the reference's own acceleration."""
-    config = SwingFootConfig()
+    config = gains.swing_foot()
     reference = np.zeros(12)
     reference[0:3] = [0.3, -0.1, 0.05]
     reference[9] = 0.4
@@ -206,7 +207,7 @@ def test_the_double_support_hold_pulls_only_the_lighter_sole_towards_its_plan(mo
     is pulled down and outwards through its own leg's joints only (the other leg's torque is
     zero); on its placement it gets nothing, nor once both soles carry the threshold, nor with
     the hold off."""
-    config = SwingFootConfig()
+    config = gains.swing_foot()
 
     def standing(shares):
         q, v, ctx = bent_knee_stance(model, np.random.default_rng(0), joint_sigma_rad=0.0, velocity_sigma=0.0)
@@ -228,7 +229,7 @@ def test_the_double_support_hold_pulls_only_the_lighter_sole_towards_its_plan(mo
     np.testing.assert_allclose(force, config.stiffness_n_per_m * np.array([0.0, -0.013, -0.003]), atol=1e-6)
     # Off: both at or above the threshold, or the hold disabled.
     np.testing.assert_array_equal(swing_foot_task(standing([1.0, 0.5]), reference, config).joint_torque, 0.0)
-    off = SwingFootConfig(hold_below_share=0.0)
+    off = gains.swing_foot(hold_below_share=0.0)
     np.testing.assert_array_equal(swing_foot_task(kin, reference, off).joint_torque, 0.0)
 
 
@@ -237,7 +238,7 @@ def test_the_stance_hold_pulls_a_sole_back_where_it_stood_while_both_carry_their
     where it stood is pulled back through its own leg's joints (the force and moment those
     torques stand for are the impedance's); a sole where it stood gets nothing; in a weight
     transfer (S6) is off (S5 holds the lighter sole towards its plan instead)."""
-    config = SwingFootConfig(stance_hold=True)
+    config = gains.swing_foot(stance_hold=True)
 
     def standing(shares):
         q, v, ctx = bent_knee_stance(model, np.random.default_rng(0), joint_sigma_rad=0.0, velocity_sigma=0.0)
@@ -271,7 +272,7 @@ def test_a_released_sole_swings_back_where_it_stood_and_the_other_keeps_its_hold
     3 mm down of where it hovers), not towards the walking reference's sample; the left sole,
     turned 0.1 rad from where it stood, keeps (S6)'s hold; without the release flag the right
     sole follows the sample, and the left gets no hold (not both at full share)."""
-    config = SwingFootConfig(stance_hold=True)
+    config = gains.swing_foot(stance_hold=True)
     q, v, ctx = bent_knee_stance(model, np.random.default_rng(0), joint_sigma_rad=0.0, velocity_sigma=0.0)
     kin = compute_task_kinematics(model, ctx, np.concatenate([q, v]), "reemc_c", np.array([1.0, 0.0]))
     stood = np.array([pose_xyz_yaw(p, R) for p, R in zip(kin.sole_positions_m, kin.sole_rotations)])
@@ -307,7 +308,7 @@ def test_the_stance_hold_captures_where_the_soles_stand_when_both_come_to_full_s
 
     def block_at(shares_per_tick, released_per_tick=None):
         q, v, ctx = bent_knee_stance(model, np.random.default_rng(0), joint_sigma_rad=0.0, velocity_sigma=0.0)
-        task = SwingFootTask(12, SwingFootConfig(stance_hold=True), period_s=0.005)
+        task = SwingFootTask(12, gains.swing_foot(stance_hold=True), period_s=0.005)
         simulator = Simulator(task)
         context = simulator.get_mutable_context()
         task.GetInputPort("swing_foot_reference").FixValue(context, np.zeros(12))
@@ -334,7 +335,7 @@ def test_the_stance_hold_captures_where_the_soles_stand_when_both_come_to_full_s
     poses = block_at([[1.0, 1.0], [1.0, 0.0], [1.0, 1.0]], [[0, 0], [0, 1], [0, 0]])
     np.testing.assert_array_equal(poses[2], poses[0])
     with pytest.raises(ValueError, match="stance_hold needs the controller's period_s"):
-        SwingFootTask(12, SwingFootConfig(stance_hold=True))
+        SwingFootTask(12, gains.swing_foot(stance_hold=True))
 
 
 def test_the_hold_share_must_be_a_share():

@@ -5,6 +5,7 @@ and the settings' checks. The whole-body behaviour (TSID, both soles) is tests/t
 import dataclasses
 import math
 
+import gains
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
@@ -26,7 +27,7 @@ from afc_drake.locomotion.swing_foot import (
 )
 
 #: Gains all different, so that a term multiplied by the wrong gain shows.
-GAINS = SwingFootConfig(kp_position_per_s2=400.0, kd_velocity_per_s=40.0, kp_orientation_per_s2=900.0,
+GAINS = gains.swing_foot(kp_position_per_s2=400.0, kd_velocity_per_s=40.0, kp_orientation_per_s2=900.0,
                         kd_angular_velocity_per_s=60.0, stiffness_n_per_m=3000.0, damping_ns_per_m=70.0,
                         rotational_stiffness_nm_per_rad=100.0, rotational_damping_nms_per_rad=2.0)
 
@@ -124,7 +125,7 @@ def test_the_hold_share_is_a_load_share_its_ends_included():
 
 
 def test_the_block_has_the_documented_ports_and_needs_a_period_for_the_stance_hold():
-    task = SwingFootTask(12)
+    task = SwingFootTask(12, gains.swing_foot())
     sizes = {task.get_output_port(k).get_name(): task.get_output_port(k).size()
              for k in range(task.num_output_ports())}
     assert sizes == {"sole_task_acceleration": 12, "swing_joint_torque": 12, "sole_sliding_sigma": 12}
@@ -133,8 +134,8 @@ def test_the_block_has_the_documented_ports_and_needs_a_period_for_the_stance_ho
     assert task.stance_poses(task.CreateDefaultContext()) is None
     for period in (None, 0.0):
         with pytest.raises(ValueError, match="stance_hold needs the controller's period_s"):
-            SwingFootTask(12, SwingFootConfig(stance_hold=True), period)
-    held = SwingFootTask(12, SwingFootConfig(stance_hold=True), 0.005)
+            SwingFootTask(12, gains.swing_foot(stance_hold=True), period)
+    held = SwingFootTask(12, gains.swing_foot(stance_hold=True), 0.005)
     assert np.isnan(held.stance_poses(held.CreateDefaultContext())).all()
     assert held.stance_poses(held.CreateDefaultContext()).shape == (2, 4)
 

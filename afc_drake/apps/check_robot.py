@@ -21,7 +21,8 @@ runs, in order:
    ``loop margins``: each feedback loop the controller closes, sampled at ``controller.rate_hz``
    with the torque applied one plant step after the tick (`sampled_pd_spectral_radius`): the CoM
    (mass and ``controller.centroidal`` gains), the base orientation (the smallest principal
-   centroidal inertia and its gains), the swing-foot task (acceleration-level gains) and the
+   centroidal inertia and its gains), the swing-foot task (acceleration-level gains), its
+   impedance (S3) on the sole's apparent rotational inertia (docs/equations.md (G5)) and the
    plant-check joint hold (``controller.joint_pd``, on the lightest joint's inertia with both soles
    fixed). A spectral radius of 1 or more is
    a loop the rate cannot close.
@@ -48,6 +49,7 @@ from afc_drake.controllers.gains import resolve_gains
 from afc_drake.friction.task_sliding import joint_mobility
 from afc_drake.kinematics.com_kinematics import compute_task_kinematics
 from afc_drake.kinematics.model_plant import make_model_plant
+from afc_drake.kinematics.robot_facts import robot_facts
 from afc_drake.plant.station import initial_positions
 from afc_drake.robot import models, resources
 from afc_drake.robot.description import DescriptionError, describe
@@ -240,7 +242,7 @@ def static_checks(scenario) -> tuple[list[Check], bool]:
 
 
 def gains_used(scenario) -> Check:
-    """The gains the controller derives from the description (docs/equations.md, (G1)-(G4)),
+    """The gains the controller derives from the description (docs/equations.md, (G1)-(G5)),
     or takes from the scenario where it sets them."""
     g, k = scenario.controller.centroidal, scenario.controller.compensator_gains
     return Check("gains", "PASS", f"CoM {g.kp_com_n_per_m:.0f} N/m, {g.kd_com_ns_per_m:.0f} N s/m; orientation "
@@ -264,10 +266,13 @@ def loop_margins(scenario, plant, context, mass: float) -> Check:
                                   describe(scenario.plant.robot))
     joint_inertia = float(1.0 / np.max(joint_mobility(kin.M, kin.J_c, kin.load_share)))
     g, sw = c.centroidal, c.walking.swing_foot
+    facts = robot_facts(describe(scenario.plant.robot))
     loops = [
         ("CoM", g.kp_com_n_per_m, g.kd_com_ns_per_m, mass),
         ("orientation", g.kp_orientation_nm_per_rad, g.kd_orientation_nms_per_rad, smallest),
         ("swing foot", sw.kp_position_per_s2, sw.kd_velocity_per_s, 1.0),
+        ("swing impedance", sw.rotational_stiffness_nm_per_rad, sw.rotational_damping_nms_per_rad,
+         facts.swing_sole_inertia_kgm2),
         ("joint hold", c.joint_pd.kp_nm_per_rad, c.joint_pd.kd_nms_per_rad, joint_inertia),
     ]
     radii = {name: sampled_pd_spectral_radius(kp, kd, inertia_, period, delay) for name, kp, kd, inertia_ in loops}

@@ -15,6 +15,7 @@ from afc_drake.balance.centroidal_config import resolve_centroidal
 from afc_drake.friction.compensator import DERIVED_KEYS as COMPENSATOR_KEYS
 from afc_drake.friction.compensator import resolve_compensator
 from afc_drake.kinematics.robot_facts import RobotFacts, robot_facts
+from afc_drake.locomotion.swing_foot import SWING_IMPEDANCE_KEYS, resolve_swing_foot
 from afc_drake.scenario import Scenario, robot_description
 
 
@@ -32,6 +33,7 @@ def resolve_gains(scenario: Scenario, facts: "RobotFacts | None" = None) -> Scen
     changes = {"compensator_gains": resolve_compensator(c.compensator_gains, facts)}
     if robot_description(scenario).floating:
         changes["centroidal"] = resolve_centroidal(c.centroidal, facts)
+        changes["walking"] = dataclasses.replace(c.walking, swing_foot=resolve_swing_foot(c.walking.swing_foot, facts))
     return dataclasses.replace(scenario, controller=dataclasses.replace(c, **changes))
 
 
@@ -46,8 +48,16 @@ def derived_gains(scenario: Scenario, facts: "RobotFacts | None" = None) -> dict
     blocks = [("compensator_gains", COMPENSATOR_KEYS)]
     if robot_description(scenario).floating:
         blocks.insert(0, ("centroidal", CENTROIDAL_KEYS))
+    if robot_description(scenario).floating:
+        blocks.append(("walking.swing_foot", SWING_IMPEDANCE_KEYS))
+
+    def block_of(controller, block):
+        for part in block.split("."):
+            controller = getattr(controller, part)
+        return controller
+
     for block, keys in blocks:
-        out[block] = {key: getattr(getattr(resolved, block), key) for key in keys}
+        out[block] = {key: getattr(block_of(resolved, block), key) for key in keys}
         out["given"] += [f"controller.{block}.{key}" for key in keys
-                         if getattr(getattr(given, block), key) is not None]
+                         if getattr(block_of(given, block), key) is not None]
     return out

@@ -41,6 +41,12 @@ class RobotFacts:
     #: The drive table's LuGre Coulomb levels, N m, and viscous coefficients, N m s/rad.
     coulomb_nm: tuple = ()
     viscous_nms_per_rad: tuple = ()
+    #: A swinging sole's apparent mass (kg) and rotational inertia (kg m^2) at the standing pose,
+    #: the other sole fixed: the smallest eigenvalue of the translational and of the rotational
+    #: block of the sole's operational-space inertia ``(J_S P J_S^T)^-1`` (`swing_sole_inertia`),
+    #: the lighter sole and direction; zero for a fixed-base robot.
+    swing_sole_mass_kg: float = 0.0
+    swing_sole_inertia_kgm2: float = 0.0
 
     @property
     def weight_n(self) -> float:
@@ -70,7 +76,29 @@ class RobotFacts:
             "joint_inertia_kgm2": dict(zip(self.joint_names, self.joint_inertia_kgm2)),
             "effort_limit_nm": dict(zip(self.joint_names, self.effort_limit_nm)),
             "max_coulomb_nm": self.max_coulomb_nm,
+            "swing_sole_mass_kg": self.swing_sole_mass_kg,
+            "swing_sole_inertia_kgm2": self.swing_sole_inertia_kgm2,
         }
+
+
+def swing_sole_inertia(plant, context, sole_frames) -> tuple[float, float]:
+    """``(apparent mass kg, apparent rotational inertia kg m^2)`` of a swinging sole at the pose
+    in ``context``, with the other sole fixed: for each sole S, ``Lambda = (J_S P J_S^T)^-1``
+    with ``P = M^-1 - M^-1 J_o^T (J_o M^-1 J_o^T)^-1 J_o M^-1`` (J_o the fixed sole's spatial
+    Jacobian); the smallest eigenvalue of Lambda's translational and rotational blocks, the
+    smaller over both soles: the lightest direction a swing-foot impedance acts on."""
+    from pydrake.multibody.tree import JacobianWrtVariable  # noqa: PLC0415
+
+    M_inv = np.linalg.inv(plant.CalcMassMatrix(context))
+    J = [plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, plant.GetFrameByName(f), np.zeros(3),
+                                           plant.world_frame(), plant.world_frame()) for f in sole_frames]
+    masses, inertias = [], []
+    for swing, fixed in ((J[0], J[1]), (J[1], J[0])):
+        P = M_inv - M_inv @ fixed.T @ np.linalg.solve(fixed @ M_inv @ fixed.T, fixed @ M_inv)
+        Lam = np.linalg.inv(swing @ P @ swing.T)  # rows [w; v], Drake's spatial order
+        inertias.append(float(np.linalg.eigvalsh(0.5 * (Lam[:3, :3] + Lam[:3, :3].T))[0]))
+        masses.append(float(np.linalg.eigvalsh(0.5 * (Lam[3:, 3:] + Lam[3:, 3:].T))[0]))
+    return min(masses), min(inertias)
 
 
 def robot_facts(robot: "str | RobotDescription") -> RobotFacts:
@@ -89,6 +117,7 @@ def robot_facts(robot: "str | RobotDescription") -> RobotFacts:
         com = plant.CalcCenterOfMassPositionInWorld(context)
         spatial = plant.CalcSpatialInertia(context, plant.world_frame(), bodies)
         inertia = spatial.Shift(com).CalcRotationalInertia().CopyToFullMatrix3()
+    sole_mass, sole_inertia = swing_sole_inertia(plant, context, d.sole_frames) if d.floating else (0.0, 0.0)
     # The mass matrix includes the actuators' reflected rotor inertia (rotor * N^2).
     diagonal = np.diag(plant.CalcMassMatrix(context))
     velocity = models.joint_velocity_indices(plant, d.joint_names)
@@ -100,4 +129,6 @@ def robot_facts(robot: "str | RobotDescription") -> RobotFacts:
         effort_limit_nm=tuple(float(x) for x in models.effort_limits(plant, d.joint_names)),
         coulomb_nm=tuple(float(d.drives[j].friction.coulomb_nm) for j in d.joint_names),
         viscous_nms_per_rad=tuple(float(d.drives[j].friction.viscous_nms_per_rad) for j in d.joint_names),
+        swing_sole_mass_kg=sole_mass,
+        swing_sole_inertia_kgm2=sole_inertia,
     )

@@ -17,7 +17,8 @@ Rules (S1)-(S6), defined in docs/equations.md ("The swing-foot task"):
                contact schedule releases ((C3)) swings with (S1)-(S4) towards that pose.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -47,13 +48,18 @@ class SwingFootConfig:
     kp_orientation_per_s2: float = 900.0
     #: Angular-velocity gain K_w, 1/s.
     kd_angular_velocity_per_s: float = 60.0
-    #: (S3) translational stiffness K_f, N/m, and damping D_f, N s/m.
-    stiffness_n_per_m: float = 3000.0
-    damping_ns_per_m: float = 60.0
-    #: (S3) rotational stiffness K_n, N m/rad, and damping D_n, N m s/rad (a foot of ~0.015
-    #: kg m^2 sampled at 200 Hz: D_n dt / I < 1 and sqrt(K_n / I) dt < 0.5).
-    rotational_stiffness_nm_per_rad: float = 100.0
-    rotational_damping_nms_per_rad: float = 2.0
+    #: (S3) the impedance's natural frequency (rad/s) and damping ratio on the swinging sole's
+    #: apparent mass and rotational inertia (docs/equations.md (G5)): ``K = Lambda w^2``,
+    #: ``D = 2 zeta Lambda w``, so that a light foot sampled at the controller's rate gets gains it
+    #: can close (``D dt / Lambda = 2 zeta w dt``, the same for every robot).
+    impedance_frequency_radps: float = 24.0
+    impedance_damping_ratio: float = 0.24
+    #: (S3) translational stiffness K_f, N/m, and damping D_f, N s/m; empty (None): derived (G5).
+    stiffness_n_per_m: Optional[float] = None
+    damping_ns_per_m: Optional[float] = None
+    #: (S3) rotational stiffness K_n, N m/rad, and damping D_n, N m s/rad; empty (None): derived (G5).
+    rotational_stiffness_nm_per_rad: Optional[float] = None
+    rotational_damping_nms_per_rad: Optional[float] = None
     #: (S5) In double support, the lighter sole gets the (S3) impedance towards its planned pose
     #: while its load share is below this (0 = never): a sole the plan calls down while it still
     #: hovers a few millimetres up comes down where it was planned instead of drifting.
@@ -63,12 +69,39 @@ class SwingFootConfig:
     stance_hold: bool = False
 
     def validate(self, where: str = "walking.swing_foot") -> None:
-        check_numbers(self, where, non_negative=(
+        check_numbers(self, where, positive=("impedance_frequency_radps",), non_negative=(
             "kp_position_per_s2", "kd_velocity_per_s", "kp_orientation_per_s2", "kd_angular_velocity_per_s",
-            "stiffness_n_per_m", "damping_ns_per_m", "rotational_stiffness_nm_per_rad",
-            "rotational_damping_nms_per_rad", "hold_below_share"))
+            "impedance_damping_ratio", "hold_below_share",
+            *(key for key in SWING_IMPEDANCE_KEYS if getattr(self, key) is not None)))
         if not self.hold_below_share <= 1.0:
             raise ValueError(f"{where}.hold_below_share must be in [0, 1] (a load share), got {self.hold_below_share}")
+
+
+    def require_resolved(self) -> None:
+        """Raises ValueError unless every (S3) gain holds a number (`resolve_swing_foot`)."""
+        missing = [key for key in SWING_IMPEDANCE_KEYS if getattr(self, key) is None]
+        if missing:
+            raise ValueError(f"walking.swing_foot: {missing} are derived from the robot; resolve the config first "
+                             "(afc_drake.locomotion.swing_foot.resolve_swing_foot)")
+
+
+#: The (S3) gains `resolve_swing_foot` derives from the robot when they are empty.
+SWING_IMPEDANCE_KEYS = ("stiffness_n_per_m", "damping_ns_per_m", "rotational_stiffness_nm_per_rad",
+                        "rotational_damping_nms_per_rad")
+
+
+def resolve_swing_foot(config: SwingFootConfig, facts) -> SwingFootConfig:
+    """``config`` with its empty (S3) gains derived from the robot's ``facts``
+    (`kinematics.robot_facts.RobotFacts`: the swinging sole's apparent mass m and inertia I),
+    docs/equations.md (G5): ``K_f = m w^2``, ``D_f = 2 zeta m w``, ``K_n = I w^2``,
+    ``D_n = 2 zeta I w``; the gains already set are kept."""
+    w, zeta = config.impedance_frequency_radps, config.impedance_damping_ratio
+    m, inertia = facts.swing_sole_mass_kg, facts.swing_sole_inertia_kgm2
+    derived = {"stiffness_n_per_m": m * w**2, "damping_ns_per_m": 2.0 * zeta * m * w,
+               "rotational_stiffness_nm_per_rad": inertia * w**2, "rotational_damping_nms_per_rad": 2.0 * zeta * inertia * w}
+    resolved = replace(config, **{k: v for k, v in derived.items() if getattr(config, k) is None})
+    resolved.validate()
+    return resolved
 
 
 def sole_errors(reference, p_WS, R_WS, twist_WS) -> tuple[np.ndarray, np.ndarray]:
@@ -206,6 +239,7 @@ class SwingFootTask(LeafSystem):
         super().__init__()
         self._config = config if config is not None else SwingFootConfig()
         self._config.validate()
+        self._config.require_resolved()
         self._kinematics = self.DeclareAbstractInputPort("kinematics", AbstractValue.Make(None))
         self._reference = self.DeclareVectorInputPort("swing_foot_reference", SWING_REFERENCE_SIZE)
         self._contact = self.DeclareAbstractInputPort("contact_state", AbstractValue.Make(DOUBLE_SUPPORT))
