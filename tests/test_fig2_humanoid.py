@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from afc_drake.controllers.balance import build_balance_controller, compensator_gains
+from afc_drake.controllers.gains import resolve_gains
 from afc_drake.scenario import ScenarioError, load_scenario
 from afc_drake.simulation import run
 
@@ -61,7 +62,7 @@ def test_hosm_closes_most_of_the_friction_gap(mode_metrics):
     assert hosm["com_z_rmse_m"] <= 0.25 * none["com_z_rmse_m"]
     assert hosm["com_z_rmse_m"] <= 2.0 * oracle["com_z_rmse_m"]
     # The adapted parameters stay inside their projection bounds.
-    gains = load_scenario(SQUAT).controller.compensator_gains
+    gains = resolve_gains(load_scenario(SQUAT)).controller.compensator_gains  # the bounds the run used
     theta = np.array(list(hosm["theta_final"].values()))
     assert np.all(theta[:, 0] >= gains.theta_c_min_nm) and np.all(theta[:, 0] <= gains.theta_c_max_nm)
     assert np.all(theta[:, 1] >= gains.theta_s_min) and np.all(theta[:, 1] <= gains.theta_s_max)
@@ -80,7 +81,7 @@ def test_starting_from_the_identified_theta(identified_friction, tmp_path):
     hosm = squat_metrics(tmp_path, "hosm", fit)
     first = squat_metrics(tmp_path, "first_order", fit)
     assert not hosm["fell"]
-    gains = load_scenario(SQUAT).controller.compensator_gains
+    gains = resolve_gains(load_scenario(SQUAT)).controller.compensator_gains  # the bounds the run used
     theta = np.array(list(hosm["theta_final"].values()))
     assert np.all((theta[:, 0] >= gains.theta_c_min_nm) & (theta[:, 0] <= gains.theta_c_max_nm))
     assert np.all((theta[:, 1] >= gains.theta_s_min) & (theta[:, 1] <= gains.theta_s_max))
