@@ -285,21 +285,39 @@ def test_talos_stands_five_seconds_under_a_joint_pd_hold():
 
 
 @pytest.mark.closed_loop
-def test_talos_friction_identified_on_the_hung_robot(tmp_path):
-    """afc-identify on hung TALOS: the Coulomb friction of every leg joint within 25 % of the
-    plant's (the description's drive table)."""
+@pytest.mark.parametrize("robot", ["talos", "icub"])
+def test_friction_identified_on_the_hung_robot(tmp_path, robot):
+    """afc-identify on the hung TALOS and iCub: the Coulomb friction of every leg joint within
+    25 % of the plant's (the description's drive table)."""
     from conftest import IDENTIFICATION_TEXT  # noqa: PLC0415
 
     from afc_drake.apps.identify import identify_main  # noqa: PLC0415
 
     text = IDENTIFICATION_TEXT
-    assert identify_main([str(ROOT / "diagrams/talos_identification.yaml"), "--out", str(tmp_path), "--no-progress",
+    assert identify_main([str(ROOT / "diagrams" / f"{robot}_identification.yaml"), "--out", str(tmp_path), "--no-progress",
                           "--scenario-text", text]) == 0
     fit = json.loads((tmp_path / "friction_fit.json").read_text())["joints"]
-    scenario = load_scenario(ROOT / "diagrams/talos_identification.yaml", text)
-    joints = describe("talos").joint_names
+    scenario = load_scenario(ROOT / "diagrams" / f"{robot}_identification.yaml", text)
+    joints = describe(robot).joint_names
     truth = dict(zip(joints, joint_friction(scenario.plant, joints)))
     assert sorted(fit) == sorted(joints)
     errors = {j: f["coulomb_nm"] / truth[j].coulomb_nm - 1.0 for j, f in fit.items()}
     print(errors)
     assert all(abs(e) <= 0.25 for e in errors.values()), errors
+
+
+@pytest.mark.closed_loop
+def test_icub_squats_with_hosm_well_below_none_and_the_oracle():
+    """iCub (28 kg, 11 N m ankle rolls) squats its shipped squat on the EKF with no gain key:
+    nobody falls, hosm's CoM height error at most 0.15x the uncompensated one and at most 2x the
+    oracle's (issue 34)."""
+    errors = {}
+    for mode in ("none", "hosm", "oracle"):
+        scenario = load_scenario(ROOT / "diagrams/icub_squat.yaml",
+                                 f"{{controller: {{compensator: {mode}}}, logging: {{baseline_compensator: ''}}}}")
+        log, wall, _, station, _ = simulate(scenario, progress=False)
+        m = metrics_mod.compute(scenario, log, wall, station)
+        assert not m["fell"], mode
+        errors[mode] = m["com_z_rmse_m"]
+    print(errors)
+    assert errors["hosm"] <= 0.15 * errors["none"] and errors["hosm"] <= 2.0 * errors["oracle"]
