@@ -19,7 +19,7 @@ cd "$WORK/empty"
 import sys
 from pathlib import Path
 import afc_drake
-from afc_drake import resources
+from afc_drake.robot import resources
 root = Path(sys.argv[1]).resolve()
 for path in (Path(afc_drake.__file__), resources.models_dir(), resources.scenarios_dir()):
     assert root not in path.resolve().parents, f"{path} comes from the clone, not the wheel"
