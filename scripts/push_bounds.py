@@ -55,8 +55,8 @@ from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 
 from afc_drake.locomotion.footsteps import sole_pose_xyz_yaw
-from afc_drake.locomotion.recovery_steps import convex_hull, distance_beyond_edges, sole_corners_xy
-from afc_drake.numerics.planar import planar_rotation
+from afc_drake.locomotion.recovery_steps import sole_corners_xy
+from afc_drake.numerics.planar import convex_hull, distance_beyond_edges, planar_rotation
 from afc_drake.robot.description import describe
 from afc_drake.robot.models import add_robot, standing_positions
 

@@ -14,8 +14,6 @@ from afc_drake.locomotion.recovery_steps import (
     RecoveryStart,
     RecoveryStepConfig,
     RecoveryStepReference,
-    convex_hull,
-    distance_beyond_edges,
     in_reach,
     nearest_point_in_sole,
     plan_recovery,
@@ -24,6 +22,7 @@ from afc_drake.locomotion.recovery_steps import (
 )
 from afc_drake.locomotion.walking_config import WalkingPlanConfig
 from afc_drake.locomotion.walking_reference import SAMPLE_LAYOUT
+from afc_drake.numerics.planar import convex_hull, distance_beyond_edges
 from afc_drake.scenario import ScenarioError, load_scenario
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"

@@ -53,6 +53,7 @@ from afc_drake.kinematics.robot_facts import robot_facts
 from afc_drake.plant.station import initial_positions
 from afc_drake.robot import models, resources
 from afc_drake.robot.description import DescriptionError, describe
+from afc_drake.robot.standing import sole_corners_in_world, support_margin_m
 from afc_drake.scenario import ScenarioError, load_scenario
 
 #: A pose that needs more than this fraction of a joint's effort limit just to stand leaves too
@@ -101,35 +102,6 @@ def sampled_pd_spectral_radius(kp: float, kd: float, inertia: float, period_s: f
     step[0:2, 2] = A2 @ b1
     step[2, 0:2] = k
     return float(np.max(np.abs(np.linalg.eigvals(step))))
-
-
-def _cross2(a, b) -> float:
-    return float(a[0] * b[1] - a[1] * b[0])
-
-
-def _convex_hull(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise hull of 2-D ``points`` (Andrew's monotone chain)."""
-    pts = sorted(map(tuple, np.round(points, 12)))
-
-    def half(seq):
-        out = []
-        for p in seq:
-            while len(out) >= 2 and _cross2(np.subtract(out[-1], out[-2]), np.subtract(p, out[-2])) <= 0:
-                out.pop()
-            out.append(p)
-        return out[:-1]
-
-    return np.array(half(pts) + half(reversed(pts)))
-
-
-def distance_inside(hull: np.ndarray, point: np.ndarray) -> float:
-    """Signed distance of ``point`` to the boundary of the convex ``hull`` (> 0 inside), m."""
-    d = np.inf
-    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
-        edge = b - a
-        inward = np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)
-        d = min(d, float(inward @ (point - a)))
-    return d
 
 
 def foot_body(plant, robot, side: str):
@@ -204,10 +176,8 @@ def static_checks(scenario) -> tuple[list[Check], bool]:
                         f"{detail}: the soles are not flat on the ground; check feet.<side>.frame (its z "
                         "must be the sole's normal, its origin on the sole) and the standing posture"))
 
-    corners = np.vstack([(X.rotation().matrix() @ robot.sole_corners(side).T).T + X.translation()
-                         for side, X in zip(("left", "right"), soles)])
     com = plant.CalcCenterOfMassPositionInWorld(context)
-    inside = distance_inside(_convex_hull(corners[:, 0:2]), com[0:2])
+    inside = support_margin_m(sole_corners_in_world(plant, context, robot)[:, 0:2], com[0:2])
     checks.append(Check("support", "PASS" if inside > 0.0 else "FAIL",
                         f"CoM {inside * 1e3:.1f} mm inside the support polygon, {com[2]:.3f} m high" if inside > 0.0
                         else f"CoM {-inside * 1e3:.1f} mm outside the support polygon: change the standing posture "

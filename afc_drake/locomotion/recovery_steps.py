@@ -8,7 +8,7 @@ docs/equations.md ("Recovery steps"):
 
     (R1)  trigger: a step starts when the estimated DCM comes within ``trigger_margin_m`` of the
           support polygon's edge, ``max_e n_e . (xi - a_e) > -trigger_margin_m``
-          (`distance_beyond_edges`);
+          (`numerics.planar.distance_beyond_edges`);
     (R2)  which foot: the one on the side the DCM has gone to swings; the other stands with its
           CoP at the point of its sole nearest xi (`nearest_point_in_sole`);
     (R3)  the plan: CoP knots from the trigger to the new feet's midpoint, the DCM and CoM in
@@ -38,7 +38,13 @@ from afc_drake.locomotion.footsteps import Footstep, sole_pose_xyz_yaw
 from afc_drake.locomotion.walking_config import FEET, WalkingPlanConfig
 from afc_drake.locomotion.walking_reference import SAMPLE_SIZE, WalkingPlan, declare_sample_outputs
 from afc_drake.numerics.constants import GRAVITY_MPS2
-from afc_drake.numerics.planar import lateral_xy, mean_yaw, planar_rotation
+from afc_drake.numerics.planar import (
+    convex_hull,
+    distance_beyond_edges,
+    lateral_xy,
+    mean_yaw,
+    planar_rotation,
+)
 from afc_drake.yaml_schema import check_numbers
 
 
@@ -121,34 +127,6 @@ def sole_corners_xy(pose_xyz_yaw, rectangle) -> np.ndarray:
     x0, x1, y0, y1 = rectangle
     local = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
     return np.asarray(pose_xyz_yaw, float)[:2] + local @ planar_rotation(pose_xyz_yaw[3]).T
-
-
-def convex_hull(points) -> np.ndarray:
-    """The convex hull (k, 2) of the points (n, 2), counter-clockwise (Andrew's monotone chain)."""
-    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
-
-    def turn(o, a, b) -> float:  # > 0: o -> a -> b turns left
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    def half(sequence):
-        chain = []
-        for p in sequence:
-            while len(chain) >= 2 and turn(chain[-2], chain[-1], p) <= 0.0:
-                chain.pop()
-            chain.append(p)
-        return chain
-
-    lower, upper = half(pts), half(reversed(pts))
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def distance_beyond_edges(point, hull) -> float:
-    """(R1): ``max_e n_e . (point - a_e)`` over the edges of the counter-clockwise ``hull``, m:
-    < 0 inside (minus the distance to the boundary), > 0 outside."""
-    hull = np.asarray(hull, dtype=float)
-    edges = np.roll(hull, -1, axis=0) - hull
-    normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / np.linalg.norm(edges, axis=1)[:, None]
-    return float(np.max(np.einsum("ij,ij->i", normals, np.asarray(point, float) - hull)))
 
 
 def nearest_point_in_sole(point, pose_xyz_yaw, rectangle, margin_m: float, lateral_margin_m=None) -> np.ndarray:

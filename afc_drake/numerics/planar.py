@@ -50,3 +50,31 @@ def wrap_angle(angle: float) -> float:
 def mean_yaw(yaw_a: float, yaw_b: float) -> float:
     """The mean of two headings (rad), the shorter way round."""
     return math.atan2(math.sin(yaw_a) + math.sin(yaw_b), math.cos(yaw_a) + math.cos(yaw_b))
+
+
+def convex_hull(points) -> np.ndarray:
+    """The convex hull (k, 2) of the points (n, 2), counter-clockwise (Andrew's monotone chain)."""
+    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
+
+    def turn(o, a, b) -> float:  # > 0: o -> a -> b turns left
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    def half(sequence):
+        chain = []
+        for p in sequence:
+            while len(chain) >= 2 and turn(chain[-2], chain[-1], p) <= 0.0:
+                chain.pop()
+            chain.append(p)
+        return chain
+
+    lower, upper = half(pts), half(reversed(pts))
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def distance_beyond_edges(point, hull) -> float:
+    """``max_e n_e . (point - a_e)`` over the edges of the counter-clockwise ``hull``, m:
+    < 0 inside (minus the distance to the boundary), > 0 outside."""
+    hull = np.asarray(hull, dtype=float)
+    edges = np.roll(hull, -1, axis=0) - hull
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / np.linalg.norm(edges, axis=1)[:, None]
+    return float(np.max(np.einsum("ij,ij->i", normals, np.asarray(point, float) - hull)))

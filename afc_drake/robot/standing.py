@@ -24,6 +24,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
+from afc_drake.numerics.planar import convex_hull, distance_beyond_edges
 from afc_drake.robot.description import SIDES, DescriptionError, RobotDescription
 
 #: A sole counts as level within this tilt, rad, and on the ground within this height, m.
@@ -174,33 +175,9 @@ def solve_standing(plant: MultibodyPlant, context, d: RobotDescription) -> np.nd
     return q
 
 
-def _cross2(a, b) -> float:
-    return float(a[0] * b[1] - a[1] * b[0])
-
-
-def _convex_hull(points: np.ndarray) -> np.ndarray:
-    """The convex hull of 2-D ``points``, counter-clockwise (monotone chain)."""
-    pts = sorted(map(tuple, points))
-
-    def half(seq):
-        out = []
-        for p in seq:
-            while len(out) >= 2 and _cross2(np.subtract(out[-1], out[-2]), np.subtract(p, out[-2])) <= 0:
-                out.pop()
-            out.append(p)
-        return out[:-1]
-
-    return np.array(half(pts) + half(reversed(pts)))
-
-
 def support_margin_m(points_xy: np.ndarray, point_xy) -> float:
     """Signed distance of ``point_xy`` inside the convex hull of ``points_xy`` (< 0: outside), m."""
-    hull = _convex_hull(np.asarray(points_xy, dtype=float))
-    margins = []
-    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
-        edge = b - a
-        margins.append(_cross2(edge, np.asarray(point_xy) - a) / np.linalg.norm(edge))
-    return float(min(margins))
+    return -distance_beyond_edges(point_xy, convex_hull(points_xy))
 
 
 def sole_corners_in_world(plant: MultibodyPlant, context, d: RobotDescription) -> np.ndarray:
