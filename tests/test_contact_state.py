@@ -44,3 +44,24 @@ def test_the_scheduler_hands_the_shares_and_releases_it_logs():
     np.testing.assert_array_equal(state.load_share, scheduler.GetOutputPort("contact_schedule").Eval(context))
     np.testing.assert_array_equal(state.released, scheduler.GetOutputPort("released").Eval(context) > 0.5)
     np.testing.assert_array_equal(state.load_share, [0.3, 0.7])
+
+
+def test_flags_given_as_0_and_1_pick_the_released_sole_and_cannot_be_changed():
+    """The scheduler logs its releases as 0.0/1.0 (and a caller may pass ints): the state keeps
+    them as flags, so that they select the released sole rather than index by value, and like
+    the shares they are a read-only copy (a reader cannot release a sole behind the producer)."""
+    given = np.array([0, 1])
+    state = ContactState((1, 1), given)
+    assert state.load_share.dtype == float and state.released.dtype == bool
+    np.testing.assert_array_equal(np.array(["left", "right"])[state.released], ["right"])
+    np.testing.assert_array_equal(np.array(["left", "right"])[ContactState((1.0, 1.0), [1.0, 0.0]).released],
+                                  ["left"])
+    with pytest.raises(ValueError):
+        state.released[0] = True
+    given[0] = 1  # a copy: the caller's array does not reach the state
+    np.testing.assert_array_equal(state.released, [False, True])
+
+
+def test_no_sole_in_contact_is_refused_as_a_flight_phase():
+    with pytest.raises(ValueError, match=r"at least one sole must be in contact \(no flight phases\)"):
+        ContactState(np.zeros(NUM_SOLES))
