@@ -281,3 +281,65 @@ def test_a_sliding_joint_slowing_to_reverse_stops_the_updates_and_a_resting_join
     sliding, unsettled = motion_step(np.array([0.0, 0.01]), np.array([0.0, 1.0]), still, slide)
     np.testing.assert_array_equal(sliding, [0.0, 0.0])
     assert unsettled
+
+
+# --- The estimator's kernels, called directly (the block reaches them only in closed loops) ---
+
+
+def test_the_low_pass_holds_a_constant_and_follows_a_step_geometrically():
+    from afc_drake.adaptation.parameter_estimation import low_pass
+
+    rng = np.random.default_rng(3)
+    Y, z, alpha = rng.normal(size=(6, 7)), rng.normal(size=6), 0.8
+    Y_f, z_f = low_pass(Y.copy(), z.copy(), Y, z, alpha)  # a constant passes unchanged
+    np.testing.assert_allclose(Y_f, Y, rtol=1e-15)
+    np.testing.assert_allclose(z_f, z, rtol=1e-15)
+    Y_f, z_f = np.zeros((6, 7)), np.zeros(6)
+    for _ in range(5):
+        Y_f, z_f = low_pass(Y_f, z_f, Y, z, alpha)
+    np.testing.assert_allclose(Y_f, (1.0 - alpha**5) * Y, rtol=1e-12)
+    np.testing.assert_allclose(z_f, (1.0 - alpha**5) * z, rtol=1e-12)
+
+
+def test_the_friction_feed_forward_is_coulomb_smoothed_plus_viscous():
+    from afc_drake.adaptation.parameter_estimation import friction_feedforward_torque
+
+    theta_c, theta_s, band = np.array([2.0, 0.5]), np.array([0.3, 0.1]), 0.01
+    for qdot in (np.array([0.004, -0.02]), np.array([-1.0, 3.0])):
+        tau = friction_feedforward_torque(theta_c, theta_s, qdot, band)
+        np.testing.assert_allclose(tau, theta_c * np.tanh(qdot / band) + theta_s * qdot, rtol=1e-14)
+        np.testing.assert_allclose(friction_feedforward_torque(theta_c, theta_s, -qdot, band), -tau, rtol=1e-14)
+    fast = friction_feedforward_torque(theta_c, theta_s, np.array([1.0, -1.0]), band)
+    np.testing.assert_allclose(fast, [2.0 + 0.3, -0.5 - 0.1], rtol=1e-12)  # tanh(100) = 1
+
+
+def test_one_estimate_step_is_the_kalman_update_with_rest_noise_then_the_consistent_body():
+    """With no ties (T = I) a step is `kalman_parameter_update` with the joints at rest's static
+    friction W diag(var) W^T added to the noise, then the upper body's CoM clipped into its box;
+    phi_r keeps the clipped body, and std is the square root of P's diagonal."""
+    from afc_drake.adaptation.parameter_estimation import estimate_step
+
+    n = 1
+    p = 4 + 3 * n
+    rng = np.random.default_rng(7)
+    phi0 = np.array([10.0, 0.0, 0.0, 1.0, 1.0, 0.5, 0.1])
+    P = np.diag(rng.uniform(0.5, 2.0, p))
+    Y, z = rng.normal(size=(6, p)), rng.normal(size=6) * 5.0
+    W, var = rng.normal(size=(6, n)), np.array([0.7])
+    R_diag, Q, P_max = np.full(6, 0.2), np.full(p, 1e-3), np.full(p, 4.0)
+    lo, hi = np.full(p, -1e3), np.full(p, 1e3)
+    lo[0] = 1.0
+    com0, bound = np.array([0.0, 0.0, 0.1]), 0.02
+    phi_r, P_new, phi, std = estimate_step(phi0.copy(), P.copy(), Y, z, np.eye(p), W, var, R_diag, Q, P_max,
+                                           lo, hi, com0, bound, np.arange(4, dtype=np.int64))
+    R = np.diag(R_diag) + W @ np.diag(var) @ W.T
+    phi_k, P_k = kalman_parameter_update(phi0.copy(), P.copy(), Y, z, R, Q, P_max, lo, hi)
+    np.testing.assert_allclose(P_new, P_k, rtol=1e-12, atol=1e-15)
+    expected = phi_k.copy()
+    expected[:4] = consistent_body_parameters(phi_k[:4], com0, bound)
+    assert not np.allclose(expected[:4], phi_k[:4])  # the body was clipped: the case is tested
+    np.testing.assert_allclose(phi, expected, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(phi_r, expected, rtol=1e-12, atol=1e-15)
+    com = phi[1:4] / phi[0]
+    assert np.all(np.abs(com - com0) <= bound + 1e-12)
+    np.testing.assert_allclose(std, np.sqrt(np.diag(P_k)), rtol=1e-12)
