@@ -286,6 +286,56 @@ def test_cop_knots_default_start_is_feet_midpoint():
     assert np.all(np.diff(times) > 0.0)
 
 
+@pytest.mark.parametrize("first", FEET)
+def test_cop_knots_stand_under_the_com_then_on_the_foot_that_does_not_swing(first):
+    """Called directly (the module's `plan` fixture reaches `cop_knots` once, for its first test
+    only): while standing the CoP is under the given CoM, off the feet's midpoint; in the first
+    single support it is on the stance foot, the one that is not `first_swing_foot`."""
+    config = WalkingPlanConfig(first_swing_foot=first)
+    steps = plan_footsteps(config, LEFT, RIGHT)
+    times, points = cop_knots(config, steps, LEFT, RIGHT, initial_cop_xy=(0.03, -0.02))
+    np.testing.assert_allclose(cop_reference(0.5 * config.start_delay_s, times, points), [0.03, -0.02])
+    stance = RIGHT if first == "left" else LEFT
+    assert steps[0].foot == first
+    for t in np.linspace(steps[0].liftoff_time_s, steps[0].touchdown_time_s, 5):
+        np.testing.assert_allclose(cop_reference(t, times, points), stance[:2], atol=1e-12)
+
+
+@pytest.mark.parametrize("times, points, omega, text", [
+    ([0.0, 1.0], [[0.0, 0.0]], 3.0, r"CoP knots: times \(n,\) and points \(n, 2\), got \(1, 2\)"),
+    ([0.0, 1.0, 1.0], [[0.0, 0.0]] * 3, 3.0, "CoP knot times must increase strictly"),
+    ([0.0, 1.0], [[0.0, 0.0]] * 2, 0.0, "omega must be > 0, got 0.0"),
+])
+def test_a_dcm_plan_needs_knots_in_time_order_and_a_positive_omega(times, points, omega, text):
+    with pytest.raises(ValueError, match=text):
+        dcm_plan(times, points, omega, [0.0, 0.0])
+
+
+def test_a_pendulum_of_slow_omega_is_a_valid_plan():
+    """omega = sqrt(g / z0) is below 1/s for z0 > g (about 10 m): still a pendulum, still planned."""
+    w, T = 0.5, 2.0
+    dcm = dcm_plan([0.0, T], [[0.0, 0.0], [0.0, 0.0]], w, [0.1, 0.0], terminal_dcm_xy=[0.2, 0.0])
+    np.testing.assert_allclose(dcm.at(T)[3], [0.2, 0.0], atol=1e-14)
+
+
+def test_after_the_last_knot_the_pendulum_goes_on_from_a_terminal_dcm_off_the_cop():
+    """With xi(T) off the held CoP the DCM diverges, dxi/dt = omega (xi - p), and the CoM follows
+    it, dc/dt = -omega (c - xi), continuously through T."""
+    w, T, d = 3.0, 1.0, 1e-6
+    p, xi_T = np.array([0.1, 0.0]), np.array([0.12, -0.01])
+    dcm = dcm_plan([0.0, T], [p, p], w, [0.0, 0.05], terminal_dcm_xy=xi_T)
+    np.testing.assert_allclose(dcm.at(T + 1e-12)[0], dcm.at(T - 1e-12)[0], atol=1e-10)
+    for t in (T + 0.1, T + 0.5, T + 1.2):
+        c, cd, cdd, xi, pt = dcm.at(t)
+        c_lo, _, _, xi_lo, _ = dcm.at(t - d)
+        c_hi, _, _, xi_hi, _ = dcm.at(t + d)
+        np.testing.assert_allclose(pt, p, atol=0)
+        np.testing.assert_allclose((xi_hi - xi_lo) / (2 * d), w * (xi - p), rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose((c_hi - c_lo) / (2 * d), cd, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(cd, -w * (c - xi), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(cdd, w**2 * (c - p), rtol=1e-12)
+
+
 # --- DCM and CoM ----------------------------------------------------------------------------
 
 
