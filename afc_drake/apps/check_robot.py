@@ -205,9 +205,10 @@ def static_checks(scenario) -> tuple[list[Check], bool]:
                         f"{detail}: more than {MAX_STANDING_TORQUE_FRACTION:.0%}; bend the legs less (standing:) "
                         "or check drives.<joint>.effort_limit_nm"))
 
-    scenario = resolve_gains(scenario)  # the model loads: its facts give the gains
+    facts = robot_facts(robot)  # the model loads: its facts give the gains and the loops' inertias
+    scenario = resolve_gains(scenario, facts)
     checks.append(gains_used(scenario))
-    checks.append(loop_margins(scenario, plant, context, mass))
+    checks.append(loop_margins(scenario, plant, context, facts))
     return checks, all(c.status == "PASS" for c in checks)
 
 
@@ -221,14 +222,13 @@ def gains_used(scenario) -> Check:
                  f"gamma_c {k.gamma_c:.0f}, gamma_s {k.gamma_s:.0f}")
 
 
-def loop_margins(scenario, plant, context, mass: float) -> Check:
+def loop_margins(scenario, plant, context, facts) -> Check:
     """Check 5: the sampled loops' spectral radii at ``controller.rate_hz``."""
     c = scenario.controller
     period, delay = 1.0 / c.rate_hz, scenario.plant.time_step_s
-    bodies = [BodyIndex(i) for i in range(1, plant.num_bodies())]  # all but the world
-    inertia = plant.CalcSpatialInertia(context, plant.world_frame(), bodies)
-    rot = inertia.Shift(inertia.get_com()).CalcRotationalInertia().CopyToFullMatrix3()
-    smallest = float(np.min(np.linalg.eigvalsh(rot)))
+    # The orientation gains act about every axis: the smallest principal centroidal moment (yaw's,
+    # on a humanoid) closes the fastest loop.
+    smallest = float(np.min(np.linalg.eigvalsh(np.asarray(facts.centroidal_inertia_kgm2))))
     # A joint of a standing robot moves the body through its soles: its inertia is the inverse
     # of its mobility with both soles fixed (`task_sliding.joint_mobility`); the lightest decides.
     kin = compute_task_kinematics(plant, context, np.concatenate([plant.GetPositions(context),
@@ -236,9 +236,8 @@ def loop_margins(scenario, plant, context, mass: float) -> Check:
                                   describe(scenario.plant.robot))
     joint_inertia = float(1.0 / np.max(joint_mobility(kin.M, kin.J_c, kin.load_share)))
     g, sw = c.centroidal, c.walking.swing_foot
-    facts = robot_facts(describe(scenario.plant.robot))
     loops = [
-        ("CoM", g.kp_com_n_per_m, g.kd_com_ns_per_m, mass),
+        ("CoM", g.kp_com_n_per_m, g.kd_com_ns_per_m, facts.mass_kg),
         ("orientation", g.kp_orientation_nm_per_rad, g.kd_orientation_nms_per_rad, smallest),
         ("swing foot", sw.kp_position_per_s2, sw.kd_velocity_per_s, 1.0),
         ("swing impedance", sw.rotational_stiffness_nm_per_rad, sw.rotational_damping_nms_per_rad,
