@@ -26,7 +26,6 @@ controller:
     landing_speed_mps: 0.15
     contact_detection:
       enabled: true
-      touchdown_force_n: 70.0
       earliest_touchdown_fraction: 0.85
       baseline_time_constant_s: 0.05
       late_hold_s: 0.06

@@ -45,7 +45,6 @@ controller:
     swing_foot: {stance_hold: true}
     contact_detection:
       enabled: true
-      touchdown_force_n: 70.0
       earliest_touchdown_fraction: 0.85
       baseline_time_constant_s: 0.05
       late_hold_s: 0.06
@@ -62,17 +61,7 @@ controller:
   ekf:
     contact_min_load_share: 0.5
   compensator_gains:
-    # theta_c_max, theta_s_max, gamma_c, gamma_s: from the drive table (docs/equations.md,
-    # "Gains from the robot description").
-    gamma_1: 1.0
-    gamma_2: 5.0
-    lambda_: 200.0
-    s_0: 1.0
-    # The push is a task error too: with walk.yaml's larger bound the compensator answers it with
-    # torques beyond the friction on the hips before the step, and the soles lose corners.
-    # 5 is within the robot's Coulomb range (2.5-7.5 N m): a deliberate tuning of this scenario,
-    # set in N m over the drive table's rule.
-    theta_c_max_nm: 5.0
-    theta_s_max: 8.0
+    # Every gain of Eq. (14b), (16) is the controller's default, the bounds and rates derived
+    # from the drive table (docs/equations.md, "Gains from the robot description").
     coulomb_nm: 4.0
     viscous_nm_s_per_rad: 3.0

@@ -17,12 +17,8 @@ controller:
   centroidal: {distribution: pseudoinverse}
   reference: {cycles: 3, start_delay_s: 1.0}
   compensator_gains:
-    # theta_c_max, theta_s_max, gamma_c, gamma_s: from the drive table (docs/equations.md,
-    # "Gains from the robot description").
-    gamma_1: 1.0
-    gamma_2: 5.0
-    lambda_: 200.0
-    s_0: 1.0
+    # Every gain of Eq. (14b), (16) is the controller's default, the bounds and rates derived
+    # from the drive table (docs/equations.md, "Gains from the robot description").
     # coulomb_viscous: datasheet-like values, the same for every joint (true Coulomb 2.6-7.9 N m,
     # viscous 2.3-14.7 N m s/rad).
     coulomb_nm: 4.0

@@ -23,13 +23,8 @@ controller:
     double_support_s: 0.2
     step_height_m: 0.05
   compensator_gains:
-    # theta_c_max, theta_s_max, gamma_c, gamma_s: from the drive table (docs/equations.md,
-    # "Gains from the robot description").
-    gamma_1: 1.0
-    gamma_2: 5.0
-    lambda_: 200.0
-    s_0: 1.0
-    theta_s_max: 8.0
+    # Every gain of Eq. (14b), (16) is the controller's default, the bounds and rates derived
+    # from the drive table (docs/equations.md, "Gains from the robot description").
     # Eq. (16b) at the s it leads to, from each joint's mobility in the controller's model (a
     # swinging foot's ankle moves far more per N m than a stance leg's joints). The response
     # factor is left at its default.

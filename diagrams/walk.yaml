@@ -27,12 +27,11 @@ controller:
     step_height_m: 0.05
     # Touch-downs decided from the estimated sole wrench (docs/equations.md (C1), (C2)): the
     # sole meets the ground moving down at landing_speed_mps at the planned time, so that the
-    # landing shows as a jump in the estimate; touchdown_force_n sits above the estimate's
-    # noise on a swinging sole.
+    # landing shows as a jump in the estimate; the threshold (touchdown_force_fraction_of_weight,
+    # docs/equations.md (G6)) sits above the estimate's noise on a swinging sole.
     landing_speed_mps: 0.15
     contact_detection:
       enabled: true
-      touchdown_force_n: 70.0
       earliest_touchdown_fraction: 0.85
       baseline_time_constant_s: 0.05
       late_hold_s: 0.06
@@ -42,15 +41,7 @@ controller:
     # still carries part of the load: it anchors the estimate ((E7)) only down to half the load.
     contact_min_load_share: 0.5
   compensator_gains:
-    # theta_c_max, theta_s_max, gamma_c, gamma_s: from the drive table (docs/equations.md,
-    # "Gains from the robot description").
-    gamma_1: 1.0
-    gamma_2: 5.0
-    lambda_: 200.0
-    s_0: 1.0
-    # The squat's 20 let theta_s run to its bound, and theta_s |qdot| of the ankle of a sole that
-    # is being unloaded (it turns fast as the heel lifts) rolled the stance sole at lift-off;
-    # 8 is the top of the robot's viscous range (3-8 N m s/rad).
-    theta_s_max: 8.0
+    # Every gain of Eq. (14b), (16) is the controller's default, the bounds and rates derived
+    # from the drive table (docs/equations.md, "Gains from the robot description").
     coulomb_nm: 4.0
     viscous_nm_s_per_rad: 3.0

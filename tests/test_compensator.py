@@ -156,7 +156,8 @@ def test_super_twisting_overshoot_lowers_theta_to_its_bound_and_no_further():
     """hosm: with the integral term u_2 still at +1 from a past error, u and a small positive s
     share a sign (u s > 0), so Eq. (14b) lowers theta every tick; theta_c and theta_s come down
     to their lower bounds (0.2 N m, 0.1 N m s/rad here) and stay exactly there."""
-    config = compensator(theta_c_min_nm=0.2, theta_s_min=0.1, theta_c0_nm=0.3, theta_s0=0.15)
+    # gamma_2 and lambda small enough that u_2 stays positive over the 300 ticks.
+    config = compensator(theta_c_min_nm=0.2, theta_s_min=0.1, theta_c0_nm=0.3, theta_s0=0.15, gamma_2=2.0, lambda_=100.0)
     harness = Harness("hosm", config, joints=("j1",))
     harness.context.SetDiscreteState(np.array([0.3, 0.15, 1.0]))  # [theta_c, theta_s, u_2]
     s, qdot = np.array([1e-3]), np.array([0.5])

@@ -73,7 +73,7 @@ def test_errors_above_the_limit_do_not_adapt_and_a_zero_limit_is_no_limit():
 @pytest.mark.parametrize("changes", [
     {"theta_c_min_nm": 4.0, "theta_c_max_nm": 4.0, "theta_c0_nm": 4.0},  # theta_c held fixed
     {"theta_s_min": 2.0, "theta_s_max": 2.0, "theta_s0": 2.0},
-    {"theta_c0_nm": 15.0, "theta_s0": 20.0},  # starting on the upper bounds
+    {"theta_c0_nm": 15.0, "theta_s0": 8.0},  # starting on the upper bounds
     {"theta_c0_nm_by_joint": {"j2": 15.0}, "theta_s0_by_joint": {"j1": 0.0}},
 ])
 def test_bounds_and_initial_values_on_the_edge_are_accepted(changes):

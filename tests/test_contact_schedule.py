@@ -184,7 +184,7 @@ def test_a_held_sole_lands_on_a_rise_above_the_threshold_and_not_below(fraction,
 
 
 RELEASE = ContactDetectionConfig(release_speed_mps=0.03, reland_speed_mps=0.01, reland_height_m=0.003,
-                                 release_min_s=0.05, release_after_s=1.0)
+                                 release_min_s=0.05, release_after_s=1.0, touchdown_force_n=60.0)
 
 
 def run_release(plans, speeds, heights, config=RELEASE, t0=2.0):
@@ -273,7 +273,7 @@ def test_bad_release_settings_name_the_key(key, value, message):
 
 def test_the_release_needs_the_sole_rectangles_and_the_stance_hold():
     with pytest.raises(ValueError, match="release_speed_mps .* needs the sole rectangles"):
-        ContactScheduler(ContactDetectionConfig(release_speed_mps=0.03), 0.005)
+        ContactScheduler(ContactDetectionConfig(release_speed_mps=0.03, touchdown_force_n=60.0), 0.005)
     from pathlib import Path
 
     from afc_drake.scenario import ScenarioError, load_scenario

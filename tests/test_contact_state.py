@@ -36,7 +36,7 @@ def test_a_contact_state_is_read_only_and_says_which_sole_swings():
 
 
 def test_the_scheduler_hands_the_shares_and_releases_it_logs():
-    scheduler = ContactScheduler(ContactDetectionConfig(enabled=True), 0.005)
+    scheduler = ContactScheduler(ContactDetectionConfig(enabled=True, touchdown_force_n=60.0), 0.005)
     context = scheduler.CreateDefaultContext()
     scheduler.GetInputPort("plan_contact_schedule").FixValue(context, [0.3, 0.7])
     scheduler.GetInputPort("swing_fraction").FixValue(context, [np.nan, np.nan])

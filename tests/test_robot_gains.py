@@ -13,6 +13,7 @@ from afc_drake.balance.centroidal_pd import orientation_error
 from afc_drake.controllers.gains import derived_gains, resolve_gains
 from afc_drake.friction.compensator import CompensatorConfig, resolve_compensator
 from afc_drake.kinematics.robot_facts import RobotFacts, robot_facts
+from afc_drake.locomotion.contact_schedule import ContactDetectionConfig, ContactScheduler, resolve_contact_detection
 from afc_drake.numerics.constants import GRAVITY_MPS2
 from afc_drake.robot.models import MODELS_DIR
 from afc_drake.scenario import load_scenario
@@ -67,8 +68,11 @@ def test_the_orientation_loop_has_the_requested_frequency_on_the_tipping_axis(in
 @pytest.mark.parametrize("scale", [0.25, 1.0, 3.0])
 def test_the_compensator_bounds_and_rates_scale_with_the_friction_table(scale):
     base = resolve_compensator(CompensatorConfig(), facts(coulomb=(2.5, 7.5)))
-    # REEM-C's table (largest Coulomb level 7.5 N m) gives the squat's tuned values.
-    assert (base.theta_c_max_nm, base.theta_s_max, base.gamma_c, base.gamma_s) == (15.0, 20.0, 1000.0, 100.0)
+    # REEM-C's table (largest Coulomb level 7.5 N m) gives the squat's and the walk's tuned values.
+    assert (base.theta_c_max_nm, base.theta_s_max, base.gamma_c, base.gamma_s) == pytest.approx((15.0, 8.0, 1000.0, 100.0))
+    # Each joint's bounds from its own level: j0's Coulomb level is a third of j1's.
+    assert base.theta_c_max_nm_by_joint == pytest.approx({"j0": 5.0, "j1": 15.0})
+    assert base.theta_s_max_by_joint == pytest.approx({"j0": 8.0 / 3.0, "j1": 8.0})
     scaled = resolve_compensator(CompensatorConfig(), facts(coulomb=(2.5 * scale, 7.5 * scale)))
     for name in ("theta_c_max_nm", "theta_s_max", "gamma_c", "gamma_s"):
         assert getattr(scaled, name) == pytest.approx(scale * getattr(base, name))
@@ -76,7 +80,30 @@ def test_the_compensator_bounds_and_rates_scale_with_the_friction_table(scale):
 
 def test_a_given_bound_wins_and_leaves_the_rates_to_the_table():
     config = resolve_compensator(CompensatorConfig(theta_c_max_nm=5.0, gamma_s=30.0), facts())
-    assert (config.theta_c_max_nm, config.theta_s_max, config.gamma_c, config.gamma_s) == (5.0, 20.0, 1000.0, 30.0)
+    assert (config.theta_c_max_nm, config.theta_s_max, config.gamma_c, config.gamma_s) == pytest.approx((5.0, 8.0, 1000.0, 30.0))
+    # A given bound is every joint's; a joint's own entry wins over it.
+    assert config.theta_c_max_nm_by_joint == {}
+    one = resolve_compensator(CompensatorConfig(theta_c_max_nm=5.0, theta_c_max_nm_by_joint={"j1": 9.0}), facts())
+    assert one.theta_c_max_nm_by_joint == {"j1": 9.0}
+    derived = resolve_compensator(CompensatorConfig(theta_c_max_nm_by_joint={"j1": 9.0}), facts())
+    assert derived.theta_c_max_nm_by_joint == pytest.approx({"j0": 5.0, "j1": 9.0})
+
+
+def test_the_block_applies_each_joints_bound_and_refuses_a_start_above_it():
+    from afc_drake.friction.compensator import AdaptiveLuGreCompensator
+
+    config = resolve_compensator(CompensatorConfig(theta_c0_nm=4.0), facts())
+    system = AdaptiveLuGreCompensator(("j0", "j1"), "hosm", config, 0.005)
+    context = system.CreateDefaultContext()
+    # A large error of the sign friction leaves: theta grows to each joint's own bound.
+    system.GetInputPort("sliding_variable").FixValue(context, [0.5, 0.5])
+    system.GetInputPort("joint_velocity").FixValue(context, [1.0, 1.0])
+    for _ in range(400):
+        context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context).value())
+    theta = system.GetOutputPort("theta_hat").Eval(context)
+    np.testing.assert_allclose(theta, [5.0, 15.0, 8.0 / 3.0, 8.0])
+    with pytest.raises(ValueError, match="theta_c0_nm of joint j0 .* above its theta_c_max_nm"):
+        AdaptiveLuGreCompensator(("j0", "j1"), "hosm", resolve_compensator(CompensatorConfig(theta_c0_nm=6.0), facts()), 0.005)
 
 
 @pytest.mark.parametrize("mass_kg", [33.0, 86.0])
@@ -85,6 +112,19 @@ def test_the_qp_minimum_forces_are_fractions_of_the_weight(mass_kg):
                                                    min_corner_force_fraction_of_weight=0.03), facts(mass_kg))
     assert config.min_normal_force_n == pytest.approx(0.02 * mass_kg * GRAVITY_MPS2)
     assert config.min_corner_force_n == pytest.approx(0.03 * mass_kg * GRAVITY_MPS2)
+
+
+@pytest.mark.parametrize("mass_kg", [28.0, 86.0])
+def test_the_touchdown_threshold_is_a_fraction_of_the_weight_unless_given(mass_kg):
+    weight = mass_kg * GRAVITY_MPS2
+    derived = resolve_contact_detection(ContactDetectionConfig(touchdown_force_fraction_of_weight=0.1), weight)
+    assert derived.touchdown_force_n == pytest.approx(0.1 * weight)
+    given = resolve_contact_detection(ContactDetectionConfig(touchdown_force_n=55.0), weight)
+    assert given.touchdown_force_n == 55.0
+    with pytest.raises(ValueError, match="touchdown_force_n is empty"):
+        ContactScheduler(ContactDetectionConfig(enabled=True), 0.005)
+    with pytest.raises(ValueError, match="touchdown_force_fraction_of_weight"):
+        ContactDetectionConfig(touchdown_force_fraction_of_weight=0.0).validate()
 
 
 def test_absolute_keys_win_and_the_horizontal_follows_a_given_vertical():
@@ -105,6 +145,9 @@ def test_reemc_gets_its_tuned_numbers_and_the_run_lists_them():
     assert c.centroidal.kp_com_n_per_m == pytest.approx(19350.0)
     assert c.centroidal.kd_com_ns_per_m == pytest.approx(2322.0)
     assert c.compensator_gains.theta_c_max_nm == 15.0 and c.compensator_gains.gamma_c == 1000.0
+    # The walk's touch-down threshold, 8.3 % of REEM-C's weight.
+    walk = resolve_gains(load_scenario("diagrams/walk.yaml"), reemc).controller.walking.contact_detection
+    assert walk.touchdown_force_n == pytest.approx(70.0, abs=0.05)
     listed = derived_gains(load_scenario(SQUAT, "{controller: {centroidal: {kp_orientation_nm_per_rad: 900.0}}}"),
                            reemc)
     assert listed["centroidal"]["kp_orientation_nm_per_rad"] == 900.0

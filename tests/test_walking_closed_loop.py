@@ -157,7 +157,9 @@ def test_touch_downs_are_decided_from_the_estimated_wrench_within_two_ticks_of_t
 
     scenario = load(WALK)
     tick = 1.0 / scenario.controller.rate_hz
-    threshold = scenario.controller.walking.contact_detection.touchdown_force_n
+    from afc_drake.controllers.gains import resolve_gains
+
+    threshold = resolve_gains(scenario).controller.walking.contact_detection.touchdown_force_n
     events = touch_downs(load_log(out / "log.npz"), tick)
     print("schedule - true contact [ms]:", [round(1e3 * (d - c)) for _, c, d, _ in sorted(events, key=lambda e: e[1])],
           "estimated normal force's rise near the contact [N]:", [round(r) for *_, r in events])

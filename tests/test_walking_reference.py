@@ -729,7 +729,7 @@ def test_a_sole_held_past_its_touchdown_keeps_descending_at_the_landing_speed():
     without the hold it rests there from the touch-down."""
     from afc_drake.locomotion.contact_schedule import ContactDetectionConfig
 
-    hold = ContactDetectionConfig(enabled=True, late_hold_s=0.06)
+    hold = ContactDetectionConfig(enabled=True, late_hold_s=0.06, touchdown_force_n=70.0)
     held = plan_walk(WalkingPlanConfig(landing_speed_mps=0.15, contact_detection=hold), LEFT, RIGHT, COM, gravity_mps2=G)
     plain = plan_walk(WalkingPlanConfig(landing_speed_mps=0.15), LEFT, RIGHT, COM, gravity_mps2=G)
     step = held.footsteps[2]

@@ -65,37 +65,43 @@ class CompensatorConfig:
     description"); an absolute key, where set, wins over its rule.
     """
 
-    #: theta_c_max = this x the drive table's largest Coulomb level.
+    #: theta_c_max of joint i = this x joint i's Coulomb level in the drive table.
     theta_c_max_over_coulomb: float = 2.0
     #: theta_s_max = theta_c_max / this: at this joint speed the viscous bound gives the Coulomb
-    #: bound's torque, rad/s.
-    theta_s_max_speed_radps: float = 0.75
+    #: bound's torque, rad/s (below it the viscous estimate cannot add more than theta_c_max).
+    theta_s_max_speed_radps: float = 1.875
     #: gamma_c = theta_c_max / this: the integral of |s| (rad) that takes theta_c across its
     #: whole range in Eq. (14b).
     theta_c_range_angle_rad: float = 0.015
     #: gamma_s = theta_s_max / this: the integral of |s qdot| (rad^2/s) that takes theta_s
     #: across its whole range.
-    theta_s_range_integral_rad2_per_s: float = 0.2
+    theta_s_range_integral_rad2_per_s: float = 0.08
     #: Gamma for theta_c in Eq. (14b), (N m) / (rad/s) / s; empty (None): derived.
     gamma_c: Optional[float] = None
     #: Gamma for theta_s in Eq. (14b), (N m s/rad) / (rad^2/s^2) / s; empty (None): derived.
     gamma_s: Optional[float] = None
     #: Super-twisting proportional gain gamma_1 of Eq. (16) (u is dimensionless).
     gamma_1: float = 1.0
-    #: Super-twisting integral gain gamma_2 of Eq. (16), 1/s.
-    gamma_2: float = 2.0
-    #: Steepness lambda of the smooth sign tanh(lambda s) in Eq. (16), s/rad.
-    lambda_: float = 100.0
+    #: Super-twisting integral gain gamma_2 of Eq. (16), 1/s: u_2 crosses its range [-1, 1] in
+    #: 2 / gamma_2 seconds, fast enough to follow a velocity reversal of the task.
+    gamma_2: float = 5.0
+    #: Steepness lambda of the smooth sign tanh(lambda s) in Eq. (16), s/rad: the sign is
+    #: within 4 % of +-1 beyond |s| = 2 / lambda.
+    lambda_: float = 200.0
     #: Cap s_0 of the square-root gain sqrt(min(|s|, s_0)) in Eq. (16), rad/s.
     s_0: float = 1.0
     #: Sliding-term gain K_P of Eq. (15), tau^s = -K_P s, N m s/rad (keep small or zero).
     k_p: float = 0.0
-    #: Projection bounds of theta_c (N m) in Eq. (14b); the upper one empty (None): derived.
+    #: Projection bounds of theta_c (N m) in Eq. (14b). The upper one empty (None): derived per
+    #: joint from the drive table (``theta_c_max_nm`` then holds the largest); set: every joint's,
+    #: but for the joints ``theta_c_max_nm_by_joint`` names.
     theta_c_min_nm: float = 0.0
     theta_c_max_nm: Optional[float] = None
-    #: Projection bounds of theta_s (N m s/rad) in Eq. (14b); the upper one empty (None): derived.
+    theta_c_max_nm_by_joint: dict[str, float] = field(default_factory=dict)
+    #: Projection bounds of theta_s (N m s/rad) in Eq. (14b), the upper one as theta_c's.
     theta_s_min: float = 0.0
     theta_s_max: Optional[float] = None
+    theta_s_max_by_joint: dict[str, float] = field(default_factory=dict)
     #: Initial theta_c (N m), all joints, and per-joint overrides.
     theta_c0_nm: float = 0.0
     theta_c0_nm_by_joint: dict[str, float] = field(default_factory=dict)
@@ -154,6 +160,8 @@ class CompensatorConfig:
                     f"got {getattr(self, hi)}"
                 )
         bounds = {
+            "theta_c_max_nm": (self.theta_c_min_nm, np.inf),
+            "theta_s_max": (self.theta_s_min, np.inf),
             "theta_c0_nm": (self.theta_c_min_nm, np.inf if self.theta_c_max_nm is None else self.theta_c_max_nm),
             "theta_s0": (self.theta_s_min, np.inf if self.theta_s_max is None else self.theta_s_max),
             "coulomb_nm": (0.0, np.inf),
@@ -161,7 +169,7 @@ class CompensatorConfig:
         }
         for name, (lo, hi) in bounds.items():
             overrides = getattr(self, f"{name}_by_joint")
-            values = {name: getattr(self, name)}
+            values = {} if getattr(self, name) is None else {name: getattr(self, name)}
             values.update({f"{name}_by_joint[{j}]": v for j, v in overrides.items()})
             for label, value in values.items():
                 if not lo <= value <= hi:
@@ -183,27 +191,36 @@ class CompensatorConfig:
 
 
 #: The keys `resolve_compensator` derives from the robot when they are empty.
-DERIVED_KEYS = ("theta_c_max_nm", "theta_s_max", "gamma_c", "gamma_s")
+DERIVED_KEYS = ("theta_c_max_nm", "theta_s_max", "gamma_c", "gamma_s", "theta_c_max_nm_by_joint",
+                "theta_s_max_by_joint")
 
 
 def resolve_compensator(config: CompensatorConfig, facts: RobotFacts) -> CompensatorConfig:
     """``config`` with every empty derived key set from the robot's drive table (``facts``,
     docs/equations.md, "Gains from the robot description"); the keys already set are kept.
 
-    With ``F_c`` the table's largest Coulomb level: ``theta_c_max = k_c F_c``, ``theta_s_max =
-    k_c F_c / v_s``, ``gamma_c = k_c F_c / A_c`` and ``gamma_s = k_c F_c / (v_s A_s)``. The rates
-    scale with the table's friction as the bounds do; a bound the scenario gives does not
-    change them.
+    With ``F_c,i`` joint i's Coulomb level in the table and ``F_c`` the largest: ``theta_c_max,i =
+    k_c F_c,i``, ``theta_s_max,i = k_c F_c,i / v_s`` (``theta_c_max_nm``, ``theta_s_max``: the
+    largest), ``gamma_c = k_c F_c / A_c`` and ``gamma_s = k_c F_c / (v_s A_s)``. The rates scale
+    with the table's friction as the bounds do; a bound the scenario gives does not change them.
+    A bound the scenario gives is every joint's (but for its ``*_by_joint`` entries).
     """
-    theta_c = config.theta_c_max_over_coulomb * facts.max_coulomb_nm
-    theta_s = theta_c / config.theta_s_max_speed_radps
+    k_c, v_s = config.theta_c_max_over_coulomb, config.theta_s_max_speed_radps
+    theta_c = k_c * facts.max_coulomb_nm
+    theta_s = theta_c / v_s
     derived = {
         "theta_c_max_nm": theta_c,
         "theta_s_max": theta_s,
         "gamma_c": theta_c / config.theta_c_range_angle_rad,
         "gamma_s": theta_s / config.theta_s_range_integral_rad2_per_s,
     }
-    resolved = replace(config, **{k: v for k, v in derived.items() if getattr(config, k) is None})
+    per_joint = {"theta_c_max_nm": {j: k_c * f for j, f in zip(facts.joint_names, facts.coulomb_nm)},
+                 "theta_s_max": {j: k_c * f / v_s for j, f in zip(facts.joint_names, facts.coulomb_nm)}}
+    for key, table in per_joint.items():
+        if getattr(config, key) is None:
+            derived[f"{key}_by_joint"] = {**table, **getattr(config, f"{key}_by_joint")}
+    resolved = replace(config, **{k: v for k, v in derived.items()
+                                  if k.endswith("_by_joint") or getattr(config, k) is None})
     resolved.validate(facts.joint_names)
     return resolved
 
@@ -414,9 +431,10 @@ class AdaptiveLuGreCompensator(LeafSystem):
         self._theta_min = np.concatenate(
             [config.theta_c_min_nm * ones, config.theta_s_min * ones]
         )
-        self._theta_max = np.concatenate(
-            [config.theta_c_max_nm * ones, config.theta_s_max * ones]
-        )
+        self._theta_max = np.concatenate([
+            per_joint_values(config.theta_c_max_nm, config.theta_c_max_nm_by_joint, joint_names),
+            per_joint_values(config.theta_s_max, config.theta_s_max_by_joint, joint_names),
+        ])
         self._coulomb_nm = per_joint_values(
             config.coulomb_nm, config.coulomb_nm_by_joint, joint_names
         )
@@ -429,6 +447,13 @@ class AdaptiveLuGreCompensator(LeafSystem):
                 per_joint_values(config.theta_s0, config.theta_s0_by_joint, joint_names),
             ]
         )
+
+        above = np.flatnonzero(theta_0 > self._theta_max)
+        if above.size:
+            k = int(above[0])
+            name, bound = ("theta_c0_nm", "theta_c_max_nm") if k < n else ("theta_s0", "theta_s_max")
+            raise ValueError(f"compensator.{name} of joint {joint_names[k % n]} ({theta_0[k]}) is above its "
+                             f"{bound} ({self._theta_max[k]}, from the drive table or {bound}_by_joint)")
 
         self._s_port = self.DeclareVectorInputPort("sliding_variable", n)
         self._qdot_port = self.DeclareVectorInputPort("joint_velocity", n)

@@ -19,7 +19,8 @@ estimated sole wrench"):
 The plan's lift-off is kept as planned.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -39,8 +40,13 @@ class ContactDetectionConfig:
     #: (the friction the compensation misses, which the observer blames on the soles), so a
     #: threshold low enough to see such a landing fires in mid-swing.
     enabled: bool = False
-    #: Estimated normal force (world z) above which a swinging sole has landed, N.
-    touchdown_force_n: float = 60.0
+    #: Estimated normal force (world z) above which a swinging sole has landed, as a fraction of
+    #: the robot's weight (docs/equations.md (G6)): the estimate's spread on a swinging sole
+    #: (the swinging leg's model errors, which the observer blames on the soles) scales with it.
+    touchdown_force_fraction_of_weight: float = 0.083
+    #: The same threshold in N; empty (None): derived from the fraction by
+    #: `resolve_contact_detection`, set: it wins over the fraction.
+    touchdown_force_n: Optional[float] = None
     #: A landing is accepted after this fraction of the planned swing time.
     earliest_touchdown_fraction: float = 0.6
     #: Load share of a sole that landed before its planned touch-down.
@@ -68,8 +74,12 @@ class ContactDetectionConfig:
     release_after_s: float = 1.0
 
     def validate(self, where: str = "controller.walking.contact_detection") -> None:
-        if not (np.isfinite(self.touchdown_force_n) and self.touchdown_force_n > 0.0):
-            raise ValueError(f"{where}.touchdown_force_n must be > 0, got {self.touchdown_force_n}")
+        if self.touchdown_force_n is not None and not (np.isfinite(self.touchdown_force_n) and self.touchdown_force_n > 0.0):
+            raise ValueError(f"{where}.touchdown_force_n must be > 0 (N; empty: derived from the weight), "
+                             f"got {self.touchdown_force_n}")
+        if not (np.isfinite(self.touchdown_force_fraction_of_weight) and 0.0 < self.touchdown_force_fraction_of_weight < 1.0):
+            raise ValueError(f"{where}.touchdown_force_fraction_of_weight must be in (0, 1), "
+                             f"got {self.touchdown_force_fraction_of_weight}")
         if not (np.isfinite(self.touchdown_height_m) and self.touchdown_height_m >= 0.0):
             raise ValueError(f"{where}.touchdown_height_m must be >= 0 (m; 0: no gate), got {self.touchdown_height_m}")
         for name in ("late_hold_s", "baseline_time_constant_s", "release_speed_mps", "reland_speed_mps",
@@ -85,6 +95,19 @@ class ContactDetectionConfig:
                              f"({self.release_speed_mps})")
         if not 0.0 < self.early_share <= 1.0:
             raise ValueError(f"{where}.early_share must be in (0, 1], got {self.early_share}")
+
+
+#: The keys `resolve_contact_detection` derives from the robot when they are empty.
+CONTACT_DETECTION_KEYS = ("touchdown_force_n",)
+
+
+def resolve_contact_detection(config: ContactDetectionConfig, weight_n: float) -> ContactDetectionConfig:
+    """``config`` with an empty ``touchdown_force_n`` set to ``touchdown_force_fraction_of_weight``
+    times the robot's weight ``weight_n`` (N), docs/equations.md (G6); a threshold already set is
+    kept."""
+    if config.touchdown_force_n is not None:
+        return config
+    return replace(config, touchdown_force_n=config.touchdown_force_fraction_of_weight * float(weight_n))
 
 
 def detect_touchdown(plan_share, swing_fraction, normal_force_n, landed, config: ContactDetectionConfig):
@@ -264,6 +287,9 @@ class ContactScheduler(LeafSystem):
     def __init__(self, config: ContactDetectionConfig, period_s: float, sole_rectangles_m=None):
         super().__init__()
         config.validate()
+        if config.touchdown_force_n is None:
+            raise ValueError("ContactScheduler: contact_detection.touchdown_force_n is empty; derive it from the "
+                             "robot's weight first (resolve_contact_detection)")
         self._config, self._period = config, float(period_s)
         if config.release_speed_mps > 0.0:
             if sole_rectangles_m is None or np.shape(sole_rectangles_m) != (NUM_SOLES, 4):
