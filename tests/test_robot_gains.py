@@ -13,7 +13,11 @@ from afc_drake.balance.centroidal_pd import orientation_error
 from afc_drake.controllers.gains import derived_gains, resolve_gains
 from afc_drake.friction.compensator import CompensatorConfig, resolve_compensator
 from afc_drake.kinematics.robot_facts import RobotFacts, robot_facts
-from afc_drake.locomotion.contact_schedule import ContactDetectionConfig, ContactScheduler, resolve_contact_detection
+from afc_drake.locomotion.contact_schedule import (
+    ContactDetectionConfig,
+    ContactScheduler,
+    resolve_contact_detection,
+)
 from afc_drake.numerics.constants import GRAVITY_MPS2
 from afc_drake.robot.models import MODELS_DIR
 from afc_drake.scenario import load_scenario
