@@ -9,4 +9,3 @@ plant:
 controller:
   kind: joint_pd_hold
   rate_hz: 200.0
-  joint_pd: {kp_nm_per_rad: 600.0, kd_nms_per_rad: 30.0}

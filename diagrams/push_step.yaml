@@ -62,6 +62,10 @@ controller:
     contact_min_load_share: 0.5
   compensator_gains:
     # Every gain of Eq. (14b), (16) is the controller's default, the bounds and rates derived
-    # from the drive table (docs/equations.md, "Gains from the robot description").
+    # from the drive table (docs/equations.md, "Gains from the robot description"), each joint's
+    # bounds from its own friction: the push is a task error too, and with the knee's bound on
+    # every joint the compensator answers it on the hips with torques beyond their friction
+    # before the step (docs/results.md, "Scenario tuning").
+    bounds_per_joint: true
     coulomb_nm: 4.0
     viscous_nm_s_per_rad: 3.0

@@ -74,9 +74,12 @@ def test_the_compensator_bounds_and_rates_scale_with_the_friction_table(scale):
     base = resolve_compensator(CompensatorConfig(), facts(coulomb=(2.5, 7.5)))
     # REEM-C's table (largest Coulomb level 7.5 N m) gives the squat's and the walk's tuned values.
     assert (base.theta_c_max_nm, base.theta_s_max, base.gamma_c, base.gamma_s) == pytest.approx((15.0, 8.0, 1000.0, 100.0))
-    # Each joint's bounds from its own level: j0's Coulomb level is a third of j1's.
-    assert base.theta_c_max_nm_by_joint == pytest.approx({"j0": 5.0, "j1": 15.0})
-    assert base.theta_s_max_by_joint == pytest.approx({"j0": 8.0 / 3.0, "j1": 8.0})
+    assert base.theta_c_max_nm_by_joint == {} and base.theta_s_max_by_joint == {}
+    # bounds_per_joint: each joint's bounds from its own level (j0's is a third of j1's).
+    own = resolve_compensator(CompensatorConfig(bounds_per_joint=True), facts(coulomb=(2.5, 7.5)))
+    assert own.theta_c_max_nm_by_joint == pytest.approx({"j0": 5.0, "j1": 15.0})
+    assert own.theta_s_max_by_joint == pytest.approx({"j0": 8.0 / 3.0, "j1": 8.0})
+    assert (own.theta_c_max_nm, own.gamma_c) == pytest.approx((15.0, 1000.0))
     scaled = resolve_compensator(CompensatorConfig(), facts(coulomb=(2.5 * scale, 7.5 * scale)))
     for name in ("theta_c_max_nm", "theta_s_max", "gamma_c", "gamma_s"):
         assert getattr(scaled, name) == pytest.approx(scale * getattr(base, name))
@@ -89,14 +92,14 @@ def test_a_given_bound_wins_and_leaves_the_rates_to_the_table():
     assert config.theta_c_max_nm_by_joint == {}
     one = resolve_compensator(CompensatorConfig(theta_c_max_nm=5.0, theta_c_max_nm_by_joint={"j1": 9.0}), facts())
     assert one.theta_c_max_nm_by_joint == {"j1": 9.0}
-    derived = resolve_compensator(CompensatorConfig(theta_c_max_nm_by_joint={"j1": 9.0}), facts())
+    derived = resolve_compensator(CompensatorConfig(bounds_per_joint=True, theta_c_max_nm_by_joint={"j1": 9.0}), facts())
     assert derived.theta_c_max_nm_by_joint == pytest.approx({"j0": 5.0, "j1": 9.0})
 
 
 def test_the_block_applies_each_joints_bound_and_refuses_a_start_above_it():
     from afc_drake.friction.compensator import AdaptiveLuGreCompensator
 
-    config = resolve_compensator(CompensatorConfig(theta_c0_nm=4.0), facts())
+    config = resolve_compensator(CompensatorConfig(bounds_per_joint=True, theta_c0_nm=4.0), facts())
     system = AdaptiveLuGreCompensator(("j0", "j1"), "hosm", config, 0.005)
     context = system.CreateDefaultContext()
     # A large error of the sign friction leaves: theta grows to each joint's own bound.
@@ -107,7 +110,8 @@ def test_the_block_applies_each_joints_bound_and_refuses_a_start_above_it():
     theta = system.GetOutputPort("theta_hat").Eval(context)
     np.testing.assert_allclose(theta, [5.0, 15.0, 8.0 / 3.0, 8.0])
     with pytest.raises(ValueError, match="theta_c0_nm of joint j0 .* above its theta_c_max_nm"):
-        AdaptiveLuGreCompensator(("j0", "j1"), "hosm", resolve_compensator(CompensatorConfig(theta_c0_nm=6.0), facts()), 0.005)
+        AdaptiveLuGreCompensator(("j0", "j1"), "hosm", resolve_compensator(
+            CompensatorConfig(bounds_per_joint=True, theta_c0_nm=6.0), facts()), 0.005)
 
 
 @pytest.mark.parametrize("mass_kg", [33.0, 86.0])

@@ -61,7 +61,7 @@ def test_bad_scenario_names_the_key(text, key):
 def test_scenario_text_merges_over_the_file():
     scenario = load_scenario(REPO / "diagrams" / "humanoid_stand_check.yaml", "duration: 1.5\nplant: {friction_scale: 0.0}")
     assert scenario.duration == 1.5 and scenario.plant.friction_scale == 0.0
-    assert scenario.controller.joint_pd.kp_nm_per_rad == 600.0  # kept from the file
+    assert scenario.controller.kind == "joint_pd_hold" and scenario.plant.robot == "reemc_c"  # kept from the file
 
 
 def test_every_controller_kind_has_a_builder():

@@ -65,8 +65,14 @@ class CompensatorConfig:
     description"); an absolute key, where set, wins over its rule.
     """
 
-    #: theta_c_max of joint i = this x joint i's Coulomb level in the drive table.
+    #: theta_c_max = this x the drive table's largest Coulomb level (with `bounds_per_joint`:
+    #: joint i's = this x joint i's level).
     theta_c_max_over_coulomb: float = 2.0
+    #: Derive each joint's bounds from its own Coulomb level instead of the table's largest
+    #: (docs/equations.md (G4)): a hip or an ankle with a third of the knee's friction is then
+    #: not compensated up to three times its friction when an error that is not friction (a
+    #: push) persists.
+    bounds_per_joint: bool = False
     #: theta_s_max = theta_c_max / this: at this joint speed the viscous bound gives the Coulomb
     #: bound's torque, rad/s (below it the viscous estimate cannot add more than theta_c_max).
     theta_s_max_speed_radps: float = 1.875
@@ -92,9 +98,9 @@ class CompensatorConfig:
     s_0: float = 1.0
     #: Sliding-term gain K_P of Eq. (15), tau^s = -K_P s, N m s/rad (keep small or zero).
     k_p: float = 0.0
-    #: Projection bounds of theta_c (N m) in Eq. (14b). The upper one empty (None): derived per
-    #: joint from the drive table (``theta_c_max_nm`` then holds the largest); set: every joint's,
-    #: but for the joints ``theta_c_max_nm_by_joint`` names.
+    #: Projection bounds of theta_c (N m) in Eq. (14b). The upper one empty (None): derived from
+    #: the drive table (with `bounds_per_joint` per joint, and ``theta_c_max_nm`` holds the
+    #: largest); set: every joint's, but for the joints ``theta_c_max_nm_by_joint`` names.
     theta_c_min_nm: float = 0.0
     theta_c_max_nm: Optional[float] = None
     theta_c_max_nm_by_joint: dict[str, float] = field(default_factory=dict)
@@ -199,11 +205,12 @@ def resolve_compensator(config: CompensatorConfig, facts: RobotFacts) -> Compens
     """``config`` with every empty derived key set from the robot's drive table (``facts``,
     docs/equations.md, "Gains from the robot description"); the keys already set are kept.
 
-    With ``F_c,i`` joint i's Coulomb level in the table and ``F_c`` the largest: ``theta_c_max,i =
-    k_c F_c,i``, ``theta_s_max,i = k_c F_c,i / v_s`` (``theta_c_max_nm``, ``theta_s_max``: the
-    largest), ``gamma_c = k_c F_c / A_c`` and ``gamma_s = k_c F_c / (v_s A_s)``. The rates scale
-    with the table's friction as the bounds do; a bound the scenario gives does not change them.
-    A bound the scenario gives is every joint's (but for its ``*_by_joint`` entries).
+    With ``F_c`` the table's largest Coulomb level: ``theta_c_max = k_c F_c``, ``theta_s_max =
+    k_c F_c / v_s``, ``gamma_c = k_c F_c / A_c`` and ``gamma_s = k_c F_c / (v_s A_s)``; with
+    ``bounds_per_joint`` each joint's bounds from its own level ``F_c,i`` (``theta_c_max,i = k_c
+    F_c,i``, ``theta_s_max,i = k_c F_c,i / v_s``, in the ``*_by_joint`` dicts; the scalar keys
+    hold the largest). The rates scale with the table's friction as the bounds do; a bound the
+    scenario gives does not change them, and is every joint's (but for its ``*_by_joint`` entries).
     """
     k_c, v_s = config.theta_c_max_over_coulomb, config.theta_s_max_speed_radps
     theta_c = k_c * facts.max_coulomb_nm
@@ -217,7 +224,7 @@ def resolve_compensator(config: CompensatorConfig, facts: RobotFacts) -> Compens
     per_joint = {"theta_c_max_nm": {j: k_c * f for j, f in zip(facts.joint_names, facts.coulomb_nm)},
                  "theta_s_max": {j: k_c * f / v_s for j, f in zip(facts.joint_names, facts.coulomb_nm)}}
     for key, table in per_joint.items():
-        if getattr(config, key) is None:
+        if config.bounds_per_joint and getattr(config, key) is None:
             derived[f"{key}_by_joint"] = {**table, **getattr(config, f"{key}_by_joint")}
     resolved = replace(config, **{k: v for k, v in derived.items()
                                   if k.endswith("_by_joint") or getattr(config, k) is None})
