@@ -48,13 +48,25 @@ def add_logger(builder, loggers: dict, port, key: str, period_s: float) -> None:
     loggers[key] = sink
 
 
+def station_log_ports(station_sys) -> dict:
+    """Log key -> output port of every signal of ``STATION_LOG_UNITS`` that the station
+    (simulated or LCM) has, in that order: the log of every run and of the LCM controller."""
+    return {log_key(name, unit): station_sys.GetOutputPort(name)
+            for name, unit in STATION_LOG_UNITS.items() if station_sys.HasOutputPort(name)}
+
+
+def controller_log_ports(controller) -> dict:
+    """Log key -> output port of every output of the controller diagram (``controller_log_key``)."""
+    ports = (controller.get_output_port(i) for i in range(controller.num_output_ports()))
+    return {controller_log_key(port.get_name()): port for port in ports}
+
+
 def add_station_loggers(builder, station_sys, station, period_s: float) -> dict:
-    """Loggers of a station's signals (``STATION_LOG_UNITS``; for the humanoid also the sole
+    """Loggers of a station's signals (`station_log_ports`; for the humanoid also the sole
     contact forces from the ground-truth contact results). Returns key -> VectorLogSink."""
     loggers = {}
-    for name, unit in STATION_LOG_UNITS.items():
-        if station_sys.HasOutputPort(name):
-            add_logger(builder, loggers, station_sys.GetOutputPort(name), log_key(name, unit), period_s)
+    for key, port in station_log_ports(station_sys).items():
+        add_logger(builder, loggers, port, key, period_s)
     if station.robot.floating:
         summary = builder.AddNamedSystem("contact_summary", ContactSummary(station.plant, station.robot.description))
         builder.Connect(station_sys.GetOutputPort("ground_truth_contact_results"), summary.get_input_port())
@@ -116,9 +128,8 @@ def build_diagram(scenario: Scenario, *, meshcat=None, with_loggers: bool = True
     loggers = {}
     if with_loggers:
         loggers = add_station_loggers(builder, station_sys, station, scenario.logging.period_s)
-        for i in range(controller.num_output_ports()):
-            port = controller.get_output_port(i)
-            add_logger(builder, loggers, port, controller_log_key(port.get_name()), scenario.logging.period_s)
+        for key, port in controller_log_ports(controller).items():
+            add_logger(builder, loggers, port, key, scenario.logging.period_s)
     diagram = builder.Build()
     diagram.set_name(f"scenario_{scenario.name}")
     return diagram, station, controller, loggers
