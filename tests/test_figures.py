@@ -285,3 +285,39 @@ def test_model_adaptation_figure_shows_both_com_errors(tmp_path, humanoid, drawn
     assert moved[-1] == pytest.approx(1e3 * scenario.controller.reference.depth_m, abs=1e-6)
     assert moved[len(T) // 2] == pytest.approx(0.5 * moved[-1], rel=1e-3)  # the blend's middle
     np.testing.assert_allclose(against, -np.sin(3 * T), atol=1e-9)
+
+
+def robot_log(station, q0):
+    """A balance log as the LCM controller writes it: no ground truth; the controller's state
+    estimate and desired wrenches instead."""
+    log = humanoid_log(station, q0)
+    log["controller_state_estimate_si"] = log["ground_truth_state_si"]
+    wrenches = np.zeros((len(T), 12))
+    wrenches[:, 2] = wrenches[:, 8] = 410.0
+    log["controller_desired_wrenches_si"] = wrenches
+    return {k: v for k, v in log.items() if not k.startswith("ground_truth_") and k != "sole_contact_forces_n"}
+
+
+def test_a_log_without_ground_truth_gets_its_figures_without_truth_curves(tmp_path, humanoid, drawn):
+    """A robot's balance log (the LCM controller's): balance.png from the EKF estimate, the
+    plant check without the LuGre panel and with the desired sole forces, and Fig. 5d-f alone
+    (compensator.png) without the plant's friction or the bounds derived from it."""
+    station, q0 = humanoid
+    written = plots.plot_run(squat(), robot_log(station, q0), station, tmp_path)
+    assert {p.name for p in written} == {f"{name}.{ext}" for name in ("balance", "plant_check", "compensator")
+                                         for ext in ("png", "pdf")}
+    check_saved(written)
+    balance, check, compensator = drawn
+    for fig in drawn:
+        check_layout(fig)
+        labels = [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+        assert not any("truth" in label or "plant" in label for label in labels), labels
+    for fig in (balance, compensator):
+        assert "no ground truth" in fig._suptitle.get_text()
+    assert [line.get_label() for line in balance.axes[0].get_lines()] == ["desired", "EKF estimate"]
+    assert [ax.get_ylabel() for ax in check.axes] == ["joint angle [rad]", "command [N m]", "normal force [N]"]
+    assert "desired F^d, left sole" in [line.get_label() for line in check.axes[2].get_lines()]
+    ax_tv, ax_tc, ax_ts = compensator.axes
+    assert [line.get_label() for line in ax_tv.get_lines()] == ["compensation torque (hosm)"]
+    for ax in (ax_tc, ax_ts):  # theta_hat alone: no bound of the plant's friction
+        assert [line.get_linestyle() for line in ax.get_lines()] == ["-"]

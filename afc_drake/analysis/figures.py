@@ -146,23 +146,46 @@ def joint_styles(names, robot: RobotDescription | None = None) -> list[dict]:
     return styles
 
 
+#: The log key whose presence means the run has ground truth (a simulation; not a robot's log).
+TRUTH_KEY = "ground_truth_state_si"
+
+
+def has_ground_truth(log) -> bool:
+    """The log holds the simulation's truth (`TRUTH_KEY`); a robot's log (the LCM controller's)
+    does not, and its figures draw the controller's estimates instead."""
+    return TRUTH_KEY in log
+
+
+def state_rows(log) -> tuple[np.ndarray, str]:
+    """The ``[q; v]`` rows a figure draws and what they are: the truth where the log has it
+    (``"truth"``, a simulation), else the controller's estimate ``controller_state_estimate_si``
+    (``"estimate"``, a robot's log)."""
+    if has_ground_truth(log):
+        return np.asarray(log[TRUTH_KEY]), "truth"
+    return np.asarray(log["controller_state_estimate_si"]), "estimate"
+
+
 @paper_figure
 def plot_plant_check(log, station, out: Path) -> list[Path]:
     """Joint angles, commanded and friction torques; for the humanoid also the sole forces.
 
+    Without ground truth (a robot's log) the friction torque panel is left out and the sole
+    panel shows the controller's desired normal forces ``F^d`` where the log has them.
     Writes ``plant_check.png`` (and .pdf); returns the files written.
     """
     t = np.asarray(log["time_s"])
     names = list(station.joint_names)
     robot = station.robot.description
     styles = joint_styles(names, robot)
-    rows = 4 if station.robot.floating else 3
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows), sharex=True, layout="constrained")
-    for ax, key, label in zip(
-        axes,
-        ("joint_position_rad", "commanded_torque_nm", "ground_truth_friction_torque_nm"),
-        ("joint angle [rad]", "command [N m]", "LuGre torque [N m]"),
-    ):
+    panels = [("joint_position_rad", "joint angle [rad]"), ("commanded_torque_nm", "command [N m]"),
+              ("ground_truth_friction_torque_nm", "LuGre torque [N m]")]
+    panels = [(key, label) for key, label in panels if key in log]
+    soles = ("sole_contact_forces_n", "") if "sole_contact_forces_n" in log else (
+        ("controller_desired_wrenches_si", "desired F^d, ") if "controller_desired_wrenches_si" in log else None)
+    rows = len(panels) + (1 if station.robot.floating and soles else 0)
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows), sharex=True, layout="constrained", squeeze=False)
+    axes = axes[:, 0]
+    for ax, (key, label) in zip(axes, panels):
         data = np.asarray(log[key])
         for i, style in enumerate(styles):
             ax.plot(t, data[:, i], lw=0.9, **style)
@@ -170,14 +193,17 @@ def plot_plant_check(log, station, out: Path) -> list[Path]:
     handles = axes[0].get_lines()
     legend_outside(axes[0], handles, [joint_label(n, robot) for n in names], title="joints",
                    handlelength=2.5)
-    if station.robot.floating:
-        f = np.asarray(log["sole_contact_forces_n"])
-        axes[3].plot(t, f[:, 2], color="C0", label="left sole")
-        axes[3].plot(t, f[:, 5], color="C1", ls="--", label="right sole")
-        axes[3].plot(t, f[:, 2] + f[:, 5], "k:", label="sum")
-        axes[3].axhline(station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * GRAVITY_MPS2,
-                        color="r", lw=0.8, label="m g")
-        axes[3].set_ylabel("normal force [N]")
-        legend_outside(axes[3])
+    if station.robot.floating and soles:
+        key, what = soles
+        f = np.asarray(log[key])
+        z = (2, 5) if key == "sole_contact_forces_n" else (2, 8)  # fz of each sole
+        ax = axes[len(panels)]
+        ax.plot(t, f[:, z[0]], color="C0", label=f"{what}left sole")
+        ax.plot(t, f[:, z[1]], color="C1", ls="--", label=f"{what}right sole")
+        ax.plot(t, f[:, z[0]] + f[:, z[1]], "k:", label="sum")
+        ax.axhline(station.plant.CalcTotalMass(station.plant.CreateDefaultContext()) * GRAVITY_MPS2,
+                   color="r", lw=0.8, label="m g")
+        ax.set_ylabel("normal force [N]")
+        legend_outside(ax)
     axes[-1].set_xlabel("time [s]")
     return save_figure(fig, Path(out) / "plant_check.png")

@@ -7,6 +7,8 @@ height error two ways: the true CoM's displacement from where it stood against t
 the squat asks) and the true CoM against the model's reference (which also holds the model's CoM
 error). Dashed: the plant's truth (`metrics.model_truth`: its upper body, true-over-nominal factors, the LuGre
 Coulomb torque alpha_0 and viscous sigma_2, with ``plant.friction_change`` after its time).
+A log without ground truth (a robot's) gets the estimates alone, and (f) from the controller's
+state estimate.
 """
 
 from pathlib import Path
@@ -17,7 +19,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from afc_drake.analysis.figures import joint_label, legend_outside, paper_figure, save_figure  # noqa: E402
+from afc_drake.analysis.figures import (  # noqa: E402
+    has_ground_truth,
+    joint_label,
+    legend_outside,
+    paper_figure,
+    save_figure,
+    state_rows,
+)
 from afc_drake.analysis.metrics import model_truth, relative_to_soles, squat_displacement_error  # noqa: E402
 
 #: The log key whose presence means the run adapted its model.
@@ -42,7 +51,7 @@ def plot_model_adaptation(scenario, log, station, out: Path) -> list[Path]:
     body = np.asarray(log[BODY_KEY])
     kappa = np.asarray(log["controller_model_torque_factors_unitless"])
     friction = np.asarray(log["controller_model_friction_parameters_si"])
-    truth = truth_over_time(scenario, station, t)
+    truth = truth_over_time(scenario, station, t) if has_ground_truth(log) else None
     robot = station.robot.description
     joints = list(station.joint_names)
     n = len(joints)
@@ -51,27 +60,30 @@ def plot_model_adaptation(scenario, log, station, out: Path) -> list[Path]:
 
     fig, axes = plt.subplots(6, 1, figsize=(10, 14), sharex=True, layout="constrained")
     axes[0].plot(t, body[:, 0], color="C0", label="estimate")
-    axes[0].plot(t, truth["mass_kg"][:, 0], "k--", lw=1, label="truth")
+    if truth is not None:
+        axes[0].plot(t, truth["mass_kg"][:, 0], "k--", lw=1, label="truth")
     axes[0].set_ylabel("upper body mass [kg]")
     axes[0].set_title("(a) upper body (floating-base body) mass", loc="left")
     legend_outside(axes[0])
     for a, name in ((0, "x"), (1, "y")):
         axes[1].plot(t, 1e3 * body[:, 1 + a], color=f"C{a}", label=f"{name} estimate")
-        axes[1].plot(t, 1e3 * truth["com_m"][:, a], color=f"C{a}", ls="--", lw=1, label=f"{name} truth")
+        if truth is not None:
+            axes[1].plot(t, 1e3 * truth["com_m"][:, a], color=f"C{a}", ls="--", lw=1, label=f"{name} truth")
     axes[1].set_ylabel("CoM, base frame [mm]")
     axes[1].set_title("(b) upper body CoM", loc="left")
     legend_outside(axes[1])
-    def per_joint(ax, estimate, true, indices):
+    def per_joint(ax, estimate, true_key, indices, offset=0):
         for k, i in enumerate(indices):
-            ax.plot(t, estimate[:, i], color=f"C{k}", label=joint_label(joints[i], robot))
-            ax.plot(t, true[:, i], color=f"C{k}", ls="--", lw=1)
+            ax.plot(t, estimate[:, offset + i], color=f"C{k}", label=joint_label(joints[i], robot))
+            if truth is not None:
+                ax.plot(t, truth[true_key][:, i], color=f"C{k}", ls="--", lw=1)
 
-    per_joint(axes[2], kappa, truth["torque_factors"], left)
+    per_joint(axes[2], kappa, "torque_factors", left)
     axes[2].set_ylabel("torque factor (true / nominal)")
     axes[2].set_title("(c) torque factors, left leg (dashed: truth)", loc="left")
     legend_outside(axes[2])
-    per_joint(axes[3], friction[:, :n], truth["coulomb_nm"], moving)
-    per_joint(axes[4], friction[:, n:], truth["viscous_nms_per_rad"], moving)
+    per_joint(axes[3], friction, "coulomb_nm", moving)
+    per_joint(axes[4], friction, "viscous_nms_per_rad", moving, offset=n)
     axes[3].set_ylabel("theta_c [N m]")
     axes[3].set_title("(d) Coulomb level, sliding joints of the left leg (dashed: plant alpha_0)", loc="left")
     axes[4].set_ylabel("theta_s [N m s/rad]")
@@ -79,7 +91,8 @@ def plot_model_adaptation(scenario, log, station, out: Path) -> list[Path]:
     if moving:
         legend_outside(axes[3])
         legend_outside(axes[4])
-    com_rel = relative_to_soles(station.plant, robot, log["ground_truth_state_si"])[1]
+    X, source = state_rows(log)
+    com_rel = relative_to_soles(station.plant, robot, X)[1]
     moved = squat_displacement_error(t, com_rel, scenario.controller.reference, 1.0 / scenario.controller.rate_hz)
     axes[5].plot(t, 1e3 * moved[:, 2], color="C0", label="displacement from where it stood")
     axes[5].plot(t, 1e3 * (com_rel[:, 2] - np.asarray(log["controller_com_reference_si"])[:, 2]), color="C1",
@@ -89,5 +102,6 @@ def plot_model_adaptation(scenario, log, station, out: Path) -> list[Path]:
     axes[5].set_title("(f) CoM height error", loc="left")
     legend_outside(axes[5])
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"{scenario.name}: model adaptation (estimates as the controller uses them)")
+    what = "" if source == "truth" else "; no ground truth: (f) from the state estimate"
+    fig.suptitle(f"{scenario.name}: model adaptation (estimates as the controller uses them{what})")
     return save_figure(fig, Path(out) / "model_adaptation.png")

@@ -1,5 +1,12 @@
-"""Plots of a run (PNG and PDF, `figures.save_figure`), paper style where the paper has a figure for it."""
+"""Plots of a run (PNG and PDF, `figures.save_figure`), paper style where the paper has a figure for it.
 
+Every plot draws from a simulation's log and from a robot's (the LCM controller's, which has no
+``ground_truth_*`` signal): without ground truth the truth curves are left out and the
+controller's estimates drawn instead (`figures.has_ground_truth`). :func:`robot_model` is the
+``station`` argument of the plots for a log that comes with no simulated station.
+"""
+
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -7,9 +14,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
 
-from afc_drake.analysis.balance_plots import plot_balance, plot_fig5  # noqa: E402
+from afc_drake.analysis.balance_plots import plot_balance, plot_compensator, plot_fig5  # noqa: E402
 from afc_drake.analysis.figures import (  # noqa: E402
+    has_ground_truth,
     joint_styles,
     legend_outside,
     paper_figure,
@@ -19,6 +28,26 @@ from afc_drake.analysis.figures import (  # noqa: E402
 from afc_drake.analysis.model_plots import BODY_KEY, plot_model_adaptation  # noqa: E402
 from afc_drake.analysis.walking_plots import WALKING_KEY, plot_walking  # noqa: E402
 from afc_drake.friction.modes import ADAPTIVE_MODES  # noqa: E402
+from afc_drake.robot import models  # noqa: E402
+
+
+@dataclass
+class RobotModel:
+    """What the plots and the log layout read of a station (``plant``, ``robot``,
+    ``joint_names``), from the robot's model alone: for a log without a simulated station."""
+
+    plant: object
+    robot: models.RobotInfo
+    joint_names: tuple
+
+
+def robot_model(robot) -> RobotModel:
+    """The :class:`RobotModel` of ``robot`` (a description or its name): its model file in a
+    plant of its own, nominal masses (no ground, no friction)."""
+    plant = MultibodyPlant(0.0)
+    info = models.add_robot(plant, robot)
+    plant.Finalize()
+    return RobotModel(plant, info, info.joint_names)
 
 
 @paper_figure
@@ -69,11 +98,14 @@ PLOTTERS["balance"] = plot_balance
 def plot_run(scenario, log, station, out, *, baseline=None) -> list[Path]:
     """The plots of ``controller.kind``; with a ``baseline`` run (``logging.baseline_compensator``)
     a balance run also gets the six panels of Fig. 5 (``fig5.png``); a run with model adaptation
-    ``model_adaptation.png``, a walk ``walking.png``. Returns the files written
+    ``model_adaptation.png``, a walk ``walking.png``. A balance log without ground truth (a
+    robot's) also gets Fig. 5d-f alone (``compensator.png``). Returns the files written
     (each figure as PNG and PDF)."""
     out = Path(out)
     plotter = PLOTTERS.get(scenario.controller.kind)
     written = list(plotter(scenario, log, station, out) if plotter else plot_plant_check(log, station, out))
+    if scenario.controller.kind == "balance" and not has_ground_truth(log):
+        written += plot_compensator(scenario, log, station, out)
     if BODY_KEY in log:
         written += plot_model_adaptation(scenario, log, station, out)
     if WALKING_KEY in log:

@@ -7,7 +7,9 @@ paths and the true CoM and DCM (world, m). (b) Per footstep: the distance betwee
 placement and the sole 0.1 s after touch-down (mm; a run without footsteps says so). (c) The CoM tracking error over time (true
 CoM minus planned, x/y/z, mm) with the single-support phases shaded, and the times a sole was
 released (C3). (d) The compensator's
-Coulomb estimates theta_c of the left leg's joints over the walk (N m).
+Coulomb estimates theta_c of the left leg's joints over the walk (N m). A log without ground
+truth (a robot's) draws the controller's state estimate in place of the true state (the title
+says so).
 """
 
 from pathlib import Path
@@ -19,7 +21,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
-from afc_drake.analysis.figures import joint_label, legend_outside, paper_figure, save_figure  # noqa: E402
+from afc_drake.analysis.figures import (  # noqa: E402
+    joint_label,
+    legend_outside,
+    paper_figure,
+    save_figure,
+    state_rows,
+)
 from afc_drake.analysis.metrics import plan_omega, swing_ends, true_com_and_velocity  # noqa: E402
 from afc_drake.numerics.planar import planar_rotation, yaw_of_rotation  # noqa: E402
 
@@ -44,7 +52,7 @@ def plot_walking(scenario, log, station, out: Path) -> list[Path]:
     robot = station.robot.description
     soles = [plant.GetFrameByName(name) for name in robot.sole_frames]
     t = np.asarray(log["time_s"])
-    X = np.asarray(log["ground_truth_state_si"])
+    X, source = state_rows(log)
     ref = np.asarray(log["controller_com_reference_si"])
     dcm_ref = np.asarray(log["controller_walking_dcm_reference_m"])
     index = np.asarray(log[WALKING_KEY])[:, 0]
@@ -125,5 +133,6 @@ def plot_walking(scenario, log, station, out: Path) -> list[Path]:
     legend_outside(axes[3])
     axes[2].sharex(axes[3])
     what = "recovery steps" if scenario.controller.recovery_steps.enabled else "walk"
-    fig.suptitle(f"{scenario.name}: {what} ({scenario.controller.compensator}, {scenario.controller.state_source})")
+    estimate = "" if source == "truth" else "; no ground truth: the state estimate"
+    fig.suptitle(f"{scenario.name}: {what} ({scenario.controller.compensator}, {scenario.controller.state_source}{estimate})")
     return save_figure(fig, Path(out) / "walking.png")
