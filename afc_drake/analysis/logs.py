@@ -34,6 +34,10 @@ STATION_LOG_UNITS = {
     "ground_truth_bristle_deflection": "rad",
     "ground_truth_applied_torque": "nm",
     "sole_contact_forces": "n",
+    # The LCM station's own signals (the controller's log over LCM, afc_drake.lcm.bridge):
+    "command_current": "a",  # the currents sent to the robot
+    "status_sequence": "count",  # of the status the tick used
+    "status_utime": "us",  # the robot's clock of that status
 }
 
 #: Units appended to the controller's output port names (``controller_<port>_<unit>``) where the
@@ -68,7 +72,7 @@ CONTROLLER_LOG_UNITS = {
 #: The unit a key's suffix names, as printed in ``KEY__units``.
 SUFFIX_UNITS = {
     "rad": "rad", "radps": "rad/s", "mps2": "m/s^2", "mps": "m/s", "m": "m", "a": "A",
-    "nm": "N m", "n": "N", "s": "s", "count": "1", "unitless": "1",
+    "nm": "N m", "n": "N", "s": "s", "count": "1", "unitless": "1", "us": "us",
 }
 
 #: Key suffix separating a log signal's array from its metadata.
@@ -182,6 +186,8 @@ def column_layout(key: str, width: int, *, joint_names, state_names, error_state
         return ["sole_outliers"], ["1"]
     if key == "controller_recovery_step_count":  # afc_drake.locomotion.recovery_steps
         return ["recovery_steps_started"], ["1"]
+    if key in ("status_sequence_count", "status_utime_us"):  # the LCM station's
+        return [key.rsplit("_", 1)[0]], [unit]
     if unit is not None and width == 3 and key.startswith(("imu_", "controller_com_", "controller_ee_")):
         return list(XYZ), [unit] * 3
     if unit is not None and width == n:

@@ -1,8 +1,16 @@
-"""``afc-lcm-controller``: the scenario's controller diagram against a robot over LCM."""
+"""``afc-lcm-controller``: the scenario's controller diagram against a robot over LCM.
+
+It writes to ``--out`` (default ``runs/<scenario name>_controller``): ``metrics.json`` (the link's
+counters and timing), ``scenario.json``, ``log.npz`` (its own log: `afc_drake.lcm.controller_log`;
+not with ``--no-log``) and the figures a log without ground truth has (not with ``--no-plots``).
+They are written after the run ends, also after Ctrl-C, a lost link or a refusal, with what was
+recorded until then (``complete`` false in the log).
+"""
 
 import argparse
 import json
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 from afc_drake.apps.common import (
@@ -13,18 +21,26 @@ from afc_drake.apps.common import (
     add_cpu_argument,
     add_scenario_arguments,
     configure_logging,
+    describe_written,
     output_folder,
 )
 from afc_drake.lcm.bridge import ControllerRefused, LcmControllerLoop, LinkLost, load_lcm_scenario
+from afc_drake.lcm.controller_log import write_controller_run
 from afc_drake.lcm.transport import make_transport
 from afc_drake.realtime import frozen_heap, pin_to_cpu
 
 
 def controller_main(argv=None) -> int:
-    """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--cpu N]"""
+    """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--no-log] [--no-plots] [--cpu N]"""
     parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.")
     add_scenario_arguments(parser)
-    parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>_controller)")
+    parser.add_argument("--out", default=None, help=(
+        "output folder (default: runs/<scenario name>_controller): metrics.json, scenario.json, log.npz (the "
+        "controller's log, one row per command: what it received, computed and sent; read it with "
+        "afc_drake.analysis.logs.load_log) and the figures without ground truth (balance, compensator, "
+        "plant_check); written when the run ends, also after Ctrl-C or a lost link"))
+    parser.add_argument("--no-log", action="store_true", help="record no log.npz (and so no figures)")
+    parser.add_argument("--no-plots", action="store_true", help="write no figures")
     add_cpu_argument(parser)
     args = parser.parse_args(argv)
     configure_logging()
@@ -37,21 +53,29 @@ def controller_main(argv=None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    loop = LcmControllerLoop(scenario, make_transport(scenario.lcm, spin=scenario.lcm.controller_spin_wait))  # builds and compiles first
+    loop = LcmControllerLoop(scenario, make_transport(scenario.lcm, spin=scenario.lcm.controller_spin_wait),
+                             log=not args.no_log)  # builds and compiles first
     print(f"afc-lcm-controller: session {loop.session_id} listening on {scenario.lcm.status_channel}, "
           f"publishing {scenario.lcm.command_channel} ({scenario.lcm.url}; {pinning})", file=sys.stderr, flush=True)
-    code = EXIT_OK
+    code, error = EXIT_OK, None
     try:
         with frozen_heap():
             loop.run()
     except (TimeoutError, ControllerRefused, LinkLost) as e:
         print(f"afc-lcm-controller: {e}", file=sys.stderr)
-        code = EXIT_FAILED
+        code, error = EXIT_FAILED, str(e)
     except KeyboardInterrupt:
         print("afc-lcm-controller: interrupted; writing what was measured", file=sys.stderr)
         code = EXIT_INTERRUPTED
     metrics = loop.link_metrics()
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    files = [out / "metrics.json", out / "scenario.json"]
+    files[0].write_text(json.dumps(metrics, indent=2) + "\n")
+    files[1].write_text(json.dumps(asdict(scenario), indent=2) + "\n")
     print(json.dumps(metrics))
-    print(f"wrote in {out}/: metrics.json", file=sys.stderr)
+    try:
+        files += write_controller_run(loop, out, plots=not args.no_plots, complete=code == EXIT_OK, error=error)
+    except KeyboardInterrupt:
+        print("afc-lcm-controller: interrupted while writing the log", file=sys.stderr)
+        code = EXIT_INTERRUPTED
+    print(describe_written(out, files), file=sys.stderr)
     return code

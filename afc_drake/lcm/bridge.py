@@ -37,6 +37,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from afc_drake.controllers.build import build_controller, connect_by_name, start_from_measured_pose
+from afc_drake.lcm.controller_log import TickRecorder, loop_log_ports
 from afc_drake.lcm.protocol import (
     IMU_AXES,
     SESSION_ID_LIMIT,
@@ -330,9 +331,12 @@ class LcmControllerLoop:
     from the first status this session saw (a restarted controller starts its scenario from its
     own start); the controller's discrete updates run; the command is published at once.
     :meth:`run` waits for each status (lock-step and real time alike).
+
+    With ``log`` (the default) each tick that sent a command is recorded after the command's
+    publication (`afc_drake.lcm.controller_log`); :meth:`log` returns what was recorded.
     """
 
-    def __init__(self, scenario, transport, *, session_id=None):
+    def __init__(self, scenario, transport, *, session_id=None, log: bool = True):
         if scenario.lcm is None:
             raise ValueError("scenario has no 'lcm' section: the LCM controller needs one")
         self.scenario = scenario
@@ -355,6 +359,9 @@ class LcmControllerLoop:
         self.simulator = Simulator(self.diagram)
         self._statuses_port = self.diagram.GetInputPort("received_statuses")
         self._statuses_port.FixValue(self.simulator.get_mutable_context(), AbstractValue.Make([]))
+        self.recorder = TickRecorder(self.simulator.get_context(), loop_log_ports(station_sys, self.controller),
+                                     rows=round(scenario.duration * scenario.controller.rate_hz) + 1) if log else None
+        self._wall_origin = None
         self._outputs = {name: station_sys.GetOutputPort(name)
                          for name in ("bridge_counters", "command_current")}
         self.inbox = transport.subscribe(self.config.status_channel)  # announced: built and compiled
@@ -421,8 +428,17 @@ class LcmControllerLoop:
         if self._last_arrival is not None:
             self.status_interval_s.append(arrival - self._last_arrival)
         self._last_arrival = arrival
+        if self.recorder is not None:
+            origin = self._wall_origin = arrival if self._wall_origin is None else self._wall_origin
+            self.recorder.record((sequence - self._first_sequence) * self.period_s,
+                                 (arrival - origin, started - origin, decoded - origin, updated - origin,
+                                  computed - origin, now - origin), self.sent)
         self._check_not_refused(book)
         return True
+
+    def log(self) -> dict | None:
+        """The controller's log so far (`afc_drake.lcm.controller_log`), None without ``log``."""
+        return None if self.recorder is None else self.recorder.log()
 
     def _book(self, context):
         return self._outputs["bridge_counters"].Eval(self._station_sys.GetMyContextFromRoot(context))
