@@ -11,7 +11,7 @@ import pytest
 from test_lcm_closed_loop import run_processes
 
 from afc_drake.analysis.logs import load_log
-from afc_drake.lcm.bridge import LcmControllerLoop, nominal_drive_factors
+from afc_drake.lcm.bridge import PHASES, LcmControllerLoop, nominal_drive_factors
 from afc_drake.lcm.controller_log import EXTRA_LAYOUTS, write_controller_run
 from afc_drake.lcm.robot import LcmRobot
 from afc_drake.lcm.robot_rules import RECEIVER_INDEX
@@ -114,6 +114,12 @@ def test_the_controllers_log_is_the_direct_runs_one_row_earlier(tmp_path):
     assert files == [tmp_path / "log.npz"]
     log = load_log(files[0])
     check_logged_currents_are_what_the_robot_applied(log, robot.log(), 200)
+    # The wall times: from the first status's arrival; their differences are metrics.json's phases.
+    wall = log["tick_wall_time_s"]
+    assert wall[0, 0] == 0.0 and np.all(np.diff(wall, axis=1) >= 0) and np.all(np.diff(wall[:, 0]) > 0)
+    metrics = controller.link_metrics()
+    for i, phase in enumerate(PHASES):
+        assert 1e3 * np.median(wall[:, i + 1] - wall[:, i]) == pytest.approx(metrics[f"{phase}_p50_ms"], rel=1e-6)
     direct, _, _, _, _ = simulate(dataclasses.replace(scenario, lcm=None), progress=False)
     rows = len(log["time_s"])
     np.testing.assert_array_equal(log["controller_com_reference_si"], direct["controller_com_reference_si"][1:rows + 1])
