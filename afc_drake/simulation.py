@@ -50,12 +50,13 @@ def add_logger(builder, loggers: dict, port, key: str, period_s: float) -> None:
 
 def add_station_loggers(builder, station_sys, station, period_s: float) -> dict:
     """Loggers of a station's signals (``STATION_LOG_UNITS``; for the humanoid also the sole
-    contact forces from the ground-truth contact results). Returns key -> VectorLogSink."""
+    contact forces from the ground-truth contact results, unless the station exports them as
+    ``sole_contact_forces`` itself). Returns key -> VectorLogSink."""
     loggers = {}
     for name, unit in STATION_LOG_UNITS.items():
         if station_sys.HasOutputPort(name):
             add_logger(builder, loggers, station_sys.GetOutputPort(name), log_key(name, unit), period_s)
-    if station.robot.floating:
+    if station.robot.floating and not station_sys.HasOutputPort("sole_contact_forces"):
         summary = builder.AddNamedSystem("contact_summary", ContactSummary(station.plant, station.robot.description))
         builder.Connect(station_sys.GetOutputPort("ground_truth_contact_results"), summary.get_input_port())
         add_logger(builder, loggers, summary.get_output_port(), log_key("sole_contact_forces", "n"), period_s)

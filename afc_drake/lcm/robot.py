@@ -222,22 +222,51 @@ def scenario_com_reference(scenario, period_s: float):
 # The robot process.
 
 
+#: The physics behind the protocol (``afc-lcm-robot --engine``): Drake's station
+#: (`afc_drake.plant.station`) or MuJoCo's (`afc_drake.plant.mujoco_station`, the ``mujoco`` extra).
+ENGINES = ("drake", "mujoco")
+
+
+class EngineUnavailable(RuntimeError):
+    """The engine's Python package is not installed (the message says how to install it)."""
+
+
+def make_robot_station(scenario, engine: str = "drake"):
+    """The simulated robot of ``scenario`` on ``engine`` (one of `ENGINES`), commanded in motor
+    current: a station with the Drake station's ports, whichever the engine."""
+    if engine == "drake":
+        return make_station(scenario, command="current")
+    if engine == "mujoco":
+        try:
+            from afc_drake.plant.mujoco_station import make_mujoco_station  # noqa: PLC0415
+        except ModuleNotFoundError as e:
+            if e.name != "mujoco":
+                raise
+            raise EngineUnavailable("--engine mujoco needs the Python package 'mujoco', which is not installed "
+                                    "(pip install 'afc_drake[mujoco]')") from None
+        return make_mujoco_station(scenario.plant, random_seed=scenario.random_seed,
+                                   tick_period_s=1.0 / scenario.controller.rate_hz, command="current")
+    raise ValueError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+
+
 class LcmRobot:
     """The simulated robot on a :class:`~afc_drake.lcm.transport.Transport`: one ``Simulator``,
     ticked by :meth:`publish_status`, :meth:`collect_commands` and :meth:`advance` (or all of it
-    by :meth:`run`)."""
+    by :meth:`run`). ``engine`` (`ENGINES`) is the physics of its station; the protocol, the
+    drive interface and the loop are the same for every engine."""
 
-    def __init__(self, scenario, transport):
+    def __init__(self, scenario, transport, *, engine: str = "drake"):
         if scenario.lcm is None:
             raise ValueError("scenario has no 'lcm' section: the LCM robot needs one")
         self.scenario = scenario
+        self.engine = engine
         self.config = scenario.lcm
         self.transport = transport
         self.period_s = 1.0 / scenario.controller.rate_hz
         self.plant_step_s = scenario.plant.time_step_s
         self.last_tick = tick_index(scenario.duration, self.period_s)
         builder = DiagramBuilder()
-        self.station = make_station(scenario, command="current")
+        self.station = make_robot_station(scenario, engine)
         station_sys = builder.AddNamedSystem("station", self.station.diagram)
         joints = self.station.joint_names
         imu = self.station.robot.floating
@@ -451,6 +480,7 @@ class LcmRobot:
         return {
             "url": self.config.url,
             "lockstep": self.config.lockstep,
+            "engine": self.engine,
             "ticks": self.tick,
             "fresh_command_fraction": book["accepted_count"] / ticks,
             "received_count": received_total(list(book.values())),
@@ -470,11 +500,12 @@ class LcmRobot:
         return m
 
 
-def run_robot(scenario, out_dir, transport=None) -> dict:
-    """Runs the LCM robot of ``scenario``; writes ``metrics.json``, ``scenario.json``, ``log.npz``."""
+def run_robot(scenario, out_dir, transport=None, *, engine: str = "drake") -> dict:
+    """Runs the LCM robot of ``scenario`` on ``engine``; writes ``metrics.json``, ``scenario.json``,
+    ``log.npz``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    robot = LcmRobot(scenario, transport if transport is not None else make_transport(scenario.lcm))
+    robot = LcmRobot(scenario, transport if transport is not None else make_transport(scenario.lcm), engine=engine)
     with frozen_heap():
         wall = robot.run()
     log = robot.log()

@@ -41,6 +41,9 @@ from afc_drake.robot.description import describe
 
 # Noise streams: one per sensor, so that changing one sensor's noise leaves the others alone.
 _STREAM_ENCODER_Q, _STREAM_ENCODER_V, _STREAM_GYRO, _STREAM_ACCEL = 1, 2, 3, 4
+#: The noise stream of each measurement port (a station of another engine draws the same noise).
+NOISE_STREAMS = {"joint_position": _STREAM_ENCODER_Q, "joint_velocity": _STREAM_ENCODER_V,
+                 "imu_angular_velocity": _STREAM_GYRO, "imu_linear_acceleration": _STREAM_ACCEL}
 
 
 @dataclass
