@@ -14,6 +14,7 @@ The plan (JSON)::
     out                       folder for the robot's outputs, the controllers' and the logs
     url, status_channel       the LCM URL and the robot's status channel (to watch it)
     robot_cpu, controller_cpu --cpu of the robot and of every controller (null: not pinned)
+    robot_args                more arguments of the robot (optional), e.g. ["--engine", "mujoco"]
     logger                    path of an lcm-logger log, or null
     controllers               list of {"start": S, "kill_at_s": K, "env": {...}, "texts": [...]}:
         S = "now", or "after_kill" (as soon as the controller before it has been killed), or a
@@ -80,7 +81,7 @@ def main(plan_path, result_path) -> int:
 
     texts = [arg for text in plan["texts"] for arg in ("--scenario-text", text)]
     robot = subprocess.Popen([str(BIN / "afc-lcm-robot"), plan["scenario"], *texts,
-                              "--out", str(out / "robot"), *cpu_args("robot_cpu")],
+                              "--out", str(out / "robot"), *cpu_args("robot_cpu"), *plan.get("robot_args", [])],
                              stdout=open(out / "robot.out", "w"), stderr=open(out / "robot.err", "w"),
                              preexec_fn=child_cpus)
     records = [{"rc": None, "started": None, "killed": None, "killed_at_robot_s": None}

@@ -170,17 +170,18 @@ def namespace_prefix():
     return prefix
 
 
-def run_processes(tmp_path, scenario_file, text, controllers, *, logger=True, timeout_s=600):
+def run_processes(tmp_path, scenario_file, text, controllers, *, logger=True, timeout_s=600, robot_args=()):
     """Runs the robot and ``controllers`` (tests/lcm_driver.py plan entries) on private channels,
-    robot on CPU 0 and controllers on CPU 1 (where there are two). Returns (result, robot metrics,
-    log path or None)."""
+    robot on CPU 0 and controllers on CPU 1 (where there are two); ``robot_args``: more
+    command-line arguments of the robot. Returns (result, robot metrics, log path or None)."""
     name = tmp_path.name.upper().replace("-", "_")
     channels = f"lcm: {{status_channel: {name}_S, command_channel: {name}_C}}"
     two_cpus = len(os.sched_getaffinity(0)) >= 2
     plan = {"scenario": str(ROOT / scenario_file), "texts": [text, channels] if text else [channels],
             "out": str(tmp_path / "run"), "url": DEFAULT_LCM_URL, "status_channel": f"{name}_S",
             "robot_cpu": 0 if two_cpus else None, "controller_cpu": 1 if two_cpus else None,
-            "logger": str(tmp_path / "run.lcmlog") if logger else None, "controllers": controllers}
+            "logger": str(tmp_path / "run.lcmlog") if logger else None, "controllers": controllers,
+            "robot_args": list(robot_args)}
     plan_path, result_path = tmp_path / "plan.json", tmp_path / "result.json"
     plan_path.write_text(json.dumps(plan))
     subprocess.run(namespace_prefix() + [sys.executable, str(ROOT / "tests" / "lcm_driver.py"), str(plan_path),

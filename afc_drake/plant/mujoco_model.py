@@ -56,10 +56,13 @@ CONTACT_DAMPING_RATIO = 1.0
 #: ``solreffriction``): how quickly a joint that sticks is brought to rest. MuJoCo's default
 #: (20 ms) lets a sticking joint creep four times faster under a torque below the Coulomb level.
 FRICTION_TIME_CONSTANT_S = 0.005
-#: MuJoCo's default friction cone (pyramidal) and impedance ratio (1): Coulomb friction at the
-#: description's coefficient, as Drake's point contacts have it.
-FRICTION_CONE = "pyramidal"
-IMPRATIO = 1.0
+#: Elliptic friction cones (Coulomb's cone at the description's coefficient, where MuJoCo's
+#: default pyramid approximates it) with friction constraints ten times harder than the normal
+#: one (``impratio``, as MuJoCo advises for elliptic cones): MuJoCo's soft friction lets a loaded
+#: sole creep sideways, which a sole on a floor does not do, and the harder friction
+#: constraints keep that creep small.
+FRICTION_CONE = "elliptic"
+IMPRATIO = 10.0
 #: Sole box thickness, m (its bottom face is the sole plane; the thickness matters only on an
 #: edge).
 SOLE_THICKNESS_M = 0.01
@@ -259,6 +262,25 @@ def drake_state(robot: MujocoRobot, qpos, qvel) -> np.ndarray:
     return np.concatenate([quat, qpos[0:3], joints_q, omega_world, qvel[0:3], joints_v])
 
 
+def sole_forces(model, data, sole_geoms) -> np.ndarray:
+    """``[f_left (3), f_right (3), n]``: the contact force on each sole geom of ``sole_geoms``
+    (left, right; world axes, N, the ground's on the sole) and the number of their contacts, of
+    the constraint forces in ``data`` (after ``mj_step2`` or ``mj_forward``)."""
+    out = np.zeros(7)
+    force = np.zeros(6)
+    for i in range(data.ncon):
+        contact = data.contact[i]
+        for side, geom in enumerate(sole_geoms):
+            sign = 1.0 if contact.geom2 == geom else -1.0 if contact.geom1 == geom else 0.0
+            if sign:
+                mujoco.mj_contactForce(model, data, i, force)
+                # Contact frame: its rows are the axes, the normal first (from geom1 to geom2);
+                # the force is geom1's on geom2.
+                out[3 * side:3 * side + 3] += sign * (contact.frame.reshape(3, 3).T @ force[:3])
+                out[6] += 1
+    return out
+
+
 def _welded_copy(robot: MujocoRobot, joint_positions) -> object:
     """A copy of the robot's model without its controlled joints: each child body turned about
     its joint's axis by the joint's position and welded there (one rigid body, and the base's
@@ -288,8 +310,9 @@ def settle(robot: MujocoRobot, q_drake) -> tuple[np.ndarray, dict]:
     soles, no drive torque, until its base is still (`SETTLED_SPEED`, at most `SETTLE_MAX_S`);
     the base's motion damped meanwhile (`SETTLE_DAMPING_PER_S`) so that it does not rock on the
     soft contact. Returns (``qpos``, what it did: ``settle_time_s``, ``settle_drop_m`` (how far
-    the base came down), ``settle_residual_speed``, ``accelerometer_at_rest_mps2``: the IMU's
-    specific force standing still). A robot without a free base is returned as it is."""
+    the base came down), ``settle_residual_speed``; standing still: ``accelerometer_at_rest_mps2``,
+    the IMU's specific force, and ``sole_forces_at_rest_n``, `sole_forces`). A robot without a
+    free base is returned as it is."""
     qpos = mujoco_positions(robot, q_drake)
     if not robot.floating:
         return qpos, {"settle_time_s": 0.0, "settle_drop_m": 0.0, "settle_residual_speed": 0.0}
@@ -307,6 +330,8 @@ def settle(robot: MujocoRobot, q_drake) -> tuple[np.ndarray, dict]:
     settled = qpos.copy()
     settled[0:7] = data.qpos[0:7]
     mujoco.mj_forward(model, data)
+    soles = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_sole_box") for side in SIDES)
     return settled, {"settle_time_s": steps * model.opt.timestep, "settle_drop_m": float(qpos[2] - settled[2]),
                      "settle_residual_speed": speed,
-                     "accelerometer_at_rest_mps2": data.sensordata[robot.accelerometer].tolist()}
+                     "accelerometer_at_rest_mps2": data.sensordata[robot.accelerometer].tolist(),
+                     "sole_forces_at_rest_n": sole_forces(model, data, soles).tolist()}

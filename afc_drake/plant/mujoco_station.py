@@ -31,7 +31,13 @@ from pydrake.systems.primitives import MatrixGain
 
 from afc_drake.plant.config import PlantConfig
 from afc_drake.plant.drives import ActuatorModel
-from afc_drake.plant.mujoco_model import MujocoRobot, build_mujoco_robot, drake_state, settle
+from afc_drake.plant.mujoco_model import (
+    MujocoRobot,
+    build_mujoco_robot,
+    drake_state,
+    settle,
+    sole_forces,
+)
 from afc_drake.plant.sensors import SampleMean, SensorNoise
 from afc_drake.plant.station import NOISE_STREAMS, Station, initial_positions, joint_selector
 from afc_drake.robot import models
@@ -47,8 +53,14 @@ class MujocoStation(Station):
     are ``mujoco``'s; ``lugre`` and ``scene_graph`` are None."""
 
     mujoco: MujocoRobot = None
+    #: The `MujocoPlant` block of ``diagram``.
+    mujoco_plant: "MujocoPlant" = None
     #: What `afc_drake.plant.mujoco_model.settle` did to the start pose.
     settling: dict = None
+
+    def mujoco_state(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """MuJoCo's ``(qpos, qvel)`` in ``context`` (of ``diagram``)."""
+        return self.mujoco_plant.mujoco_state(self.mujoco_plant.GetMyContextFromRoot(context))
 
 
 class MujocoPlant(LeafSystem):
@@ -76,13 +88,15 @@ class MujocoPlant(LeafSystem):
       force and viscous damping), as the torque opposing the motion (the generalized force is
       its negative, as for ``LuGreJointFriction``).
 
-    Discrete state: ``[qpos; qvel; qacc_warmstart; gyro; accelerometer; sole forces; friction]``
+    Discrete state: ``[qpos; qvel; qacc_warmstart; gyro; accelerometer; sole forces; friction]``;
+    initially ``qpos`` at rest, and the accelerometer and sole forces of ``at_rest`` (what
+    `afc_drake.plant.mujoco_model.settle` measured standing still, zeros without)
     (MuJoCo's warm start included, so that a step depends on the context alone). An ``MjData``
     is kept as a cache of the last step; a context whose state differs from it is loaded into
     it first.
     """
 
-    def __init__(self, robot: MujocoRobot, qpos, *, accelerometer_at_rest, pushes=(), friction_change=None):
+    def __init__(self, robot: MujocoRobot, qpos, *, at_rest: dict, pushes=(), friction_change=None):
         super().__init__()
         self._robot = robot
         self._model = robot.model
@@ -95,10 +109,11 @@ class MujocoPlant(LeafSystem):
         self._pushes = [(p.start_s, p.start_s + p.duration_s, np.asarray(p.impulse_ns) / p.duration_s) for p in pushes]
         self._change = friction_change
         self._scale = 1.0
-        self._force6 = np.zeros(6)
         initial = np.zeros(self._offsets[-1])
         initial[:m.nq] = qpos
-        initial[self._offsets[4]:self._offsets[5]] = accelerometer_at_rest
+        # The sampled outputs before the first step: the robot at rest where it settled.
+        initial[self._offsets[4]:self._offsets[5]] = at_rest.get("accelerometer_at_rest_mps2", np.zeros(3))
+        initial[self._offsets[5]:self._offsets[6]] = at_rest.get("sole_forces_at_rest_n", np.zeros(7))
         self._state = self.DeclareDiscreteState(initial)
         self._torque = self.DeclareVectorInputPort("joint_torque", n)
         self.DeclarePeriodicDiscreteUpdateEvent(m.opt.timestep, 0.0, self._step)
@@ -113,6 +128,10 @@ class MujocoPlant(LeafSystem):
 
     def _part(self, context, k: int) -> np.ndarray:
         return context.get_discrete_state(self._state).value()[self._offsets[k]:self._offsets[k + 1]]
+
+    def mujoco_state(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """MuJoCo's ``(qpos, qvel)`` in this block's ``context``."""
+        return self._part(context, 0).copy(), self._part(context, 1).copy()
 
     def _calc_state(self, context, output) -> None:
         output.SetFromVector(drake_state(self._robot, self._part(context, 0), self._part(context, 1)))
@@ -141,21 +160,6 @@ class MujocoPlant(LeafSystem):
         d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos, qvel, warm
         mujoco.mj_step1(m, d)
 
-    def _sole_forces(self) -> np.ndarray:
-        m, d = self._model, self._data
-        out = np.zeros(7)
-        for i in range(d.ncon):
-            contact = d.contact[i]
-            for side, geom in enumerate(self._robot.sole_geoms):
-                sign = 1.0 if contact.geom2 == geom else -1.0 if contact.geom1 == geom else 0.0
-                if sign:
-                    mujoco.mj_contactForce(m, d, i, self._force6)
-                    # Contact frame: rows are the axes, the normal first, from geom1 to geom2;
-                    # the force is geom1's on geom2.
-                    out[3 * side:3 * side + 3] += sign * (contact.frame.reshape(3, 3).T @ self._force6[:3])
-                    out[6] += 1
-        return out
-
     def _friction(self) -> np.ndarray:
         d, dofs = self._data, self._robot.dof_index
         loss = np.zeros(self._model.nv)
@@ -176,7 +180,7 @@ class MujocoPlant(LeafSystem):
                 mujoco.mj_applyFT(m, d, force, np.zeros(3), d.xpos[robot.base_body], robot.base_body, d.qfrc_applied)
         mujoco.mj_step2(m, d)
         accel = d.sensordata[robot.accelerometer] if robot.accelerometer is not None else np.zeros(3)
-        forces, friction = self._sole_forces(), self._friction()
+        forces, friction = sole_forces(m, d, robot.sole_geoms), self._friction()
         mujoco.mj_step1(m, d)
         self._cached = True
         gyro = d.sensordata[robot.gyro] if robot.gyro is not None else np.zeros(3)
@@ -205,7 +209,7 @@ def make_mujoco_station(config: PlantConfig, *, random_seed: int = 0, tick_perio
     effort = models.effort_limits(kinematics, joints)
     actuator = builder.AddNamedSystem("actuator", ActuatorModel(joints, k_nom, effort, p.actuator, command=command))
     plant = builder.AddNamedSystem("mujoco_plant", MujocoPlant(
-        mj, qpos, accelerometer_at_rest=settling.get("accelerometer_at_rest_mps2", np.zeros(3)), pushes=p.pushes,
+        mj, qpos, at_rest=settling, pushes=p.pushes,
         friction_change=p.friction_change))
     builder.Connect(actuator.GetOutputPort("applied_torque"), plant.GetInputPort("joint_torque"))
     builder.ExportInput(actuator.get_input_port(0), actuator.get_input_port(0).get_name())
@@ -246,4 +250,4 @@ def make_mujoco_station(config: PlantConfig, *, random_seed: int = 0, tick_perio
     diagram.set_name("mujoco_station")
     return MujocoStation(diagram=diagram, plant=kinematics, scene_graph=None, robot=robot, joint_names=joints,
                          lugre=None, actuator=actuator, torque_per_amp_nm=k_nom, effort_limit_nm=effort,
-                         sensors=sensors, mujoco=mj, settling=settling)
+                         sensors=sensors, mujoco=mj, mujoco_plant=plant, settling=settling)
