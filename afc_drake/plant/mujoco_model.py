@@ -300,7 +300,10 @@ def _welded_copy(robot: MujocoRobot, joint_positions) -> object:
         quat = np.empty(4)
         mujoco.mju_mulQuat(quat, np.asarray(body.quat, dtype=float), turn)
         body.quat = quat
-        spec.delete(joint)
+        if hasattr(joint, "delete"):  # MuJoCo 3
+            joint.delete()
+        else:
+            spec.delete(joint)
     return spec.compile()
 
 
