@@ -267,17 +267,26 @@ def sole_forces(model, data, sole_geoms) -> np.ndarray:
     (left, right; world axes, N, the ground's on the sole) and the number of their contacts, of
     the constraint forces in ``data`` (after ``mj_step2`` or ``mj_forward``)."""
     out = np.zeros(7)
-    force = np.zeros(6)
-    for i in range(data.ncon):
-        contact = data.contact[i]
-        for side, geom in enumerate(sole_geoms):
-            sign = 1.0 if contact.geom2 == geom else -1.0 if contact.geom1 == geom else 0.0
-            if sign:
-                mujoco.mj_contactForce(model, data, i, force)
-                # Contact frame: its rows are the axes, the normal first (from geom1 to geom2);
-                # the force is geom1's on geom2.
-                out[3 * side:3 * side + 3] += sign * (contact.frame.reshape(3, 3).T @ force[:3])
-                out[6] += 1
+    n = data.ncon
+    if n == 0:
+        return out
+    contacts = data.contact
+    geoms = contacts.geom[:n]
+    # Contact frame: its rows are the axes, the normal first (from geom1 to geom2); the force is
+    # geom1's on geom2.
+    frames = contacts.frame[:n].reshape(n, 3, 3)
+    if model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC:  # the rows are the frame's components
+        local = data.efc_force[contacts.efc_address[:n, None] + np.arange(3)]
+    else:
+        local, force = np.zeros((n, 3)), np.zeros(6)
+        for i in range(n):
+            mujoco.mj_contactForce(model, data, i, force)
+            local[i] = force[:3]
+    world = np.einsum("kji,kj->ki", frames, local)
+    for side, geom in enumerate(sole_geoms):
+        sign = (geoms[:, 1] == geom).astype(float) - (geoms[:, 0] == geom)
+        out[3 * side:3 * side + 3] = sign @ world
+        out[6] += np.count_nonzero(sign)
     return out
 
 

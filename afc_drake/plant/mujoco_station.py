@@ -163,8 +163,8 @@ class MujocoPlant(LeafSystem):
     def _friction(self) -> np.ndarray:
         d, dofs = self._data, self._robot.dof_index
         loss = np.zeros(self._model.nv)
-        rows = d.efc_type[:d.nefc] == _FRICTION_DOF
-        np.add.at(loss, d.efc_id[:d.nefc][rows], d.efc_force[:d.nefc][rows])
+        rows = d.efc_type[:d.nefc] == _FRICTION_DOF  # one row per dof with frictionloss
+        loss[d.efc_id[:d.nefc][rows]] = d.efc_force[:d.nefc][rows]
         return -(d.qfrc_damper[dofs] + loss[dofs])
 
     def _step(self, context, discrete_state) -> None:
