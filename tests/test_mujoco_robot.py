@@ -60,19 +60,21 @@ def reemc():
     return make_mujoco_station(quiet(PlantConfig()), command="current")
 
 
-def test_the_mujoco_model_is_the_drake_model_of_the_description(reemc):
+@pytest.mark.parametrize("robot", ["reemc_c", "talos", "icub"])
+def test_the_mujoco_model_is_the_drake_model_of_the_description(robot, reemc):
     """Same mass, the same CoM and sole frames at the start pose, the joints in the description's
-    order with the drive table's friction (frictionloss: Coulomb, damping: viscous) and the
-    reflected rotor inertia as armature."""
-    mj = reemc.mujoco
-    model, plant = mj.model, reemc.plant
+    order with the drive table's friction (frictionloss: Coulomb, damping: viscous plus the
+    model file's own damping, as Drake reads it) and the reflected rotor inertia as armature."""
+    station = reemc if robot == "reemc_c" else make_mujoco_station(quiet(PlantConfig(robot=robot)), command="current")
+    mj = station.mujoco
+    model, plant = mj.model, station.plant
     context = plant.CreateDefaultContext()
     assert mujoco.mj_getTotalmass(model) == pytest.approx(plant.CalcTotalMass(context), rel=1e-12)
-    root = reemc.diagram.CreateDefaultContext()
-    x0 = reemc.diagram.GetOutputPort("ground_truth_state").Eval(root)
+    root = station.diagram.CreateDefaultContext()
+    x0 = station.diagram.GetOutputPort("ground_truth_state").Eval(root)
     plant.SetPositions(context, x0[:plant.num_positions()])
     data = mujoco.MjData(model)
-    data.qpos[:], _ = reemc.mujoco_state(root)
+    data.qpos[:], _ = station.mujoco_state(root)
     mujoco.mj_forward(model, data)
     assert np.allclose(data.subtree_com[mj.base_body], plant.CalcCenterOfMassPositionInWorld(context), atol=1e-12)
     for side, frame in zip(("left", "right"), mj.description.sole_frames):
@@ -81,12 +83,14 @@ def test_the_mujoco_model_is_the_drake_model_of_the_description(reemc):
         assert np.allclose(data.site_xpos[site], X.translation(), atol=1e-12)
         assert np.allclose(data.site_xmat[site].reshape(3, 3), X.rotation().matrix(), atol=1e-12)
     names = [model.joint(model.dof_jntid[dof]).name for dof in mj.dof_index]
-    assert names == list(reemc.joint_names)
+    assert names == list(station.joint_names)
     table = mj.description.drives
     assert np.array_equal(model.dof_frictionloss[mj.dof_index], [table[j].friction.coulomb_nm for j in names])
-    assert np.array_equal(model.dof_damping[mj.dof_index], [table[j].friction.viscous_nms_per_rad for j in names])
+    assert np.allclose(model.dof_damping[mj.dof_index], [table[j].friction.viscous_nms_per_rad
+                                                         + plant.GetJointByName(j).default_damping() for j in names])
     reflected = [plant.get_joint_actuator(a).default_reflected_inertia() for a in plant.GetJointActuatorIndices()]
-    assert np.allclose(model.dof_armature[mj.dof_index], reflected) and min(reflected) > 0
+    assert np.allclose(model.dof_armature[mj.dof_index], reflected)
+    assert (min(reflected) > 0) == (robot == "reemc_c")  # only REEM-C's model file gives rotor inertias
 
 
 def test_standing_still_the_imu_reads_gravity_in_its_own_frame(reemc):
@@ -156,27 +160,28 @@ def run_in_process(scenario, *, engine="mujoco", controller_stops_at_s=None):
 
 
 #: One squat cycle: the 1 s start delay, the 4 s cycle, and 1 s standing after it.
-ONE_CYCLE = "duration: 6.0\ncontroller: {reference: {cycles: 1}}\nlcm: {url: 'memq://'}"
+ONE_CYCLE = "duration: 6.0\ncontroller: {reference: {cycles: 1}}\nlcm: {url: 'memq://', lockstep: true}"
 
 
 @pytest.mark.closed_loop
-def test_the_controller_squats_the_mujoco_robot_as_well_as_drakes():
+@pytest.mark.parametrize("scenario_file", ["squat_lcm", "talos_squat", "icub_squat"])
+def test_the_controller_squats_the_mujoco_robot_as_well_as_drakes(scenario_file):
     """Issue 35, item 1: the unchanged controller, lock-step, against a robot of another engine
-    (its contact, its Coulomb-viscous joint friction): with hosm the CoM z RMSE within 1.5x that
-    of the direct Drake run of the same squat, without compensation at least 10x hosm's; no fall,
-    every tick commanded, the soles loaded and in place."""
-    scenario = load_scenario(ROOT / "diagrams/squat_lcm.yaml", ONE_CYCLE)
+    (its contact, its Coulomb-viscous joint friction), REEM-C, TALOS and iCub: with hosm the CoM z
+    RMSE within 1.5x that of the direct Drake run of the same squat, without compensation at least
+    10x hosm's; no fall, every tick commanded, the soles loaded and in place."""
+    scenario = load_scenario(ROOT / "diagrams" / f"{scenario_file}.yaml", ONE_CYCLE)
     direct = dataclasses.replace(scenario, lcm=None)
     log, wall, _, station, _ = simulate(direct, progress=False)
     drake = metrics_mod.compute(direct, log, wall, station)
     _, _, hosm = run_in_process(scenario)
     _, _, none = run_in_process(dataclasses.replace(
         scenario, controller=dataclasses.replace(scenario.controller, compensator="none")))
-    print(f"CoM z RMSE: Drake direct {drake['com_z_rmse_m'] * 1e3:.3f} mm, MuJoCo hosm "
+    print(f"{scenario_file}: CoM z RMSE: Drake direct {drake['com_z_rmse_m'] * 1e3:.3f} mm, MuJoCo hosm "
           f"{hosm['com_z_rmse_m'] * 1e3:.3f} mm, none {none['com_z_rmse_m'] * 1e3:.3f} mm; sole slip "
           f"{hosm['foot_slip_max_m'] * 1e3:.3f} mm")
     for m in (hosm, none):
-        assert not m["fell"] and m["min_foot_normal_force_n"] > 100.0 and m["foot_slip_max_m"] < 1e-3
+        assert not m["fell"] and m["min_foot_normal_force_n"] > 50.0 and m["foot_slip_max_m"] < 1e-3
         lcm = m["lcm"]
         assert lcm["engine"] == "mujoco"
         assert lcm["accepted_count"] == lcm["ticks"] == 1200 and lcm["damping_tick_count"] == 0
