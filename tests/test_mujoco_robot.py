@@ -8,7 +8,6 @@ Skipped where the ``mujoco`` package is not installed (``pip install 'afc_drake[
 """
 
 import dataclasses
-import sys
 import time
 from pathlib import Path
 
@@ -212,8 +211,7 @@ def test_a_stopped_controller_puts_the_mujoco_robot_into_damping_and_it_stands()
 def test_afc_lcm_robot_engine_mujoco_runs_the_squat_with_afc_lcm_controller(tmp_path):
     """The two programs, UDP multicast with ttl=0, lock-step: ``afc-lcm-robot --engine mujoco``
     reports the engine and the squat of one cycle, every tick commanded, standing."""
-    sys.path.insert(0, str(ROOT / "tests"))
-    from test_lcm_closed_loop import run_processes  # noqa: PLC0415
+    from test_lcm_closed_loop import run_processes  # noqa: PLC0415  (tests/ is on sys.path)
 
     text = "duration: 6.0\ncontroller: {reference: {cycles: 1}}"
     result, metrics, _, _ = run_processes(tmp_path, "diagrams/squat_lcm.yaml", text, [{"start": "now"}],
