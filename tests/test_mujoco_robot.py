@@ -90,6 +90,18 @@ def test_the_mujoco_model_is_the_drake_model_of_the_description(robot, reemc):
     reflected = [plant.get_joint_actuator(a).default_reflected_inertia() for a in plant.GetJointActuatorIndices()]
     assert np.allclose(model.dof_armature[mj.dof_index], reflected)
     assert (min(reflected) > 0) == (robot == "reemc_c")  # only REEM-C's model file gives rotor inertias
+    # The soft constraints' time constants: 5 ms at the 1 ms step (contact and joint friction).
+    soles = list(mj.sole_geoms)
+    assert np.array_equal(model.geom_solref[soles], [[0.005, 1.0]] * 2)
+    assert np.array_equal(model.dof_solref[mj.dof_index], [[0.005, 1.0]] * len(names))
+    assert model.opt.timestep == 0.001 and model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+
+
+def test_a_longer_plant_step_gets_constraints_of_two_steps():
+    station = make_mujoco_station(quiet(PlantConfig(time_step_s=0.004)), command="current")
+    model = station.mujoco.model
+    assert model.opt.timestep == 0.004
+    assert np.array_equal(model.geom_solref[list(station.mujoco.sole_geoms)], [[0.008, 1.0]] * 2)
 
 
 def test_standing_still_the_imu_reads_gravity_in_its_own_frame(reemc):

@@ -28,7 +28,7 @@ one robot:
   (``balanceinertia``).
 
 Contact and solver settings (`CONTACT_TIME_CONSTANT_S` and the other constants below) are chosen
-for a 1 kHz step; the reasons are at each constant.
+for the 1 kHz plant step; the reasons are at each constant.
 """
 
 from __future__ import annotations
@@ -48,13 +48,15 @@ from afc_drake.robot.description import SIDES, DescriptionError, RobotDescriptio
 #: stiff, critically damped sole (no bounce, as a rubber sole on a floor). 5 ms is five plant
 #: steps of 1 ms: MuJoCo's soft constraints need a time constant of at least two steps to stay
 #: stable, and a stiffer one would only approach that limit. Standing, the soles sink a few
-#: hundredths of a millimetre into the ground (MuJoCo's default impedance, ``solimp``), Drake's
-#: point contacts (1e6 N/m per corner) about a tenth; Drake's SAP relaxation time is 2 ms.
+#: hundredths of a millimetre into the ground (MuJoCo's default impedance, ``solimp``), on Drake's
+#: point contacts (1e6 N/m per corner) about a tenth; Drake's SAP relaxation time is 2 ms. With a
+#: longer plant step the time constant is two steps (`time_constant_s`).
 CONTACT_TIME_CONSTANT_S = 0.005
 CONTACT_DAMPING_RATIO = 1.0
 #: The same time constant for the joints' dry-friction constraint (``frictionloss``, MuJoCo's
-#: ``solreffriction``): how quickly a joint that sticks is brought to rest. MuJoCo's default
-#: (20 ms) lets a sticking joint creep four times faster under a torque below the Coulomb level.
+#: ``solreffriction``): how quickly a joint that sticks is brought to rest. Under a torque below
+#: the Coulomb level a sticking joint creeps at a speed proportional to it: MuJoCo's default
+#: (20 ms) creeps four times faster.
 FRICTION_TIME_CONSTANT_S = 0.005
 #: Elliptic friction cones (Coulomb's cone at the description's coefficient, where MuJoCo's
 #: default pyramid approximates it) with friction constraints ten times harder than the normal
@@ -104,6 +106,12 @@ class MujocoRobot:
     armature_kgm2: np.ndarray
 
 
+def time_constant_s(wanted_s: float, time_step_s: float) -> float:
+    """A soft constraint's time constant for a plant step: ``wanted_s``, at least two steps
+    (MuJoCo's constraints are unstable below)."""
+    return max(float(wanted_s), 2.0 * float(time_step_s))
+
+
 def _regularize_inertias(root: ET.Element) -> None:
     """Raises each ``<inertia>``'s principal values to `MIN_INERTIA_KGM2` (same axes)."""
     keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
@@ -149,8 +157,8 @@ def _quat_wxyz(rotation) -> np.ndarray:
     return np.asarray(rotation.ToQuaternion().wxyz(), dtype=float)
 
 
-def _add_soles(spec, d: RobotDescription, mu: float) -> None:
-    solref = [CONTACT_TIME_CONSTANT_S, CONTACT_DAMPING_RATIO]
+def _add_soles(spec, d: RobotDescription, mu: float, time_step_s: float) -> None:
+    solref = [time_constant_s(CONTACT_TIME_CONSTANT_S, time_step_s), CONTACT_DAMPING_RATIO]
     for side in SIDES:
         sole = getattr(d.feet, side)
         body = _body(spec, sole.frame, f"feet.{side}.frame", d)
@@ -184,7 +192,7 @@ def build_mujoco_robot(config: PlantConfig, drake_plant) -> MujocoRobot:
     else:
         base.pos = np.asarray(d.base_position_m, dtype=float)
     if d.floating:
-        _add_soles(spec, d, d.feet.friction_coefficient)
+        _add_soles(spec, d, d.feet.friction_coefficient, config.time_step_s)
         imu = _body(spec, d.imu_frame, "imu_frame", d)
         imu.add_site(name="imu_site")
         spec.add_sensor(name="imu_gyro", type=mujoco.mjtSensor.mjSENS_GYRO, objtype=mujoco.mjtObj.mjOBJ_SITE,
@@ -214,7 +222,7 @@ def build_mujoco_robot(config: PlantConfig, drake_plant) -> MujocoRobot:
     model.dof_damping[dofs] = damping
     model.dof_frictionloss[dofs] = frictionloss
     model.dof_armature[dofs] = armature
-    model.dof_solref[dofs] = [FRICTION_TIME_CONSTANT_S, 1.0]
+    model.dof_solref[dofs] = [time_constant_s(FRICTION_TIME_CONSTANT_S, config.time_step_s), 1.0]
 
     def sensor(name):
         i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
