@@ -63,11 +63,12 @@ def controller_log_ports(controller) -> dict:
 
 def add_station_loggers(builder, station_sys, station, period_s: float) -> dict:
     """Loggers of a station's signals (`station_log_ports`; for the humanoid also the sole
-    contact forces from the ground-truth contact results). Returns key -> VectorLogSink."""
+    contact forces from the ground-truth contact results, unless the station exports them as
+    ``sole_contact_forces`` itself). Returns key -> VectorLogSink."""
     loggers = {}
     for key, port in station_log_ports(station_sys).items():
         add_logger(builder, loggers, port, key, period_s)
-    if station.robot.floating:
+    if station.robot.floating and not station_sys.HasOutputPort("sole_contact_forces"):
         summary = builder.AddNamedSystem("contact_summary", ContactSummary(station.plant, station.robot.description))
         builder.Connect(station_sys.GetOutputPort("ground_truth_contact_results"), summary.get_input_port())
         add_logger(builder, loggers, summary.get_output_port(), log_key("sole_contact_forces", "n"), period_s)
