@@ -2,6 +2,7 @@
 each rule gives the loop the robot-independent behaviour it names, for any robot, and a light
 robot stands with no gain key."""
 
+import dataclasses
 import re
 
 import numpy as np
@@ -112,6 +113,26 @@ def test_the_block_applies_each_joints_bound_and_refuses_a_start_above_it():
     with pytest.raises(ValueError, match="theta_c0_nm of joint j0 .* above its theta_c_max_nm"):
         AdaptiveLuGreCompensator(("j0", "j1"), "hosm", resolve_compensator(
             CompensatorConfig(bounds_per_joint=True, theta_c0_nm=6.0), facts()), 0.005)
+
+
+@pytest.mark.parametrize("mobility", [0.5, 1.0, 7.0, 30.0])
+def test_the_integral_gain_keeps_one_period_of_its_ramp_within_the_sign_band(mobility):
+    """(G4): one control period of u_2's ramp at gamma_2 changes the most mobile stance joint's
+    velocity by lambda theta_c gamma_2 h^2 b of the smooth sign's band; gamma_2 is the largest
+    value (at most 5 1/s) that keeps it at 0.4."""
+    robot = dataclasses.replace(facts(), stance_mobility_max_per_kgm2=mobility)
+    for period in (0.005, 0.001):
+        config = resolve_compensator(CompensatorConfig(), robot, period)
+        step = config.lambda_ * config.theta_c_max_nm * config.gamma_2 * period**2 * mobility
+        assert config.gamma_2 <= 5.0 and step <= 0.4 * (1 + 1e-12)
+        assert config.gamma_2 == 5.0 or step == pytest.approx(0.4)
+    # REEM-C's table and a stance mobility of 1 at 200 Hz: the cap, 5 1/s; seven times as mobile: 2.86.
+    assert resolve_compensator(CompensatorConfig(), dataclasses.replace(facts(), stance_mobility_max_per_kgm2=1.0)).gamma_2 == 5.0
+    assert resolve_compensator(CompensatorConfig(), robot if mobility == 7.0 else dataclasses.replace(
+        facts(), stance_mobility_max_per_kgm2=7.0)).gamma_2 == pytest.approx(0.4 / (200 * 15 * 0.005**2 * 7.0))
+    # A given gamma_2 wins; no mobility known: the cap.
+    assert resolve_compensator(CompensatorConfig(gamma_2=2.0), robot).gamma_2 == 2.0
+    assert resolve_compensator(CompensatorConfig(), facts()).gamma_2 == 5.0
 
 
 @pytest.mark.parametrize("mass_kg", [33.0, 86.0])

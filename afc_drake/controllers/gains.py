@@ -33,7 +33,7 @@ def resolve_gains(scenario: Scenario, facts: "RobotFacts | None" = None) -> Scen
     gains only for a floating-base robot."""
     facts = scenario_facts(scenario) if facts is None else facts
     c = scenario.controller
-    changes = {"compensator_gains": resolve_compensator(c.compensator_gains, facts)}
+    changes = {"compensator_gains": resolve_compensator(c.compensator_gains, facts, 1.0 / c.rate_hz)}
     if robot_description(scenario).floating:
         changes["centroidal"] = resolve_centroidal(c.centroidal, facts)
         changes["walking"] = dataclasses.replace(

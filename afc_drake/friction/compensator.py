@@ -88,9 +88,17 @@ class CompensatorConfig:
     gamma_s: Optional[float] = None
     #: Super-twisting proportional gain gamma_1 of Eq. (16) (u is dimensionless).
     gamma_1: float = 1.0
-    #: Super-twisting integral gain gamma_2 of Eq. (16), 1/s: u_2 crosses its range [-1, 1] in
-    #: 2 / gamma_2 seconds, fast enough to follow a velocity reversal of the task.
-    gamma_2: float = 5.0
+    #: Super-twisting integral gain gamma_2 of Eq. (16), 1/s; empty (None): derived
+    #: (docs/equations.md (G4)), the smaller of `gamma_2_max_per_s` and the value at which one
+    #: control period of u_2's ramp changes the standing robot's most mobile joint's velocity by
+    #: `integral_step_band_fraction` of the smooth sign's band 1 / lambda.
+    gamma_2: Optional[float] = None
+    #: gamma_2's largest derived value, 1/s: u_2 crosses its range [-1, 1] in 2 / gamma_2 s, fast
+    #: enough to follow a velocity reversal of the task.
+    gamma_2_max_per_s: float = 5.0
+    #: ``lambda theta_c,max gamma_2 h^2 b_max`` at most this (h the control period, b_max
+    #: `RobotFacts.stance_mobility_max_per_kgm2`): beyond it the sampled integral chatters.
+    integral_step_band_fraction: float = 0.4
     #: Steepness lambda of the smooth sign tanh(lambda s) in Eq. (16), s/rad: the sign is
     #: within 4 % of +-1 beyond |s| = 2 / lambda.
     lambda_: float = 200.0
@@ -143,7 +151,8 @@ class CompensatorConfig:
 
     def validate(self, joint_names: Sequence[str] = (), *, where: str = "compensator") -> None:
         """Raises ValueError naming the offending field (prefixed by ``where``)."""
-        positive = ("gamma_1", "gamma_2", "lambda_", "s_0", "coulomb_velocity_band_rad_per_s",
+        positive = ("gamma_1", "gamma_2_max_per_s", "integral_step_band_fraction", "lambda_", "s_0",
+                    "coulomb_velocity_band_rad_per_s",
                     "implicit_response_factor", "theta_c_max_over_coulomb", "theta_s_max_speed_radps",
                     "theta_c_range_angle_rad", "theta_s_range_integral_rad2_per_s")
         non_negative = (
@@ -156,7 +165,7 @@ class CompensatorConfig:
             "viscous_nm_s_per_rad",
         )
         given = [name for name in DERIVED_KEYS if getattr(self, name) is not None]
-        check_numbers(self, where, positive=positive,
+        check_numbers(self, where, positive=positive + (("gamma_2",) if self.gamma_2 is not None else ()),
                       non_negative=non_negative + tuple(n for n in ("gamma_c", "gamma_s") if n in given),
                       finite=tuple(n for n in ("theta_c_max_nm", "theta_s_max") if n in given))
         for lo, hi in (("theta_c_min_nm", "theta_c_max_nm"), ("theta_s_min", "theta_s_max")):
@@ -197,11 +206,11 @@ class CompensatorConfig:
 
 
 #: The keys `resolve_compensator` derives from the robot when they are empty.
-DERIVED_KEYS = ("theta_c_max_nm", "theta_s_max", "gamma_c", "gamma_s", "theta_c_max_nm_by_joint",
+DERIVED_KEYS = ("theta_c_max_nm", "theta_s_max", "gamma_c", "gamma_s", "gamma_2", "theta_c_max_nm_by_joint",
                 "theta_s_max_by_joint")
 
 
-def resolve_compensator(config: CompensatorConfig, facts: RobotFacts) -> CompensatorConfig:
+def resolve_compensator(config: CompensatorConfig, facts: RobotFacts, period_s: float = 0.005) -> CompensatorConfig:
     """``config`` with every empty derived key set from the robot's drive table (``facts``,
     docs/equations.md, "Gains from the robot description"); the keys already set are kept.
 
@@ -211,6 +220,9 @@ def resolve_compensator(config: CompensatorConfig, facts: RobotFacts) -> Compens
     F_c,i``, ``theta_s_max,i = k_c F_c,i / v_s``, in the ``*_by_joint`` dicts; the scalar keys
     hold the largest). The rates scale with the table's friction as the bounds do; a bound the
     scenario gives does not change them, and is every joint's (but for its ``*_by_joint`` entries).
+    ``gamma_2 = min(gamma_2_max, f / (lambda theta_c,max h^2 b_max))`` with ``h = period_s`` (the
+    controller's period, s), ``b_max`` the standing robot's largest joint mobility and ``f`` =
+    `integral_step_band_fraction` (no mobility known: ``gamma_2_max``).
     """
     k_c, v_s = config.theta_c_max_over_coulomb, config.theta_s_max_speed_radps
     theta_c = k_c * facts.max_coulomb_nm
@@ -226,6 +238,10 @@ def resolve_compensator(config: CompensatorConfig, facts: RobotFacts) -> Compens
     for key, table in per_joint.items():
         if config.bounds_per_joint and getattr(config, key) is None:
             derived[f"{key}_by_joint"] = {**table, **getattr(config, f"{key}_by_joint")}
+    theta_c_max = theta_c if config.theta_c_max_nm is None else config.theta_c_max_nm
+    step = config.lambda_ * theta_c_max * period_s**2 * facts.stance_mobility_max_per_kgm2
+    derived["gamma_2"] = (config.gamma_2_max_per_s if step <= 0.0
+                          else min(config.gamma_2_max_per_s, config.integral_step_band_fraction / step))
     resolved = replace(config, **{k: v for k, v in derived.items()
                                   if k.endswith("_by_joint") or getattr(config, k) is None})
     resolved.validate(facts.joint_names)

@@ -5,7 +5,8 @@
 (`model_plant.make_model_plant`): the total mass, the centroidal rotational inertia at the
 description's standing pose (the composite rigid body about the CoM, joints locked), each
 controlled joint's inertia (the mass-matrix diagonal at that pose plus the rotor's reflected
-``rotor * N^2``), effort limits and the drive table's friction levels. Each block config's
+``rotor * N^2``) and the largest joint mobility with both soles fixed, effort limits and the
+drive table's friction levels. Each block config's
 ``resolve`` function (`balance.centroidal_config.resolve_centroidal`,
 `friction.compensator.resolve_compensator`) turns its robot-independent keys into numbers with
 them.
@@ -47,6 +48,11 @@ class RobotFacts:
     #: the lighter sole and direction; zero for a fixed-base robot.
     swing_sole_mass_kg: float = 0.0
     swing_sole_inertia_kgm2: float = 0.0
+    #: The largest joint mobility at the standing pose with both soles fixed (a fixed-base robot:
+    #: the largest diagonal entry of M^-1 over its joints), 1/(kg m^2): the velocity change per
+    #: N m s of torque impulse on the most mobile joint of the standing robot
+    #: (`stance_mobility`); zero: unknown.
+    stance_mobility_max_per_kgm2: float = 0.0
 
     @property
     def weight_n(self) -> float:
@@ -78,6 +84,7 @@ class RobotFacts:
             "max_coulomb_nm": self.max_coulomb_nm,
             "swing_sole_mass_kg": self.swing_sole_mass_kg,
             "swing_sole_inertia_kgm2": self.swing_sole_inertia_kgm2,
+            "stance_mobility_max_per_kgm2": self.stance_mobility_max_per_kgm2,
         }
 
 
@@ -101,6 +108,23 @@ def swing_sole_inertia(plant, context, sole_frames) -> tuple[float, float]:
     return min(masses), min(inertias)
 
 
+def stance_mobility(plant, context, sole_frames, joint_velocity_indices) -> np.ndarray:
+    """Each joint's mobility (1/(kg m^2)) at the pose in ``context`` with the soles of
+    ``sole_frames`` fixed: the joint rows of ``diag(M^-1 - M^-1 J^T (J M^-1 J^T)^-1 J M^-1)``, J
+    the soles' stacked spatial Jacobians (no soles: ``diag(M^-1)``)."""
+    from pydrake.multibody.tree import JacobianWrtVariable  # noqa: PLC0415
+
+    M_inv = np.linalg.inv(plant.CalcMassMatrix(context))
+    mobility = M_inv
+    if sole_frames:
+        J = np.vstack([plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, plant.GetFrameByName(f),
+                                                         np.zeros(3), plant.world_frame(), plant.world_frame())
+                       for f in sole_frames])
+        JM = J @ M_inv
+        mobility = M_inv - JM.T @ np.linalg.solve(JM @ J.T, JM)
+    return np.diag(mobility)[list(joint_velocity_indices)].copy()
+
+
 def robot_facts(robot: "str | RobotDescription") -> RobotFacts:
     """The `RobotFacts` of ``robot`` (a description, or its name or path), from the controller's
     nominal model plant at the description's standing pose (a fixed-base robot: its default
@@ -121,6 +145,7 @@ def robot_facts(robot: "str | RobotDescription") -> RobotFacts:
     # The mass matrix includes the actuators' reflected rotor inertia (rotor * N^2).
     diagonal = np.diag(plant.CalcMassMatrix(context))
     velocity = models.joint_velocity_indices(plant, d.joint_names)
+    mobility = stance_mobility(plant, context, d.sole_frames if d.floating else (), velocity)
     return RobotFacts(
         mass_kg=mass,
         centroidal_inertia_kgm2=tuple(tuple(float(x) for x in row) for row in inertia),
@@ -131,4 +156,5 @@ def robot_facts(robot: "str | RobotDescription") -> RobotFacts:
         viscous_nms_per_rad=tuple(float(d.drives[j].friction.viscous_nms_per_rad) for j in d.joint_names),
         swing_sole_mass_kg=sole_mass,
         swing_sole_inertia_kgm2=sole_inertia,
+        stance_mobility_max_per_kgm2=float(np.max(mobility)),
     )
