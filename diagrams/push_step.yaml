@@ -62,10 +62,12 @@ controller:
     contact_min_load_share: 0.5
   compensator_gains:
     # Every gain of Eq. (14b), (16) is the controller's default, the bounds and rates derived
-    # from the drive table (docs/equations.md, "Gains from the robot description"), each joint's
-    # bounds from its own friction: the push is a task error too, and with the knee's bound on
-    # every joint the compensator answers it on the hips with torques beyond their friction
-    # before the step (docs/results.md, "Scenario tuning").
-    bounds_per_joint: true
+    # from the drive table (docs/equations.md, "Gains from the robot description"), but for one:
+    # the push is a task error too, and with the knee's 15 N m on every joint the compensator
+    # answers it on the hips with torques beyond their friction before the step, and the soles
+    # lose corners. 5 N m is within REEM-C's Coulomb range (2.5-7.5 N m): a deliberate tuning of
+    # this scenario in N m over the table's rule (bounds_per_joint, each joint's bound from its
+    # own friction, stands more sideways pushes but not all of these: docs/results.md).
+    theta_c_max_nm: 5.0
     coulomb_nm: 4.0
     viscous_nm_s_per_rad: 3.0
