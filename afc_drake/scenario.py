@@ -211,6 +211,8 @@ def load_scenario(filename: "str | Path | None" = None, scenario_text: "str | li
         defaults.controller.reference.depth_m = robot.squat.depth_m
         defaults.controller.reference.period_s = robot.squat.period_s
     scenario = _merge(defaults, documents)
+    if scenario.lcm is not None:
+        scenario.lcm.name_default_channels(robot.name)
     validate(scenario)
     return scenario
 

@@ -29,6 +29,4 @@ logging:
   baseline_compensator: none
 lcm:
   url: "udpm://239.255.76.67:7667?ttl=0"
-  status_channel: AFC_ROBOT_STATUS
-  command_channel: AFC_ROBOT_COMMAND
   lockstep: true

@@ -12,6 +12,4 @@ controller:
   joint_pd: {kp_nm_per_rad: 600.0, kd_nms_per_rad: 30.0}
 lcm:
   url: "udpm://239.255.76.67:7667?ttl=0"
-  status_channel: AFC_ROBOT_STATUS
-  command_channel: AFC_ROBOT_COMMAND
   lockstep: true

@@ -38,15 +38,18 @@ from afc_drake.simulation import make_station
 REEMC = describe("reemc_c")
 
 JOINTS = ("j1", "j2")
+ROBOT = "test_robot"  # the robot of the pure-function tests
+INSTANCE = 7  # its instance id
 L = {name: i for i, name in enumerate(LINK_FIELDS)}
 R = {name: i for i, name in enumerate(RECEIVER_FIELDS)}
 STAND = "diagrams/stand_lcm.yaml"
 T = 0.005
 
 
-def status(seq, q=(0.1, 0.2), names=JOINTS, **kw):
+def status(seq, q=(0.1, 0.2), names=JOINTS, robot=ROBOT, instance=INSTANCE, **kw):
     zeros = [0.0] * len(q)
-    return make_status(seq * 5000, seq, names, q, zeros, zeros, [0, 0, 0], [0, 0, 9.81], **kw).encode()
+    return make_status(robot, instance, seq * 5000, seq, names, q, zeros, zeros, [0, 0, 0], [0, 0, 9.81],
+                       **kw).encode()
 
 
 def arrived(*statuses, at=0.0):
@@ -55,7 +58,7 @@ def arrived(*statuses, at=0.0):
 
 
 def step(book, messages, last=b""):
-    return link_step(book, messages, last, JOINTS, 3, T)
+    return link_step(book, messages, last, JOINTS, 3, T, ROBOT)
 
 
 # ------------------------------------------------------------------------------------------
@@ -122,6 +125,24 @@ def test_an_absurd_status_sequence_is_rejected_and_does_not_lock_the_link_out():
     assert allowed_jump(1.0, -1.0, T, 3) == np.inf and allowed_jump(0.0101, 0.0, T, 3) == 3 + 4
 
 
+def test_link_binds_the_first_instance_of_its_robot_and_counts_others_as_foreign():
+    other_robot = status(0, robot="other_robot", instance=99)  # another robot's name (its own joints, say)
+    twin = status(0, q=(5.0, 5.0), instance=8)  # the same robot name, another instance
+    book, meas, last, events = step(initial_link(3), arrived(other_robot, status(0), twin))
+    assert np.allclose(meas[:2], [0.1, 0.2]) and book[L["robot_instance_id"]] == INSTANCE
+    assert (book[L["foreign_count"]], book[L["malformed_count"]], book[L["accepted_count"]]) == (2, 0, 1)
+    assert len(events) == 1 and "ignoring the statuses of robot 'other_robot' instance 99" in events[0]
+    book, meas, _, events = step(book, arrived(status(1, q=(5.0, 5.0), instance=8), status(1), at=T), last)
+    assert np.allclose(meas[:2], [0.1, 0.2]) and book[L["foreign_count"]] == 3 and events == []
+    assert book[L["out_of_sequence_count"]] == 0 and book[L["last_sequence"]] == 1
+
+
+def test_link_with_an_instance_id_takes_only_that_instance():
+    book, meas, _, _ = link_step(initial_link(3), arrived(status(0), status(0, instance=8)), b"", JOINTS, 3, T,
+                                 ROBOT, 8)
+    assert book[L["robot_instance_id"]] == 8 and book[L["foreign_count"]] == 1 and book[L["accepted_count"]] == 1
+
+
 def test_link_goes_stale_after_more_than_three_ticks_and_recovers():
     book, _, last, _ = step(initial_link(3), arrived(status(0)))
     ok = []
@@ -160,12 +181,13 @@ def test_lcm_station_has_the_simulated_station_measurement_ports():
 
 I_MAX = np.array([2.0, 2.0])
 RULES = dict(joint_names=JOINTS, current_limit_a=I_MAX, implausible_factor=1.5, timeout_ticks=3,
+             robot_instance_id=INSTANCE,
              utime_of=lambda s: simulated_utime(s, T))
 
 
-def command(seq, answers, current=(1.0, -1.0), names=JOINTS, session=11, utime=None):
+def command(seq, answers, current=(1.0, -1.0), names=JOINTS, session=11, utime=None, instance=INSTANCE):
     status_utime = simulated_utime(answers, T) if utime is None else utime
-    return make_command(session, seq, answers, status_utime, names, current).encode()
+    return make_command(instance, session, seq, answers, status_utime, names, current).encode()
 
 
 def receive(book, held, messages, tick):
@@ -190,6 +212,12 @@ def test_robot_starts_in_damping_mode_and_stays_there_until_a_valid_command():
     assert book[R["damping"]] == 0 and ("active", "valid command: leaving damping-only mode") in events
 
 
+def test_a_stray_command_for_another_instance_does_not_bind_a_robot_waiting_to_start():
+    book, held, events = receive(initial_receiver(3), np.zeros(2), [command(1, 0, instance=8)], 0)
+    assert [kind for kind, _ in events] == ["other_robot"] and book[R["other_robot_count"]] == 1
+    assert (book[R["bound_session_id"]], book[R["damping"]], book[R["accepted_count"]]) == (0, 1, 0)
+
+
 def test_robot_accepts_clamps_and_binds_the_first_session():
     book, held = bound_robot()
     assert np.allclose(held, [1.0, -2.0]) and book[R["clamped_count"]] == 1 and book[R["damping"]] == 0
@@ -210,6 +238,8 @@ def test_robot_accepts_clamps_and_binds_the_first_session():
     (command(2, 1, (1e300, 0.0)), "implausible"),
     (command(2, 1, (3.01, 0.0)), "implausible"),  # just beyond 1.5 x 2 A
     (command(2, 1, session=12), "other_session"),
+    (command(2, 1, instance=8), "other_robot"),  # another robot instance's controller
+    (command(2, 1, instance=0), "other_robot"),
     (command(1, 1), "duplicate"),  # sequence not after 1
     (command(2, 0), "duplicate"),  # answers status 0 again
     (command(3, 1), "sequence_jump"),  # 2 commands after the last, 1 status after it
@@ -297,6 +327,20 @@ def test_lcm_config_errors_name_the_key():
         load_scenario(STAND, "lcm: {implausible_current_factor: 0.5}")
 
 
+def test_the_default_channels_end_in_the_robots_name_and_an_instance_id_is_checked():
+    stand = load_scenario(STAND)
+    assert (stand.lcm.status_channel, stand.lcm.command_channel) == ("AFC_ROBOT_STATUS_reemc_c",
+                                                                     "AFC_ROBOT_COMMAND_reemc_c")
+    talos = load_scenario(STAND, "plant: {robot: talos}")
+    assert talos.lcm.status_channel == "AFC_ROBOT_STATUS_talos"
+    mine = load_scenario(STAND, "lcm: {status_channel: MINE_S, command_channel: MINE_C}")
+    assert (mine.lcm.status_channel, mine.lcm.command_channel) == ("MINE_S", "MINE_C")
+    assert load_scenario(STAND, "lcm: {robot_instance_id: 42}").lcm.robot_instance_id == 42
+    for bad in (-1, 2**53):
+        with pytest.raises(ScenarioError, match="lcm.robot_instance_id"):
+            load_scenario(STAND, f"lcm: {{robot_instance_id: {bad}}}")
+
+
 @pytest.mark.parametrize("url, why", [
     ("udpm://239.255.76.67:7667?ttl=1", "has ttl=1"),
     ("udpm://239.255.76.67:7667", "names no ttl"),
@@ -316,8 +360,17 @@ N = len(NAMES)
 
 
 def robot_status_bytes(seq, q, **kw):
-    return make_status(simulated_utime(seq, T), seq, NAMES, q, np.zeros(N), np.zeros(N), np.zeros(3),
-                       [0, 0, 9.81], **kw).encode()
+    # At rest: gravity's reaction, up, in REEM-C's IMU frame (turned by pi about x).
+    return make_status("reemc_c", 5, simulated_utime(seq, T), seq, NAMES, q, np.zeros(N), np.zeros(N), np.zeros(3),
+                       [0, 0, -9.81], **kw).encode()
+
+
+def level_pose(bend_rad):
+    """REEM-C's joints with the knees bent by 2 ``bend_rad`` and the soles level with the pelvis."""
+    q = np.zeros(N)
+    for side in (0, 6):
+        q[side + 2:side + 5] = (-bend_rad, 2 * bend_rad, -bend_rad)  # hip pitch, knee, ankle pitch
+    return q
 
 
 def test_controller_loop_rejects_injected_statuses_and_answers_only_fresh_ones():
@@ -325,7 +378,7 @@ def test_controller_loop_rejects_injected_statuses_and_answers_only_fresh_ones()
     transport = Transport("memq://")
     loop = LcmControllerLoop(scenario, transport, session_id=5)
     sent = transport.subscribe(scenario.lcm.command_channel)
-    channel, q0 = scenario.lcm.status_channel, np.full(N, 0.1)
+    channel, q0 = scenario.lcm.status_channel, level_pose(0.1)
 
     def tick(*data):
         for d in data:
@@ -336,9 +389,10 @@ def test_controller_loop_rejects_injected_statuses_and_answers_only_fresh_ones()
 
     first = tick(robot_status_bytes(0, q0))
     assert len(first) == 1
-    cmd = make_command(0, 0, 0, 0, (), ())  # the generated type decodes what the loop sent
+    cmd = make_command(0, 0, 0, 0, 0, (), ())  # the generated type decodes what the loop sent
     cmd = type(cmd).decode(first[0])
-    assert (cmd.session_id, cmd.sequence, cmd.status_sequence, cmd.status_utime) == (5, 1, 0, 0)
+    assert (cmd.robot_instance_id, cmd.session_id, cmd.sequence, cmd.status_sequence, cmd.status_utime) == (
+        5, 5, 1, 0, 0)
     assert np.any(np.abs(cmd.motor_current_a) > 0)
     bad_q = q0.copy()
     bad_q[3] = np.nan
@@ -379,6 +433,38 @@ def test_a_second_controller_is_refused_and_stops_instead_of_fighting():
     assert_drives_got_only_finite_currents_within_limits(robot)
 
 
+def test_two_robots_and_two_controllers_on_one_bus_each_drive_their_own(tmp_path):
+    """Issue 35, done-when 3: two simulated robots of one name with their instance ids, two
+    controllers each given one of them, one memq:// bus, the default channels: each controller
+    binds its own robot and each robot obeys its own controller; every status and command of
+    the other pair is counted, never used."""
+    ids = (1111, 2222)
+    scenario = {i: load_scenario(STAND, f"duration: 0.1\nlcm: {{url: 'memq://', robot_instance_id: {i}}}") for i in ids}
+    assert scenario[ids[0]].lcm.status_channel == scenario[ids[1]].lcm.status_channel == "AFC_ROBOT_STATUS_reemc_c"
+    transport = Transport("memq://")
+    robots = {i: LcmRobot(scenario[i], transport) for i in ids}
+    controllers = {i: LcmControllerLoop(scenario[i], transport, session_id=i + 1) for i in ids}
+    for robot in robots.values():
+        robot.publish_status()
+    ticks = robots[ids[0]].last_tick
+    while robots[ids[0]].tick < ticks:
+        for controller in controllers.values():
+            controller.tick()
+        for robot in robots.values():
+            robot.advance(robot.collect_commands())
+            robot.publish_status()
+    for mine, other in (ids, ids[::-1]):
+        robot, controller = robots[mine].interface(), controllers[mine].link_metrics()
+        assert robot["bound_session_id"] == mine + 1 and robot["binding_count"] == 1
+        assert robot["accepted_count"] == ticks and robot["damping_tick_count"] == 0
+        assert robot["other_robot_count"] == controllers[other].sent == ticks  # the other's commands: counted
+        assert sum(robot[f"{r}_count"] for r in REJECTION_REASONS) == robot["other_robot_count"]
+        assert controller["robot_instance_id"] == mine and controller["commands_sent"] == ticks
+        assert controller["foreign_count"] == ticks  # the other robot's statuses 0 .. ticks - 1
+        assert controller["malformed_count"] == controller["out_of_sequence_count"] == 0
+        assert_drives_got_only_finite_currents_within_limits(robots[mine])
+
+
 def assert_drives_got_only_finite_currents_within_limits(robot):
     drive = robot.log()["drive_current_a"]
     assert np.all(np.isfinite(drive))
@@ -395,7 +481,7 @@ def test_robot_rejects_injected_commands_keeps_its_controller_and_damps_when_it_
 
     def good(current=None):
         seq[0] += 1
-        return make_command(3, seq[0], robot.tick, simulated_utime(robot.tick, T), NAMES,
+        return make_command(robot.instance_id, 3, seq[0], robot.tick, simulated_utime(robot.tick, T), NAMES,
                             np.full(N, 0.5) if current is None else current).encode()
 
     def tick(*messages):
@@ -412,12 +498,12 @@ def test_robot_rejects_injected_commands_keeps_its_controller_and_damps_when_it_
     nan[0] = np.nan
     state = tick(*[b"\xff" * 7] * 5, good(np.full(N, 1.2) * limit))  # garbage just before a command
     assert (state["malformed_count"], state["accepted_count"], state["clamped_count"]) == (5, 2, N)
-    state = tick(make_command(3, seq[0] + 1, robot.tick, simulated_utime(robot.tick, T), NAMES, nan).encode(),
-                 make_command(3, 10**9, robot.tick, simulated_utime(robot.tick, T), NAMES, np.zeros(N)).encode(),
-                 make_command(3, seq[0] + 1, robot.tick + 1, simulated_utime(robot.tick + 1, T), NAMES,
+    me, now = robot.instance_id, simulated_utime(robot.tick, T)
+    state = tick(make_command(me, 3, seq[0] + 1, robot.tick, now, NAMES, nan).encode(),
+                 make_command(me, 3, 10**9, robot.tick, now, NAMES, np.zeros(N)).encode(),
+                 make_command(me, 3, seq[0] + 1, robot.tick + 1, simulated_utime(robot.tick + 1, T), NAMES,
                               np.zeros(N)).encode(),  # a future status
-                 make_command(3, seq[0] + 1, robot.tick, simulated_utime(robot.tick, T), NAMES,
-                              np.full(N, 1e300)).encode(),
+                 make_command(me, 3, seq[0] + 1, robot.tick, now, NAMES, np.full(N, 1e300)).encode(),
                  good())
     assert (state["malformed_count"], state["sequence_jump_count"], state["future_count"],
             state["implausible_count"], state["accepted_count"]) == (6, 1, 1, 1, 3)
@@ -439,7 +525,7 @@ def test_the_first_command_drives_tick_0_and_costs_none_of_the_silence_budget():
     robot = LcmRobot(scenario, transport)
     robot.publish_status()
     transport.publish(scenario.lcm.command_channel,
-                      make_command(3, 1, 0, simulated_utime(0, T), NAMES, np.full(N, 0.5)).encode())
+                      make_command(robot.instance_id, 3, 1, 0, simulated_utime(0, T), NAMES, np.full(N, 0.5)).encode())
     robot.advance(robot.collect_commands())
     robot.publish_status()
     state = robot.interface()
@@ -457,7 +543,7 @@ def test_lockstep_robot_waits_past_a_command_for_a_future_status():
     transport = Transport("memq://")
     robot = LcmRobot(scenario, transport)
     robot.publish_status()
-    future = make_command(3, 1, 1, simulated_utime(1, T), NAMES, np.zeros(N)).encode()
+    future = make_command(robot.instance_id, 3, 1, 1, simulated_utime(1, T), NAMES, np.zeros(N)).encode()
     transport.publish(scenario.lcm.command_channel, future)
     messages = robot.collect_commands(wait_s=0.2)
     assert messages == [future] and robot.lockstep_timeouts == 1  # it waited the whole time

@@ -75,6 +75,17 @@ def add_cpu_argument(parser: argparse.ArgumentParser) -> None:
                         help="pin the process to this CPU (keep the robot and the controller on different ones)")
 
 
+def add_instance_id_argument(parser: argparse.ArgumentParser, meaning: str) -> None:
+    """``--instance-id N`` of the two LCM programs: ``lcm.robot_instance_id``."""
+    parser.add_argument("--instance-id", type=int, default=None, metavar="N",
+                        help=f"the robot instance id, in [1, 2^53): {meaning} (sets lcm.robot_instance_id)")
+
+
+def instance_id_text(instance_id) -> list[str]:
+    """The ``--scenario-text`` that sets ``lcm.robot_instance_id`` to ``--instance-id``'s value."""
+    return [] if instance_id is None else [f"{{lcm: {{robot_instance_id: {int(instance_id)}}}}}"]
+
+
 def _common_parser(description: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=description)
     add_scenario_arguments(parser)

@@ -11,8 +11,10 @@ from afc_drake.apps.common import (
     EXIT_OK,
     EXIT_USAGE,
     add_cpu_argument,
+    add_instance_id_argument,
     add_scenario_arguments,
     configure_logging,
+    instance_id_text,
     output_folder,
 )
 from afc_drake.lcm.bridge import ControllerRefused, LcmControllerLoop, LinkLost, load_lcm_scenario
@@ -21,14 +23,16 @@ from afc_drake.realtime import frozen_heap, pin_to_cpu
 
 
 def controller_main(argv=None) -> int:
-    """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--cpu N]"""
+    """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--cpu N] [--instance-id N]"""
     parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.")
     add_scenario_arguments(parser)
     parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>_controller)")
     add_cpu_argument(parser)
+    add_instance_id_argument(parser, "drive only the robot whose statuses carry it (default: the first robot of "
+                                     "the scenario's robot name)")
     args = parser.parse_args(argv)
     configure_logging()
-    scenario = load_lcm_scenario(args.scenario, args.scenario_text)
+    scenario = load_lcm_scenario(args.scenario, args.scenario_text + instance_id_text(args.instance_id))
     if scenario is None:
         return EXIT_USAGE
     try:

@@ -11,6 +11,10 @@ course's ``MakeHardwareStation`` pattern)::
     joint_torque --> CommandEncoder --> command_current
                     (nominal N m/A, current limits, zero current when the link is not ok)
 
+Identity: the decoder binds to the first valid status of the scenario's robot (its name), or of
+the instance ``lcm.robot_instance_id`` names, and counts every status of another robot or
+instance as foreign, never used.
+
 Safety: a status that does not decode exactly, names other joints, has other array lengths or
 non-finite values is rejected and counted, never used; so is one whose sequence does not
 increase; of several new statuses of one tick the newest is used and the others are counted as
@@ -43,6 +47,7 @@ from afc_drake.lcm.protocol import (
     encode_command,
     parse_status,
     session_id_problem,
+    status_identity,
 )
 from afc_drake.plant.drives import torque_to_current
 from afc_drake.realtime import percentiles_ms
@@ -77,6 +82,8 @@ LINK_FIELDS = (
     "bound_session_id",  # the session the robot obeys, from the last accepted status
     "robot_damping",  # the robot's damping flag, from the last accepted status
     "last_arrival_s",  # arrival (perf_counter) of the last accepted status, -1 before the first
+    "robot_instance_id",  # the robot instance bound (of the first accepted status), 0 before
+    "foreign_count",  # statuses of another robot (name) or instance: ignored
 )
 _L = {name: i for i, name in enumerate(LINK_FIELDS)}
 
@@ -97,23 +104,37 @@ def allowed_jump(arrival_s: float, last_arrival_s: float, period_s: float, stale
     return math.ceil(max(arrival_s - last_arrival_s, 0.0) / period_s) + stale_limit_ticks + 1
 
 
-def link_step(book, messages, last_bytes: bytes, joint_names, stale_limit_ticks: int, period_s: float):
+def link_step(book, messages, last_bytes: bytes, joint_names, stale_limit_ticks: int, period_s: float,
+              robot_name: str, robot_instance_id: int = 0):
     """One controller tick of the status link.
 
     ``book``: the bookkeeping vector (``LINK_FIELDS``); ``messages``: the ``(bytes, arrival_s)``
     of the statuses received for this tick, in arrival order; ``last_bytes``: those of the last
-    accepted status. Returns (new book, measurements of the status used or None, its bytes or
-    ``last_bytes``, list of event texts).
+    accepted status. A status of another ``robot_name``, or of another instance than the one
+    bound (``robot_instance_id``, or else the first accepted), is foreign: counted, not used.
+    Returns (new book, measurements of the status used or None, its bytes or ``last_bytes``,
+    list of event texts).
     """
     book = np.array(book, float)
     events = []
     used, used_bytes, used_arrival = None, last_bytes, None
     superseded = 0
+    foreign_before = book[_L["foreign_count"]]
     for data, arrival in messages:
         if used is None and data == last_bytes:
             book[_L["resent_count"]] += 1
             continue
-        msg, problem = parse_status(data, joint_names)
+        identity = status_identity(data)
+        if identity is not None:
+            bound = used.robot_instance_id if used is not None else (book[_L["robot_instance_id"]] or robot_instance_id)
+            if identity[0] != robot_name or (bound and identity[1] != bound):
+                book[_L["foreign_count"]] += 1
+                if foreign_before == 0 and book[_L["foreign_count"]] == 1:
+                    events.append(f"ignoring the statuses of robot {identity[0]!r} instance {identity[1]} (this "
+                                  f"controller is for {robot_name!r} instance {int(bound) or 'any'}); further "
+                                  f"ones are counted in foreign_count")
+                continue
+        msg, problem = parse_status(data, robot_name, joint_names)
         if problem is not None:
             book[_L["malformed_count"]] += 1
             events.append(f"rejected status: {problem}")
@@ -140,6 +161,7 @@ def link_step(book, messages, last_bytes: bytes, joint_names, stale_limit_ticks:
         book[_L["bound_session_id"]] = used.bound_session_id
         book[_L["robot_damping"]] = 1.0 if used.damping else 0.0
         book[_L["last_arrival_s"]] = used_arrival
+        book[_L["robot_instance_id"]] = used.robot_instance_id
         book[_L["accepted_count"]] += 1
     book[_L["ticks_since_fresh"]] = 0 if used is not None else book[_L["ticks_since_fresh"]] + 1
     ok = book[_L["ticks_since_fresh"]] <= stale_limit_ticks
@@ -185,10 +207,13 @@ class StatusDecoder(LeafSystem):
     ``motor_current`` (n, A), and with ``imu``: ``imu_angular_velocity`` (3, rad/s),
     ``imu_linear_acceleration`` (3, m/s^2); ``link_ok`` (1), ``status_sequence`` and
     ``status_utime`` (1 each, of the last accepted status), ``bridge_counters`` (``LINK_FIELDS``).
+    ``robot_name``, ``robot_instance_id``: whose statuses it takes (:func:`link_step`).
     """
 
-    def __init__(self, joint_names, *, imu: bool, stale_limit_ticks: int, period_s: float):
+    def __init__(self, joint_names, *, imu: bool, stale_limit_ticks: int, period_s: float, robot_name: str = "",
+                 robot_instance_id: int = 0):
         super().__init__()
+        self._name, self._instance = str(robot_name), int(robot_instance_id)
         self._joints = tuple(joint_names)
         self._limit = int(stale_limit_ticks)
         self._period = float(period_s)
@@ -219,6 +244,7 @@ class StatusDecoder(LeafSystem):
         book, measurements, used_bytes, events = link_step(
             context.get_discrete_state(self._book).value(), self._input.Eval(context),
             context.get_abstract_state(self._bytes).get_value(), self._joints, self._limit, self._period,
+            self._name, self._instance,
         )
         for event in events:  # transitions, and rejections (which a healthy link does not have)
             _log.warning("StatusDecoder t=%.3f s: %s", context.get_time(), event)
@@ -289,7 +315,7 @@ def make_lcm_station(scenario) -> LcmStation:
     builder = DiagramBuilder()
     decoder = builder.AddNamedSystem("status_decoder", StatusDecoder(
         joints, imu=robot.floating, stale_limit_ticks=config.stale_status_ticks,
-        period_s=1.0 / scenario.controller.rate_hz,
+        period_s=1.0 / scenario.controller.rate_hz, robot_name=robot.name, robot_instance_id=config.robot_instance_id,
     ))
     encoder = builder.AddNamedSystem("command_encoder", CommandEncoder(k_nom, i_max))
     builder.Connect(decoder.GetOutputPort("link_ok"), encoder.GetInputPort("link_ok"))
@@ -412,8 +438,8 @@ class LcmControllerLoop:
         computed = time.perf_counter()
         self.sent += 1
         self.transport.publish(self.config.command_channel, encode_command(
-            self.session_id, self.sent, sequence, int(book[_L["last_utime"]]), self.station.joint_names, current,
-            utime=time.monotonic_ns() // 1000))
+            int(book[_L["robot_instance_id"]]), self.session_id, self.sent, sequence, int(book[_L["last_utime"]]),
+            self.station.joint_names, current, utime=time.monotonic_ns() // 1000))
         arrival = batch[-1][1]
         now = time.perf_counter()
         self.compute_s.append(now - arrival)
@@ -484,6 +510,7 @@ class LcmControllerLoop:
         return {
             "url": self.config.url,
             "lockstep": self.config.lockstep,
+            "robot_name": robot_description(self.scenario).name,
             "session_id": self.session_id,
             "ticks": self.ticks,
             "commands_sent": self.sent,

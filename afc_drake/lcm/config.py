@@ -7,6 +7,11 @@ from dataclasses import dataclass
 from urllib.parse import parse_qs, urlsplit
 
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+#: The default channels are these prefixes followed by the robot's name (``_<name>``).
+STATUS_CHANNEL_PREFIX = "AFC_ROBOT_STATUS"
+COMMAND_CHANNEL_PREFIX = "AFC_ROBOT_COMMAND"
+#: Robot instance ids are in [1, INSTANCE_ID_LIMIT) (exact as float64, like session ids).
+INSTANCE_ID_LIMIT = 2**53
 
 
 def url_ttl(url: str):
@@ -29,10 +34,16 @@ class LcmConfig:
     url: str = DEFAULT_LCM_URL
     #: A ``udpm://`` URL must carry ``ttl=0`` (packets stay on this host) unless this is true.
     allow_network: bool = False
-    #: Robot -> controller, ``afc_robot_status_t``, one per robot tick.
-    status_channel: str = "AFC_ROBOT_STATUS"
-    #: Controller -> robot, ``afc_robot_command_t``, at most one per status answered.
-    command_channel: str = "AFC_ROBOT_COMMAND"
+    #: Robot -> controller, ``afc_robot_status_t``, one per robot tick. Empty: the default,
+    #: ``AFC_ROBOT_STATUS_<robot name>`` (:meth:`name_default_channels`, at loading).
+    status_channel: str = ""
+    #: Controller -> robot, ``afc_robot_command_t``, at most one per status answered. Empty: the
+    #: default, ``AFC_ROBOT_COMMAND_<robot name>``.
+    command_channel: str = ""
+    #: The robot instance id, in [1, 2^53). The robot puts it in every status (0: it draws a
+    #: random one at start); the controller binds only to that instance (0: to the first robot
+    #: of its robot's name whose status it accepts).
+    robot_instance_id: int = 0
     #: True: the simulated robot waits for the command answering each status before it simulates
     #: the tick (deterministic, the run of ``afc-simulate``). False: the robot runs on its wall
     #: clock and simulates each tick with the newest command received by then. The controller
@@ -83,6 +94,13 @@ class LcmConfig:
     #: the tick (ticks over it are counted as deadline misses).
     deadline_fraction: float = 0.5
 
+    def name_default_channels(self, robot_name: str) -> None:
+        """Sets the channels left empty to their defaults for ``robot_name``."""
+        if not self.status_channel:
+            self.status_channel = f"{STATUS_CHANNEL_PREFIX}_{robot_name}"
+        if not self.command_channel:
+            self.command_channel = f"{COMMAND_CHANNEL_PREFIX}_{robot_name}"
+
     def validate(self, where: str = "lcm") -> None:
         if not self.url.startswith(("udpm://", "memq://")):
             raise ValueError(f"{where}.url must be a udpm:// or memq:// LCM URL, got {self.url!r}")
@@ -93,11 +111,11 @@ class LcmConfig:
                 raise ValueError(
                     f"{where}.url {self.url!r} {said}: a udpm:// URL must end in '?ttl=0' (packets stay on "
                     f"this host), or set {where}.allow_network: true to send robot commands over the network")
-        for name in ("status_channel", "command_channel"):
-            if not getattr(self, name):
-                raise ValueError(f"{where}.{name} must be a non-empty channel name")
-        if self.status_channel == self.command_channel:
+        if self.status_channel and self.status_channel == self.command_channel:
             raise ValueError(f"{where}.command_channel must differ from {where}.status_channel")
+        if not 0 <= self.robot_instance_id < INSTANCE_ID_LIMIT:
+            raise ValueError(f"{where}.robot_instance_id must be in [1, 2^53), or 0 for a random one, "
+                             f"got {self.robot_instance_id}")
         for name in ("stale_status_ticks", "command_timeout_ticks", "queue_capacity"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{where}.{name} must be >= 1, got {getattr(self, name)}")

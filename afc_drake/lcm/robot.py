@@ -17,8 +17,10 @@ command answering status ``k``, and a run repeats the direct run; in real time i
 clock and takes what has arrived (the command answering status ``k - 1``, computed while it
 simulated tick ``k - 1``).
 
-The rules a command must pass (session, staleness, echo of the status, plausibility,
-sequence) and the damping mode's drive law are in :mod:`afc_drake.lcm.robot_rules`.
+The rules a command must pass (robot instance, session, staleness, echo of the status,
+plausibility, sequence) and the damping mode's drive law are in :mod:`afc_drake.lcm.robot_rules`.
+Every status carries the robot's name (its description's) and its instance id
+(``lcm.robot_instance_id``, or one drawn at random when the robot starts).
 
 :func:`run_robot` writes the same ``metrics.json`` as a simulation run (``metrics.compute``),
 plus an ``lcm`` section with the counters and the link's timing.
@@ -26,6 +28,7 @@ plus an ``lcm`` section with the counters and the link's timing.
 
 import json
 import logging
+import secrets
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -40,7 +43,14 @@ from afc_drake.balance.com_reference import ComReference
 from afc_drake.controllers.balance import initial_com_relative_to_soles
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.lcm.lcmtypes import afc_robot_status_t
-from afc_drake.lcm.protocol import IMU_AXES, answered_status, make_status, parse_command, tick_index
+from afc_drake.lcm.protocol import (
+    IMU_AXES,
+    SESSION_ID_LIMIT,
+    answered_status,
+    make_status,
+    parse_command,
+    tick_index,
+)
 from afc_drake.lcm.robot_rules import (
     RECEIVER_FIELDS,
     RECEIVER_INDEX,
@@ -83,8 +93,9 @@ class CommandReceiver(LeafSystem):
 
     def __init__(self, joint_names, torque_per_amp_nm, current_limit_a, *, period_s: float, plant_step_s: float,
                  timeout_ticks: int, damping_nms_per_rad: float, implausible_factor: float,
-                 hold_stiffness_nm_per_rad: float = 0.0, takeover_ticks: int = 0):
+                 hold_stiffness_nm_per_rad: float = 0.0, takeover_ticks: int = 0, robot_instance_id: int = 1):
         super().__init__()
+        self._instance = int(robot_instance_id)
         self._joints = tuple(joint_names)
         self._k = np.asarray(torque_per_amp_nm, float)
         self._i_max = np.asarray(current_limit_a, float)
@@ -141,7 +152,8 @@ class CommandReceiver(LeafSystem):
         state.get_mutable_discrete_state(self._taken_tick).SetFromVector([tick])
         book, held, events = receive_commands(
             context.get_discrete_state(self._book).value(), context.get_discrete_state(self._held).value(),
-            self._messages.Eval(context), status_sequence=tick, utime_of=self.utime_of,
+            self._messages.Eval(context), robot_instance_id=self._instance, status_sequence=tick,
+            utime_of=self.utime_of,
             time_s=t, joint_names=self._joints, current_limit_a=self._i_max,
             implausible_factor=self._implausible, timeout_ticks=self._timeout, takeover_ticks=self._takeover,
         )
@@ -164,13 +176,15 @@ class StatusEncoder(LeafSystem):
     Inputs ``joint_position``, ``joint_velocity``, ``motor_current`` (n) and, with ``imu``,
     ``imu_angular_velocity``, ``imu_linear_acceleration`` (3; zeros without). They are sampled
     at each tick (periodic discrete update, and at initialization), alongside the tick's plant
-    step, as a controller reading the station directly samples them. ``utime`` is the robot's
-    time in microseconds, ``sequence`` its tick; ``bound_session_id`` and ``damping`` come from
-    the input ``robot_interface`` (the receiver's state when the status is sent).
+    step, as a controller reading the station directly samples them. ``robot_name`` and
+    ``robot_instance_id`` are the robot's; ``utime`` is its time in microseconds, ``sequence`` its
+    tick; ``bound_session_id`` and ``damping`` come from the input ``robot_interface`` (the
+    receiver's state when the status is sent).
     """
 
-    def __init__(self, joint_names, *, imu: bool, period_s: float):
+    def __init__(self, joint_names, *, imu: bool, period_s: float, robot_name: str = "", robot_instance_id: int = 1):
         super().__init__()
+        self._name, self._instance = str(robot_name), int(robot_instance_id)
         self._joints = tuple(joint_names)
         self._period = float(period_s)
         n = len(self._joints)
@@ -198,7 +212,7 @@ class StatusEncoder(LeafSystem):
         n = len(self._joints)
         k = tick_index(context.get_time(), self._period)
         output.set_value(make_status(
-            simulated_utime(k, self._period), k, self._joints, x[:n], x[n:2 * n], x[2 * n:3 * n],
+            self._name, self._instance, simulated_utime(k, self._period), k, self._joints, x[:n], x[n:2 * n], x[2 * n:3 * n],
             x[3 * n:3 * n + 3], x[3 * n + 3:], bound_session_id=int(book[RECEIVER_INDEX["bound_session_id"]]),
             damping=bool(book[RECEIVER_INDEX["damping"]]),
         ))
@@ -222,16 +236,25 @@ def scenario_com_reference(scenario, period_s: float):
 # The robot process.
 
 
+def new_instance_id() -> int:
+    """A robot instance id: random in [1, 2^53)."""
+    return secrets.randbelow(SESSION_ID_LIMIT - 1) + 1
+
+
 class LcmRobot:
     """The simulated robot on a :class:`~afc_drake.lcm.transport.Transport`: one ``Simulator``,
     ticked by :meth:`publish_status`, :meth:`collect_commands` and :meth:`advance` (or all of it
-    by :meth:`run`)."""
+    by :meth:`run`).
+
+    Its instance id is ``lcm.robot_instance_id``, or a random one when that is 0.
+    """
 
     def __init__(self, scenario, transport):
         if scenario.lcm is None:
             raise ValueError("scenario has no 'lcm' section: the LCM robot needs one")
         self.scenario = scenario
         self.config = scenario.lcm
+        self.instance_id = self.config.robot_instance_id or new_instance_id()
         self.transport = transport
         self.period_s = 1.0 / scenario.controller.rate_hz
         self.plant_step_s = scenario.plant.time_step_s
@@ -247,8 +270,11 @@ class LcmRobot:
             timeout_ticks=self.config.command_timeout_ticks, damping_nms_per_rad=self.config.damping_nms_per_rad,
             implausible_factor=self.config.implausible_current_factor,
             hold_stiffness_nm_per_rad=self.config.hold_stiffness_nm_per_rad, takeover_ticks=self.config.takeover_ticks,
+            robot_instance_id=self.instance_id,
         ))
-        encoder = builder.AddNamedSystem("status_encoder", StatusEncoder(joints, imu=imu, period_s=self.period_s))
+        encoder = builder.AddNamedSystem("status_encoder", StatusEncoder(
+            joints, imu=imu, period_s=self.period_s, robot_name=self.station.robot.description.name,
+            robot_instance_id=self.instance_id))
         builder.Connect(receiver.GetOutputPort("motor_current"), station_sys.GetInputPort("motor_current"))
         for name in ("joint_position", "joint_velocity"):
             builder.Connect(station_sys.GetOutputPort(name), receiver.GetInputPort(name))
@@ -315,7 +341,8 @@ class LcmRobot:
     def answers_current_status(self, data: bytes) -> bool:
         """The command decodes exactly, is well formed, and answers the current status."""
         msg, problem = parse_command(data, self.station.joint_names)
-        return problem is None and msg.status_sequence == self.tick and msg.status_utime == self.utime_of(self.tick)
+        return (problem is None and msg.robot_instance_id == self.instance_id and msg.status_sequence == self.tick
+                and msg.status_utime == self.utime_of(self.tick))
 
     def _answers_any(self, messages, sequence: int) -> bool:
         """Some of ``messages`` (bytes) claims to answer status ``sequence`` (header only)."""
@@ -451,6 +478,8 @@ class LcmRobot:
         return {
             "url": self.config.url,
             "lockstep": self.config.lockstep,
+            "robot_name": self.station.robot.description.name,
+            "robot_instance_id": self.instance_id,
             "ticks": self.tick,
             "fresh_command_fraction": book["accepted_count"] / ticks,
             "received_count": received_total(list(book.values())),

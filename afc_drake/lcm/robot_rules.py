@@ -4,7 +4,7 @@ The simulated robot (:mod:`afc_drake.lcm.robot`) runs them once per tick in its
 ``CommandReceiver``; a real robot's driver applies the same rules (``docs/protocol.md``).
 
 The rules a command must pass (:func:`receive_commands`, ``docs/protocol.md``): it decodes
-exactly, names the robot's joints, is finite; it answers one of the last
+exactly, names the robot's joints, is finite; it is for this robot instance; it answers one of the last
 ``lcm.command_timeout_ticks`` statuses the robot published (sequence and utime); its currents are
 plausible (within ``lcm.implausible_current_factor`` times the drive limits; within those, they
 are clamped to the limits); it comes from the session the robot obeys (the first valid session
@@ -27,6 +27,7 @@ from afc_drake.lcm.protocol import parse_command
 #: Why a received command was not used; each has a counter ``<reason>_count``.
 REJECTION_REASONS = (
     "malformed",  # does not decode exactly, wrong joints or lengths, non-finite, bad session_id
+    "other_robot",  # for another robot instance (robot_instance_id)
     "future",  # answers a status the robot has not published
     "stale",  # answers a status older than command_timeout_ticks
     "status_mismatch",  # status_utime is not that status's utime
@@ -82,11 +83,13 @@ def damping_current(qdot, damping_nms_per_rad: float, torque_per_amp_nm, current
     return np.clip(tau / torque_per_amp_nm, -current_limit_a, current_limit_a)
 
 
-def command_rejection(msg, book, *, status_sequence: int, utime_of, current_limit_a, implausible_factor: float,
-                      timeout_ticks: int, takeover_ticks: int = 0):
+def command_rejection(msg, book, *, robot_instance_id: int, status_sequence: int, utime_of, current_limit_a,
+                      implausible_factor: float, timeout_ticks: int, takeover_ticks: int = 0):
     """``(reason, text)`` if the decoded, well-formed command ``msg`` is not to be used now, else None.
 
-    ``utime_of(s)``: the utime the robot published with status ``s``."""
+    ``robot_instance_id``: this robot's; ``utime_of(s)``: the utime the robot published with status ``s``."""
+    if msg.robot_instance_id != robot_instance_id:
+        return "other_robot", f"for robot instance {msg.robot_instance_id}, this one is {robot_instance_id}"
     age = status_sequence - msg.status_sequence
     if age < 0:
         return "future", f"answers status {msg.status_sequence}, the robot is at {status_sequence}"
@@ -121,8 +124,9 @@ def command_rejection(msg, book, *, status_sequence: int, utime_of, current_limi
     return None
 
 
-def receive_commands(book, held_current, messages, *, status_sequence: int, utime_of, time_s: float, joint_names,
-                     current_limit_a, implausible_factor: float, timeout_ticks: int, takeover_ticks: int = 0):
+def receive_commands(book, held_current, messages, *, robot_instance_id: int, status_sequence: int, utime_of,
+                     time_s: float, joint_names, current_limit_a, implausible_factor: float, timeout_ticks: int,
+                     takeover_ticks: int = 0):
     """One robot tick of the command link.
 
     ``messages``: the command bytes received for this tick, in arrival order. Each is checked
@@ -138,7 +142,8 @@ def receive_commands(book, held_current, messages, *, status_sequence: int, utim
     for data in messages:
         msg, problem = parse_command(data, joint_names)
         rejection = ("malformed", problem) if problem is not None else command_rejection(
-            msg, book, status_sequence=status_sequence, utime_of=utime_of, current_limit_a=limit,
+            msg, book, robot_instance_id=robot_instance_id, status_sequence=status_sequence, utime_of=utime_of,
+            current_limit_a=limit,
             implausible_factor=implausible_factor, timeout_ticks=timeout_ticks, takeover_ticks=takeover_ticks)
         if rejection is not None:
             book[RECEIVER_INDEX[f"{rejection[0]}_count"]] += 1

@@ -13,13 +13,20 @@ class afc_robot_command_t(object):
     joint_names. The rules the robot applies are in docs/protocol.md.
     """
 
-    __slots__ = ["session_id", "sequence", "status_sequence", "status_utime", "utime", "num_joints", "joint_names", "motor_current_a"]
+    __slots__ = ["robot_instance_id", "session_id", "sequence", "status_sequence", "status_utime", "utime", "num_joints", "joint_names", "motor_current_a"]
 
-    __typenames__ = ["int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int32_t", "string", "double"]
+    __typenames__ = ["int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int32_t", "string", "double"]
 
-    __dimensions__ = [None, None, None, None, None, None, ["num_joints"], ["num_joints"]]
+    __dimensions__ = [None, None, None, None, None, None, None, ["num_joints"], ["num_joints"]]
 
     def __init__(self):
+        self.robot_instance_id = 0
+        """
+        The robot instance the command is for (afc_robot_status_t.robot_instance_id); a robot
+        ignores commands for another instance.
+        LCM Type: int64_t
+        """
+
         self.session_id = 0
         """
         The controller session that sent the command: a random number in [1, 2^53) drawn when the
@@ -65,7 +72,7 @@ class afc_robot_command_t(object):
         return buf.getvalue()
 
     def _encode_one(self, buf):
-        buf.write(struct.pack(">qqqqqi", self.session_id, self.sequence, self.status_sequence, self.status_utime, self.utime, self.num_joints))
+        buf.write(struct.pack(">qqqqqqi", self.robot_instance_id, self.session_id, self.sequence, self.status_sequence, self.status_utime, self.utime, self.num_joints))
         for i0 in range(self.num_joints):
             __joint_names_encoded = self.joint_names[i0].encode('utf-8')
             buf.write(struct.pack('>I', len(__joint_names_encoded)+1))
@@ -86,7 +93,7 @@ class afc_robot_command_t(object):
     @staticmethod
     def _decode_one(buf):
         self = afc_robot_command_t()
-        self.session_id, self.sequence, self.status_sequence, self.status_utime, self.utime, self.num_joints = struct.unpack(">qqqqqi", buf.read(44))
+        self.robot_instance_id, self.session_id, self.sequence, self.status_sequence, self.status_utime, self.utime, self.num_joints = struct.unpack(">qqqqqqi", buf.read(52))
         self.joint_names = []
         for i0 in range(self.num_joints):
             __joint_names_len = struct.unpack('>I', buf.read(4))[0]
@@ -97,7 +104,7 @@ class afc_robot_command_t(object):
     @staticmethod
     def _get_hash_recursive(parents):
         if afc_robot_command_t in parents: return 0
-        tmphash = (0x84e1c331db762fcb) & 0xffffffffffffffff
+        tmphash = (0x70b1a1a033584079) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

@@ -13,13 +13,26 @@ class afc_robot_status_t(object):
     joint_names. The rules the controller applies are in docs/protocol.md.
     """
 
-    __slots__ = ["utime", "sequence", "bound_session_id", "damping", "num_joints", "joint_names", "joint_position_rad", "joint_velocity_rad_per_s", "motor_current_a", "imu_angular_velocity_rad_per_s", "imu_linear_acceleration_m_per_s2"]
+    __slots__ = ["robot_name", "robot_instance_id", "utime", "sequence", "bound_session_id", "damping", "num_joints", "joint_names", "joint_position_rad", "joint_velocity_rad_per_s", "motor_current_a", "imu_angular_velocity_rad_per_s", "imu_linear_acceleration_m_per_s2"]
 
-    __typenames__ = ["int64_t", "int64_t", "int64_t", "boolean", "int32_t", "string", "double", "double", "double", "double", "double"]
+    __typenames__ = ["string", "int64_t", "int64_t", "int64_t", "int64_t", "boolean", "int32_t", "string", "double", "double", "double", "double", "double"]
 
-    __dimensions__ = [None, None, None, None, None, ["num_joints"], ["num_joints"], ["num_joints"], ["num_joints"], [3], [3]]
+    __dimensions__ = [None, None, None, None, None, None, None, ["num_joints"], ["num_joints"], ["num_joints"], ["num_joints"], [3], [3]]
 
     def __init__(self):
+        self.robot_name = ""
+        """
+        The robot's name: its description's `name` (models/<robot>/robot.yaml).
+        LCM Type: string
+        """
+
+        self.robot_instance_id = 0
+        """
+        The robot instance: drawn at random in [1, 2^53) when the robot starts, or configured. A
+        controller binds to one instance of its robot's name and ignores the others.
+        LCM Type: int64_t
+        """
+
         self.utime = 0
         """
         Robot clock at the measurement, microseconds since the robot started.
@@ -58,13 +71,14 @@ class afc_robot_status_t(object):
         """ LCM Type: double[num_joints] """
         self.motor_current_a = []
         """
-        Measured motor currents, A.
+        The motor current set-point the drives were given, A (the held command, clipped to the limit).
         LCM Type: double[num_joints]
         """
 
         self.imu_angular_velocity_rad_per_s = [ 0.0 for dim0 in range(3) ]
         """
-        Pelvis IMU in its own frame (zeros on a robot without an IMU): rad/s, m/s^2 (specific force).
+        Pelvis IMU in the description's IMU frame (zeros on a robot without an IMU): rad/s, and
+        m/s^2 of specific force (a - g: +g up at rest).
         LCM Type: double[3]
         """
 
@@ -78,7 +92,11 @@ class afc_robot_status_t(object):
         return buf.getvalue()
 
     def _encode_one(self, buf):
-        buf.write(struct.pack(">qqqbi", self.utime, self.sequence, self.bound_session_id, self.damping, self.num_joints))
+        __robot_name_encoded = self.robot_name.encode('utf-8')
+        buf.write(struct.pack('>I', len(__robot_name_encoded)+1))
+        buf.write(__robot_name_encoded)
+        buf.write(b"\0")
+        buf.write(struct.pack(">qqqqbi", self.robot_instance_id, self.utime, self.sequence, self.bound_session_id, self.damping, self.num_joints))
         for i0 in range(self.num_joints):
             __joint_names_encoded = self.joint_names[i0].encode('utf-8')
             buf.write(struct.pack('>I', len(__joint_names_encoded)+1))
@@ -103,7 +121,9 @@ class afc_robot_status_t(object):
     @staticmethod
     def _decode_one(buf):
         self = afc_robot_status_t()
-        self.utime, self.sequence, self.bound_session_id = struct.unpack(">qqq", buf.read(24))
+        __robot_name_len = struct.unpack('>I', buf.read(4))[0]
+        self.robot_name = buf.read(__robot_name_len)[:-1].decode('utf-8', 'replace')
+        self.robot_instance_id, self.utime, self.sequence, self.bound_session_id = struct.unpack(">qqqq", buf.read(32))
         self.damping = bool(struct.unpack('b', buf.read(1))[0])
         self.num_joints = struct.unpack(">i", buf.read(4))[0]
         self.joint_names = []
@@ -120,7 +140,7 @@ class afc_robot_status_t(object):
     @staticmethod
     def _get_hash_recursive(parents):
         if afc_robot_status_t in parents: return 0
-        tmphash = (0xc246527f3161842) & 0xffffffffffffffff
+        tmphash = (0xb8ec6cefb380142f) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
