@@ -18,13 +18,22 @@ from afc_drake.apps.common import (
     output_folder,
 )
 from afc_drake.lcm.bridge import ControllerRefused, LcmControllerLoop, LinkLost, load_lcm_scenario
+from afc_drake.lcm.startup_checks import StartupRefused
 from afc_drake.lcm.transport import make_transport
 from afc_drake.realtime import frozen_heap, pin_to_cpu
+
+EPILOG = """exit status: 0 at the end of the run; 1 when another controller session drives the robot,
+the statuses stay out of sequence, or no status comes within lcm.startup_timeout_s; 2 for a bad
+scenario or option, and when a start-up check refuses the robot before the first command (joint
+names or order, joint limits, joint velocities, the accelerometer against gravity in the IMU
+frame, the start pose; the message names what and where; nothing is commanded); 130 on Ctrl-C.
+See docs/protocol.md."""
 
 
 def controller_main(argv=None) -> int:
     """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--cpu N] [--instance-id N]"""
-    parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.")
+    parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.",
+                                     epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_scenario_arguments(parser)
     parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>_controller)")
     add_cpu_argument(parser)
@@ -48,6 +57,9 @@ def controller_main(argv=None) -> int:
     try:
         with frozen_heap():
             loop.run()
+    except StartupRefused as e:
+        print(f"afc-lcm-controller: refused to start: {e}", file=sys.stderr)
+        code = EXIT_USAGE
     except (TimeoutError, ControllerRefused, LinkLost) as e:
         print(f"afc-lcm-controller: {e}", file=sys.stderr)
         code = EXIT_FAILED

@@ -105,7 +105,8 @@ def build_controller(scenario: Scenario):
 
 
 def start_from_measured_pose(scenario: Scenario, controller, context, joint_positions_rad) -> None:
-    """A controller joining a robot that is already running starts its references from the
+    """A controller joining a robot that is already running (or, over LCM, one that stands off the
+    scenario's initial pose: ``lcm.start_from_measured_pose``) starts its references from the
     robot's measured joint positions (``controller``: built by :func:`build_controller`;
     ``context``: the root context of the diagram that holds it, initialized). Controllers that latch their targets from the first
     measurement anyway need nothing."""

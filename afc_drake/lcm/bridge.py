@@ -23,8 +23,9 @@ controller ticks the encoder commands zero current, and says so (a warning when 
 another when the link recovers).
 
 :class:`LcmControllerLoop` runs the station and controller as the process next to the robot
-(``afc-lcm-controller``): one controller session (a random id in every command), one tick per
-status received, one command per tick that took in a new status, published straight away.
+(``afc-lcm-controller``): one controller session (a random id in every command), the start-up
+checks of :mod:`afc_drake.lcm.startup_checks` before the first command, one tick per status
+received, one command per tick that took in a new status, published straight away.
 """
 
 import logging
@@ -49,6 +50,7 @@ from afc_drake.lcm.protocol import (
     session_id_problem,
     status_identity,
 )
+from afc_drake.lcm.startup_checks import STARTUP_SIGNALS, ControllerRefused, StartupWindow
 from afc_drake.plant.drives import torque_to_current
 from afc_drake.realtime import percentiles_ms
 from afc_drake.robot import models, resources
@@ -335,10 +337,6 @@ def make_lcm_station(scenario) -> LcmStation:
 PHASES = ("wake", "decode", "update", "output", "publish")
 
 
-class ControllerRefused(RuntimeError):
-    """The robot obeys another controller session: this controller does not fight it."""
-
-
 class LinkLost(RuntimeError):
     """Statuses keep arriving that the link cannot use (a restarted robot counts from 0 again)."""
 
@@ -353,9 +351,18 @@ class LcmControllerLoop:
     Built (and its kernels compiled) before it subscribes, so a cold start never keeps a robot
     waiting with a status it cannot answer. One :meth:`tick` per batch of statuses received:
     the decoder takes them in; the controller's clock goes to the used status's tick, counted
-    from the first status this session saw (a restarted controller starts its scenario from its
+    from the status of its first command (a restarted controller starts its scenario from its
     own start); the controller's discrete updates run; the command is published at once.
     :meth:`run` waits for each status (lock-step and real time alike).
+
+    Before its first command the loop gathers statuses for the start-up checks
+    (:mod:`afc_drake.lcm.startup_checks`): up to ``lcm.startup_statuses`` while the robot ticks
+    on its own in damping mode, or only those it has when the robot waits for an answer (status
+    0, a re-sent status, or a robot that obeys a session). A failed check raises
+    :class:`StartupRefused` and nothing is commanded. Then the pose: a balance controller's CoM
+    reference starts from the measured pose when it joins a running robot, or when the robot
+    stands off the scenario's initial pose by more than ``lcm.start_pose_tolerance_rad`` and
+    ``lcm.start_from_measured_pose`` is true (otherwise it refuses).
     """
 
     def __init__(self, scenario, transport, *, session_id=None):
@@ -388,6 +395,7 @@ class LcmControllerLoop:
         self.sent = 0
         self._first_sequence = None
         self._refused_ticks = 0
+        self._startup = StartupWindow(scenario)
         #: Per tick that sent a command: wall time from the arrival of the status used to the
         #: command's publication (s); and the intervals between the arrivals of used statuses.
         self.compute_s = []
@@ -409,13 +417,17 @@ class LcmControllerLoop:
             batch = self.inbox.take()
         started = time.perf_counter()
         context = self.simulator.get_mutable_context()
+        if self._first_sequence is None:
+            self._startup.check_joint_names(batch, int(self._book(context)[_L["robot_instance_id"]]))
         self._statuses_port.FixValue(context, AbstractValue.Make(list(batch)))
         decoder = self.station.decoder
-        before = self._book(context)[_L["accepted_count"]]
+        before = self._book(context)[[_L["accepted_count"], _L["resent_count"]]]
         decoder.ExecuteForcedEvents(decoder.GetMyMutableContextFromRoot(context), publish=False)
         book = self._book(context)
-        fresh = book[_L["accepted_count"]] > before
-        if not fresh:
+        fresh = book[_L["accepted_count"]] > before[0]
+        if self._first_sequence is None and not (fresh or book[_L["resent_count"]] > before[1]):
+            return False
+        if not fresh and self._first_sequence is not None:
             # Nothing new to compute from: the controller's clock waits for the robot's (the
             # decoder has counted the tick without a fresh status). Advancing it here would run
             # the next tick's updates on the old measurements, and the status that then arrives
@@ -423,12 +435,12 @@ class LcmControllerLoop:
             return False
         sequence = int(book[_L["last_sequence"]])
         if self._first_sequence is None:
-            self._first_sequence = sequence
-            self.simulator.Initialize()  # the controller's initialization reads the first status
-            if sequence > 0:  # joining a robot that runs: start from where it is
-                q = self._station_sys.GetOutputPort("joint_position").Eval(self._station_sys.GetMyContextFromRoot(context))
-                start_from_measured_pose(self.scenario, self.controller, context, q)
-                _log.info("joined the robot at its status %d: references start from its measured pose", sequence)
+            if fresh:
+                self._startup.add(*(self._measured(context, name) if self._station_sys.HasOutputPort(name)
+                                    else np.zeros(IMU_AXES) for name in STARTUP_SIGNALS))  # no IMU: zeros
+            if not self._startup.ready(fresh=fresh, sequence=sequence, damping=book[_L["robot_damping"]] > 0):
+                return False
+            self._start(context, sequence)
         decoded = time.perf_counter()
         # A jump of several statuses runs the ticks in between on the held measurements.
         self.simulator.AdvanceTo((sequence - self._first_sequence) * self.period_s + TICK_EPSILON_S)
@@ -452,6 +464,21 @@ class LcmControllerLoop:
 
     def _book(self, context):
         return self._outputs["bridge_counters"].Eval(self._station_sys.GetMyContextFromRoot(context))
+
+    def _measured(self, context, name):
+        return self._station_sys.GetOutputPort(name).Eval(self._station_sys.GetMyContextFromRoot(context))
+
+    def _start(self, context, sequence: int) -> None:
+        """The start-up checks (:class:`StartupRefused`), the controller's initialization (it
+        reads the status of its first command) and its start pose."""
+        self._startup.check()
+        self._first_sequence = sequence
+        self.simulator.Initialize()  # the controller's initialization reads the status used
+        q = self._measured(context, "joint_position")
+        note = self._startup.measured_pose_start(q, sequence)
+        if note is not None:
+            start_from_measured_pose(self.scenario, self.controller, context, q)
+            _log.warning(note) if sequence == 0 else _log.info(note)
 
     def _check_not_refused(self, book) -> None:
         """Raises :class:`ControllerRefused` once the robot has obeyed another live session for
@@ -510,7 +537,7 @@ class LcmControllerLoop:
         return {
             "url": self.config.url,
             "lockstep": self.config.lockstep,
-            "robot_name": robot_description(self.scenario).name,
+            "robot_name": self._startup.model.robot.name,
             "session_id": self.session_id,
             "ticks": self.ticks,
             "commands_sent": self.sent,

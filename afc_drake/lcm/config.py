@@ -93,6 +93,24 @@ class LcmConfig:
     #: Controller: its budget from receiving a status to publishing the command, as a fraction of
     #: the tick (ticks over it are counted as deadline misses).
     deadline_fraction: float = 0.5
+    #: Controller, before its first command: the start-up checks use up to this many statuses
+    #: (fewer when the robot waits for an answer: at status 0 it has one; docs/protocol.md).
+    startup_statuses: int = 20
+    #: Start-up check: the largest angle (rad) between the accelerometer's mean and the specific
+    #: force the description's IMU frame expects at rest (gravity's reaction, up).
+    startup_gravity_angle_rad: float = 0.35
+    #: Start-up check: the largest relative difference between that mean's magnitude and g.
+    startup_gravity_magnitude_fraction: float = 0.25
+    #: Start-up check: the largest |joint velocity| (rad/s) a robot at rest may report.
+    startup_joint_velocity_rad_per_s: float = 0.5
+    #: Controller: a robot whose measured joint positions differ from the scenario's initial pose
+    #: (``plant.initial``) by more than ``start_pose_tolerance_rad`` on some joint: the balance
+    #: controller's CoM reference starts from the measured pose (true), or the controller refuses
+    #: to start (false; also a walk, which cannot start elsewhere). Within it, the scenario's pose
+    #: (a lock-step run then repeats the direct simulation).
+    start_from_measured_pose: bool = True
+    #: See ``start_from_measured_pose`` (rad).
+    start_pose_tolerance_rad: float = 0.01
 
     def name_default_channels(self, robot_name: str) -> None:
         """Sets the channels left empty to their defaults for ``robot_name``."""
@@ -116,7 +134,7 @@ class LcmConfig:
         if not 0 <= self.robot_instance_id < INSTANCE_ID_LIMIT:
             raise ValueError(f"{where}.robot_instance_id must be in [1, 2^53), or 0 for a random one, "
                              f"got {self.robot_instance_id}")
-        for name in ("stale_status_ticks", "command_timeout_ticks", "queue_capacity"):
+        for name in ("stale_status_ticks", "command_timeout_ticks", "queue_capacity", "startup_statuses"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{where}.{name} must be >= 1, got {getattr(self, name)}")
         if self.takeover_ticks < 0:
@@ -134,6 +152,11 @@ class LcmConfig:
         value = self.command_grace_fraction
         if not (math.isfinite(value) and 0 <= value < 1):
             raise ValueError(f"{where}.command_grace_fraction must be in [0, 1), got {value}")
+        for name in ("startup_gravity_angle_rad", "startup_gravity_magnitude_fraction",
+                     "startup_joint_velocity_rad_per_s", "start_pose_tolerance_rad"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{where}.{name} must be finite and > 0, got {value}")
         for name in ("lockstep_timeout_s", "resend_period_s", "startup_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):

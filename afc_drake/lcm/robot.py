@@ -26,6 +26,7 @@ Every status carries the robot's name (its description's) and its instance id
 plus an ``lcm`` section with the counters and the link's timing.
 """
 
+import copy
 import json
 import logging
 import secrets
@@ -247,14 +248,17 @@ class LcmRobot:
     by :meth:`run`).
 
     Its instance id is ``lcm.robot_instance_id``, or a random one when that is 0.
+    ``status_fault`` (tests only: a robot driver's mistakes) takes each status message before it
+    is encoded and returns the one to send.
     """
 
-    def __init__(self, scenario, transport):
+    def __init__(self, scenario, transport, *, status_fault=None):
         if scenario.lcm is None:
             raise ValueError("scenario has no 'lcm' section: the LCM robot needs one")
         self.scenario = scenario
         self.config = scenario.lcm
         self.instance_id = self.config.robot_instance_id or new_instance_id()
+        self._status_fault = status_fault
         self.transport = transport
         self.period_s = 1.0 / scenario.controller.rate_hz
         self.plant_step_s = scenario.plant.time_step_s
@@ -330,6 +334,8 @@ class LcmRobot:
     def publish_status(self, *, resend: bool = False) -> None:
         """Publishes the status of the current tick (again, with ``resend``)."""
         msg = self._status_port.Eval(self.simulator.get_context())
+        if self._status_fault is not None:
+            msg = self._status_fault(copy.deepcopy(msg))
         self.transport.publish(self.config.status_channel, msg.encode())
         if not resend:  # round trips are timed from the tick's first status
             now = time.perf_counter()

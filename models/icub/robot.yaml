@@ -12,6 +12,7 @@ base_body: root_link
 # The URDF's only IMU frame is in the head (its inertial sensor, behind the neck and torso joints
 # that the description locks); the estimator takes a pelvis IMU, so the pelvis frame stands in
 # for it (the IMU frame need only be fixed to the base; newer iCubs carry a waist IMU).
+# The pelvis's own axes (z up): standing upright, the accelerometer reads about [0, 0, +9.81] m/s^2.
 imu_frame: root_link
 legs:
   # The URDF's leg joints, from the pelvis down (hip pitch, roll, yaw, knee, ankle pitch, roll).

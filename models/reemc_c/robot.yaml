@@ -5,6 +5,8 @@ name: reemc_c
 kind: humanoid
 model: package://afc_drake_models/reemc_c/reemc_c.urdf
 base_body: base_link
+# The IMU reports in imu_link, turned by pi about x from base_link (the URDF's imu_joint): standing
+# upright, its accelerometer reads about [0, 0, -9.81] m/s^2 (docs/protocol.md, "The IMU frame").
 imu_frame: imu_link
 legs:
   roles: [hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll]

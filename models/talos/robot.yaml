@@ -6,6 +6,8 @@ name: talos
 kind: humanoid
 model: installed://example-robot-data/cmeel.prefix/share/example-robot-data/robots/talos_data/robots/talos_full_v2.urdf
 base_body: base_link
+# imu_link: x and y exchanged and z down from base_link (the URDF); standing upright, the
+# accelerometer reads about [0, 0, -9.81] m/s^2 (docs/protocol.md, "The IMU frame").
 imu_frame: imu_link
 legs:
   roles: [hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll]
