@@ -1,6 +1,6 @@
 """The controller's start-up checks (afc_drake/lcm/startup_checks.py) as plain functions, the
-IMU frame they expect against the simulated robot's accelerometer, and the exit status of a
-refusal.
+IMU frame they expect against the simulated robot's accelerometer, and the LCM programs'
+refusals of what a robot over LCM cannot give (exit status 2, the key named).
 
 The refusals through the real systems (a robot reporting its IMU in the wrong frame, two joints
 swapped, a joint beyond its limit, an off start pose) are in test_lcm_startup.py."""
@@ -114,6 +114,21 @@ def test_the_start_up_keys_are_checked():
             load_scenario("diagrams/stand_lcm.yaml", f"lcm: {{{key}: 0.0}}")
     with pytest.raises(ScenarioError, match="lcm.startup_statuses"):
         load_scenario("diagrams/stand_lcm.yaml", "lcm: {startup_statuses: 0}")
+
+
+@pytest.mark.parametrize("text, key", [
+    ("{controller: {compensator: oracle}}", "controller.compensator"),
+    ("{controller: {state_source: ground_truth}}", "controller.state_source"),
+])
+@pytest.mark.parametrize("program", ["controller", "robot"])
+def test_the_lcm_programs_refuse_what_needs_the_plants_ground_truth_at_load(text, key, program, capsys):
+    from afc_drake.apps.lcm_controller import controller_main  # noqa: PLC0415
+    from afc_drake.apps.lcm_robot import robot_main  # noqa: PLC0415
+
+    main = controller_main if program == "controller" else robot_main
+    assert main(["squat_lcm", "--scenario-text", text]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {key}:") and "over LCM" in err and "Traceback" not in err
 
 
 def test_a_start_up_refusal_exits_2_and_the_help_says_so(tmp_path, monkeypatch, capsys):

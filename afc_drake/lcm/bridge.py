@@ -42,6 +42,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from afc_drake.controllers.build import build_controller, connect_by_name, start_from_measured_pose
+from afc_drake.friction.modes import TRUE_FRICTION, compensator_mode
 from afc_drake.lcm.protocol import (
     IMU_AXES,
     SESSION_ID_LIMIT,
@@ -551,6 +552,18 @@ class LcmControllerLoop:
         }
 
 
+def lcm_scenario_problem(scenario) -> None:
+    """ScenarioError naming the key if ``scenario``'s controller needs a signal a robot over LCM
+    does not send (the plant's ground truth)."""
+    c = scenario.controller
+    if TRUE_FRICTION in compensator_mode(c.compensator).inputs:
+        raise ScenarioError(f"controller.compensator: {c.compensator!r} reads the plant's true friction torque, "
+                            f"which a robot over LCM does not report; use hosm, first_order, coulomb_viscous or none")
+    if c.kind == "balance" and c.state_source == "ground_truth":
+        raise ScenarioError("controller.state_source: 'ground_truth' reads the plant's true state, which a robot "
+                            "over LCM does not report; use ekf")
+
+
 def load_lcm_scenario(path, scenario_text):
     """The scenario of ``path`` (a file or a shipped scenario's name) for an LCM program, or None
     after printing why it is invalid."""
@@ -559,6 +572,7 @@ def load_lcm_scenario(path, scenario_text):
         if scenario.lcm is None:
             raise ScenarioError("lcm: the scenario has no 'lcm' section (use squat_lcm or stand_lcm, "
                                 "or add one)")
+        lcm_scenario_problem(scenario)
     except (ScenarioError, resources.ResourceError) as e:
         print(f"error: {e}", file=sys.stderr)
         return None
