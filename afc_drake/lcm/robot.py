@@ -176,8 +176,10 @@ class StatusEncoder(LeafSystem):
 
     Inputs ``joint_position``, ``joint_velocity``, ``motor_current`` (n) and, with ``imu``,
     ``imu_angular_velocity``, ``imu_linear_acceleration`` (3; zeros without). They are sampled
-    at each tick (periodic discrete update, and at initialization), alongside the tick's plant
-    step, as a controller reading the station directly samples them. ``robot_name`` and
+    at each tick ``t_k`` (periodic discrete update, and at initialization), as a controller
+    reading the station directly samples them: the state at ``t_k``, the accelerometer's reading
+    for the plant step that ended at ``t_k``, and the current set-point that drives the step from
+    ``t_k`` (``docs/protocol.md``). ``robot_name`` and
     ``robot_instance_id`` are the robot's; ``utime`` is its time in microseconds, ``sequence`` its
     tick; ``bound_session_id`` and ``damping`` come from the input ``robot_interface`` (the
     receiver's state when the status is sent).
