@@ -84,7 +84,8 @@ def test_the_fast_codec_writes_and_reads_the_generated_bytes():
     assert encode_command(2, 3, 4, 5, 6, NAMES, current, utime=8) == generated
     view, problem = parse_command(generated, NAMES)
     assert problem is None and view[:6] == (2, 3, 4, 5, 6, 8) and np.array_equal(view.motor_current_a, current)
-    assert answered_status(generated) == (5, 6)
+    assert answered_status(generated) == answered_status(generated, 2) == (5, 6)
+    assert answered_status(generated, 7) is None  # for another robot instance
 
 
 def test_the_fast_codec_leaves_odd_bytes_to_the_generated_decoder_which_says_what_is_wrong():

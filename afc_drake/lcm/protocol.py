@@ -279,10 +279,13 @@ def make_command(robot_instance_id: int, session_id: int, sequence: int, status_
     return msg
 
 
-def answered_status(data: bytes):
+def answered_status(data: bytes, robot_instance_id: Optional[int] = None):
     """``(status_sequence, status_utime)`` read from a command's header without decoding it, or
-    None if the bytes are too short or of another type. For timing only: it validates nothing."""
+    None if the bytes are too short, of another type, or (with ``robot_instance_id``) for another
+    robot instance. For timing only: it validates nothing else."""
     if len(data) < _COMMAND_STATUS_OFFSET + 16 or data[:8] != afc_robot_command_t._get_packed_fingerprint():
+        return None
+    if robot_instance_id is not None and struct.unpack_from(">q", data, 8)[0] != robot_instance_id:
         return None
     return struct.unpack_from(">qq", data, _COMMAND_STATUS_OFFSET)
 

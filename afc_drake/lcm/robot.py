@@ -353,8 +353,8 @@ class LcmRobot:
                 and msg.status_utime == self.utime_of(self.tick))
 
     def _answers_any(self, messages, sequence: int) -> bool:
-        """Some of ``messages`` (bytes) claims to answer status ``sequence`` (header only)."""
-        return any(answered_status(data) == (sequence, self.utime_of(sequence)) for data in messages)
+        """Some of ``messages`` (bytes) for this robot claims to answer status ``sequence`` (header only)."""
+        return any(answered_status(data, self.instance_id) == (sequence, self.utime_of(sequence)) for data in messages)
 
     def _waiting_for_answer(self) -> bool:
         return not any(self.answers_current_status(data) for data, _ in self.inbox.messages)
@@ -377,7 +377,7 @@ class LcmRobot:
 
     def _time_round_trips(self, taken) -> None:
         for data, arrival in taken:
-            answered = answered_status(data)
+            answered = answered_status(data, self.instance_id)
             if answered is None:
                 continue
             sequence, utime = answered
