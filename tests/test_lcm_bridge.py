@@ -97,6 +97,14 @@ def test_link_rejects_a_replayed_older_status_and_ignores_a_resent_one():
     assert (book[L["resent_count"]], book[L["out_of_sequence_count"]], book[L["last_sequence"]]) == (1, 1, 2)
 
 
+def test_a_status_re_sent_within_one_batch_counts_as_resent_not_out_of_sequence():
+    """A robot waiting for its first command re-sends status 0; two copies can arrive in the
+    controller's first batch."""
+    book, meas, _, events = step(initial_link(3), arrived(status(0), status(0), status(0)))
+    assert meas is not None and events == []
+    assert (book[L["accepted_count"]], book[L["resent_count"]], book[L["out_of_sequence_count"]]) == (1, 2, 0)
+
+
 def test_link_uses_the_newest_of_a_burst_and_counts_every_status_of_it():
     burst = [status(seq, q=(seq, seq)) for seq in range(1, 41)]
     book, _, last, _ = step(initial_link(3), arrived(status(0)))

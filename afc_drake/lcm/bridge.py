@@ -124,7 +124,7 @@ def link_step(book, messages, last_bytes: bytes, joint_names, stale_limit_ticks:
     superseded = 0
     foreign_before = book[_L["foreign_count"]]
     for data, arrival in messages:
-        if used is None and data == last_bytes:
+        if data == used_bytes:  # the last accepted status, or the one used so far, again
             book[_L["resent_count"]] += 1
             continue
         identity = status_identity(data)
