@@ -11,6 +11,4 @@ controller:
   rate_hz: 200.0
 lcm:
   url: "udpm://239.255.76.67:7667?ttl=0"
-  status_channel: AFC_ROBOT_STATUS
-  command_channel: AFC_ROBOT_COMMAND
   lockstep: true

@@ -19,20 +19,32 @@ from afc_drake.apps.common import (
     EXIT_OK,
     EXIT_USAGE,
     add_cpu_argument,
+    add_instance_id_argument,
     add_scenario_arguments,
     configure_logging,
     describe_written,
+    instance_id_text,
     output_folder,
 )
 from afc_drake.lcm.bridge import ControllerRefused, LcmControllerLoop, LinkLost, load_lcm_scenario
 from afc_drake.lcm.controller_log import write_controller_run
+from afc_drake.lcm.startup_checks import StartupRefused
 from afc_drake.lcm.transport import make_transport
 from afc_drake.realtime import frozen_heap, pin_to_cpu
 
+EPILOG = """exit status: 0 at the end of the run; 1 when another controller session drives the robot,
+the statuses stay out of sequence, or no status comes within lcm.startup_timeout_s; 2 for a bad
+scenario or option, and when a start-up check refuses the robot before the first command (joint
+names or order, joint limits, joint velocities, the accelerometer against gravity in the IMU
+frame, the start pose; the message names what and where; nothing is commanded); 130 on Ctrl-C.
+See docs/protocol.md."""
+
 
 def controller_main(argv=None) -> int:
-    """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--no-log] [--no-plots] [--cpu N]"""
-    parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.")
+    """afc-lcm-controller SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--no-log] [--no-plots] [--cpu N]
+    [--instance-id N]"""
+    parser = argparse.ArgumentParser(description="Run the scenario's controller against a robot over LCM.",
+                                     epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_scenario_arguments(parser)
     parser.add_argument("--out", default=None, help=(
         "output folder (default: runs/<scenario name>_controller): metrics.json, scenario.json, log.npz (the "
@@ -42,9 +54,11 @@ def controller_main(argv=None) -> int:
     parser.add_argument("--no-log", action="store_true", help="record no log.npz (and so no figures)")
     parser.add_argument("--no-plots", action="store_true", help="write no figures")
     add_cpu_argument(parser)
+    add_instance_id_argument(parser, "drive only the robot whose statuses carry it (default: the first robot of "
+                                     "the scenario's robot name)")
     args = parser.parse_args(argv)
     configure_logging()
-    scenario = load_lcm_scenario(args.scenario, args.scenario_text)
+    scenario = load_lcm_scenario(args.scenario, args.scenario_text + instance_id_text(args.instance_id))
     if scenario is None:
         return EXIT_USAGE
     try:
@@ -61,6 +75,9 @@ def controller_main(argv=None) -> int:
     try:
         with frozen_heap():
             loop.run()
+    except StartupRefused as e:
+        print(f"afc-lcm-controller: refused to start: {e}", file=sys.stderr)
+        code, error = EXIT_USAGE, f"refused to start: {e}"
     except (TimeoutError, ControllerRefused, LinkLost) as e:
         print(f"afc-lcm-controller: {e}", file=sys.stderr)
         code, error = EXIT_FAILED, str(e)

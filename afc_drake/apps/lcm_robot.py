@@ -11,8 +11,10 @@ from afc_drake.apps.common import (
     EXIT_OK,
     EXIT_USAGE,
     add_cpu_argument,
+    add_instance_id_argument,
     add_scenario_arguments,
     configure_logging,
+    instance_id_text,
     output_folder,
 )
 from afc_drake.lcm.bridge import load_lcm_scenario
@@ -22,7 +24,7 @@ from afc_drake.robot.description import DescriptionError
 
 
 def robot_main(argv=None) -> int:
-    """afc-lcm-robot SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--cpu N] [--engine drake|mujoco]"""
+    """afc-lcm-robot SCENARIO.yaml [--scenario-text YAML] [--out DIR] [--cpu N] [--engine drake|mujoco] [--instance-id N]"""
     parser = argparse.ArgumentParser(description="Simulated robot speaking the robot's LCM protocol.")
     add_scenario_arguments(parser)
     parser.add_argument("--out", default=None, help="output folder (default: runs/<scenario name>)")
@@ -30,9 +32,10 @@ def robot_main(argv=None) -> int:
     parser.add_argument("--engine", choices=ENGINES, default="drake",
                         help="the robot's physics: drake (the simulation's plant, default) or mujoco "
                              "(MuJoCo's, a robot the controller never saw; pip install 'afc_drake[mujoco]')")
+    add_instance_id_argument(parser, "put in every status (default: a random one drawn at start)")
     args = parser.parse_args(argv)
     configure_logging()
-    scenario = load_lcm_scenario(args.scenario, args.scenario_text)
+    scenario = load_lcm_scenario(args.scenario, args.scenario_text + instance_id_text(args.instance_id))
     if scenario is None:
         return EXIT_USAGE
     try:

@@ -11,6 +11,10 @@ course's ``MakeHardwareStation`` pattern)::
     joint_torque --> CommandEncoder --> command_current
                     (nominal N m/A, current limits, zero current when the link is not ok)
 
+Identity: the decoder binds to the first valid status of the scenario's robot (its name), or of
+the instance ``lcm.robot_instance_id`` names, and counts every status of another robot or
+instance as foreign, never used.
+
 Safety: a status that does not decode exactly, names other joints, has other array lengths or
 non-finite values is rejected and counted, never used; so is one whose sequence does not
 increase; of several new statuses of one tick the newest is used and the others are counted as
@@ -19,8 +23,9 @@ controller ticks the encoder commands zero current, and says so (a warning when 
 another when the link recovers).
 
 :class:`LcmControllerLoop` runs the station and controller as the process next to the robot
-(``afc-lcm-controller``): one controller session (a random id in every command), one tick per
-status received, one command per tick that took in a new status, published straight away.
+(``afc-lcm-controller``): one controller session (a random id in every command), the start-up
+checks of :mod:`afc_drake.lcm.startup_checks` before the first command, one tick per status
+received, one command per tick that took in a new status, published straight away.
 """
 
 import logging
@@ -37,6 +42,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from afc_drake.controllers.build import build_controller, connect_by_name, start_from_measured_pose
+from afc_drake.friction.modes import TRUE_FRICTION, compensator_mode
 from afc_drake.lcm.controller_log import TickRecorder, loop_log_ports
 from afc_drake.lcm.protocol import (
     IMU_AXES,
@@ -44,7 +50,9 @@ from afc_drake.lcm.protocol import (
     encode_command,
     parse_status,
     session_id_problem,
+    status_identity,
 )
+from afc_drake.lcm.startup_checks import STARTUP_SIGNALS, ControllerRefused, StartupWindow
 from afc_drake.plant.drives import torque_to_current
 from afc_drake.realtime import percentiles_ms
 from afc_drake.robot import models, resources
@@ -78,6 +86,8 @@ LINK_FIELDS = (
     "bound_session_id",  # the session the robot obeys, from the last accepted status
     "robot_damping",  # the robot's damping flag, from the last accepted status
     "last_arrival_s",  # arrival (perf_counter) of the last accepted status, -1 before the first
+    "robot_instance_id",  # the robot instance bound (of the first accepted status), 0 before
+    "foreign_count",  # statuses of another robot (name) or instance: ignored
 )
 _L = {name: i for i, name in enumerate(LINK_FIELDS)}
 
@@ -98,23 +108,37 @@ def allowed_jump(arrival_s: float, last_arrival_s: float, period_s: float, stale
     return math.ceil(max(arrival_s - last_arrival_s, 0.0) / period_s) + stale_limit_ticks + 1
 
 
-def link_step(book, messages, last_bytes: bytes, joint_names, stale_limit_ticks: int, period_s: float):
+def link_step(book, messages, last_bytes: bytes, joint_names, stale_limit_ticks: int, period_s: float,
+              robot_name: str, robot_instance_id: int = 0):
     """One controller tick of the status link.
 
     ``book``: the bookkeeping vector (``LINK_FIELDS``); ``messages``: the ``(bytes, arrival_s)``
     of the statuses received for this tick, in arrival order; ``last_bytes``: those of the last
-    accepted status. Returns (new book, measurements of the status used or None, its bytes or
-    ``last_bytes``, list of event texts).
+    accepted status. A status of another ``robot_name``, or of another instance than the one
+    bound (``robot_instance_id``, or else the first accepted), is foreign: counted, not used.
+    Returns (new book, measurements of the status used or None, its bytes or ``last_bytes``,
+    list of event texts).
     """
     book = np.array(book, float)
     events = []
     used, used_bytes, used_arrival = None, last_bytes, None
     superseded = 0
+    foreign_before = book[_L["foreign_count"]]
     for data, arrival in messages:
-        if used is None and data == last_bytes:
+        if data == used_bytes:  # the last accepted status, or the one used so far, again
             book[_L["resent_count"]] += 1
             continue
-        msg, problem = parse_status(data, joint_names)
+        identity = status_identity(data)
+        if identity is not None:
+            bound = used.robot_instance_id if used is not None else (book[_L["robot_instance_id"]] or robot_instance_id)
+            if identity[0] != robot_name or (bound and identity[1] != bound):
+                book[_L["foreign_count"]] += 1
+                if foreign_before == 0 and book[_L["foreign_count"]] == 1:
+                    events.append(f"ignoring the statuses of robot {identity[0]!r} instance {identity[1]} (this "
+                                  f"controller is for {robot_name!r} instance {int(bound) or 'any'}); further "
+                                  f"ones are counted in foreign_count")
+                continue
+        msg, problem = parse_status(data, robot_name, joint_names)
         if problem is not None:
             book[_L["malformed_count"]] += 1
             events.append(f"rejected status: {problem}")
@@ -141,6 +165,7 @@ def link_step(book, messages, last_bytes: bytes, joint_names, stale_limit_ticks:
         book[_L["bound_session_id"]] = used.bound_session_id
         book[_L["robot_damping"]] = 1.0 if used.damping else 0.0
         book[_L["last_arrival_s"]] = used_arrival
+        book[_L["robot_instance_id"]] = used.robot_instance_id
         book[_L["accepted_count"]] += 1
     book[_L["ticks_since_fresh"]] = 0 if used is not None else book[_L["ticks_since_fresh"]] + 1
     ok = book[_L["ticks_since_fresh"]] <= stale_limit_ticks
@@ -186,10 +211,13 @@ class StatusDecoder(LeafSystem):
     ``motor_current`` (n, A), and with ``imu``: ``imu_angular_velocity`` (3, rad/s),
     ``imu_linear_acceleration`` (3, m/s^2); ``link_ok`` (1), ``status_sequence`` and
     ``status_utime`` (1 each, of the last accepted status), ``bridge_counters`` (``LINK_FIELDS``).
+    ``robot_name``, ``robot_instance_id``: whose statuses it takes (:func:`link_step`).
     """
 
-    def __init__(self, joint_names, *, imu: bool, stale_limit_ticks: int, period_s: float):
+    def __init__(self, joint_names, *, imu: bool, stale_limit_ticks: int, period_s: float, robot_name: str = "",
+                 robot_instance_id: int = 0):
         super().__init__()
+        self._name, self._instance = str(robot_name), int(robot_instance_id)
         self._joints = tuple(joint_names)
         self._limit = int(stale_limit_ticks)
         self._period = float(period_s)
@@ -220,6 +248,7 @@ class StatusDecoder(LeafSystem):
         book, measurements, used_bytes, events = link_step(
             context.get_discrete_state(self._book).value(), self._input.Eval(context),
             context.get_abstract_state(self._bytes).get_value(), self._joints, self._limit, self._period,
+            self._name, self._instance,
         )
         for event in events:  # transitions, and rejections (which a healthy link does not have)
             _log.warning("StatusDecoder t=%.3f s: %s", context.get_time(), event)
@@ -290,7 +319,7 @@ def make_lcm_station(scenario) -> LcmStation:
     builder = DiagramBuilder()
     decoder = builder.AddNamedSystem("status_decoder", StatusDecoder(
         joints, imu=robot.floating, stale_limit_ticks=config.stale_status_ticks,
-        period_s=1.0 / scenario.controller.rate_hz,
+        period_s=1.0 / scenario.controller.rate_hz, robot_name=robot.name, robot_instance_id=config.robot_instance_id,
     ))
     encoder = builder.AddNamedSystem("command_encoder", CommandEncoder(k_nom, i_max))
     builder.Connect(decoder.GetOutputPort("link_ok"), encoder.GetInputPort("link_ok"))
@@ -310,10 +339,6 @@ def make_lcm_station(scenario) -> LcmStation:
 PHASES = ("wake", "decode", "update", "output", "publish")
 
 
-class ControllerRefused(RuntimeError):
-    """The robot obeys another controller session: this controller does not fight it."""
-
-
 class LinkLost(RuntimeError):
     """Statuses keep arriving that the link cannot use (a restarted robot counts from 0 again)."""
 
@@ -328,9 +353,18 @@ class LcmControllerLoop:
     Built (and its kernels compiled) before it subscribes, so a cold start never keeps a robot
     waiting with a status it cannot answer. One :meth:`tick` per batch of statuses received:
     the decoder takes them in; the controller's clock goes to the used status's tick, counted
-    from the first status this session saw (a restarted controller starts its scenario from its
+    from the status of its first command (a restarted controller starts its scenario from its
     own start); the controller's discrete updates run; the command is published at once.
     :meth:`run` waits for each status (lock-step and real time alike).
+
+    Before its first command the loop gathers statuses for the start-up checks
+    (:mod:`afc_drake.lcm.startup_checks`): up to ``lcm.startup_statuses`` while the robot ticks
+    on its own in damping mode, or only those it has when the robot waits for an answer (status
+    0, a re-sent status, or a robot that obeys a session). A failed check raises
+    :class:`StartupRefused` and nothing is commanded. Then the pose: a balance controller's CoM
+    reference starts from the measured pose when it joins a running robot, or when the robot
+    stands off the scenario's initial pose by more than ``lcm.start_pose_tolerance_rad`` and
+    ``lcm.start_from_measured_pose`` is true (otherwise it refuses).
 
     With ``log`` (the default) each tick that sent a command is recorded after the command's
     publication (`afc_drake.lcm.controller_log`); :meth:`log` returns what was recorded.
@@ -369,6 +403,7 @@ class LcmControllerLoop:
         self.sent = 0
         self._first_sequence = None
         self._refused_ticks = 0
+        self._startup = StartupWindow(scenario)
         #: Per tick that sent a command: wall time from the arrival of the status used to the
         #: command's publication (s); and the intervals between the arrivals of used statuses.
         self.compute_s = []
@@ -390,13 +425,17 @@ class LcmControllerLoop:
             batch = self.inbox.take()
         started = time.perf_counter()
         context = self.simulator.get_mutable_context()
+        if self._first_sequence is None:
+            self._startup.check_joint_names(batch, int(self._book(context)[_L["robot_instance_id"]]))
         self._statuses_port.FixValue(context, AbstractValue.Make(list(batch)))
         decoder = self.station.decoder
-        before = self._book(context)[_L["accepted_count"]]
+        before = self._book(context)[[_L["accepted_count"], _L["resent_count"]]]
         decoder.ExecuteForcedEvents(decoder.GetMyMutableContextFromRoot(context), publish=False)
         book = self._book(context)
-        fresh = book[_L["accepted_count"]] > before
-        if not fresh:
+        fresh = book[_L["accepted_count"]] > before[0]
+        if self._first_sequence is None and not (fresh or book[_L["resent_count"]] > before[1]):
+            return False
+        if not fresh and self._first_sequence is not None:
             # Nothing new to compute from: the controller's clock waits for the robot's (the
             # decoder has counted the tick without a fresh status). Advancing it here would run
             # the next tick's updates on the old measurements, and the status that then arrives
@@ -404,12 +443,12 @@ class LcmControllerLoop:
             return False
         sequence = int(book[_L["last_sequence"]])
         if self._first_sequence is None:
-            self._first_sequence = sequence
-            self.simulator.Initialize()  # the controller's initialization reads the first status
-            if sequence > 0:  # joining a robot that runs: start from where it is
-                q = self._station_sys.GetOutputPort("joint_position").Eval(self._station_sys.GetMyContextFromRoot(context))
-                start_from_measured_pose(self.scenario, self.controller, context, q)
-                _log.info("joined the robot at its status %d: references start from its measured pose", sequence)
+            if fresh:
+                self._startup.add(*(self._measured(context, name) if self._station_sys.HasOutputPort(name)
+                                    else np.zeros(IMU_AXES) for name in STARTUP_SIGNALS))  # no IMU: zeros
+            if not self._startup.ready(fresh=fresh, sequence=sequence, damping=book[_L["robot_damping"]] > 0):
+                return False
+            self._start(context, sequence)
         decoded = time.perf_counter()
         # A jump of several statuses runs the ticks in between on the held measurements.
         self.simulator.AdvanceTo((sequence - self._first_sequence) * self.period_s + TICK_EPSILON_S)
@@ -419,8 +458,8 @@ class LcmControllerLoop:
         computed = time.perf_counter()
         self.sent += 1
         self.transport.publish(self.config.command_channel, encode_command(
-            self.session_id, self.sent, sequence, int(book[_L["last_utime"]]), self.station.joint_names, current,
-            utime=time.monotonic_ns() // 1000))
+            int(book[_L["robot_instance_id"]]), self.session_id, self.sent, sequence, int(book[_L["last_utime"]]),
+            self.station.joint_names, current, utime=time.monotonic_ns() // 1000))
         arrival = batch[-1][1]
         now = time.perf_counter()
         self.compute_s.append(now - arrival)
@@ -442,6 +481,21 @@ class LcmControllerLoop:
 
     def _book(self, context):
         return self._outputs["bridge_counters"].Eval(self._station_sys.GetMyContextFromRoot(context))
+
+    def _measured(self, context, name):
+        return self._station_sys.GetOutputPort(name).Eval(self._station_sys.GetMyContextFromRoot(context))
+
+    def _start(self, context, sequence: int) -> None:
+        """The start-up checks (:class:`StartupRefused`), the controller's initialization (it
+        reads the status of its first command) and its start pose."""
+        self._startup.check()
+        self._first_sequence = sequence
+        self.simulator.Initialize()  # the controller's initialization reads the status used
+        q = self._measured(context, "joint_position")
+        note = self._startup.measured_pose_start(q, sequence)
+        if note is not None:
+            start_from_measured_pose(self.scenario, self.controller, context, q)
+            _log.warning(note) if sequence == 0 else _log.info(note)
 
     def _check_not_refused(self, book) -> None:
         """Raises :class:`ControllerRefused` once the robot has obeyed another live session for
@@ -500,6 +554,7 @@ class LcmControllerLoop:
         return {
             "url": self.config.url,
             "lockstep": self.config.lockstep,
+            "robot_name": self._startup.model.robot.name,
             "session_id": self.session_id,
             "ticks": self.ticks,
             "commands_sent": self.sent,
@@ -513,6 +568,18 @@ class LcmControllerLoop:
         }
 
 
+def lcm_scenario_problem(scenario) -> None:
+    """ScenarioError naming the key if ``scenario``'s controller needs a signal a robot over LCM
+    does not send (the plant's ground truth)."""
+    c = scenario.controller
+    if TRUE_FRICTION in compensator_mode(c.compensator).inputs:
+        raise ScenarioError(f"controller.compensator: {c.compensator!r} reads the plant's true friction torque, "
+                            f"which a robot over LCM does not report; use hosm, first_order, coulomb_viscous or none")
+    if c.kind == "balance" and c.state_source == "ground_truth":
+        raise ScenarioError("controller.state_source: 'ground_truth' reads the plant's true state, which a robot "
+                            "over LCM does not report; use ekf")
+
+
 def load_lcm_scenario(path, scenario_text):
     """The scenario of ``path`` (a file or a shipped scenario's name) for an LCM program, or None
     after printing why it is invalid."""
@@ -521,6 +588,7 @@ def load_lcm_scenario(path, scenario_text):
         if scenario.lcm is None:
             raise ScenarioError("lcm: the scenario has no 'lcm' section (use squat_lcm or stand_lcm, "
                                 "or add one)")
+        lcm_scenario_problem(scenario)
     except (ScenarioError, resources.ResourceError) as e:
         print(f"error: {e}", file=sys.stderr)
         return None

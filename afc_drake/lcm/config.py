@@ -7,6 +7,11 @@ from dataclasses import dataclass
 from urllib.parse import parse_qs, urlsplit
 
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+#: The default channels are these prefixes followed by the robot's name (``_<name>``).
+STATUS_CHANNEL_PREFIX = "AFC_ROBOT_STATUS"
+COMMAND_CHANNEL_PREFIX = "AFC_ROBOT_COMMAND"
+#: Robot instance ids are in [1, INSTANCE_ID_LIMIT) (exact as float64, like session ids).
+INSTANCE_ID_LIMIT = 2**53
 
 
 def url_ttl(url: str):
@@ -29,10 +34,16 @@ class LcmConfig:
     url: str = DEFAULT_LCM_URL
     #: A ``udpm://`` URL must carry ``ttl=0`` (packets stay on this host) unless this is true.
     allow_network: bool = False
-    #: Robot -> controller, ``afc_robot_status_t``, one per robot tick.
-    status_channel: str = "AFC_ROBOT_STATUS"
-    #: Controller -> robot, ``afc_robot_command_t``, at most one per status answered.
-    command_channel: str = "AFC_ROBOT_COMMAND"
+    #: Robot -> controller, ``afc_robot_status_t``, one per robot tick. Empty: the default,
+    #: ``AFC_ROBOT_STATUS_<robot name>`` (:meth:`name_default_channels`, at loading).
+    status_channel: str = ""
+    #: Controller -> robot, ``afc_robot_command_t``, at most one per status answered. Empty: the
+    #: default, ``AFC_ROBOT_COMMAND_<robot name>``.
+    command_channel: str = ""
+    #: The robot instance id, in [1, 2^53). The robot puts it in every status (0: it draws a
+    #: random one at start); the controller binds only to that instance (0: to the first robot
+    #: of its robot's name whose status it accepts).
+    robot_instance_id: int = 0
     #: True: the simulated robot waits for the command answering each status before it simulates
     #: the tick (deterministic, the run of ``afc-simulate``). False: the robot runs on its wall
     #: clock and simulates each tick with the newest command received by then. The controller
@@ -82,6 +93,31 @@ class LcmConfig:
     #: Controller: its budget from receiving a status to publishing the command, as a fraction of
     #: the tick (ticks over it are counted as deadline misses).
     deadline_fraction: float = 0.5
+    #: Controller, before its first command: the start-up checks use up to this many statuses
+    #: (fewer when the robot waits for an answer: at status 0 it has one; docs/protocol.md).
+    startup_statuses: int = 20
+    #: Start-up check: the largest angle (rad) between the accelerometer's mean and the specific
+    #: force the description's IMU frame expects at rest (gravity's reaction, up).
+    startup_gravity_angle_rad: float = 0.35
+    #: Start-up check: the largest relative difference between that mean's magnitude and g.
+    startup_gravity_magnitude_fraction: float = 0.25
+    #: Start-up check: the largest |joint velocity| (rad/s) a robot at rest may report.
+    startup_joint_velocity_rad_per_s: float = 0.5
+    #: Controller: a robot whose measured joint positions differ from the scenario's initial pose
+    #: (``plant.initial``) by more than ``start_pose_tolerance_rad`` on some joint: the balance
+    #: controller's CoM reference starts from the measured pose (true), or the controller refuses
+    #: to start (false; also a walk, which cannot start elsewhere). Within it, the scenario's pose
+    #: (a lock-step run then repeats the direct simulation).
+    start_from_measured_pose: bool = True
+    #: See ``start_from_measured_pose`` (rad).
+    start_pose_tolerance_rad: float = 0.01
+
+    def name_default_channels(self, robot_name: str) -> None:
+        """Sets the channels left empty to their defaults for ``robot_name``."""
+        if not self.status_channel:
+            self.status_channel = f"{STATUS_CHANNEL_PREFIX}_{robot_name}"
+        if not self.command_channel:
+            self.command_channel = f"{COMMAND_CHANNEL_PREFIX}_{robot_name}"
 
     def validate(self, where: str = "lcm") -> None:
         if not self.url.startswith(("udpm://", "memq://")):
@@ -93,12 +129,12 @@ class LcmConfig:
                 raise ValueError(
                     f"{where}.url {self.url!r} {said}: a udpm:// URL must end in '?ttl=0' (packets stay on "
                     f"this host), or set {where}.allow_network: true to send robot commands over the network")
-        for name in ("status_channel", "command_channel"):
-            if not getattr(self, name):
-                raise ValueError(f"{where}.{name} must be a non-empty channel name")
-        if self.status_channel == self.command_channel:
+        if self.status_channel and self.status_channel == self.command_channel:
             raise ValueError(f"{where}.command_channel must differ from {where}.status_channel")
-        for name in ("stale_status_ticks", "command_timeout_ticks", "queue_capacity"):
+        if not 0 <= self.robot_instance_id < INSTANCE_ID_LIMIT:
+            raise ValueError(f"{where}.robot_instance_id must be in [1, 2^53), or 0 for a random one, "
+                             f"got {self.robot_instance_id}")
+        for name in ("stale_status_ticks", "command_timeout_ticks", "queue_capacity", "startup_statuses"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{where}.{name} must be >= 1, got {getattr(self, name)}")
         if self.takeover_ticks < 0:
@@ -116,6 +152,11 @@ class LcmConfig:
         value = self.command_grace_fraction
         if not (math.isfinite(value) and 0 <= value < 1):
             raise ValueError(f"{where}.command_grace_fraction must be in [0, 1), got {value}")
+        for name in ("startup_gravity_angle_rad", "startup_gravity_magnitude_fraction",
+                     "startup_joint_velocity_rad_per_s", "start_pose_tolerance_rad"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{where}.{name} must be finite and > 0, got {value}")
         for name in ("lockstep_timeout_s", "resend_period_s", "startup_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
