@@ -7,6 +7,8 @@ for the pose, starts its CoM reference from the measured pose and squats.
 The faults are the robot driver's (``LcmRobot(status_fault=...)`` rewrites each status before it
 is encoded), never the controller's code; all on one memq:// transport."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -48,10 +50,10 @@ def offset(field, joint, amount):
     return fault
 
 
-def first_tick(scenario, status_fault=None, controller_scenario=None):
+def first_tick(scenario, status_fault=None, controller_scenario=None, engine="drake"):
     """The robot's status 0 and the controller's first tick on it; returns (robot, controller)."""
     transport = Transport("memq://")
-    robot = LcmRobot(scenario, transport, status_fault=status_fault)
+    robot = LcmRobot(scenario, transport, status_fault=status_fault, engine=engine)
     controller = LcmControllerLoop(controller_scenario or scenario, transport, session_id=3)
     robot.publish_status()
     return robot, controller
@@ -116,3 +118,23 @@ def test_a_robot_off_the_initial_pose_squats_from_its_measured_pose():
     print({k: metrics[k] for k in ("com_z_rmse_m", "com_z_max_abs_error_m", "base_tilt_max_rad")})
     assert not metrics["fell"] and metrics["lcm"]["damping_tick_count"] == 0
     assert metrics["com_z_max_abs_error_m"] < 0.003
+
+
+@pytest.mark.parametrize("fault, what", [
+    (imu_in_pelvis_axes, r"imu_linear_acceleration_m_per_s2: the accelerometer's mean over the first 1 status\(es\) "
+                         r"is \[.*\] m/s\^2 in the IMU frame, 3\.1\d rad from \[\+0\.00, \+0\.00, -9\.81\]"),
+    (swapped(3, 4), r"joint_names: the status lists the robot's joints in another order: leg_left_4_joint at "
+                    r"position 4 \(expected 3\), leg_left_5_joint at position 3 \(expected 4\)"),
+])
+def test_a_mujoco_robot_drivers_mistake_is_refused_before_the_first_command(fault, what):
+    """The same refusals against the MuJoCo robot (``afc-lcm-robot --engine mujoco``): its IMU
+    reported in the pelvis's axes, two joints swapped."""
+    pytest.importorskip("mujoco")
+    scenario = load_scenario(STAND, "lcm: {url: 'memq://'}")
+    robot, controller = first_tick(scenario, fault, engine="mujoco")
+    with pytest.raises(StartupRefused) as refused:
+        controller.tick()
+    message = str(refused.value)
+    print(message)
+    assert re.match("start-up check: " + what, message) and "\n" not in message
+    assert controller.sent == 0 and robot.collect_commands() == []
