@@ -93,14 +93,17 @@ def test_a_robot_off_the_initial_pose_is_refused_without_start_from_measured_pos
 
 
 @pytest.mark.closed_loop
-def test_a_robot_off_the_initial_pose_squats_from_its_measured_pose():
+@pytest.mark.parametrize("engine", ["drake", "mujoco"])
+def test_a_robot_off_the_initial_pose_squats_from_its_measured_pose(engine):
     """Issue 35's start pose: the robot stands 0.1 rad deeper at the knees than the controller's
     scenario says. The controller's CoM reference starts from the CoM of the measured pose (by
     default over LCM) and the robot stands and squats; the robot's metrics judge the CoM against
     the reference of its own scenario, which starts from where it stands."""
+    if engine == "mujoco":
+        pytest.importorskip("mujoco")
     text = "{duration: 2.0, lcm: {url: 'memq://'}}"
     robot_side = load_scenario(SQUAT, [text, "plant: {initial: {hip_pitch_rad: -0.35, knee_rad: 0.7}}"])
-    robot, controller = first_tick(robot_side, controller_scenario=load_scenario(SQUAT, text))
+    robot, controller = first_tick(robot_side, controller_scenario=load_scenario(SQUAT, text), engine=engine)
     assert controller.tick() and controller.sent == 1
     com_reference = controller.controller.GetSubsystemByName("com_reference")
     start = com_reference.GetMyContextFromRoot(controller.simulator.get_context()).get_discrete_state(0).value()[:3]
