@@ -343,3 +343,40 @@ def test_one_estimate_step_is_the_kalman_update_with_rest_noise_then_the_consist
     com = phi[1:4] / phi[0]
     assert np.all(np.abs(com - com0) <= bound + 1e-12)
     np.testing.assert_allclose(std, np.sqrt(np.diag(P_k)), rtol=1e-12)
+
+
+def test_before_any_update_the_block_outputs_its_prior():
+    """`ModelParameterEstimator` before its first update: the upper body it was given (mass, CoM
+    in the base frame), the fitted torque factors where there are some and their median elsewhere,
+    the friction priors, the prior's standard deviations (a fixed CoM axis spreads only with the
+    mass), and no feed-forward while ``friction_feedforward`` is off; the documented
+    port sizes."""
+    from afc_drake.adaptation.model_adaptation import ModelParameterEstimator  # noqa: PLC0415
+
+    n = 12
+    config = ModelAdaptationConfig(enabled=True, coulomb_prior_nm=1.5, viscous_prior_nms_per_rad=0.5, friction_feedforward=False,
+                                   com_prior_std_m=[0.02, 0.0, 0.03])
+    fitted = np.full(n, np.nan)
+    fitted[[1, 2]] = [0.9, 0.96]
+    com = np.array([0.01, -0.02, 0.25])
+    block = ModelParameterEstimator(7 + 6 + n, 6 + n, 40.0, com, config, 0.005,
+                                    mirror_pairs=[(k, k + 6) for k in range(6)], fitted_factors=fitted)
+    context = block.CreateDefaultContext()
+    out = {block.get_output_port(k).get_name(): block.get_output_port(k).Eval(context)
+           for k in range(block.num_output_ports()) if block.get_output_port(k).get_name() != "friction_feedforward"}
+    assert {k: v.size for k, v in out.items()} == {"upper_body_parameters": 4, "torque_factors": n,
+                                                   "friction_parameters": 2 * n, "parameter_std": 4 + 3 * n}
+    np.testing.assert_allclose(out["upper_body_parameters"], [40.0, *com], rtol=1e-12)
+    factors = out["torque_factors"]
+    np.testing.assert_allclose(factors[[1, 2]], [0.9, 0.96], rtol=1e-12)
+    np.testing.assert_allclose(np.delete(factors, [1, 2]), np.median([0.9, 0.96]), rtol=1e-12)
+    np.testing.assert_allclose(out["friction_parameters"], np.r_[np.full(n, 1.5), np.full(n, 0.5)], rtol=1e-12)
+    std = out["parameter_std"]
+    assert std[0] == pytest.approx(config.mass_prior_std_fraction * 40.0)
+    # The CoM's y fixed: h_B,y = m p_y spreads only with the mass.
+    assert std[2] == pytest.approx(abs(com[1]) * std[0]) and std[1] > std[2] and std[3] > std[2]
+    L = ParameterLayout(n)
+    np.testing.assert_allclose(std[L.theta_c], config.coulomb_prior_std_nm, rtol=1e-12)
+    np.testing.assert_allclose(std[L.theta_s], config.viscous_prior_std_nms_per_rad, rtol=1e-12)
+    block.get_input_port(block.GetInputPort("kinematics").get_index()).FixValue(context, None)
+    np.testing.assert_array_equal(block.GetOutputPort("friction_feedforward").Eval(context), np.zeros(n))
