@@ -27,7 +27,6 @@ import mujoco
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import MatrixGain
 
 from afc_drake.plant.config import PlantConfig
 from afc_drake.plant.drives import ActuatorModel
@@ -38,8 +37,7 @@ from afc_drake.plant.mujoco_model import (
     settle,
     sole_forces,
 )
-from afc_drake.plant.sensors import SampleMean, SensorNoise
-from afc_drake.plant.station import NOISE_STREAMS, Station, initial_positions, joint_selector
+from afc_drake.plant.station import Station, add_encoders, add_imu_noise, initial_positions
 from afc_drake.robot import models
 from afc_drake.robot.description import describe
 
@@ -215,30 +213,11 @@ def make_mujoco_station(config: PlantConfig, *, random_seed: int = 0, tick_perio
     builder.ExportInput(actuator.get_input_port(0), actuator.get_input_port(0).get_name())
 
     state = plant.GetOutputPort("ground_truth_state")
-    sensors = {}
-    for name, velocities, noise in (("joint_position", False, p.encoders.position),
-                                    ("joint_velocity", True, p.encoders.velocity)):
-        select = builder.AddNamedSystem(f"{name}_selector",
-                                        MatrixGain(joint_selector(kinematics, joints, velocities=velocities)))
-        sensor = builder.AddSystem(SensorNoise(len(joints), noise, seed=random_seed, stream=NOISE_STREAMS[name],
-                                               period_s=p.time_step_s, name=f"{name}_encoder"))
-        builder.Connect(state, select.get_input_port())
-        builder.Connect(select.get_output_port(), sensor.get_input_port())
-        builder.ExportOutput(sensor.get_output_port(), name)
-        sensors[name] = sensor
+    sensors = add_encoders(builder, state, kinematics, joints, p, random_seed)
     if d.floating:
-        imu_dt = 1.0 / p.imu.rate_hz
-        for name, noise in (("imu_angular_velocity", p.imu.gyro), ("imu_linear_acceleration", p.imu.accelerometer)):
-            sensor = builder.AddSystem(SensorNoise(3, noise, seed=random_seed, stream=NOISE_STREAMS[name],
-                                                   period_s=imu_dt, name=name))
-            builder.Connect(plant.GetOutputPort(name), sensor.get_input_port())
-            reading = sensor.get_output_port()
-            if p.imu.accelerometer_mean_over_tick and name == "imu_linear_acceleration":
-                mean = builder.AddSystem(SampleMean(3, imu_dt, tick_period_s, name=f"{name}_mean"))
-                builder.Connect(reading, mean.get_input_port())
-                reading = mean.get_output_port()
-            builder.ExportOutput(reading, name)
-            sensors[name] = sensor
+        sensors.update(add_imu_noise(builder, {name: plant.GetOutputPort(name) for name in
+                                               ("imu_angular_velocity", "imu_linear_acceleration")},
+                                     p, random_seed, tick_period_s))
 
     builder.ExportOutput(actuator.GetOutputPort("motor_current"), "motor_current")
     builder.ExportOutput(state, "ground_truth_state")

@@ -97,6 +97,46 @@ def joint_selector(plant, joint_names, *, velocities: bool) -> np.ndarray:
     return S
 
 
+def add_encoders(builder, state_port, plant, joint_names, config: PlantConfig, seed: int) -> dict:
+    """The joint encoders of a station: ``joint_position`` / ``joint_velocity`` selected from the
+    plant's ``state_port`` (``plant`` gives the layout) and noised at the plant step
+    (``config.encoders``, `NOISE_STREAMS`); exports both and returns name -> `SensorNoise`."""
+    sensors = {}
+    for name, velocities, noise in (("joint_position", False, config.encoders.position),
+                                    ("joint_velocity", True, config.encoders.velocity)):
+        select = builder.AddNamedSystem(f"{name}_selector",
+                                        MatrixGain(joint_selector(plant, joint_names, velocities=velocities)))
+        sensor = builder.AddSystem(SensorNoise(len(joint_names), noise, seed=seed, stream=NOISE_STREAMS[name],
+                                               period_s=config.time_step_s, name=f"{name}_encoder"))
+        builder.Connect(state_port, select.get_input_port())
+        builder.Connect(select.get_output_port(), sensor.get_input_port())
+        builder.ExportOutput(sensor.get_output_port(), name)
+        sensors[name] = sensor
+    return sensors
+
+
+def add_imu_noise(builder, readings: dict, config: PlantConfig, seed: int, tick_period_s: float) -> dict:
+    """The IMU's noise of a station on ``readings`` (``imu_angular_velocity``,
+    ``imu_linear_acceleration`` -> the ideal sensor's output port), sampled at ``config.imu.rate_hz``;
+    with ``accelerometer_mean_over_tick`` the accelerometer is read as the mean of the tick's
+    samples. Exports both and returns name -> `SensorNoise`."""
+    sensors = {}
+    imu_dt = 1.0 / config.imu.rate_hz
+    noises = {"imu_angular_velocity": config.imu.gyro, "imu_linear_acceleration": config.imu.accelerometer}
+    for name, source in readings.items():
+        sensor = builder.AddSystem(SensorNoise(3, noises[name], seed=seed, stream=NOISE_STREAMS[name],
+                                               period_s=imu_dt, name=name))
+        builder.Connect(source, sensor.get_input_port())
+        reading = sensor.get_output_port()
+        if config.imu.accelerometer_mean_over_tick and name == "imu_linear_acceleration":
+            mean = builder.AddSystem(SampleMean(3, imu_dt, tick_period_s, name=f"{name}_mean"))
+            builder.Connect(reading, mean.get_input_port())
+            reading = mean.get_output_port()
+        builder.ExportOutput(reading, name)
+        sensors[name] = sensor
+    return sensors
+
+
 def initial_positions(plant, config: PlantConfig, joint_names) -> np.ndarray:
     """Generalized positions of the initial pose ``config.initial`` (``config``: ``plant:``)."""
     context = plant.CreateDefaultContext()
@@ -226,19 +266,7 @@ def make_simulated_station(
         builder.Connect(push.get_output_port(), plant.get_applied_spatial_force_input_port())
 
     # Encoders.
-    sensors = {}
-    dt = p.time_step_s
-    seed = random_seed
-    for name, velocities, noise, stream in (
-        ("joint_position", False, p.encoders.position, _STREAM_ENCODER_Q),
-        ("joint_velocity", True, p.encoders.velocity, _STREAM_ENCODER_V),
-    ):
-        select = builder.AddNamedSystem(f"{name}_selector", MatrixGain(joint_selector(plant, joints, velocities=velocities)))
-        sensor = builder.AddSystem(SensorNoise(len(joints), noise, seed=seed, stream=stream, period_s=dt, name=f"{name}_encoder"))
-        builder.Connect(state, select.get_input_port())
-        builder.Connect(select.get_output_port(), sensor.get_input_port())
-        builder.ExportOutput(sensor.get_output_port(), name)
-        sensors[name] = sensor
+    sensors = add_encoders(builder, state, plant, joints, p, random_seed)
 
     # IMU on the pelvis (humanoid only).
     if description.floating:
@@ -252,20 +280,9 @@ def make_simulated_station(
         builder.Connect(plant.get_body_poses_output_port(), accel.GetInputPort("body_poses"))
         builder.Connect(plant.get_body_spatial_velocities_output_port(), accel.GetInputPort("body_spatial_velocities"))
         builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.GetInputPort("body_spatial_accelerations"))
-        imu_dt = 1.0 / p.imu.rate_hz
-        for name, src, noise, stream in (
-            ("imu_angular_velocity", gyro, p.imu.gyro, _STREAM_GYRO),
-            ("imu_linear_acceleration", accel, p.imu.accelerometer, _STREAM_ACCEL),
-        ):
-            sensor = builder.AddSystem(SensorNoise(3, noise, seed=seed, stream=stream, period_s=imu_dt, name=name))
-            builder.Connect(src.get_output_port(0), sensor.get_input_port())
-            reading = sensor.get_output_port()
-            if p.imu.accelerometer_mean_over_tick and name == "imu_linear_acceleration":
-                mean = builder.AddSystem(SampleMean(3, imu_dt, tick_period_s, name=f"{name}_mean"))
-                builder.Connect(reading, mean.get_input_port())
-                reading = mean.get_output_port()
-            builder.ExportOutput(reading, name)
-            sensors[name] = sensor
+        sensors.update(add_imu_noise(builder, {"imu_angular_velocity": gyro.get_output_port(0),
+                                               "imu_linear_acceleration": accel.get_output_port(0)},
+                                     p, random_seed, tick_period_s))
 
     builder.ExportOutput(actuator.GetOutputPort("motor_current"), "motor_current")
 
