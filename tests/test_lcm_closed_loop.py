@@ -35,11 +35,11 @@ pytestmark = pytest.mark.closed_loop
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run_in_process(scenario, *, controller_stops_at_s=None):
-    """Robot and controller ticking in turn on one memq:// transport, lock-step.
+def run_in_process(scenario, *, engine="drake", controller_stops_at_s=None):
+    """Robot (on ``engine``) and controller ticking in turn on one memq:// transport, lock-step.
     Returns (robot, log, metrics)."""
     transport = Transport("memq://")
-    robot = LcmRobot(scenario, transport)
+    robot = LcmRobot(scenario, transport, engine=engine)
     controller = LcmControllerLoop(scenario, transport)
     start = time.perf_counter()
     robot.publish_status()

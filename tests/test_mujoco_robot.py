@@ -8,7 +8,6 @@ Skipped where the ``mujoco`` package is not installed (``pip install 'afc_drake[
 """
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,9 +19,6 @@ import mujoco  # noqa: E402
 from pydrake.systems.analysis import Simulator  # noqa: E402
 
 from afc_drake.analysis import metrics as metrics_mod  # noqa: E402
-from afc_drake.lcm.bridge import LcmControllerLoop  # noqa: E402
-from afc_drake.lcm.robot import LcmRobot  # noqa: E402
-from afc_drake.lcm.transport import Transport  # noqa: E402
 from afc_drake.numerics.constants import GRAVITY_MPS2  # noqa: E402
 from afc_drake.plant.config import PlantConfig  # noqa: E402
 from afc_drake.plant.mujoco_station import make_mujoco_station  # noqa: E402
@@ -153,21 +149,12 @@ def test_an_unpowered_robot_folds_as_drakes_does_and_its_state_is_in_drakes_layo
 # The controller against it, over LCM.
 
 
-def run_in_process(scenario, *, engine="mujoco", controller_stops_at_s=None):
-    """The MuJoCo robot and the controller ticking in turn on one memq:// transport, lock-step.
-    Returns (robot, log, metrics)."""
-    transport = Transport("memq://")
-    robot = LcmRobot(scenario, transport, engine=engine)
-    controller = LcmControllerLoop(scenario, transport)
-    start = time.perf_counter()
-    robot.publish_status()
-    while robot.tick < robot.last_tick:
-        if controller_stops_at_s is None or robot.tick * robot.period_s < controller_stops_at_s:
-            controller.tick()
-        robot.advance(robot.collect_commands())
-        robot.publish_status()
-    log = robot.log()
-    return robot, log, robot.metrics(log, time.perf_counter() - start)
+def run_in_process(scenario, *, controller_stops_at_s=None):
+    """The MuJoCo robot and the controller ticking in turn on one memq:// transport, lock-step
+    (`test_lcm_closed_loop.run_in_process`). Returns (robot, log, metrics)."""
+    from test_lcm_closed_loop import run_in_process as lockstep  # noqa: PLC0415  (tests/ is on sys.path)
+
+    return lockstep(scenario, engine="mujoco", controller_stops_at_s=controller_stops_at_s)
 
 
 #: One squat cycle: the 1 s start delay, the 4 s cycle, and 1 s standing after it.
