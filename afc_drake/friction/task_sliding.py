@@ -14,7 +14,7 @@ from pydrake.systems.framework import LeafSystem
 
 from afc_drake.kinematics.com_kinematics import TaskKinematics
 from afc_drake.numerics import small_linalg
-from afc_drake.numerics.small_linalg import min_norm_solution_kernel
+from afc_drake.numerics.small_linalg import constrained_inverse_inertia, min_norm_solution_kernel
 
 
 def joint_sliding_variable(J_s_bar: np.ndarray, sigma: np.ndarray, qdot_d: np.ndarray | None = None) -> np.ndarray:
@@ -51,11 +51,7 @@ def joint_mobility(M: np.ndarray, J_c: np.ndarray, load_share: np.ndarray, n_bas
     """
     M_inv = np.linalg.inv(M)
     rows = [r for k in range(len(load_share)) if load_share[k] > 0.0 for r in range(6 * k, 6 * k + 6)]
-    mobility = M_inv
-    if rows:
-        J = J_c[rows]
-        JM = J @ M_inv
-        mobility = M_inv - JM.T @ np.linalg.solve(JM @ J.T, JM)
+    mobility = constrained_inverse_inertia(M_inv, J_c[rows]) if rows else M_inv
     return np.diag(mobility)[n_base:].copy()
 
 

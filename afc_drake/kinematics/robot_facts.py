@@ -19,6 +19,7 @@ from pydrake.multibody.tree import BodyIndex
 
 from afc_drake.kinematics.model_plant import make_model_plant
 from afc_drake.numerics.constants import GRAVITY_MPS2
+from afc_drake.numerics.small_linalg import constrained_inverse_inertia
 from afc_drake.robot import models
 from afc_drake.robot.description import RobotDescription, describe
 
@@ -88,20 +89,25 @@ class RobotFacts:
         }
 
 
+def _sole_jacobians(plant, context, sole_frames) -> list:
+    """Each sole frame's spatial velocity Jacobian (6 x nv, world, w.r.t. v) at ``context``."""
+    from pydrake.multibody.tree import JacobianWrtVariable  # noqa: PLC0415
+
+    return [plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, plant.GetFrameByName(f), np.zeros(3),
+                                              plant.world_frame(), plant.world_frame()) for f in sole_frames]
+
+
 def swing_sole_inertia(plant, context, sole_frames) -> tuple[float, float]:
     """``(apparent mass kg, apparent rotational inertia kg m^2)`` of a swinging sole at the pose
     in ``context``, with the other sole fixed: for each sole S, ``Lambda = (J_S P J_S^T)^-1``
     with ``P = M^-1 - M^-1 J_o^T (J_o M^-1 J_o^T)^-1 J_o M^-1`` (J_o the fixed sole's spatial
     Jacobian); the smallest eigenvalue of Lambda's translational and rotational blocks, the
     smaller over both soles: the lightest direction a swing-foot impedance acts on."""
-    from pydrake.multibody.tree import JacobianWrtVariable  # noqa: PLC0415
-
     M_inv = np.linalg.inv(plant.CalcMassMatrix(context))
-    J = [plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, plant.GetFrameByName(f), np.zeros(3),
-                                           plant.world_frame(), plant.world_frame()) for f in sole_frames]
+    J = _sole_jacobians(plant, context, sole_frames)
     masses, inertias = [], []
     for swing, fixed in ((J[0], J[1]), (J[1], J[0])):
-        P = M_inv - M_inv @ fixed.T @ np.linalg.solve(fixed @ M_inv @ fixed.T, fixed @ M_inv)
+        P = constrained_inverse_inertia(M_inv, fixed)
         Lam = np.linalg.inv(swing @ P @ swing.T)  # rows [w; v], Drake's spatial order
         inertias.append(float(np.linalg.eigvalsh(0.5 * (Lam[:3, :3] + Lam[:3, :3].T))[0]))
         masses.append(float(np.linalg.eigvalsh(0.5 * (Lam[3:, 3:] + Lam[3:, 3:].T))[0]))
@@ -112,16 +118,10 @@ def stance_mobility(plant, context, sole_frames, joint_velocity_indices) -> np.n
     """Each joint's mobility (1/(kg m^2)) at the pose in ``context`` with the soles of
     ``sole_frames`` fixed: the joint rows of ``diag(M^-1 - M^-1 J^T (J M^-1 J^T)^-1 J M^-1)``, J
     the soles' stacked spatial Jacobians (no soles: ``diag(M^-1)``)."""
-    from pydrake.multibody.tree import JacobianWrtVariable  # noqa: PLC0415
-
     M_inv = np.linalg.inv(plant.CalcMassMatrix(context))
     mobility = M_inv
     if sole_frames:
-        J = np.vstack([plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, plant.GetFrameByName(f),
-                                                         np.zeros(3), plant.world_frame(), plant.world_frame())
-                       for f in sole_frames])
-        JM = J @ M_inv
-        mobility = M_inv - JM.T @ np.linalg.solve(JM @ J.T, JM)
+        mobility = constrained_inverse_inertia(M_inv, np.vstack(_sole_jacobians(plant, context, sole_frames)))
     return np.diag(mobility)[list(joint_velocity_indices)].copy()
 
 

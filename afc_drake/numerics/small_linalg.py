@@ -59,6 +59,14 @@ def solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return A_inv @ B
 
 
+def constrained_inverse_inertia(M_inv: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """``M^-1 - M^-1 J^T (J M^-1 J^T)^-1 J M^-1``: the velocity change per unit generalized
+    impulse of a system with inverse mass matrix ``M_inv`` whose constraint rows ``J`` (J v = 0,
+    e.g. the soles in contact) are held. Written with ``JM = J M^-1`` (``M^-1`` is symmetric)."""
+    JM = J @ M_inv
+    return M_inv - JM.T @ np.linalg.solve(JM @ J.T, JM)
+
+
 def min_norm_solution(A: np.ndarray, b: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
     """``A^# b + (I - A^# A) x0`` (``x0`` None = 0) for a full-rank ``A`` (k x n), by solves.
 
