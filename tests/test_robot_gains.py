@@ -128,8 +128,8 @@ def test_the_integral_gain_keeps_one_period_of_its_ramp_within_the_sign_band(mob
         assert config.gamma_2 == 5.0 or step == pytest.approx(0.4)
     # REEM-C's table and a stance mobility of 1 at 200 Hz: the cap, 5 1/s; seven times as mobile: 2.86.
     assert resolve_compensator(CompensatorConfig(), dataclasses.replace(facts(), stance_mobility_max_per_kgm2=1.0)).gamma_2 == 5.0
-    assert resolve_compensator(CompensatorConfig(), robot if mobility == 7.0 else dataclasses.replace(
-        facts(), stance_mobility_max_per_kgm2=7.0)).gamma_2 == pytest.approx(0.4 / (200 * 15 * 0.005**2 * 7.0))
+    seven = dataclasses.replace(facts(), stance_mobility_max_per_kgm2=7.0)
+    assert resolve_compensator(CompensatorConfig(), seven).gamma_2 == pytest.approx(0.4 / (200 * 15 * 0.005**2 * 7.0))
     # A given gamma_2 wins; no mobility known: the cap.
     assert resolve_compensator(CompensatorConfig(gamma_2=2.0), robot).gamma_2 == 2.0
     assert resolve_compensator(CompensatorConfig(), facts()).gamma_2 == 5.0
